@@ -1,0 +1,1 @@
+"""Robot files bundled with projik (installed as ``projik.robots``)."""

@@ -1,0 +1,408 @@
+"""The kinematics layer: one :class:`Robot` owns a Pinocchio model and its data.
+
+Pinocchio supplies everything kinematic and dynamic: the end-effector placement (eq. 2),
+the frame Jacobian :math:`J` (eq. 4), :math:`\\dot J \\dot q` and :math:`\\dot J` (eq. 5),
+the kinematic Hessian :math:`\\partial J / \\partial q` and the joint-space mass matrix
+:math:`M(q)` (CRBA). Jacobians are *world-aligned* (``LOCAL_WORLD_ALIGNED``): linear rows
+are the velocity of the end-effector origin in world axes [m/s per rad/s], angular rows the
+angular velocity in world axes.
+
+The hot path is :meth:`Robot.kinematics`, which runs the forward kinematics once and
+returns a :class:`KinematicState`; the objectives, laws and correctors read that state
+instead of calling Pinocchio again.
+
+Loaders: :meth:`Robot.from_description` (a DH table, compiled to URDF in memory),
+:meth:`Robot.from_toml`, :meth:`Robot.from_urdf`, and :func:`load_robot` which also takes the
+names of the bundled robots (``cobot7``, ``panda``).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import importlib.resources
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .description import RobotDescription, load_description
+from .errors import DimensionError, FrameNotFound, ProjikError, UnknownRobot
+from .urdf import urdf_string
+
+TASKS = ("position", "pose")
+BUNDLED = ("cobot7", "panda")
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass
+class KinematicState:
+    """Kinematic quantities of a robot at one configuration.
+
+    Attributes:
+        q: Configuration [rad].
+        position: End-effector origin in the world [m], shape (3,).
+        rotation: End-effector orientation in the world, shape (3, 3).
+        jacobian: World-aligned frame Jacobian, shape (6, n): linear rows first.
+        hessian: ``hessian[:, i, k] = d J[:, i] / d q_k``, shape (6, n, n), when requested.
+    """
+
+    q: np.ndarray
+    position: np.ndarray
+    rotation: np.ndarray
+    jacobian: np.ndarray
+    hessian: np.ndarray | None = None
+
+    def task_jacobian(self, task: str) -> np.ndarray:
+        """The (3, n) position or (6, n) pose Jacobian."""
+        return self.jacobian[:3] if task == "position" else self.jacobian
+
+
+class Robot:
+    """A robot arm: Pinocchio model, data and geometry, with the end-effector frame.
+
+    Args:
+        model: Pinocchio kinematic/dynamic model (revolute joints, ``nq == nv``).
+        collision_model: Pinocchio geometry model of the collision shapes (may be empty).
+        visual_model: Pinocchio geometry model of the visual shapes (may be empty).
+        ee_frame: Name of the end-effector frame.
+        nominal: Posture a run starts from before the first projection [rad].
+        name: Human-readable name.
+        description: The DH table the model was compiled from, when there is one.
+        urdf: The URDF text or path the model was built from.
+        package_dirs: Where ``package://`` meshes are found (for the viewer).
+
+    Raises:
+        FrameNotFound: when ``ee_frame`` is not a frame of ``model``.
+    """
+
+    def __init__(self, model: pin.Model, collision_model: pin.GeometryModel,
+                 visual_model: pin.GeometryModel, ee_frame: str, nominal=None,
+                 name: str | None = None, description: RobotDescription | None = None,
+                 urdf: str | None = None, package_dirs: list[str] | None = None):
+        if not model.existFrame(ee_frame):
+            raise FrameNotFound(ee_frame, [f.name for f in model.frames], f"robot '{name}'")
+        if model.nq != model.nv:
+            raise ProjikError(f"robot '{name}' has nq={model.nq} != nv={model.nv}; only "
+                              "revolute/prismatic chains are supported")
+        self.model = model
+        self.data = model.createData()
+        self.collision_model = collision_model
+        self.visual_model = visual_model
+        self.collision_data = collision_model.createData()
+        self.ee_frame = ee_frame
+        self.ee_frame_id = model.getFrameId(ee_frame)
+        self.ee_joint_id = model.frames[self.ee_frame_id].parentJoint
+        self.name = name or model.name
+        self.description = description
+        self.urdf = urdf
+        self.package_dirs = list(package_dirs or [])
+        self.nominal = (np.array(nominal, dtype=float) if nominal is not None
+                        else pin.neutral(model))
+        if self.nominal.shape != (model.nq,):
+            raise DimensionError(f"nominal posture has shape {self.nominal.shape}, robot "
+                                 f"'{self.name}' has {model.nq} joints")
+
+    # ------------------------------------------------------------------ loaders
+    @classmethod
+    def from_description(cls, description: RobotDescription) -> Robot:
+        """Compile a DH description to URDF (in memory) and load it."""
+        xml = urdf_string(description)
+        model = pin.buildModelFromXML(xml)
+        collision = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION)
+        visual = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL)
+        return cls(model, collision, visual, description.ee_frame, description.nominal,
+                   description.name, description=description, urdf=xml)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Robot:
+        """Load a robot file (``.toml``); raises :class:`~projik.errors.RobotFileError`."""
+        return cls.from_description(load_description(path))
+
+    @classmethod
+    def from_urdf(cls, path: str | Path, ee_frame: str, nominal=None,
+                  package_dirs: list[str] | None = None,
+                  locked_joints: dict[str, float] | None = None,
+                  name: str | None = None) -> Robot:
+        """Load a URDF file.
+
+        Args:
+            path: The ``.urdf`` file.
+            ee_frame: Name of the end-effector frame (a link or joint of the URDF).
+            nominal: Starting posture of the unlocked joints [rad]; neutral if omitted.
+            package_dirs: Folders that hold the ``package://`` packages of the meshes.
+            locked_joints: Joints to remove from the model, with the value they are locked at.
+            name: Robot name (defaults to the URDF's).
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise UnknownRobot(f"URDF file not found: {path}")
+        dirs = [str(d) for d in (package_dirs or [path.parent])]
+        try:
+            model = pin.buildModelFromUrdf(str(path))
+            collision = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION,
+                                             package_dirs=dirs)
+            visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL,
+                                          package_dirs=dirs)
+        except (RuntimeError, ValueError) as exc:
+            raise ProjikError(f"{path}: Pinocchio cannot load this URDF: {exc}") from None
+        if locked_joints:
+            q_ref = pin.neutral(model)
+            ids = []
+            for joint, value in locked_joints.items():
+                if not model.existJointName(joint):
+                    raise ProjikError(f"{path}: joint '{joint}' to lock does not exist")
+                jid = model.getJointId(joint)
+                q_ref[model.joints[jid].idx_q] = value
+                ids.append(jid)
+            model, (collision, visual) = pin.buildReducedModel(model, [collision, visual], ids,
+                                                               q_ref)
+        return cls(model, collision, visual, ee_frame, nominal, name or model.name,
+                   urdf=str(path), package_dirs=dirs)
+
+    # --------------------------------------------------------------- properties
+    @property
+    def dof(self) -> int:
+        """Number of joints."""
+        return self.model.nv
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower joint limits [rad]."""
+        return self.model.lowerPositionLimit.copy()
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper joint limits [rad]."""
+        return self.model.upperPositionLimit.copy()
+
+    @property
+    def velocity_limit(self) -> np.ndarray:
+        """Joint speed limits [rad/s]."""
+        return self.model.velocityLimit.copy()
+
+    @property
+    def joint_names(self) -> list[str]:
+        return list(self.model.names[1:])
+
+    def _check_q(self, q) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.model.nq,):
+            raise DimensionError(f"configuration has shape {q.shape}, robot '{self.name}' "
+                                 f"expects ({self.model.nq},)")
+        return q
+
+    # --------------------------------------------------------------- kinematics
+    def kinematics(self, q, hessian: bool = False) -> KinematicState:
+        """Forward kinematics, world-aligned Jacobian and, optionally, its Hessian, at ``q``.
+
+        One pass of Pinocchio's ``computeJointJacobians`` (which includes the forward
+        kinematics); ``hessian=True`` adds ``computeJointKinematicHessians``.
+        """
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, q)
+        oMf = pin.updateFramePlacement(model, data, self.ee_frame_id)
+        J = pin.getFrameJacobian(model, data, self.ee_frame_id, _LWA)
+        position = oMf.translation.copy()
+        H = self._frame_hessian(position, J) if hessian else None
+        return KinematicState(q, position, oMf.rotation.copy(), J, H)
+
+    def _frame_hessian(self, position: np.ndarray, J_lwa: np.ndarray) -> np.ndarray:
+        """``d J_lwa / d q`` from Pinocchio's WORLD kinematic Hessian of the end-effector joint.
+
+        In WORLD axes a column of the Jacobian is the body's spatial twist, the same for every
+        point of it. The world-aligned Jacobian of the point ``p`` has linear rows
+        ``J_lin + J_ang x p``, whose derivative along ``q_k`` adds ``J_ang[:, i] x dp/dq_k``.
+        """
+        model, data = self.model, self.data
+        pin.computeJointKinematicHessians(model, data)
+        Hw = _hessian_array(pin.getJointKinematicHessian(model, data, self.ee_joint_id,
+                                                         pin.ReferenceFrame.WORLD))
+        H = np.empty_like(Hw)
+        H[3:] = Hw[3:]
+        H[:3] = (Hw[:3] + np.cross(Hw[3:], position, axis=0)
+                 + np.cross(J_lwa[3:, :, None], J_lwa[:3, None, :], axis=0))
+        return H
+
+    def ee_pose(self, q) -> pin.SE3:
+        """End-effector placement in the world (eq. 2)."""
+        q = self._check_q(q)
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).copy()
+
+    def ee_position(self, q) -> np.ndarray:
+        """End-effector position in the world [m], shape (3,)."""
+        return self.ee_pose(q).translation.copy()
+
+    def jacobian(self, q, task: str = "pose") -> np.ndarray:
+        """World-aligned frame Jacobian at ``q``: (3, n) for ``position``, (6, n) for ``pose``."""
+        _check_task(task)
+        state = self.kinematics(self._check_q(q))
+        return state.task_jacobian(task).copy()
+
+    def jacobian_derivative(self, q) -> np.ndarray:
+        """``H[:, i, k] = d J[:, i] / d q_k`` of the (6, n) world-aligned Jacobian."""
+        return self.kinematics(self._check_q(q), hessian=True).hessian.copy()
+
+    def jdot_qdot(self, q, qdot, task: str = "pose") -> np.ndarray:
+        """:math:`\\dot J(q, \\dot q)\\, \\dot q` of the world-aligned Jacobian (eq. 5).
+
+        The classical (not spatial) acceleration of the end-effector origin at zero joint
+        acceleration: linear part [m/s^2], angular part [rad/s^2].
+        """
+        _check_task(task)
+        q, qdot = self._check_q(q), self._check_q(qdot)
+        pin.forwardKinematics(self.model, self.data, q, qdot, np.zeros(self.model.nv))
+        a = pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id, _LWA)
+        return a.linear.copy() if task == "position" else a.vector.copy()
+
+    def jacobian_time_variation(self, q, qdot, task: str = "pose") -> np.ndarray:
+        """:math:`\\dot J(q, \\dot q)` of the world-aligned frame Jacobian."""
+        _check_task(task)
+        q, qdot = self._check_q(q), self._check_q(qdot)
+        pin.computeJointJacobiansTimeVariation(self.model, self.data, q, qdot)
+        pin.updateFramePlacements(self.model, self.data)
+        Jdot = pin.getFrameJacobianTimeVariation(self.model, self.data, self.ee_frame_id, _LWA)
+        return Jdot[:3].copy() if task == "position" else Jdot.copy()
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """Joint-space mass matrix :math:`M(q)` [kg m^2], symmetric (CRBA)."""
+        M = pin.crba(self.model, self.data, self._check_q(q))
+        return np.triu(M) + np.triu(M, 1).T
+
+    def inverse_mass_matrix(self, q) -> np.ndarray:
+        """:math:`M(q)^{-1}`, symmetric, from Pinocchio's ``computeMinverse``."""
+        Minv = pin.computeMinverse(self.model, self.data, self._check_q(q))
+        return np.triu(Minv) + np.triu(Minv, 1).T
+
+    def point_jacobian(self, joint_id: int, point) -> np.ndarray:
+        """World (3, n) Jacobian of a point rigidly attached to joint ``joint_id``'s body.
+
+        Uses the joint Jacobians of the last :meth:`kinematics` call. ``point`` is given in
+        world coordinates [m].
+        """
+        J = pin.getJointJacobian(self.model, self.data, joint_id, _LWA)
+        r = np.asarray(point) - self.data.oMi[joint_id].translation
+        return J[:3] - _skew(r) @ J[3:]
+
+    def __repr__(self) -> str:
+        return f"Robot(name={self.name!r}, dof={self.dof}, ee_frame={self.ee_frame!r})"
+
+
+def _hessian_array(H: np.ndarray) -> np.ndarray:
+    """Pinocchio's (6, n, n) Hessian as ``H[:, i, k] = d J[:, i] / d q_k``.
+
+    Pinocchio 3-4's binding hands the column-major Eigen tensor to numpy with C strides;
+    :func:`_hessian_layout` finds out once which layout this Pinocchio uses.
+    """
+    if _HESSIAN_LAYOUT[0] is None:
+        _HESSIAN_LAYOUT[0] = _hessian_layout()
+    if _HESSIAN_LAYOUT[0] == "C":
+        return np.array(H)
+    return np.asarray(H).reshape(-1).reshape(H.shape, order="F")
+
+
+_HESSIAN_LAYOUT: list[str | None] = [None]
+
+
+def _hessian_layout() -> str:
+    """Compare Pinocchio's kinematic Hessian with the exact formula on a 3-joint chain.
+
+    For revolute joints in WORLD axes, ``dS_i/dq_k = S_k x S_i`` (motion cross product) for
+    ``k < i`` and zero otherwise, where ``S_i`` is the i-th Jacobian column.
+    """
+    model = pin.Model()
+    parent = 0
+    for i, axis in enumerate((pin.JointModelRZ(), pin.JointModelRY(), pin.JointModelRX())):
+        placement = pin.SE3(np.eye(3), np.array([0.1 * (i + 1), 0.05, 0.2]))
+        parent = model.addJoint(parent, axis, placement, f"j{i}")
+    data = model.createData()
+    q = np.array([0.3, -0.7, 1.1])
+    pin.computeJointJacobians(model, data, q)
+    S = pin.getJointJacobian(model, data, parent, pin.ReferenceFrame.WORLD)
+    pin.computeJointKinematicHessians(model, data)
+    raw = pin.getJointKinematicHessian(model, data, parent, pin.ReferenceFrame.WORLD)
+    exact = np.zeros((6, 3, 3))
+    for i in range(3):
+        for k in range(i):
+            exact[:, i, k] = pin.Motion(S[:, k]).cross(pin.Motion(S[:, i])).vector
+    if np.allclose(np.array(raw), exact, atol=1e-12):
+        return "C"
+    if np.allclose(np.asarray(raw).reshape(-1).reshape(raw.shape, order="F"), exact, atol=1e-12):
+        return "F"
+    raise ProjikError("cannot interpret Pinocchio's kinematic Hessian layout")
+
+
+def _skew(v) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _check_task(task: str) -> None:
+    if task not in TASKS:
+        raise ProjikError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
+
+
+def bundled_robot_file(name: str = "cobot7") -> Path:
+    """Path of a robot file bundled with projik (``robots/<name>.toml``)."""
+    path = importlib.resources.files("projik.robots") / f"{name}.toml"
+    return Path(str(path))
+
+
+def example_robot_data_dir() -> Path:
+    """The folder that holds example-robot-data's robots (its ``robots/`` directory)."""
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        raise UnknownRobot("example-robot-data is not installed") from None
+    for file in dist.files or []:
+        parts = Path(str(file)).parts
+        if "example-robot-data" in parts and parts[-1] == "panda.urdf":
+            root = Path(str(dist.locate_file(file)))
+            while root.name != "robots":
+                root = root.parent
+            return root
+    raise UnknownRobot("example-robot-data has no robots folder")
+
+
+def load_panda() -> Robot:
+    """Franka Panda from example-robot-data, fingers locked, end effector ``panda_hand_tcp``."""
+    robots = example_robot_data_dir()
+    urdf = robots / "panda_description" / "urdf" / "panda.urdf"
+    nominal = [0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4]
+    # The folder above example-robot-data/ resolves package://example-robot-data/... meshes.
+    package_dir = robots.parent.parent
+    return Robot.from_urdf(urdf, "panda_hand_tcp", nominal=nominal,
+                           package_dirs=[str(package_dir)],
+                           locked_joints={"panda_finger_joint1": 0.0,
+                                          "panda_finger_joint2": 0.0},
+                           name="panda")
+
+
+def load_robot(spec: str, ee_frame: str | None = None) -> Robot:
+    """Load a robot by name (``cobot7``, ``panda``) or from a ``.toml`` or ``.urdf`` file.
+
+    Args:
+        spec: A bundled robot name or a file path.
+        ee_frame: End-effector frame, required for a ``.urdf`` file.
+
+    Raises:
+        UnknownRobot: for an unknown name or a missing file.
+        RobotFileError: for a malformed robot file.
+        FrameNotFound: for an end-effector frame that is not in the model.
+    """
+    if spec == "cobot7":
+        return Robot.from_toml(bundled_robot_file("cobot7"))
+    if spec == "panda":
+        return load_panda()
+    path = Path(spec)
+    if path.suffix == ".toml":
+        if not path.is_file():
+            raise UnknownRobot(f"robot file not found: {path}")
+        return Robot.from_toml(path)
+    if path.suffix == ".urdf":
+        if ee_frame is None:
+            raise UnknownRobot(f"{path}: a URDF needs the end-effector frame name (--ee FRAME)")
+        return Robot.from_urdf(path, ee_frame)
+    raise UnknownRobot(f"unknown robot {spec!r}; choose one of {', '.join(BUNDLED)}, "
+                       "or give a .toml or .urdf file")
