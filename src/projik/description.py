@@ -47,9 +47,10 @@ CONVENTIONS = ("standard", "modified")
 _ROBOT_KEYS = {"name": str, "convention": str, "ee_frame": str, "nominal": list}
 _ROBOT_REQUIRED = ("name", "convention", "ee_frame", "nominal")
 _JOINT_KEYS = ("name", "d", "a", "alpha", "theta_offset", "lower", "upper", "velocity",
-               "mass", "radius", "effort")
-# Optional keys and their defaults. ``effort`` [N m] only fills the URDF's <limit effort>.
-_JOINT_OPTIONAL = {"theta_offset": 0.0, "effort": 100.0}
+               "mass", "radius", "effort", "armature")
+# Optional keys and their defaults. ``effort`` [N m] only fills the URDF's <limit effort>;
+# ``armature`` [kg m^2] (reflected rotor inertia) is added to M(q) by Pinocchio, URDF has no tag.
+_JOINT_OPTIONAL = {"theta_offset": 0.0, "effort": 100.0, "armature": 0.0}
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,8 @@ class DHJoint:
         mass: Mass of the link moved by this joint [kg].
         radius: Radius of the link's cylinder, for its inertia and its geometry [m].
         effort: Joint torque limit, written to the URDF only [N m].
+        armature: Reflected rotor inertia of the joint's drive, added to the diagonal of
+            :math:`M(q)` [kg m^2]; URDF has no tag for it, so it lives in the robot file only.
     """
 
     name: str
@@ -81,6 +84,7 @@ class DHJoint:
     mass: float
     radius: float
     effort: float = 100.0
+    armature: float = 0.0
 
     def transform(self, q: float, convention: str = "standard") -> np.ndarray:
         """Homogeneous transform :math:`A_i(q)` of this row (eq. 1), a 4x4 array [m]."""
@@ -236,6 +240,9 @@ def parse_description(data: dict, source: str = "<string>") -> RobotDescription:
         for key in ("velocity", "mass", "radius", "effort"):
             if values[key] <= 0.0:
                 raise RobotFileError(path, key, f"must be positive, got {values[key]}", name)
+        if values["armature"] < 0.0:
+            raise RobotFileError(path, "armature", f"must be non-negative, got "
+                                 f"{values['armature']}", name)
         joints.append(DHJoint(name=name, **values))
 
     nominal = robot["nominal"]

@@ -112,6 +112,7 @@ class Robot:
         model = pin.buildModelFromXML(xml)
         collision = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION)
         visual = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL)
+        model.armature = np.array([j.armature for j in description.joints])
         return cls(model, collision, visual, description.ee_frame, description.nominal,
                    description.name, description=description, urdf=xml)
 

@@ -1,0 +1,224 @@
+"""Null-space objectives :math:`\\phi(q)` with analytic gradients (eqs. 9-12).
+
+The laws move along :math:`z_0 = \\alpha\\, \\partial\\phi/\\partial q` (9) in the null space,
+so each objective is a quantity to *increase*:
+
+- :class:`Manipulability` (10): :math:`\\phi = \\sqrt{\\det(J J^T)}`, gradient from the
+  kinematic Hessian: :math:`\\partial\\phi/\\partial q_k = \\phi\\,\\mathrm{tr}\\big((JJ^T)^{-1}
+  \\tfrac{\\partial J}{\\partial q_k} J^T\\big)`.
+- :class:`JointLimitDistance` (11): :math:`\\phi = -\\tfrac12 \\sum_i c_i
+  \\big((q_i - \\bar q_i)/(q_{iM} - q_{im})\\big)^2`.
+- :class:`ObstacleDistance` (12): :math:`\\phi = \\min \\lVert p(q) - o \\rVert` between the
+  robot's collision geometry and obstacle spheres, computed by coal through Pinocchio's
+  geometry model; its gradient is :math:`n^T J_{p}`, the witness point's Jacobian along the
+  unit normal from the obstacle to the robot.
+
+Every objective reads the :class:`~projik.robot.KinematicState` of the current
+configuration (and, for the obstacle distance, the Pinocchio data it was computed with).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .errors import InvalidParameter
+from .robot import KinematicState, Robot
+
+OBJECTIVES = ("manipulability", "joint-limits", "obstacle", "none")
+
+
+class Objective:
+    """Base class of a null-space objective :math:`\\phi(q)` to be increased."""
+
+    name = "objective"
+    #: Whether :meth:`evaluate` needs ``state.hessian``.
+    needs_hessian = False
+
+    def evaluate(self, robot: Robot, state: KinematicState) -> tuple[float, np.ndarray]:
+        """``(phi, dphi/dq)`` at ``state``."""
+        raise NotImplementedError
+
+    def value(self, robot: Robot, state: KinematicState) -> float:
+        return self.evaluate(robot, state)[0]
+
+
+class Manipulability(Objective):
+    """Manipulability (10) of the position (3 x n) or pose (6 x n) Jacobian [m^k]."""
+
+    name = "manipulability"
+    needs_hessian = True
+
+    def __init__(self, task: str = "position"):
+        self.task = task
+        self.rows = 3 if task == "position" else 6
+
+    def evaluate(self, robot, state):
+        m = self.rows
+        J = state.jacobian[:m]
+        A = J @ J.T
+        X = np.linalg.solve(A, J)  # (JJ^T)^-1 J
+        phi = float(np.sqrt(max(np.linalg.det(A), 0.0)))
+        # tr(A^-1 dJ_k J^T) = sum_{r,i} X[r, i] dJ[r, i, k]
+        grad = phi * np.tensordot(X, state.hessian[:m], axes=([0, 1], [0, 1]))
+        return phi, grad
+
+
+def manipulability(J: np.ndarray) -> float:
+    """:math:`\\sqrt{\\det(J J^T)}` (10) of a Jacobian."""
+    return float(np.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+
+
+class JointLimitDistance(Objective):
+    """Distance to the joint limits (11), maximal (zero) at the middle of every range.
+
+    Args:
+        lower, upper: Joint limits [rad]. Joints with an infinite range are ignored.
+        weights: :math:`c_i` (default 1 for every joint).
+    """
+
+    name = "joint-limits"
+
+    def __init__(self, lower, upper, weights=None):
+        lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+        finite = np.isfinite(lower) & np.isfinite(upper) & (upper > lower)
+        self.mean = np.where(finite, 0.5 * (lower + upper), 0.0)
+        span = np.where(finite, upper - lower, 1.0)
+        c = np.ones_like(lower) if weights is None else np.asarray(weights, float)
+        if c.shape != lower.shape or np.any(c < 0) or not np.all(np.isfinite(c)):
+            raise InvalidParameter(f"joint-limit weights must be {lower.size} non-negative "
+                                   f"numbers, got {weights!r}")
+        self.c_over_span2 = np.where(finite, c / span**2, 0.0)
+
+    def evaluate(self, robot, state):
+        dq = state.q - self.mean
+        grad = -self.c_over_span2 * dq
+        return float(0.5 * (grad @ dq)), grad
+
+
+@dataclass(frozen=True)
+class Sphere:
+    """An obstacle sphere: centre [m] and radius [m]."""
+
+    centre: tuple[float, float, float]
+    radius: float
+
+    def __post_init__(self):
+        c = np.asarray(self.centre, float)
+        if c.shape != (3,) or not np.all(np.isfinite(c)):
+            raise InvalidParameter(f"obstacle centre must be 3 finite numbers, got {self.centre}")
+        if not (np.isfinite(self.radius) and self.radius > 0):
+            raise InvalidParameter(f"obstacle radius must be positive [m], got {self.radius}")
+
+
+@dataclass(frozen=True)
+class Clearance:
+    """The closest robot/obstacle pair.
+
+    Attributes:
+        distance: Signed distance [m] (negative when penetrating).
+        point_robot: Witness point on the robot, world [m].
+        point_obstacle: Witness point on the obstacle, world [m].
+        normal: Unit vector from the obstacle to the robot.
+        joint_id: Pinocchio joint that carries the robot's geometry.
+        obstacle: Index of the obstacle sphere.
+    """
+
+    distance: float
+    point_robot: np.ndarray
+    point_obstacle: np.ndarray
+    normal: np.ndarray
+    joint_id: int
+    obstacle: int
+
+
+class ObstacleScene:
+    """The robot's collision geometry plus obstacle spheres, in one Pinocchio geometry model.
+
+    Each robot geometry on a moving body is paired with each obstacle; coal computes the
+    distances (``pinocchio.computeDistances``).
+    """
+
+    def __init__(self, robot: Robot, spheres: list[Sphere]):
+        self.spheres = list(spheres)
+        gm = robot.collision_model.copy()
+        robot_ids = [i for i, g in enumerate(gm.geometryObjects) if g.parentJoint != 0]
+        self.obstacle_ids = []
+        for k, s in enumerate(self.spheres):
+            obj = pin.GeometryObject(f"obstacle_{k}", 0, 0,
+                                     pin.SE3(np.eye(3), np.asarray(s.centre, float)),
+                                     coal.Sphere(float(s.radius)))
+            self.obstacle_ids.append(gm.addGeometryObject(obj))
+        for i in robot_ids:
+            for j in self.obstacle_ids:
+                gm.addCollisionPair(pin.CollisionPair(i, j))
+        self.geometry_model = gm
+        self.geometry_data = gm.createData()
+        self._parent = [g.parentJoint for g in gm.geometryObjects]
+
+    def closest(self, robot: Robot) -> Clearance | None:
+        """The closest pair, from the joint placements of the robot's last kinematics call."""
+        if not self.spheres:
+            return None
+        gm, gd = self.geometry_model, self.geometry_data
+        pin.updateGeometryPlacements(robot.model, robot.data, gm, gd)
+        pin.computeDistances(gm, gd)
+        results = gd.distanceResults
+        best = min(range(len(results)), key=lambda k: results[k].min_distance)
+        res = results[best]
+        pair = gm.collisionPairs[best]
+        p_robot = np.array(res.getNearestPoint1())
+        p_obstacle = np.array(res.getNearestPoint2())
+        k = self.obstacle_ids.index(pair.second)
+        sphere = self.spheres[k]
+        # distance(shape, sphere) = distance(shape, centre) - r: its gradient is the unit
+        # vector from the centre to the sphere's witness point, penetrating or not.
+        normal = (p_obstacle - np.asarray(sphere.centre)) / sphere.radius
+        return Clearance(float(res.min_distance), p_robot, p_obstacle, normal,
+                         self._parent[pair.first], k)
+
+
+class ObstacleDistance(Objective):
+    """Obstacle distance (12): the clearance between the robot and the nearest sphere [m].
+
+    The gradient is :math:`n^T J_p(q)`, where :math:`p` is the witness point on the robot,
+    held fixed on its body, and :math:`n` the unit normal from the obstacle towards it.
+    """
+
+    name = "obstacle"
+
+    def __init__(self, robot: Robot, spheres: list[Sphere]):
+        if not spheres:
+            raise InvalidParameter("the obstacle objective needs at least one obstacle sphere")
+        self.scene = ObstacleScene(robot, spheres)
+
+    def evaluate(self, robot, state):
+        c = self.scene.closest(robot)
+        grad = c.normal @ robot.point_jacobian(c.joint_id, c.point_robot)
+        return c.distance, grad
+
+
+class NoObjective(Objective):
+    """:math:`\\phi = 0`: the plain pseudo-inverse solution."""
+
+    name = "none"
+
+    def evaluate(self, robot, state):
+        return 0.0, np.zeros(robot.dof)
+
+
+def make_objective(name: str, robot: Robot, task: str = "position",
+                   obstacles: list[Sphere] | None = None, weights=None) -> Objective:
+    """Build an objective by name (one of :data:`OBJECTIVES`)."""
+    if name == "manipulability":
+        return Manipulability(task)
+    if name == "joint-limits":
+        return JointLimitDistance(robot.lower, robot.upper, weights)
+    if name == "obstacle":
+        return ObstacleDistance(robot, obstacles or [])
+    if name == "none":
+        return NoObjective()
+    raise InvalidParameter(f"unknown objective {name!r}; choose one of {', '.join(OBJECTIVES)}")

@@ -1,0 +1,403 @@
+"""The tracking loop of the paper's Fig. 2, and its typed history and summary.
+
+Start: the coordinate projection (14) of the robot's nominal posture onto :math:`x_d(0)`.
+Each step :math:`t_k \\to t_{k+1} = t_k + \\Delta t`:
+
+1. law at :math:`(q_k, \\dot q_k)`: velocity (6) or acceleration (8), weighted by
+   :math:`W = I` or :math:`M(q_k)` (13), null-space term from the objective (9-12);
+2. integrate over :math:`\\Delta t` to :math:`q^*, \\dot q^*`;
+3. coordinate projection (14) of :math:`q^*` onto :math:`f(q) = x_d(t_{k+1})`, metric
+   :math:`P = W`;
+4. velocity projection (16) of :math:`\\dot q^*` onto :math:`J\\dot q = \\dot x_d(t_{k+1})`,
+   metric :math:`Q = W`;
+5. record.
+
+The configuration left by the projections is where the next step starts: its kinematics,
+Jacobian and pseudo-inverse serve both the velocity projection and the next law, and are
+computed once.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .correctors import (
+    MAX_ITERATIONS,
+    TOLERANCE,
+    Target,
+    error_norm,
+    project_coordinates,
+    project_velocity,
+    task_error,
+)
+from .errors import InvalidParameter
+from .laws import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse
+from .objectives import Manipulability, NoObjective, Objective, ObstacleScene, Sphere
+from .robot import TASKS, Robot
+from .trajectories import Trajectory
+
+LEVELS = ("velocity", "acceleration")
+WEIGHTS = ("identity", "mass")
+PROJECTIONS = ("both", "coordinate", "velocity", "none")
+STATUSES = ("ok", "unreachable", "singular")
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """How to track.
+
+    Attributes:
+        task: ``position`` (3 rows) or ``pose`` (6 rows, the initial orientation held).
+        level: ``velocity`` (law 6) or ``acceleration`` (law 8).
+        weight: ``identity`` (W = I) or ``mass`` (W = M(q)); also the projection metrics P, Q.
+        projection: ``both``, ``coordinate``, ``velocity`` or ``none``.
+        alpha: Gain of the objective gradient in :math:`z_0` (9) [rad/s or rad/s^2 per unit].
+        kd: Damping of the self-motion at the acceleration level, :math:`z_0 = \\alpha
+            \\nabla\\phi - k_d \\dot q` [1/s]; 0 is the paper's law literally.
+        dt: Time step [s].
+        tol: Coordinate-projection tolerance [m] / [rad].
+        max_iterations: Coordinate-projection iterations per step at most.
+        singular_threshold: Smallest singular value of J below which the laws damp.
+        damping: Damping of the damped-least-squares fallback.
+    """
+
+    task: str = "position"
+    level: str = "velocity"
+    weight: str = "identity"
+    projection: str = "both"
+    alpha: float = 1.0
+    kd: float = 10.0
+    dt: float = 1e-3
+    tol: float = TOLERANCE
+    max_iterations: int = MAX_ITERATIONS
+    singular_threshold: float = SINGULAR_THRESHOLD
+    damping: float = DAMPING
+
+    def __post_init__(self):
+        for name, choices in (("task", TASKS), ("level", LEVELS), ("weight", WEIGHTS),
+                              ("projection", PROJECTIONS)):
+            value = getattr(self, name)
+            if value not in choices:
+                raise InvalidParameter(f"unknown {name} {value!r}; choose one of "
+                                       f"{', '.join(choices)}")
+        for name in ("alpha", "kd", "dt", "tol", "singular_threshold", "damping"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise InvalidParameter(f"{name} must be a finite number, got {value!r}")
+        if self.dt <= 0:
+            raise InvalidParameter(f"dt must be positive [s], got {self.dt}")
+        if self.tol <= 0:
+            raise InvalidParameter(f"tol must be positive, got {self.tol}")
+        if self.kd < 0:
+            raise InvalidParameter(f"kd must be non-negative [1/s], got {self.kd}")
+        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 0):
+            raise InvalidParameter(f"max_iterations must be a non-negative integer, got "
+                                   f"{self.max_iterations!r}")
+
+    @property
+    def coordinate(self) -> bool:
+        return self.projection in ("both", "coordinate")
+
+    @property
+    def velocity(self) -> bool:
+        return self.projection in ("both", "velocity")
+
+
+@dataclass
+class TrackingHistory:
+    """Time history of a run, one row per recorded instant (``N`` rows, ``n`` joints).
+
+    Attributes:
+        t: Time [s], (N,).
+        q: Joint positions [rad], (N, n).
+        qdot: Joint velocities [rad/s], (N, n).
+        qddot: Joint accelerations [rad/s^2], (N, n): the law's at the acceleration level,
+            the backward difference of ``qdot`` at the velocity level.
+        x: End-effector position [m], (N, 3).
+        x_desired: Desired position [m], (N, 3).
+        error: ``x_desired - x`` [m], (N, 3): the paper's e1, e2, e3.
+        orientation_error: Angle between desired and actual orientation [rad], (N,)
+            (zero for the position task).
+        velocity_residual: :math:`\\lVert J\\dot q - \\dot x_d\\rVert` [m/s], (N,).
+        phi: Objective value, (N,).
+        manipulability: :math:`\\sqrt{\\det JJ^T}` of the task Jacobian, (N,).
+        clearance: Distance to the nearest obstacle [m], (N,) (NaN without obstacles).
+        singular: Whether the damped fallback was used at that step, (N,).
+        projection_iterations: Coordinate-projection iterations at that step, (N,).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    qddot: np.ndarray
+    x: np.ndarray
+    x_desired: np.ndarray
+    error: np.ndarray
+    orientation_error: np.ndarray
+    velocity_residual: np.ndarray
+    phi: np.ndarray
+    manipulability: np.ndarray
+    clearance: np.ndarray
+    singular: np.ndarray
+    projection_iterations: np.ndarray
+
+    @classmethod
+    def allocate(cls, rows: int, dof: int) -> TrackingHistory:
+        def vec(width=None, dtype=float):
+            shape = (rows,) if width is None else (rows, width)
+            return np.full(shape, np.nan) if dtype is float else np.zeros(shape, dtype)
+        return cls(t=vec(), q=vec(dof), qdot=vec(dof), qddot=vec(dof), x=vec(3),
+                   x_desired=vec(3), error=vec(3), orientation_error=vec(),
+                   velocity_residual=vec(), phi=vec(), manipulability=vec(), clearance=vec(),
+                   singular=vec(dtype=bool), projection_iterations=vec(dtype=int))
+
+    def truncate(self, rows: int) -> TrackingHistory:
+        return TrackingHistory(**{k: v[:rows] for k, v in self.__dict__.items()})
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    @property
+    def position_error_norm(self) -> np.ndarray:
+        """:math:`\\lVert e\\rVert` [m], (N,)."""
+        return np.linalg.norm(self.error, axis=1)
+
+
+@dataclass
+class TrackingResult:
+    """A run: its history, how it ended, and what it cost.
+
+    Attributes:
+        history: The recorded steps (all of them up to where the run stopped).
+        status: ``ok``, ``unreachable`` (a projection did not converge: the run stopped)
+            or ``singular`` (it finished, but the damped fallback was needed).
+        message: Why the run stopped early, or ``""``.
+        config: The tracking configuration.
+        steps: Integration steps completed.
+        wall_time_s: Time spent in the loop [s].
+        objective: Name of the null-space objective.
+        lower, upper: Joint limits [rad], for the margins.
+    """
+
+    history: TrackingHistory
+    status: str
+    message: str
+    config: TrackingConfig
+    steps: int
+    wall_time_s: float
+    objective: str
+    lower: np.ndarray = field(repr=False)
+    upper: np.ndarray = field(repr=False)
+
+    @property
+    def us_per_step(self) -> float:
+        return 1e6 * self.wall_time_s / self.steps if self.steps else float("nan")
+
+    def summary(self) -> dict:
+        """Scalar results (JSON-ready): errors, residuals, margins, iterations, timing."""
+        h, c = self.history, self.config
+        e = h.position_error_norm
+        margin = np.minimum(h.q - self.lower, self.upper - h.q) if len(h) else np.empty((0,))
+        finite_margin = margin[np.isfinite(margin)] if margin.size else margin
+
+        def stat(values, fn):
+            values = values[np.isfinite(values)] if values.size else values
+            return float(fn(values)) if values.size else None
+
+        return {
+            "level": c.level,
+            "weight": c.weight,
+            "task": c.task,
+            "objective": self.objective,
+            "projection": c.projection,
+            "alpha": c.alpha,
+            "kd": c.kd,
+            "dt": c.dt,
+            "steps": self.steps,
+            "status": self.status,
+            "message": self.message,
+            "final_time_s": float(h.t[-1]) if len(h) else None,
+            "max_position_error_m": stat(e, np.max),
+            "rms_position_error_m": (float(np.sqrt(np.mean(e**2))) if len(h) else None),
+            "max_orientation_error_rad": (stat(h.orientation_error, np.max)
+                                          if c.task == "pose" else None),
+            "max_velocity_residual": stat(h.velocity_residual, np.max),
+            "min_manipulability": stat(h.manipulability, np.min),
+            "min_joint_limit_margin_rad": (float(finite_margin.min())
+                                           if finite_margin.size else None),
+            "min_obstacle_clearance_m": stat(h.clearance, np.min),
+            "max_projection_iterations": (int(h.projection_iterations.max())
+                                          if len(h) else 0),
+            "singular_steps": int(h.singular.sum()),
+            "wall_time_s": self.wall_time_s,
+            "us_per_step": self.us_per_step,
+        }
+
+
+class Tracker:
+    """Runs the loop of Fig. 2 for one robot, trajectory, objective and configuration.
+
+    Args:
+        robot: The robot.
+        trajectory: Desired end-effector path.
+        config: Tracking options.
+        objective: Null-space objective (default: none).
+        obstacles: Obstacle spheres; their clearance is recorded whatever the objective.
+    """
+
+    def __init__(self, robot: Robot, trajectory: Trajectory, config: TrackingConfig,
+                 objective: Objective | None = None, obstacles: list[Sphere] | None = None):
+        self.robot = robot
+        self.trajectory = trajectory
+        self.config = config
+        self.objective = objective or NoObjective()
+        self.obstacles = list(obstacles or [])
+        scene = getattr(self.objective, "scene", None)
+        self.scene = scene if scene is not None else (
+            ObstacleScene(robot, self.obstacles) if self.obstacles else None)
+        self.rows = 3 if config.task == "position" else 6
+        self.rotation = None  # the held orientation, fixed at the start of run()
+
+    # ------------------------------------------------------------------ pieces
+    def target(self, t: float) -> tuple[Target, np.ndarray, np.ndarray]:
+        """Target and the desired task velocity [m/s] and acceleration [m/s^2] at ``t``."""
+        x, xdot, xddot = self.trajectory.sample(t)
+        if self.rows == 6:
+            zero = np.zeros(3)
+            xdot = np.concatenate((xdot, zero))
+            xddot = np.concatenate((xddot, zero))
+        return Target(x, self.rotation), xdot, xddot
+
+    def _weight_inverse(self, q: np.ndarray) -> np.ndarray | None:
+        if self.config.weight == "identity":
+            return None
+        return self.robot.inverse_mass_matrix(q)
+
+    # --------------------------------------------------------------------- run
+    def run(self, q_start: np.ndarray | None = None) -> TrackingResult:
+        """Track the whole trajectory; stops early (status ``unreachable``) when a
+        coordinate projection does not converge, keeping the history so far."""
+        robot, cfg, objective = self.robot, self.config, self.objective
+        rows, dt = self.rows, cfg.dt
+        n = robot.dof
+        steps = int(round(self.trajectory.duration / dt))
+        history = TrackingHistory.allocate(steps + 1, n)
+        q_nominal = robot.nominal if q_start is None else np.asarray(q_start, float)
+        start_state = robot.kinematics(q_nominal)
+        self.rotation = start_state.rotation.copy() if rows == 6 else None
+        lower, upper = robot.lower, robot.upper
+        acceleration = cfg.level == "acceleration"
+        use_hessian = objective.needs_hessian
+
+        def finish(count, status, message, steps_done, elapsed):
+            return TrackingResult(history.truncate(count), status, message, cfg, steps_done,
+                                  elapsed, objective.name, lower, upper)
+
+        t0 = time.perf_counter()
+        target, xdot_d, xddot_d = self.target(0.0)
+        proj = project_coordinates(robot, q_nominal, target, None, cfg.tol,
+                                   max(100, cfg.max_iterations), start_state)
+        if not proj.converged:
+            return finish(0, "unreachable",
+                          f"the start point {np.round(target.position, 4).tolist()} m is out of "
+                          f"reach from the nominal posture (residual {proj.residual:.2e} after "
+                          f"{proj.iterations} iterations)", 0, time.perf_counter() - t0)
+        q, state, iterations = proj.q, proj.state, proj.iterations
+        qdot_star = np.zeros(n)
+        qdot_prev = None
+        for k in range(steps + 1):
+            t = k * dt
+            # -- everything at (q_k): kinematics come from the projection's last evaluation
+            if use_hessian:
+                state.hessian = robot._frame_hessian(state.position, state.jacobian)
+            phi, grad = objective.evaluate(robot, state)
+            clearance = self.scene.closest(robot).distance if self.scene else math.nan
+            W_inv = self._weight_inverse(q)
+            J = state.jacobian[:rows]
+            pinv = WeightedPseudoInverse(J, W_inv, cfg.singular_threshold, cfg.damping)
+            # -- velocity: projected (16), or the law (6) directly
+            if acceleration:
+                # the start velocity is always projected (from rest onto xdot_d(0))
+                qdot = (project_velocity(pinv, qdot_star, xdot_d).qdot
+                        if cfg.velocity or k == 0 else qdot_star)
+                jdot_qdot = robot.jdot_qdot(q, qdot, cfg.task)
+                z = cfg.alpha * grad - cfg.kd * qdot
+                qddot = pinv.solve(xddot_d - jdot_qdot, z)           # law (8)
+            else:
+                qdot = pinv.solve(xdot_d, cfg.alpha * grad)          # law (6)
+                if cfg.velocity:
+                    qdot = project_velocity(pinv, qdot, xdot_d).qdot
+                qddot = (qdot - qdot_prev) / dt if qdot_prev is not None else np.zeros(n)
+            # -- record
+            residual = J @ qdot - xdot_d
+            history.t[k] = t
+            history.q[k] = q
+            history.qdot[k] = qdot
+            history.qddot[k] = qddot
+            history.x[k] = state.position
+            history.x_desired[k] = target.position
+            history.error[k] = target.position - state.position
+            history.orientation_error[k] = (np.linalg.norm(task_error(state, target)[3:])
+                                            if rows == 6 else 0.0)
+            history.velocity_residual[k] = np.sqrt(residual @ residual)
+            history.phi[k] = phi
+            history.manipulability[k] = (phi if isinstance(objective, Manipulability)
+                                         and objective.rows == rows
+                                         else math.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
+            history.clearance[k] = clearance
+            history.singular[k] = pinv.singular
+            history.projection_iterations[k] = iterations
+            if k == steps:
+                break
+            # -- integrate over dt
+            if acceleration:
+                q_star = q + dt * qdot + 0.5 * dt * dt * qddot
+                qdot_star = qdot + dt * qddot
+            else:
+                q_star = q + dt * qdot
+                qdot_prev = qdot
+            if not np.all(np.isfinite(q_star)):
+                return finish(k + 1, "unreachable", f"the integration diverged at t = "
+                              f"{t + dt:.4f} s", k, time.perf_counter() - t0)
+            # -- project onto the manifolds at t_{k+1}
+            target, xdot_d, xddot_d = self.target(t + dt)
+            if cfg.coordinate:
+                proj = project_coordinates(robot, q_star, target, W_inv, cfg.tol,
+                                           cfg.max_iterations)
+                if not proj.converged:
+                    return finish(k + 1, "unreachable",
+                                  f"coordinate projection did not converge at t = {t + dt:.4f} s "
+                                  f"(residual {proj.residual:.2e} after {proj.iterations} "
+                                  f"iterations): the target "
+                                  f"{np.round(target.position, 4).tolist()} m is out of reach",
+                                  k, time.perf_counter() - t0)
+                q, state, iterations = proj.q, proj.state, proj.iterations
+            else:
+                q, state, iterations = q_star, robot.kinematics(q_star), 0
+        elapsed = time.perf_counter() - t0
+        status = "singular" if history.singular.any() else "ok"
+        message = (f"the damped fallback was used at {int(history.singular.sum())} steps"
+                   if status == "singular" else "")
+        return finish(steps + 1, status, message, steps, elapsed)
+
+
+def track(robot: Robot, trajectory: Trajectory, config: TrackingConfig | None = None,
+          objective: Objective | None = None, obstacles: list[Sphere] | None = None,
+          q_start=None) -> TrackingResult:
+    """Run the loop of Fig. 2 (see :class:`Tracker`)."""
+    return Tracker(robot, trajectory, config or TrackingConfig(), objective, obstacles).run(
+        q_start)
+
+
+def orientation_angle(R_desired: np.ndarray, R: np.ndarray) -> float:
+    """Angle of :math:`R_d R^T` [rad]."""
+    return float(np.linalg.norm(pin.log3(R_desired @ R.T)))
+
+
+__all__ = ["TrackingConfig", "TrackingHistory", "TrackingResult", "Tracker", "track",
+           "error_norm", "orientation_angle"]
