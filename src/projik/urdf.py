@@ -154,6 +154,10 @@ def write_urdf(description: RobotDescription, path: str | Path) -> Path:
     path = Path(path)
     text = urdf_string(description)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
+    try:
+        tmp.write_text(text)
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # a failed write leaves nothing behind
+        raise
     return path
