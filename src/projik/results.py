@@ -1,0 +1,76 @@
+"""Writers of a run's results: ``trajectory.csv`` (one row per step) and ``summary.json``.
+
+Both are written through a temporary file and renamed, so a crash never leaves half a file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .tracking import TrackingResult
+
+
+def csv_header(dof: int) -> list[str]:
+    """``t, q1..qN, qd1..qdN, x, y, z, xd, yd, zd, err, phi, proj_iters``."""
+    return (["t"] + [f"q{i}" for i in range(1, dof + 1)]
+            + [f"qd{i}" for i in range(1, dof + 1)]
+            + ["x", "y", "z", "xd", "yd", "zd", "err", "phi", "proj_iters"])
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def write_trajectory_csv(path: Path, result: TrackingResult) -> None:
+    """The history as CSV with a header row (units: s, rad, rad/s, m)."""
+    h = result.history
+    dof = h.q.shape[1]
+    table = np.column_stack([h.t, h.q, h.qdot, h.x, h.x_desired, h.position_error_norm,
+                             h.phi, h.projection_iterations]) if len(h) else np.empty((0, 0))
+    lines = [",".join(csv_header(dof))]
+    for row in table:
+        *values, iters = row
+        lines.append(",".join(repr(float(v)) for v in values) + f",{int(iters)}")
+    _atomic_write(Path(path), "\n".join(lines) + "\n")
+
+
+def _json_ready(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, np.generic):
+        return _json_ready(value.item())
+    return value
+
+
+def write_results(out: Path, result: TrackingResult, meta: dict, joint_names: list[str],
+                  baseline: TrackingResult | None = None) -> dict:
+    """Write ``trajectory.csv`` and ``summary.json`` into ``out``; return the summary.
+
+    Args:
+        out: Output folder (created).
+        result: The run.
+        meta: ``robot`` and ``traj`` names (and anything else to record).
+        joint_names: Names of the joints, in order.
+        baseline: The same run without projection; its max error joins the summary.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {**meta, **result.summary(), "joints": list(joint_names)}
+    if baseline is not None:
+        b = baseline.summary()
+        summary["unprojected_max_position_error_m"] = b["max_position_error_m"]
+        summary["unprojected_max_velocity_residual"] = b["max_velocity_residual"]
+    write_trajectory_csv(out / "trajectory.csv", result)
+    _atomic_write(out / "summary.json", json.dumps(_json_ready(summary), indent=2) + "\n")
+    return summary
