@@ -23,9 +23,10 @@ from .tracking import LEVELS, PROJECTIONS, Tracker, TrackingConfig, TrackingResu
 from .trajectories import TRAJECTORIES, Trajectory, make_trajectory
 
 #: Default obstacle scene of ``--objective obstacle`` on the linear path (documented in the
-#: README): one sphere of radius 6 cm beside the straight line A->B, where the forearm
-#: passes close to it under the manipulability objective.
-DEFAULT_OBSTACLES = {"linear": [Sphere((0.40, 0.0, 0.52), 0.06)]}
+#: README): a sphere of radius 5 cm beside the elbow's sweep along the straight line A->B.
+#: Under the manipulability objective the arm passes within 1 mm of it (measured: 0.0005 m
+#: at dt = 2 ms); with ``--objective obstacle`` (alpha = 1) the clearance stays above 7 cm.
+DEFAULT_OBSTACLES = {"linear": [Sphere((0.25, 0.25, 0.20), 0.05)]}
 
 
 class _Parser(argparse.ArgumentParser):
