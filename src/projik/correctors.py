@@ -8,6 +8,7 @@ the mass matrix), so the task error stays at machine precision instead of accumu
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,12 +42,14 @@ def task_error(state: KinematicState, target: Target) -> np.ndarray:
 
 def error_norm(error: np.ndarray) -> float:
     """Largest of the position error norm [m] and the rotation error norm [rad]."""
-    if error.shape[0] == 3:
-        return float(np.sqrt(error @ error))
-    return max(float(np.linalg.norm(error[:3])), float(np.linalg.norm(error[3:])))
+    e = error.tolist()
+    position = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+    if len(e) == 3:
+        return position
+    return max(position, math.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5]))
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class CoordinateProjection:
     """Result of :func:`project_coordinates`.
 
@@ -100,8 +103,8 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
     iterations = 0
     while residual > tol and iterations < max_iterations:
         J = state.jacobian[:rows]
-        delta = q - q_star
-        q = q_star + WeightedPseudoInverse(J, P_inv).apply(error + J @ delta)
+        rhs = error + J.dot(q - q_star) if iterations else error
+        q = q_star + WeightedPseudoInverse(J, P_inv).apply(rhs)
         iterations += 1
         state = robot.kinematics(q)
         error = task_error(state, target)
@@ -111,7 +114,7 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
     return CoordinateProjection(q, iterations, residual, bool(residual <= tol), state)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class VelocityProjection:
     """Result of :func:`project_velocity`.
 
@@ -145,7 +148,7 @@ def project_velocity(pinv: WeightedPseudoInverse, qdot_star: np.ndarray,
         xdot: Desired task velocity [m/s] (and [rad/s]).
     """
     qdot = pinv.solve(xdot, qdot_star)
-    r = pinv.J @ qdot - xdot
+    r = pinv.J.dot(qdot) - xdot
     residual = float(np.sqrt(r @ r))
     scale = 1.0 + float(np.sqrt(xdot @ xdot))
     return VelocityProjection(qdot, 1, residual, residual <= 1e-10 * scale)

@@ -5,8 +5,9 @@ All of them go through one :class:`WeightedPseudoInverse`, built once per config
 it factors :math:`A = J W^{-1} J^T` once and then applies :math:`J_W^+` and the null-space
 projector as matrix-vector products, never forming an SVD-based ``pinv``.
 
-Near a singularity (smallest singular value of :math:`J` below ``singular_threshold``) it
-falls back to damped least squares, :math:`J_W^{+} = W^{-1}J^T(JW^{-1}J^T + \\lambda^2 I)^{-1}`,
+Near a singularity (smallest singular value of :math:`J W^{-1/2}`, i.e. of :math:`J` for
+:math:`W = I`, below ``singular_threshold``) it falls back to damped least squares,
+:math:`J_W^{+} = W^{-1}J^T(JW^{-1}J^T + \\lambda^2 I)^{-1}`,
 and says so in :attr:`WeightedPseudoInverse.singular`; it never returns NaN.
 """
 
@@ -20,22 +21,38 @@ SINGULAR_THRESHOLD = 1e-3
 DAMPING = 1e-2
 
 
-def _inverse_spd(A: np.ndarray) -> np.ndarray:
-    """Inverse of a small symmetric positive definite matrix (closed form for 3x3)."""
+def _inverse_spd3(A: np.ndarray) -> tuple[list[list[float]], float] | None:
+    """Closed-form inverse of a symmetric 3x3 matrix, and the trace of the inverse.
+
+    ``None`` when it is not positive definite (det <= 0). Python floats: for a 3x3 this is
+    several times cheaper than a call into LAPACK.
+    """
+    (a, b, c), (_, d, e), (_, _, f) = A.tolist()
+    m00 = d * f - e * e
+    m01 = c * e - b * f
+    m02 = b * e - c * d
+    det = a * m00 + b * m01 + c * m02
+    if not det > 0.0:
+        return None
+    m11 = a * f - c * c
+    m12 = b * c - a * e
+    m22 = a * d - b * b
+    r = 1.0 / det
+    inv = [[m00 * r, m01 * r, m02 * r], [m01 * r, m11 * r, m12 * r], [m02 * r, m12 * r, m22 * r]]
+    return inv, (m00 + m11 + m22) * r
+
+
+def _inverse_spd(A: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """Inverse of a small symmetric positive definite matrix and the trace of the inverse."""
     if A.shape == (3, 3):
-        a, b, c = A[0]
-        _, d, e = A[1]
-        f = A[2, 2]
-        m00 = d * f - e * e
-        m01 = c * e - b * f
-        m02 = b * e - c * d
-        det = a * m00 + b * m01 + c * m02
-        if det > 0.0:
-            m11 = a * f - c * c
-            m12 = b * c - a * e
-            m22 = a * d - b * b
-            return np.array([[m00, m01, m02], [m01, m11, m12], [m02, m12, m22]]) / det
-    return np.linalg.inv(A)
+        result = _inverse_spd3(A)
+        return None if result is None else (np.array(result[0]), result[1])
+    try:
+        inv = np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        return None
+    trace = float(inv.trace())
+    return (inv, trace) if trace > 0.0 and np.isfinite(trace) else None
 
 
 class WeightedPseudoInverse:
@@ -50,47 +67,47 @@ class WeightedPseudoInverse:
     Args:
         J: Task Jacobian, shape (m, n).
         W_inv: :math:`W^{-1}`, shape (n, n), symmetric positive definite; ``None`` for W = I.
-        singular_threshold: Below this smallest singular value of ``J`` use damped least
-            squares.
+        singular_threshold: Below this smallest singular value of :math:`J W^{-1/2}` use
+            damped least squares. Tested for free first: :math:`\\lambda_{min}(A) \\ge
+            1/\\mathrm{tr}(A^{-1})`; the eigenvalues are computed only when that test fails.
         damping: :math:`\\lambda` of the damped fallback.
     """
 
-    __slots__ = ("J", "W_inv", "WJt", "A_inv", "singular", "sigma_min")
+    __slots__ = ("J", "W_inv", "WJt", "A", "A_inv", "singular", "sigma_min")
 
     def __init__(self, J: np.ndarray, W_inv: np.ndarray | None = None,
                  singular_threshold: float = SINGULAR_THRESHOLD, damping: float = DAMPING):
         self.J = J
         self.W_inv = W_inv
-        self.WJt = J.T if W_inv is None else W_inv @ J.T
-        A = J @ self.WJt
-        self.sigma_min = None  # computed only when the cheap test cannot rule out a singularity
+        self.WJt = J.T if W_inv is None else W_inv.dot(J.T)
+        self.A = A = J.dot(self.WJt)
         self.singular = False
-        JJt = A if W_inv is None else J @ J.T
-        m = JJt.shape[0]
-        det = np.linalg.det(JJt) if m != 3 else _det3(JJt)
-        trace = JJt.trace()
-        # lambda_min >= det / trace^(m-1): a cheap sufficient test for sigma_min >= threshold
-        if not det >= singular_threshold**2 * trace ** (m - 1):
-            eig = np.linalg.eigvalsh(JJt)
+        self.sigma_min = None  # only computed when the cheap test cannot rule it out
+        inverse = _inverse_spd(A)
+        # lambda_min(A) >= 1 / trace(A^-1): a sufficient test that costs nothing more
+        if inverse is None or not inverse[1] * singular_threshold**2 <= 1.0:
+            eig = np.linalg.eigvalsh(A) if np.all(np.isfinite(A)) else np.zeros(1)
             self.sigma_min = float(np.sqrt(max(eig[0], 0.0)))
             if not self.sigma_min >= singular_threshold:
                 self.singular = True
-                A = A + damping**2 * np.eye(m)
-        self.A_inv = _inverse_spd(A)
+                inverse = _inverse_spd(A + (damping**2 + 1e-300) * np.eye(A.shape[0]))
+                if inverse is None:  # not even damping helps (NaN input): stay finite
+                    inverse = (np.zeros_like(A), 0.0)
+        self.A_inv = inverse[0]
 
     def apply(self, y: np.ndarray) -> np.ndarray:
         """:math:`J_W^+ y`."""
-        return self.WJt @ (self.A_inv @ y)
+        return self.WJt.dot(self.A_inv.dot(y))
 
     def nullspace(self, z: np.ndarray) -> np.ndarray:
         """:math:`(I - J_W^+ J) z`: the part of ``z`` that moves no task coordinate."""
-        return z - self.WJt @ (self.A_inv @ (self.J @ z))
+        return z - self.WJt.dot(self.A_inv.dot(self.J.dot(z)))
 
     def solve(self, y: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
         """:math:`J_W^+ y + (I - J_W^+ J) z` with one product chain."""
         if z is None:
             return self.apply(y)
-        return z + self.WJt @ (self.A_inv @ (y - self.J @ z))
+        return z + self.WJt.dot(self.A_inv.dot(y - self.J.dot(z)))
 
     def matrix(self) -> np.ndarray:
         """:math:`J_W^+` as an (n, m) array."""
@@ -99,13 +116,6 @@ class WeightedPseudoInverse:
     def nullspace_projector(self) -> np.ndarray:
         """:math:`N = I - J_W^+ J` as an (n, n) array (``J N = 0``, ``N N = N``)."""
         return np.eye(self.J.shape[1]) - self.matrix() @ self.J
-
-
-def _det3(A: np.ndarray) -> float:
-    a, b, c = A[0]
-    d, e, f = A[1]
-    g, h, i = A[2]
-    return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
 
 
 def weighted_pseudoinverse(J: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:

@@ -19,6 +19,7 @@ configuration (and, for the obstacle distance, the Pinocchio data it was compute
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import coal
@@ -26,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidParameter
+from .laws import WeightedPseudoInverse
 from .robot import KinematicState, Robot
 
 OBJECTIVES = ("manipulability", "joint-limits", "obstacle", "none")
@@ -38,8 +40,13 @@ class Objective:
     #: Whether :meth:`evaluate` needs ``state.hessian``.
     needs_hessian = False
 
-    def evaluate(self, robot: Robot, state: KinematicState) -> tuple[float, np.ndarray]:
-        """``(phi, dphi/dq)`` at ``state``."""
+    def evaluate(self, robot: Robot, state: KinematicState,
+                 pinv: WeightedPseudoInverse | None = None) -> tuple[float, np.ndarray]:
+        """``(phi, dphi/dq)`` at ``state``.
+
+        ``pinv``, the unweighted pseudo-inverse of the task Jacobian at the same state when
+        the caller has it, lets an objective reuse its factorization.
+        """
         raise NotImplementedError
 
     def value(self, robot: Robot, state: KinematicState) -> float:
@@ -56,15 +63,32 @@ class Manipulability(Objective):
         self.task = task
         self.rows = 3 if task == "position" else 6
 
-    def evaluate(self, robot, state):
+    def evaluate(self, robot, state, pinv=None):
         m = self.rows
         J = state.jacobian[:m]
-        A = J @ J.T
-        X = np.linalg.solve(A, J)  # (JJ^T)^-1 J
-        phi = float(np.sqrt(max(np.linalg.det(A), 0.0)))
-        # tr(A^-1 dJ_k J^T) = sum_{r,i} X[r, i] dJ[r, i, k]
-        grad = phi * np.tensordot(X, state.hessian[:m], axes=([0, 1], [0, 1]))
+        if (pinv is not None and pinv.W_inv is None and not pinv.singular
+                and pinv.J.shape[0] == m):
+            A, A_inv = pinv.A, pinv.A_inv
+        else:
+            A = J.dot(J.T)
+            A_inv = np.linalg.inv(A) if m != 3 or not np.isfinite(A).all() else None
+        det = _det(A)
+        if not det > 0.0:  # exactly singular: phi = 0, no usable gradient
+            return 0.0, np.zeros(J.shape[1])
+        if A_inv is None:
+            A_inv = np.linalg.inv(A)
+        phi = math.sqrt(det)
+        # d phi / dq_k = phi tr(A^-1 dJ_k J^T) = phi sum_{r,i} [A^-1 J]_{ri} dJ_{ri}/dq_k
+        grad = robot.hessian_contraction(state, A_inv.dot(J))
+        grad *= phi
         return phi, grad
+
+
+def _det(A: np.ndarray) -> float:
+    if A.shape == (3, 3):
+        (a, b, c), (d, e, f), (g, h, i) = A.tolist()
+        return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    return float(np.linalg.det(A))
 
 
 def manipulability(J: np.ndarray) -> float:
@@ -93,7 +117,7 @@ class JointLimitDistance(Objective):
                                    f"numbers, got {weights!r}")
         self.c_over_span2 = np.where(finite, c / span**2, 0.0)
 
-    def evaluate(self, robot, state):
+    def evaluate(self, robot, state, pinv=None):
         dq = state.q - self.mean
         grad = -self.c_over_span2 * dq
         return float(0.5 * (grad @ dq)), grad
@@ -195,7 +219,7 @@ class ObstacleDistance(Objective):
             raise InvalidParameter("the obstacle objective needs at least one obstacle sphere")
         self.scene = ObstacleScene(robot, spheres)
 
-    def evaluate(self, robot, state):
+    def evaluate(self, robot, state, pinv=None):
         c = self.scene.closest(robot)
         grad = c.normal @ robot.point_jacobian(c.joint_id, c.point_robot)
         return c.distance, grad
@@ -206,7 +230,7 @@ class NoObjective(Objective):
 
     name = "none"
 
-    def evaluate(self, robot, state):
+    def evaluate(self, robot, state, pinv=None):
         return 0.0, np.zeros(robot.dof)
 
 

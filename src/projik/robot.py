@@ -21,7 +21,6 @@ from __future__ import annotations
 import importlib.metadata
 import importlib.resources
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -34,9 +33,9 @@ from .urdf import urdf_string
 TASKS = ("position", "pose")
 BUNDLED = ("cobot7", "panda")
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_WORLD = pin.ReferenceFrame.WORLD
 
 
-@dataclass
 class KinematicState:
     """Kinematic quantities of a robot at one configuration.
 
@@ -45,18 +44,47 @@ class KinematicState:
         position: End-effector origin in the world [m], shape (3,).
         rotation: End-effector orientation in the world, shape (3, 3).
         jacobian: World-aligned frame Jacobian, shape (6, n): linear rows first.
-        hessian: ``hessian[:, i, k] = d J[:, i] / d q_k``, shape (6, n, n), when requested.
+        hessian_matrix: Pinocchio's WORLD kinematic Hessian of the end-effector body as an
+            (n, 6n) matrix, ``hessian_matrix[k, 6 i + r] = d J^W[r, i] / d q_k``, when
+            requested (see :meth:`Robot.hessian_contraction`).
     """
 
-    q: np.ndarray
-    position: np.ndarray
-    rotation: np.ndarray
-    jacobian: np.ndarray
-    hessian: np.ndarray | None = None
+    __slots__ = ("q", "position", "rotation", "jacobian", "hessian_matrix", "_hessian")
+
+    def __init__(self, q, position, rotation, jacobian, hessian_matrix=None):
+        self.q = q
+        self.position = position
+        self.rotation = rotation
+        self.jacobian = jacobian
+        self.hessian_matrix = hessian_matrix
+        self._hessian = None
 
     def task_jacobian(self, task: str) -> np.ndarray:
         """The (3, n) position or (6, n) pose Jacobian."""
         return self.jacobian[:3] if task == "position" else self.jacobian
+
+    @property
+    def hessian(self) -> np.ndarray:
+        """``hessian[:, i, k] = d J[:, i] / d q_k`` of the world-aligned Jacobian, (6, n, n),
+        or ``None`` when the state was computed without ``hessian=True``.
+
+        In WORLD axes a Jacobian column is the body's spatial twist, the same for every point
+        of the body. The world-aligned Jacobian of the point ``p`` has linear rows
+        ``J_lin = J^W_lin + J^W_ang x p``, whose derivative along ``q_k`` also picks up
+        ``J_ang[:, i] x dp/dq_k = J_ang[:, i] x J_lin[:, k]``.
+        """
+        if self._hessian is None:
+            if self.hessian_matrix is None:  # computed without hessian=True
+                return None
+            n = self.jacobian.shape[1]
+            Hw = self.hessian_matrix.reshape(n, n, 6).transpose(2, 1, 0)  # [r, i, k]
+            J = self.jacobian
+            H = np.empty((6, n, n))
+            H[3:] = Hw[3:]
+            H[:3] = (Hw[:3] + np.cross(Hw[3:], self.position, axis=0)
+                     + np.cross(J[3:, :, None], J[:3, None, :], axis=0))
+            self._hessian = H
+        return self._hessian
 
 
 class Robot:
@@ -98,6 +126,7 @@ class Robot:
         self.description = description
         self.urdf = urdf
         self.package_dirs = list(package_dirs or [])
+        self._zero_v = np.zeros(model.nv)
         self.nominal = (np.array(nominal, dtype=float) if nominal is not None
                         else pin.neutral(model))
         if self.nominal.shape != (model.nq,):
@@ -205,26 +234,50 @@ class Robot:
         pin.computeJointJacobians(model, data, q)
         oMf = pin.updateFramePlacement(model, data, self.ee_frame_id)
         J = pin.getFrameJacobian(model, data, self.ee_frame_id, _LWA)
-        position = oMf.translation.copy()
-        H = self._frame_hessian(position, J) if hessian else None
-        return KinematicState(q, position, oMf.rotation.copy(), J, H)
+        state = KinematicState(q, oMf.translation, oMf.rotation, J)  # copies, not views
+        if hessian:
+            self.add_hessian(state)
+        return state
 
-    def _frame_hessian(self, position: np.ndarray, J_lwa: np.ndarray) -> np.ndarray:
-        """``d J_lwa / d q`` from Pinocchio's WORLD kinematic Hessian of the end-effector joint.
+    def add_hessian(self, state: KinematicState) -> KinematicState:
+        """Attach the kinematic Hessian to ``state``, the state of the last kinematics call.
 
-        In WORLD axes a column of the Jacobian is the body's spatial twist, the same for every
-        point of it. The world-aligned Jacobian of the point ``p`` has linear rows
-        ``J_lin + J_ang x p``, whose derivative along ``q_k`` adds ``J_ang[:, i] x dp/dq_k``.
+        Reuses the joint Jacobians in Pinocchio's data: call it before any other
+        Pinocchio computation at another configuration.
         """
-        model, data = self.model, self.data
-        pin.computeJointKinematicHessians(model, data)
-        Hw = _hessian_array(pin.getJointKinematicHessian(model, data, self.ee_joint_id,
-                                                         pin.ReferenceFrame.WORLD))
-        H = np.empty_like(Hw)
-        H[3:] = Hw[3:]
-        H[:3] = (Hw[:3] + np.cross(Hw[3:], position, axis=0)
-                 + np.cross(J_lwa[3:, :, None], J_lwa[:3, None, :], axis=0))
-        return H
+        pin.computeJointKinematicHessians(self.model, self.data)
+        raw = pin.getJointKinematicHessian(self.model, self.data, self.ee_joint_id, _WORLD)
+        state.hessian_matrix = _hessian_matrix(raw)
+        return state
+
+    def hessian_contraction(self, state: KinematicState, G: np.ndarray) -> np.ndarray:
+        """:math:`g_k = \\sum_{r,i} G_{ri}\\, \\partial J_{ri} / \\partial q_k` for the
+        world-aligned Jacobian (``G`` with 3 rows: position rows only; 6 rows: all).
+
+        The gradient of any scalar :math:`s(J(q))` is this with :math:`G = \\partial s /
+        \\partial J`; e.g. the manipulability gradient (10). Exact, from Pinocchio's WORLD
+        Hessian :math:`\\mathcal H^W`, without forming the (6, n, n) tensor (triple-product
+        identities on the two cross products of :attr:`KinematicState.hessian`):
+
+        .. math::
+
+            g = \\mathcal H^W \\mathrm{vec}\\begin{bmatrix} G_{lin} \\\\
+            p \\times G_{lin} + G_{ang} \\end{bmatrix}
+            + J_{lin}^T \\sum_i G_{lin,i} \\times J_{ang,i}
+        """
+        J = state.jacobian
+        p = state.position
+        G_lin = G[:3]
+        buf = np.empty((J.shape[1], 6))
+        buf[:, :3] = G_lin.T
+        x, y, z = p.tolist()
+        Y = np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0))).dot(G_lin)
+        if G.shape[0] == 6:
+            Y += G[3:]
+        buf[:, 3:] = Y.T
+        M = G_lin.dot(J[3:].T).tolist()
+        s = np.array((M[1][2] - M[2][1], M[2][0] - M[0][2], M[0][1] - M[1][0]))
+        return state.hessian_matrix.dot(buf.ravel()) + J[:3].T.dot(s)
 
     def ee_pose(self, q) -> pin.SE3:
         """End-effector placement in the world (eq. 2)."""
@@ -245,6 +298,12 @@ class Robot:
     def jacobian_derivative(self, q) -> np.ndarray:
         """``H[:, i, k] = d J[:, i] / d q_k`` of the (6, n) world-aligned Jacobian."""
         return self.kinematics(self._check_q(q), hessian=True).hessian.copy()
+
+    def jdot_qdot_state(self, state: KinematicState, qdot: np.ndarray) -> np.ndarray:
+        """:math:`\\dot J \\dot q` (6,) at ``state.q``: the hot-path form of :meth:`jdot_qdot`."""
+        pin.forwardKinematics(self.model, self.data, state.q, qdot, self._zero_v)
+        return pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id,
+                                                 _LWA).vector
 
     def jdot_qdot(self, q, qdot, task: str = "pose") -> np.ndarray:
         """:math:`\\dot J(q, \\dot q)\\, \\dot q` of the world-aligned Jacobian (eq. 5).
@@ -275,7 +334,7 @@ class Robot:
     def inverse_mass_matrix(self, q) -> np.ndarray:
         """:math:`M(q)^{-1}`, symmetric, from Pinocchio's ``computeMinverse``."""
         Minv = pin.computeMinverse(self.model, self.data, self._check_q(q))
-        return np.triu(Minv) + np.triu(Minv, 1).T
+        return np.triu(Minv) + np.triu(Minv, 1).T  # Pinocchio fills the upper triangle only
 
     def point_jacobian(self, joint_id: int, point) -> np.ndarray:
         """World (3, n) Jacobian of a point rigidly attached to joint ``joint_id``'s body.
@@ -291,17 +350,20 @@ class Robot:
         return f"Robot(name={self.name!r}, dof={self.dof}, ee_frame={self.ee_frame!r})"
 
 
-def _hessian_array(H: np.ndarray) -> np.ndarray:
-    """Pinocchio's (6, n, n) Hessian as ``H[:, i, k] = d J[:, i] / d q_k``.
+def _hessian_matrix(H: np.ndarray) -> np.ndarray:
+    """Pinocchio's (6, n, n) kinematic Hessian as the (n, 6n) matrix
+    ``T[k, 6 i + r] = d J[r, i] / d q_k``.
 
-    Pinocchio 3-4's binding hands the column-major Eigen tensor to numpy with C strides;
-    :func:`_hessian_layout` finds out once which layout this Pinocchio uses.
+    Pinocchio 3-4's binding hands the column-major Eigen tensor to numpy with C strides, so
+    its raw buffer already is ``T``; :func:`_hessian_layout` checks once which layout this
+    Pinocchio uses.
     """
     if _HESSIAN_LAYOUT[0] is None:
         _HESSIAN_LAYOUT[0] = _hessian_layout()
-    if _HESSIAN_LAYOUT[0] == "C":
-        return np.array(H)
-    return np.asarray(H).reshape(-1).reshape(H.shape, order="F")
+    n = H.shape[2]
+    if _HESSIAN_LAYOUT[0] == "F":
+        return H.reshape(n, 6 * n)
+    return np.ascontiguousarray(np.asarray(H).transpose(2, 1, 0)).reshape(n, 6 * n)
 
 
 _HESSIAN_LAYOUT: list[str | None] = [None]

@@ -32,12 +32,10 @@ from .correctors import (
     Target,
     error_norm,
     project_coordinates,
-    project_velocity,
-    task_error,
 )
 from .errors import InvalidParameter
 from .laws import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse
-from .objectives import Manipulability, NoObjective, Objective, ObstacleScene, Sphere
+from .objectives import NoObjective, Objective, ObstacleDistance, ObstacleScene, Sphere
 from .robot import TASKS, Robot
 from .trajectories import Trajectory
 
@@ -179,9 +177,10 @@ class TrackingResult:
         message: Why the run stopped early, or ``""``.
         config: The tracking configuration.
         steps: Integration steps completed.
-        wall_time_s: Time spent in the loop [s].
+        wall_time_s: Time of the whole run [s].
         objective: Name of the null-space objective.
         lower, upper: Joint limits [rad], for the margins.
+        loop_time_s: Time spent in the stepping loop alone [s].
     """
 
     history: TrackingHistory
@@ -193,10 +192,12 @@ class TrackingResult:
     objective: str
     lower: np.ndarray = field(repr=False)
     upper: np.ndarray = field(repr=False)
+    loop_time_s: float = float("nan")
 
     @property
     def us_per_step(self) -> float:
-        return 1e6 * self.wall_time_s / self.steps if self.steps else float("nan")
+        """Cost of one step of the loop [us] (the history's assembly afterwards excluded)."""
+        return 1e6 * self.loop_time_s / self.steps if self.steps else float("nan")
 
     def summary(self) -> dict:
         """Scalar results (JSON-ready): errors, residuals, margins, iterations, timing."""
@@ -286,104 +287,150 @@ class Tracker:
         rows, dt = self.rows, cfg.dt
         n = robot.dof
         steps = int(round(self.trajectory.duration / dt))
-        history = TrackingHistory.allocate(steps + 1, n)
+        times = np.arange(steps + 1) * dt
+        X_d, Xdot_d, Xddot_d = self.trajectory.sample_many(times)
+        if rows == 6:  # the orientation is held: zero angular velocity and acceleration
+            Xdot_d = np.hstack((Xdot_d, np.zeros((steps + 1, 3))))
+            Xddot_d = np.hstack((Xddot_d, np.zeros((steps + 1, 3))))
         q_nominal = robot.nominal if q_start is None else np.asarray(q_start, float)
         start_state = robot.kinematics(q_nominal)
         self.rotation = start_state.rotation.copy() if rows == 6 else None
-        lower, upper = robot.lower, robot.upper
+        rotation = self.rotation
         acceleration = cfg.level == "acceleration"
+        mass = cfg.weight == "mass"
         use_hessian = objective.needs_hessian
+        scene = None if isinstance(objective, ObstacleDistance) else self.scene
+        alpha, kd, tol, max_it = cfg.alpha, cfg.kd, cfg.tol, cfg.max_iterations
+        threshold, damping = cfg.singular_threshold, cfg.damping
+        project_v = cfg.velocity
+        project_q = cfg.coordinate
 
-        def finish(count, status, message, steps_done, elapsed):
-            return TrackingResult(history.truncate(count), status, message, cfg, steps_done,
-                                  elapsed, objective.name, lower, upper)
+        # what the loop records; the rest is derived from it afterwards
+        Q = np.empty((steps + 1, n))
+        QD = np.empty((steps + 1, n))
+        QDD = np.zeros((steps + 1, n))
+        P = np.empty((steps + 1, 3))
+        JJ = np.empty((steps + 1, rows, n))
+        R = np.empty((steps + 1, 3, 3)) if rows == 6 else None
+        phis, iters, singular, clearances = [], [], [], []
 
         t0 = time.perf_counter()
-        target, xdot_d, xddot_d = self.target(0.0)
-        proj = project_coordinates(robot, q_nominal, target, None, cfg.tol,
-                                   max(100, cfg.max_iterations), start_state)
+        proj = project_coordinates(robot, q_nominal, Target(X_d[0], rotation), None, tol,
+                                   max(100, max_it), start_state)
+        status, message, count = "ok", "", 0
         if not proj.converged:
-            return finish(0, "unreachable",
-                          f"the start point {np.round(target.position, 4).tolist()} m is out of "
-                          f"reach from the nominal posture (residual {proj.residual:.2e} after "
-                          f"{proj.iterations} iterations)", 0, time.perf_counter() - t0)
-        q, state, iterations = proj.q, proj.state, proj.iterations
-        qdot_star = np.zeros(n)
-        qdot_prev = None
-        for k in range(steps + 1):
-            t = k * dt
-            # -- everything at (q_k): kinematics come from the projection's last evaluation
-            if use_hessian:
-                state.hessian = robot._frame_hessian(state.position, state.jacobian)
-            phi, grad = objective.evaluate(robot, state)
-            clearance = self.scene.closest(robot).distance if self.scene else math.nan
-            W_inv = self._weight_inverse(q)
-            J = state.jacobian[:rows]
-            pinv = WeightedPseudoInverse(J, W_inv, cfg.singular_threshold, cfg.damping)
-            # -- velocity: projected (16), or the law (6) directly
-            if acceleration:
-                # the start velocity is always projected (from rest onto xdot_d(0))
-                qdot = (project_velocity(pinv, qdot_star, xdot_d).qdot
-                        if cfg.velocity or k == 0 else qdot_star)
-                jdot_qdot = robot.jdot_qdot(q, qdot, cfg.task)
-                z = cfg.alpha * grad - cfg.kd * qdot
-                qddot = pinv.solve(xddot_d - jdot_qdot, z)           # law (8)
-            else:
-                qdot = pinv.solve(xdot_d, cfg.alpha * grad)          # law (6)
-                if cfg.velocity:
-                    qdot = project_velocity(pinv, qdot, xdot_d).qdot
-                qddot = (qdot - qdot_prev) / dt if qdot_prev is not None else np.zeros(n)
-            # -- record
-            residual = J @ qdot - xdot_d
-            history.t[k] = t
-            history.q[k] = q
-            history.qdot[k] = qdot
-            history.qddot[k] = qddot
-            history.x[k] = state.position
-            history.x_desired[k] = target.position
-            history.error[k] = target.position - state.position
-            history.orientation_error[k] = (np.linalg.norm(task_error(state, target)[3:])
-                                            if rows == 6 else 0.0)
-            history.velocity_residual[k] = np.sqrt(residual @ residual)
-            history.phi[k] = phi
-            history.manipulability[k] = (phi if isinstance(objective, Manipulability)
-                                         and objective.rows == rows
-                                         else math.sqrt(max(np.linalg.det(J @ J.T), 0.0)))
-            history.clearance[k] = clearance
-            history.singular[k] = pinv.singular
-            history.projection_iterations[k] = iterations
-            if k == steps:
-                break
-            # -- integrate over dt
-            if acceleration:
-                q_star = q + dt * qdot + 0.5 * dt * dt * qddot
-                qdot_star = qdot + dt * qddot
-            else:
-                q_star = q + dt * qdot
-                qdot_prev = qdot
-            if not np.all(np.isfinite(q_star)):
-                return finish(k + 1, "unreachable", f"the integration diverged at t = "
-                              f"{t + dt:.4f} s", k, time.perf_counter() - t0)
-            # -- project onto the manifolds at t_{k+1}
-            target, xdot_d, xddot_d = self.target(t + dt)
-            if cfg.coordinate:
-                proj = project_coordinates(robot, q_star, target, W_inv, cfg.tol,
-                                           cfg.max_iterations)
-                if not proj.converged:
-                    return finish(k + 1, "unreachable",
-                                  f"coordinate projection did not converge at t = {t + dt:.4f} s "
-                                  f"(residual {proj.residual:.2e} after {proj.iterations} "
-                                  f"iterations): the target "
-                                  f"{np.round(target.position, 4).tolist()} m is out of reach",
-                                  k, time.perf_counter() - t0)
-                q, state, iterations = proj.q, proj.state, proj.iterations
-            else:
-                q, state, iterations = q_star, robot.kinematics(q_star), 0
-        elapsed = time.perf_counter() - t0
-        status = "singular" if history.singular.any() else "ok"
-        message = (f"the damped fallback was used at {int(history.singular.sum())} steps"
-                   if status == "singular" else "")
-        return finish(steps + 1, status, message, steps, elapsed)
+            status = "unreachable"
+            message = (f"the start point {np.round(X_d[0], 4).tolist()} m is out of reach "
+                       f"from the nominal posture (residual {proj.residual:.2e} after "
+                       f"{proj.iterations} iterations)")
+        else:
+            q, state, iterations = proj.q, proj.state, proj.iterations
+            qdot_star = np.zeros(n)
+            for k in range(steps + 1):
+                # -- at (q_k): the kinematics come from the projection's last evaluation
+                J = state.jacobian[:rows]
+                if use_hessian:
+                    robot.add_hessian(state)
+                if mass:  # the objective and clearance read Pinocchio's data before M^-1
+                    phi, grad = objective.evaluate(robot, state)
+                    if scene is not None:
+                        clearances.append(scene.closest(robot).distance)
+                    W_inv = robot.inverse_mass_matrix(q)
+                    pinv = WeightedPseudoInverse(J, W_inv, threshold, damping)
+                else:
+                    W_inv = None
+                    pinv = WeightedPseudoInverse(J, None, threshold, damping)
+                    phi, grad = objective.evaluate(robot, state, pinv)
+                    if scene is not None:
+                        clearances.append(scene.closest(robot).distance)
+                if acceleration:
+                    # velocity projection (16); the start velocity is always projected
+                    qdot = (pinv.solve(Xdot_d[k], qdot_star) if project_v or k == 0
+                            else qdot_star)
+                    jdot_qdot = robot.jdot_qdot_state(state, qdot)
+                    z0 = alpha * grad - kd * qdot
+                    qddot = pinv.solve(Xddot_d[k] - jdot_qdot[:rows], z0)    # law (8)
+                    QDD[k] = qddot
+                else:
+                    # law (6); it is itself the W-metric velocity projection (16) of z0
+                    qdot = pinv.solve(Xdot_d[k], alpha * grad)
+                Q[k] = q
+                QD[k] = qdot
+                P[k] = state.position
+                JJ[k] = J
+                if R is not None:
+                    R[k] = state.rotation
+                phis.append(phi)
+                iters.append(iterations)
+                singular.append(pinv.singular)
+                count = k + 1
+                if k == steps:
+                    break
+                # -- integrate over dt
+                if acceleration:
+                    q_star = q + dt * qdot + (0.5 * dt * dt) * qddot
+                    qdot_star = qdot + dt * qddot
+                else:
+                    q_star = q + dt * qdot
+                # -- project onto the manifolds at t_{k+1}
+                if project_q:
+                    proj = project_coordinates(robot, q_star, Target(X_d[k + 1], rotation),
+                                               W_inv, tol, max_it)
+                    if not proj.converged:
+                        status = "unreachable"
+                        message = (f"coordinate projection did not converge at t = "
+                                   f"{times[k + 1]:.4f} s (residual {proj.residual:.2e} after "
+                                   f"{proj.iterations} iterations): the target "
+                                   f"{np.round(X_d[k + 1], 4).tolist()} m is out of reach")
+                        break
+                    q, state, iterations = proj.q, proj.state, proj.iterations
+                else:
+                    if not np.isfinite(q_star).all():
+                        status = "unreachable"
+                        message = f"the integration diverged at t = {times[k + 1]:.4f} s"
+                        break
+                    q, state, iterations = q_star, robot.kinematics(q_star), 0
+        loop_time = time.perf_counter() - t0
+        history = self._history(count, times, Q, QD, QDD, P, JJ, R, X_d, Xdot_d, phis, iters,
+                                singular, clearances, acceleration, rotation, scene)
+        if status == "ok" and history.singular.any():
+            status = "singular"
+            message = f"the damped fallback was used at {int(history.singular.sum())} steps"
+        steps_done = max(count - 1, 0) if status != "unreachable" else count
+        if status == "unreachable" and count == 0:
+            steps_done = 0
+        return TrackingResult(history, status, message, cfg, steps_done,
+                              time.perf_counter() - t0, objective.name, robot.lower,
+                              robot.upper, loop_time)
+
+    def _history(self, count, times, Q, QD, QDD, P, JJ, R, X_d, Xdot_d, phis, iters,
+                 singular, clearances, acceleration, rotation, scene) -> TrackingHistory:
+        """Assemble the history of the first ``count`` steps, vectorized."""
+        c = count
+        J = JJ[:c]
+        qdot = QD[:c]
+        qddot = QDD[:c]
+        if not acceleration and c > 1:  # backward difference of the law's velocities
+            qddot = np.vstack((np.zeros((1, qdot.shape[1])),
+                               np.diff(qdot, axis=0) / self.config.dt))
+        residual = np.einsum("kij,kj->ki", J, qdot) - Xdot_d[:c]
+        gram = np.einsum("kij,klj->kil", J, J)
+        manip = np.sqrt(np.clip(np.linalg.det(gram), 0.0, None)) if c else np.empty(0)
+        if R is not None:
+            angle = np.array([np.linalg.norm(pin.log3(rotation @ R[k].T)) for k in range(c)])
+        else:
+            angle = np.zeros(c)
+        clearance = (np.array(clearances[:c]) if scene is not None
+                     else np.full(c, np.nan))
+        if isinstance(self.objective, ObstacleDistance):
+            clearance = np.array(phis[:c])
+        return TrackingHistory(
+            t=times[:c].copy(), q=Q[:c].copy(), qdot=qdot.copy(), qddot=qddot.copy(),
+            x=P[:c].copy(), x_desired=X_d[:c].copy(), error=X_d[:c] - P[:c],
+            orientation_error=angle, velocity_residual=np.linalg.norm(residual, axis=1),
+            phi=np.array(phis[:c], dtype=float), manipulability=manip, clearance=clearance,
+            singular=np.array(singular[:c], dtype=bool),
+            projection_iterations=np.array(iters[:c], dtype=int))
 
 
 def track(robot: Robot, trajectory: Trajectory, config: TrackingConfig | None = None,

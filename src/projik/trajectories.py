@@ -54,6 +54,18 @@ class MotionLaw:
         sddot = span / tf * w * math.sin(w * t)
         return s, sdot, sddot
 
+    def many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Vectorized :meth:`__call__` over an array of times [s]."""
+        tf = self.duration
+        span = self.end - self.start
+        tc = np.clip(np.asarray(t, dtype=float), 0.0, tf)
+        w = 2.0 * math.pi / tf
+        s = self.start + span / math.pi * (math.pi * tc / tf - 0.5 * np.sin(w * tc))
+        inside = (t > 0.0) & (t < tf)
+        sdot = np.where(inside, span / tf * (1.0 - np.cos(w * tc)), 0.0)
+        sddot = np.where(inside, span / tf * w * np.sin(w * tc), 0.0)
+        return s, sdot, sddot
+
 
 def _vector(value, name: str) -> np.ndarray:
     v = np.asarray(value, dtype=float)
@@ -77,6 +89,11 @@ class Trajectory:
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(x_d, xdot_d, xddot_d)`` at ``t`` [s]: [m], [m/s], [m/s^2]."""
         raise NotImplementedError
+
+    def sample_many(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`sample` at every time of ``t`` (shape (N,)): three (N, 3) arrays."""
+        rows = [self.sample(float(ti)) for ti in t]
+        return tuple(np.array([r[j] for r in rows]).reshape(len(rows), 3) for j in range(3))
 
     def points(self, count: int = 200) -> np.ndarray:
         """``count`` positions along the whole path, shape (count, 3) [m] (for drawing)."""
@@ -102,6 +119,12 @@ class LinearTrajectory(Trajectory):
         s, sdot, sddot = self._law(t)
         delta = self.end - self.start
         return self.start + s * delta, sdot * delta, sddot * delta
+
+    def sample_many(self, t):
+        s, sdot, sddot = self._law.many(t)
+        delta = self.end - self.start
+        return (self.start + s[:, None] * delta, sdot[:, None] * delta,
+                sddot[:, None] * delta)
 
 
 class CircleTrajectory(Trajectory):
@@ -147,6 +170,15 @@ class CircleTrajectory(Trajectory):
         xdot = r * sdot * tangent
         xddot = r * (sddot * tangent - sdot * sdot * radial)
         return x, xdot, xddot
+
+    def sample_many(self, t):
+        s, sdot, sddot = self._law.many(t)
+        c, si = np.cos(s)[:, None], np.sin(s)[:, None]
+        radial = c * self.u + si * self.v
+        tangent = -si * self.u + c * self.v
+        r = self.radius
+        return (self.centre + r * radial, r * sdot[:, None] * tangent,
+                r * (sddot[:, None] * tangent - (sdot * sdot)[:, None] * radial))
 
 
 def make_trajectory(name: str, start=None, end=None, duration: float | None = None,
