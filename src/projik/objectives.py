@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidParameter
-from .laws import WeightedPseudoInverse
+from .laws import WeightedPseudoInverse, _inverse_spd
 from .robot import KinematicState, Robot
 
 OBJECTIVES = ("manipulability", "joint-limits", "obstacle", "none")
@@ -71,12 +71,12 @@ class Manipulability(Objective):
             A, A_inv = pinv.A, pinv.A_inv
         else:
             A = J.dot(J.T)
-            A_inv = np.linalg.inv(A) if m != 3 or not np.isfinite(A).all() else None
+            A_inv = None
         det = _det(A)
         if not det > 0.0:  # exactly singular: phi = 0, no usable gradient
             return 0.0, np.zeros(J.shape[1])
         if A_inv is None:
-            A_inv = np.linalg.inv(A)
+            A_inv = _inverse_spd(A)[0]
         phi = math.sqrt(det)
         # d phi / dq_k = phi tr(A^-1 dJ_k J^T) = phi sum_{r,i} [A^-1 J]_{ri} dJ_{ri}/dq_k
         grad = robot.hessian_contraction(state, A_inv.dot(J))

@@ -127,6 +127,7 @@ class Robot:
         self.urdf = urdf
         self.package_dirs = list(package_dirs or [])
         self._zero_v = np.zeros(model.nv)
+        self._upper = np.triu(np.ones((model.nv, model.nv), dtype=bool))
         self.nominal = (np.array(nominal, dtype=float) if nominal is not None
                         else pin.neutral(model))
         if self.nominal.shape != (model.nq,):
@@ -329,12 +330,13 @@ class Robot:
     def mass_matrix(self, q) -> np.ndarray:
         """Joint-space mass matrix :math:`M(q)` [kg m^2], symmetric (CRBA)."""
         M = pin.crba(self.model, self.data, self._check_q(q))
-        return np.triu(M) + np.triu(M, 1).T
+        return np.where(self._upper, M, M.T)  # CRBA fills the upper triangle
 
     def inverse_mass_matrix(self, q) -> np.ndarray:
         """:math:`M(q)^{-1}`, symmetric, from Pinocchio's ``computeMinverse``."""
         Minv = pin.computeMinverse(self.model, self.data, self._check_q(q))
-        return np.triu(Minv) + np.triu(Minv, 1).T  # Pinocchio fills the upper triangle only
+        # Pinocchio fills the upper triangle only; the lower one is scratch
+        return np.where(self._upper, Minv, Minv.T)
 
     def point_jacobian(self, joint_id: int, point) -> np.ndarray:
         """World (3, n) Jacobian of a point rigidly attached to joint ``joint_id``'s body.
