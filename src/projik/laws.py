@@ -13,7 +13,17 @@ and says so in :attr:`WeightedPseudoInverse.singular`; it never returns NaN.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
+
+try:  # eigenpy comes with Pinocchio
+    from eigenpy import LLT as _LLT
+    from eigenpy import ComputationInfo as _ComputationInfo
+
+    _SUCCESS = _ComputationInfo.Success
+except ImportError:  # pragma: no cover
+    _LLT = None
 
 #: Default threshold on the smallest singular value of J [m/rad for position rows].
 SINGULAR_THRESHOLD = 1e-3
@@ -42,15 +52,28 @@ def _inverse_spd3(A: np.ndarray) -> tuple[list[list[float]], float] | None:
     return inv, (m00 + m11 + m22) * r
 
 
+@functools.cache
+def _identity(m: int) -> np.ndarray:
+    identity = np.eye(m)
+    identity.flags.writeable = False
+    return identity
+
+
 def _inverse_spd(A: np.ndarray) -> tuple[np.ndarray, float] | None:
     """Inverse of a small symmetric positive definite matrix and the trace of the inverse."""
     if A.shape == (3, 3):
         result = _inverse_spd3(A)
         return None if result is None else (np.array(result[0]), result[1])
-    try:
-        inv = np.linalg.inv(A)
-    except np.linalg.LinAlgError:
-        return None
+    if _LLT is not None:  # Eigen's Cholesky through eigenpy: a few times cheaper than LAPACK's
+        llt = _LLT(A)
+        if llt.info() != _SUCCESS:
+            return None
+        inv = llt.solve(_identity(A.shape[0]))
+    else:  # pragma: no cover
+        try:
+            inv = np.linalg.inv(A)
+        except np.linalg.LinAlgError:
+            return None
     trace = float(inv.trace())
     return (inv, trace) if trace > 0.0 and np.isfinite(trace) else None
 

@@ -267,18 +267,17 @@ class Robot:
             + J_{lin}^T \\sum_i G_{lin,i} \\times J_{ang,i}
         """
         J = state.jacobian
-        p = state.position
+        x, y, z = state.position.tolist()
         G_lin = G[:3]
-        buf = np.empty((J.shape[1], 6))
-        buf[:, :3] = G_lin.T
-        x, y, z = p.tolist()
-        Y = np.array(((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0))).dot(G_lin)
+        # rows i of vec: [G_lin[:, i], p x G_lin[:, i]] = G_lin[:, i]^T [I, -skew(p)]
+        vec = G_lin.T.dot(np.array(((1.0, 0.0, 0.0, 0.0, z, -y),
+                                    (0.0, 1.0, 0.0, -z, 0.0, x),
+                                    (0.0, 0.0, 1.0, y, -x, 0.0))))
         if G.shape[0] == 6:
-            Y += G[3:]
-        buf[:, 3:] = Y.T
+            vec[:, 3:] += G[3:].T
         M = G_lin.dot(J[3:].T).tolist()
-        s = np.array((M[1][2] - M[2][1], M[2][0] - M[0][2], M[0][1] - M[1][0]))
-        return state.hessian_matrix.dot(buf.ravel()) + J[:3].T.dot(s)
+        s = (M[1][2] - M[2][1], M[2][0] - M[0][2], M[0][1] - M[1][0])
+        return state.hessian_matrix.dot(vec.ravel()) + J[:3].T.dot(s)
 
     def ee_pose(self, q) -> pin.SE3:
         """End-effector placement in the world (eq. 2)."""
