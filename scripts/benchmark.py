@@ -1,0 +1,692 @@
+#!/usr/bin/env python3
+"""Benchmark projik's tracking loop against two reference loops and pink (issue 5).
+
+Usage::
+
+    python scripts/benchmark.py                 # 5000 steps (the paper's 5 s at 1 ms), 5 runs
+    python scripts/benchmark.py --quick         # 300 steps, 2 runs (what the test runs)
+    python scripts/benchmark.py --steps 2000 --repeats 3 --out results/bench/
+
+Prints a table and writes ``bench.json`` (machine facts and one record per row) to ``--out``
+(default ``results/bench/``). Exit codes: 0 done, 1 a robot or path could not be set up,
+2 bad arguments; both errors as one ``error:`` line on stderr.
+
+Rows, all measured by one run on one machine, dt = 1 ms:
+
+- ``projik``: velocity law (6) / acceleration law (8) x W = I / M(q) x projection both /
+  none, manipulability objective (10), through :class:`projik.tracking.Tracker`. cobot7 on
+  the paper's line A->B (task ``position``); the Panda on a line from its end-effector
+  position at the nominal posture, +0.25 m along y and z, orientation held (task ``pose``).
+- ``numpy-reference``: the paper's velocity law written the straightforward way: each step
+  ``J = robot.jacobian(q, task)``, ``np.linalg.pinv(J)`` (SVD), the manipulability gradient
+  by forward differences (one extra Jacobian per joint, step 1e-6 rad),
+  :math:`\\dot q = J^+\\dot x_d + (I - J^+J)\\,\\alpha\\nabla\\phi`, Euler, no projection.
+- ``dls-reference``: closed-loop damped least squares, the common practice,
+  :math:`\\dot q = J^T(JJ^T + \\lambda^2 I)^{-1}(\\dot x_d + K e)`, Euler, with
+  ``e = x_d - x`` (and the rotation error ``log(R_d R^T)`` for the pose task). K = 1/dt =
+  1000 1/s, lambda = 1e-3. The error of this loop falls as 1/K (a sweep over the full
+  paths: cobot7 7e-7 m at K = 100, 7e-8 m at 1000, 5e-8 m at 1500; the Panda 0.6 times
+  that); K dt = 1 is the deadbeat gain, above it the discrete loop overshoots every step and
+  K dt >= 2 is unstable. lambda below 1e-3 changes nothing measurable, 1e-2 doubles the error.
+- ``pink``: on the Panda pose task, a ``FrameTask`` (position and orientation cost 1) whose
+  target moves along the same line, plus a ``PostureTask`` towards the nominal posture,
+  ``pink.solve_ik(configuration, tasks, dt, solver="daqp")`` with pink's default limits
+  (configuration and velocity), then ``configuration.integrate_inplace(velocity, dt)``. Two
+  posture costs: 1e-3 (the value of pink's README) and 1e-6 (the posture task then barely
+  pulls against the frame task). "not installed" rows without ``pin-pink`` and ``daqp``.
+- scaling: projik (velocity law, W = I, both projections, manipulability) on chains of 7, 14
+  and 28 DH rows made from cobot7's (:func:`chain_description`), each on a line from its
+  end-effector position at the nominal posture, +0.10 m along y and +0.05 m along z; and on
+  cobot7 with the manipulability objective while the clearance to 0, 1, 4 or 16 obstacle
+  spheres (behind the robot, :func:`obstacle_spheres`) is computed every step (coal distances).
+
+Timing. Every row runs once untimed (warm-up), then ``--repeats`` times timed. Each step is
+timed on its own with :func:`time.perf_counter_ns`:
+
+- the reference loops and pink: the two stamps wrap one step (sample the path, solve,
+  integrate); the check of the position error after it is outside them;
+- projik: the loop is ``Tracker.run`` itself, unchanged. The objective handed to it is a
+  subclass of :class:`~projik.objectives.Manipulability` that stamps the clock each time the
+  loop evaluates it. The law needs one gradient per step, so the gap between two stamps is
+  one full step: objective, law, integration, both projections, what the loop records.
+  Work done once per run before or after the loop (sampling the path ahead, assembling the
+  history) is in no gap. The stamp costs well under 1 us a step, counted in. Should the
+  loop stop evaluating the objective once per step, the stamps no longer match the steps:
+  the median then falls back to the loop's mean and the p95 is null, with a note.
+
+``us_per_step_median`` and ``us_per_step_p95`` are over the per-step samples of all timed
+runs together; ``us_per_step_mean`` is the mean cost of the loop (for projik
+``TrackingResult.us_per_step``, median over the runs). The garbage collector stays on (it is
+part of what a step costs) and BLAS runs on one thread (set below, before numpy loads).
+``max_position_error_m`` is :math:`\\max_k \\lVert x_d(t_k) - x(q_k)\\rVert` over the run.
+
+``--steps N`` runs every path in N steps of 1 ms. Below 5000 the line is shortened to
+N/5000 of its length (same start and direction), so the mean end-effector speed stays that
+of the full run; above it the full line is run more slowly.
+"""
+
+import os
+import sys
+
+# Before numpy is imported: one BLAS thread for the whole run (the arrays are tiny, threads
+# only add noise). OPENBLAS_CORETYPE, when the machine sets it, is left alone.
+for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_variable] = "1"
+
+import argparse  # noqa: E402
+import importlib.metadata  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import platform  # noqa: E402
+import subprocess  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+from dataclasses import dataclass, replace  # noqa: E402
+from datetime import datetime, timezone  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+
+import projik  # noqa: E402
+from projik.description import RobotDescription, load_description  # noqa: E402
+from projik.errors import ProjikError  # noqa: E402
+from projik.objectives import Manipulability, Sphere  # noqa: E402
+from projik.robot import Robot, bundled_robot_file, load_robot  # noqa: E402
+from projik.tracking import Tracker, TrackingConfig  # noqa: E402
+from projik.trajectories import POINT_A, POINT_B, Trajectory, make_trajectory  # noqa: E402
+
+DT = 1e-3                       # s, every row
+FULL_STEPS = 5000               # the paper's 5 s path at 1 ms
+QUICK_STEPS = 300
+FULL_REPEATS = 5
+QUICK_REPEATS = 2
+ALPHA = 1.0                     # gain of the objective gradient, projik's default
+PANDA_OFFSET = (0.0, 0.25, 0.25)    # m, end minus start of the Panda's line
+CHAIN_OFFSET = (0.0, 0.10, 0.05)    # m, end minus start of the chains' lines
+DLS_GAIN = 1.0 / DT             # 1/s, K of the damped-least-squares reference
+DLS_DAMPING = 1e-3              # lambda of the damped-least-squares reference
+FD_STEP = 1e-6                  # rad, forward-difference step of the numpy reference
+PINK_POSTURE_COSTS = {"1e-3": 1e-3, "1e-6": 1e-6}   # label: cost
+CHAIN_DOFS = (7, 14, 28)
+SPHERE_COUNTS = (0, 1, 4, 16)
+SPHERE_RADIUS = 0.05            # m
+TARGETS = (  # (row, us per step at most): the project's goals, reported, not enforced
+    ("projik cobot7 position velocity/identity/both", 20.0),
+    ("projik cobot7 position acceleration/mass/both", 35.0),
+)
+PINK_SPEEDUP_TARGET = 3.0
+PANDA_REFERENCE_ROW = "projik panda pose velocity/identity/both"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, no usage dump
+        sys.stderr.write(f"error: {message}\n")
+        raise SystemExit(2)
+
+
+def _count(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {value}")
+        return value
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="benchmark.py",
+                description="Time projik's tracking loop (us per step, median and p95) and "
+                            "its error against a numpy reference, a damped-least-squares "
+                            "reference and pink; write bench.json.")
+    p.add_argument("--quick", action="store_true",
+                   help=f"short run for the tests: {QUICK_STEPS} steps, {QUICK_REPEATS} runs")
+    p.add_argument("--steps", type=_count(10), default=None,
+                   help=f"steps of 1 ms per path (default {FULL_STEPS}, {QUICK_STEPS} with "
+                        "--quick)")
+    p.add_argument("--repeats", type=_count(1), default=None,
+                   help=f"timed runs per row (default {FULL_REPEATS}, {QUICK_REPEATS} with "
+                        "--quick)")
+    p.add_argument("--out", type=Path, default=Path("results") / "bench",
+                   help="output folder (default: results/bench/)")
+    return p
+
+
+# --------------------------------------------------------------------------- paths
+@dataclass
+class Case:
+    """One robot on one path."""
+
+    label: str
+    robot: Robot
+    task: str
+    trajectory: Trajectory
+    steps: int
+
+
+def _line(start, end, steps: int) -> Trajectory:
+    """The line start->end run in ``steps`` steps of DT, shortened below FULL_STEPS."""
+    start = np.asarray(start, float)
+    fraction = min(1.0, steps / FULL_STEPS)
+    end = start + fraction * (np.asarray(end, float) - start)
+    return make_trajectory("linear", start, end, steps * DT)
+
+
+def chain_description(dof: int) -> RobotDescription:
+    """A chain of ``dof`` DH rows: cobot7's seven rows repeated ``dof / 7`` times.
+
+    Lengths (``d``, ``a``, the radii) and masses scale by 7 / dof, so the chain is as long
+    and as heavy as cobot7; the nominal posture is cobot7's, repeated and scaled by 7 / dof,
+    so the chain bends as much in all. Where a block follows another, its last row's twist is
+    pi/2 instead of 0, so two consecutive joint axes never coincide.
+    """
+    if dof % 7 or dof < 7:
+        raise ProjikError(f"a chain has a multiple of 7 rows, got {dof}")
+    base = load_description(bundled_robot_file("cobot7"))
+    blocks, scale = dof // 7, 7.0 / dof
+    joints = []
+    for block in range(blocks):
+        for index, row in enumerate(base.joints):
+            alpha = row.alpha
+            if index == len(base.joints) - 1 and block < blocks - 1:
+                alpha = math.pi / 2
+            joints.append(replace(row, name=f"joint{len(joints) + 1}", d=row.d * scale,
+                                  a=row.a * scale, alpha=alpha, mass=row.mass * scale,
+                                  radius=row.radius * scale))
+    nominal = tuple(scale * value for value in base.nominal * blocks)
+    return RobotDescription(name=f"chain{dof}", convention=base.convention,
+                            ee_frame=base.ee_frame, nominal=nominal, joints=tuple(joints),
+                            source=f"<cobot7 x {blocks}>")
+
+
+def obstacle_spheres(count: int) -> list[Sphere]:
+    """``count`` spheres on a square grid in the plane x = -0.5 m, behind cobot7."""
+    side = max(1, math.ceil(math.sqrt(count)))
+    ys = np.linspace(-0.45, 0.45, side) if side > 1 else [0.0]
+    zs = np.linspace(0.2, 0.8, side) if side > 1 else [0.5]
+    centres = [(-0.5, float(y), float(z)) for z in zs for y in ys][:count]
+    return [Sphere(c, SPHERE_RADIUS) for c in centres]
+
+
+def _from_nominal(label: str, robot: Robot, task: str, offset, steps: int) -> Case:
+    start = robot.ee_position(robot.nominal)
+    return Case(label, robot, task, _line(start, start + np.asarray(offset), steps), steps)
+
+
+# --------------------------------------------------------------------------- timing
+@dataclass
+class Timing:
+    """Per-step cost of a row [us]."""
+
+    median: float | None
+    p95: float | None
+    mean: float | None
+    samples: int
+    note: str = ""
+
+
+def _timing(samples_ns: list[np.ndarray], means_us: list[float]) -> Timing:
+    pooled = np.concatenate(samples_ns) / 1e3 if samples_ns else np.empty(0)
+    mean = float(np.median(means_us)) if means_us else None
+    if not pooled.size:
+        return Timing(mean, None, mean, 0)
+    median, p95 = np.percentile(pooled, [50, 95])
+    return Timing(float(median), float(p95), mean, int(pooled.size))
+
+
+class _StampedManipulability(Manipulability):
+    """The manipulability objective (10), stamping the clock at every evaluation."""
+
+    def __init__(self, task: str):
+        super().__init__(task)
+        self.stamps: list[int] = []
+
+    def evaluate(self, *args, **kwargs):
+        self.stamps.append(time.perf_counter_ns())
+        return super().evaluate(*args, **kwargs)
+
+
+def time_projik(case: Case, config: TrackingConfig, repeats: int,
+                obstacles: list[Sphere] | None = None):
+    """Warm-up plus ``repeats`` timed runs of ``Tracker.run``: (timing, summary, q_start)."""
+    samples, means = [], []
+    hooked = True
+    summary = q_start = None
+    for run in range(repeats + 1):
+        objective = _StampedManipulability(case.task)
+        result = Tracker(case.robot, case.trajectory, config, objective, obstacles).run()
+        if run == 0:
+            summary = result.summary()
+            q_start = result.history.q[0].copy() if len(result.history) else None
+            if result.status == "unreachable":
+                break
+            continue
+        means.append(result.us_per_step)
+        stamps = np.asarray(objective.stamps, dtype=np.int64)
+        if hooked and stamps.size == result.steps + 1 and stamps.size > 1:
+            samples.append(np.diff(stamps))
+        else:
+            hooked = False
+    if not hooked:
+        timing = _timing([], means)
+        timing.note = ("the loop no longer asks for one target per step: median is the "
+                       "loop's mean, no p95")
+        return timing, summary, q_start
+    return _timing(samples, means), summary, q_start
+
+
+class NumpyReference:
+    """The paper's velocity law (6), W = I, as a plain numpy loop: SVD pseudo-inverse,
+    manipulability gradient by forward differences, Euler, no projection."""
+
+    def __init__(self, case: Case):
+        self.robot, self.task, self.trajectory = case.robot, case.task, case.trajectory
+        self.rows = 3 if case.task == "position" else 6
+        self.eye = np.eye(case.robot.dof)
+        self.q = None
+
+    def reset(self, q0: np.ndarray) -> None:
+        self.q = np.array(q0, dtype=float)
+
+    def _manipulability(self, J: np.ndarray) -> float:
+        return math.sqrt(max(np.linalg.det(J @ J.T), 0.0))
+
+    def step(self, t: float) -> None:
+        _, xdot, _ = self.trajectory.sample(t)
+        if self.rows == 6:
+            xdot = np.concatenate((xdot, np.zeros(3)))
+        q = self.q
+        J = self.robot.jacobian(q, self.task)
+        J_pinv = np.linalg.pinv(J)
+        phi = self._manipulability(J)
+        grad = np.empty(q.size)
+        for i in range(q.size):
+            q_step = q.copy()
+            q_step[i] += FD_STEP
+            grad[i] = (self._manipulability(self.robot.jacobian(q_step, self.task)) - phi) / FD_STEP
+        qdot = J_pinv @ xdot + (self.eye - J_pinv @ J) @ (ALPHA * grad)
+        self.q = q + DT * qdot
+
+
+class DlsReference:
+    """Closed-loop damped least squares:
+    :math:`\\dot q = J^T(JJ^T + \\lambda^2 I)^{-1}(\\dot x_d + K e)`, Euler."""
+
+    def __init__(self, case: Case, rotation: np.ndarray | None):
+        self.robot, self.trajectory, self.rotation = case.robot, case.trajectory, rotation
+        self.rows = 3 if case.task == "position" else 6
+        self.damping = DLS_DAMPING**2 * np.eye(self.rows)
+        self.q = None
+
+    def reset(self, q0: np.ndarray) -> None:
+        self.q = np.array(q0, dtype=float)
+
+    def step(self, t: float) -> None:
+        x_d, xdot, _ = self.trajectory.sample(t)
+        state = self.robot.kinematics(self.q)
+        error = x_d - state.position
+        if self.rows == 6:
+            error = np.concatenate((error, pin.log3(self.rotation @ state.rotation.T)))
+            xdot = np.concatenate((xdot, np.zeros(3)))
+        J = state.jacobian[:self.rows]
+        qdot = J.T @ np.linalg.solve(J @ J.T + self.damping, xdot + DLS_GAIN * error)
+        self.q = self.q + DT * qdot
+
+
+def pink_available() -> str:
+    """``""`` when pink and daqp can be used, else why not."""
+    try:
+        import daqp  # noqa: F401
+        import pink  # noqa: F401
+        import qpsolvers
+    except ImportError as exc:
+        return f"not installed ({exc.name}); pip install -e .[bench]"
+    if "daqp" not in qpsolvers.available_solvers:
+        return "not installed (qpsolvers does not see daqp)"
+    return ""
+
+
+class PinkTracker:
+    """pink's differential IK on a moving frame target, plus a posture task."""
+
+    def __init__(self, case: Case, rotation: np.ndarray, posture_cost: float):
+        import pink
+        from pink.tasks import FrameTask, PostureTask
+
+        self.pink = pink
+        self.robot, self.trajectory, self.rotation = case.robot, case.trajectory, rotation
+        self.frame_task = FrameTask(case.robot.ee_frame, position_cost=1.0, orientation_cost=1.0)
+        self.posture_task = PostureTask(cost=posture_cost)
+        self.posture_task.set_target(case.robot.nominal.copy())
+        self.tasks = [self.frame_task, self.posture_task]
+        self.configuration = None
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.configuration.q
+
+    def reset(self, q0: np.ndarray) -> None:
+        model = self.robot.model
+        self.configuration = self.pink.Configuration(model, model.createData(),
+                                                     np.array(q0, dtype=float))
+
+    def step(self, t: float) -> None:
+        x_next, _, _ = self.trajectory.sample(t + DT)
+        self.frame_task.set_target(pin.SE3(self.rotation, x_next))
+        velocity = self.pink.solve_ik(self.configuration, self.tasks, DT, solver="daqp")
+        self.configuration.integrate_inplace(velocity, DT)
+
+
+def time_loop(solver, case: Case, q0: np.ndarray, repeats: int):
+    """Warm-up plus ``repeats`` timed runs of a manual loop: (timing, max error [m])."""
+    robot, trajectory, steps = case.robot, case.trajectory, case.steps
+    samples, means, max_error = [], [], None
+    for run in range(repeats + 1):
+        solver.reset(q0)
+        stamps = np.empty(steps, dtype=np.int64)
+        errors = np.empty(steps + 1)
+        for k in range(steps + 1):
+            t = k * DT
+            errors[k] = np.linalg.norm(trajectory.sample(t)[0] - robot.ee_position(solver.q))
+            if k == steps:
+                break
+            start = time.perf_counter_ns()
+            solver.step(t)
+            stamps[k] = time.perf_counter_ns() - start
+        if run == 0:
+            max_error = float(errors.max()) if np.all(np.isfinite(errors)) else math.inf
+            continue
+        samples.append(stamps)
+        means.append(float(stamps.mean()) / 1e3)
+    return _timing(samples, means), max_error
+
+
+# --------------------------------------------------------------------------- rows
+def _finite_or_none(value):
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def record(name: str, solver: str, case: Case, timing: Timing | None, error, status: str,
+           note: str = "", level=None, weight=None, projection=None, objective=None,
+           obstacles: int = 0) -> dict:
+    """One row of bench.json."""
+    return {
+        "name": name, "solver": solver, "robot": case.robot.name, "dof": case.robot.dof,
+        "task": case.task, "level": level, "weight": weight, "projection": projection,
+        "objective": objective, "obstacles": obstacles, "steps": case.steps,
+        "us_per_step_median": _finite_or_none(timing.median) if timing else None,
+        "us_per_step_p95": _finite_or_none(timing.p95) if timing else None,
+        "us_per_step_mean": _finite_or_none(timing.mean) if timing else None,
+        "samples": timing.samples if timing else 0,
+        "max_position_error_m": _finite_or_none(error),
+        "status": status,
+        "note": "; ".join(n for n in (note, timing.note if timing else "") if n),
+    }
+
+
+def projik_row(name: str, case: Case, config: TrackingConfig, repeats: int,
+               obstacles: list[Sphere] | None = None):
+    """Time one projik configuration: (record, q_start)."""
+    timing, summary, q_start = time_projik(case, config, repeats, obstacles)
+    note = summary["message"] or ""
+    if summary["max_projection_iterations"] is not None and config.projection != "none":
+        note = "; ".join(n for n in (note, f"max projection iterations "
+                                           f"{summary['max_projection_iterations']}") if n)
+    row = record(name, "projik", case, timing, summary["max_position_error_m"],
+                 summary["status"], note, config.level, config.weight, config.projection,
+                 "manipulability", len(obstacles or []))
+    return row, q_start
+
+
+def reference_rows(case: Case, q0: np.ndarray, repeats: int) -> list[dict]:
+    rotation = case.robot.ee_pose(q0).rotation.copy() if case.task == "pose" else None
+    rows = []
+    timing, error = time_loop(NumpyReference(case), case, q0, repeats)
+    rows.append(record(f"numpy-reference {case.label}", "numpy-reference", case, timing, error,
+                       "ok" if error is not None and math.isfinite(error) else "diverged",
+                       f"np.linalg.pinv, gradient by forward differences ({case.robot.dof} "
+                       "extra Jacobians), Euler, no projection", "velocity", "identity", "none",
+                       "manipulability"))
+    timing, error = time_loop(DlsReference(case, rotation), case, q0, repeats)
+    rows.append(record(f"dls-reference {case.label}", "dls-reference", case, timing, error,
+                       "ok" if error is not None and math.isfinite(error) else "diverged",
+                       f"closed loop, K = {DLS_GAIN:g} 1/s, lambda = {DLS_DAMPING:g}, Euler",
+                       "velocity"))
+    return rows
+
+
+def pink_rows(case: Case, q0: np.ndarray, repeats: int) -> list[dict]:
+    missing = pink_available()
+    rows = []
+    for label, cost in PINK_POSTURE_COSTS.items():
+        name = f"pink {case.label} (posture cost {label})"
+        if missing:
+            rows.append(record(name, "pink", case, None, None, "not installed", missing,
+                               objective="posture"))
+            continue
+        from pink.exceptions import PinkError
+        from qpsolvers import QPError
+
+        rotation = case.robot.ee_pose(q0).rotation.copy()
+        version = importlib.metadata.version("pin-pink")
+        note = (f"pin-pink {version}, daqp, FrameTask cost 1/1 + PostureTask cost {label}, "
+                "default configuration and velocity limits")
+        try:
+            timing, error = time_loop(PinkTracker(case, rotation, cost), case, q0, repeats)
+        except (PinkError, QPError) as exc:
+            rows.append(record(name, "pink", case, None, None, "failed",
+                               f"{note}; {type(exc).__name__}: {exc}", objective="posture"))
+            continue
+        rows.append(record(name, "pink", case, timing, error,
+                           "ok" if error is not None and math.isfinite(error) else "diverged",
+                           note, objective="posture"))
+    return rows
+
+
+def run_benchmark(steps: int, repeats: int, progress=print) -> list[dict]:
+    """Measure every row; ``progress`` gets one line per row."""
+    cobot7 = load_robot("cobot7")
+    panda = load_robot("panda")
+    cases = [Case("cobot7 position", cobot7, "position", _line(POINT_A, POINT_B, steps), steps),
+             _from_nominal("panda pose", panda, "pose", PANDA_OFFSET, steps)]
+    records: list[dict] = []
+
+    def add(row):
+        records.append(row)
+        progress(_row_line(row))
+
+    for case in cases:
+        q_start = None
+        for level in ("velocity", "acceleration"):
+            for weight in ("identity", "mass"):
+                for projection in ("both", "none"):
+                    config = TrackingConfig(task=case.task, level=level, weight=weight,
+                                            projection=projection, alpha=ALPHA, dt=DT)
+                    name = f"projik {case.label} {level}/{weight}/{projection}"
+                    row, q0 = projik_row(name, case, config, repeats)
+                    q_start = q_start if q_start is not None else q0
+                    add(row)
+        if q_start is None:  # every projik run failed to start: nothing to compare with
+            continue
+        for row in reference_rows(case, q_start, repeats):
+            add(row)
+        if case.task == "pose":
+            for row in pink_rows(case, q_start, repeats):
+                add(row)
+
+    scaling = TrackingConfig(task="position", level="velocity", weight="identity",
+                             projection="both", alpha=ALPHA, dt=DT)
+    for dof in CHAIN_DOFS:
+        robot = Robot.from_description(chain_description(dof))
+        case = _from_nominal(f"chain{dof} position", robot, "position", CHAIN_OFFSET, steps)
+        row, _ = projik_row(f"projik scaling chain{dof} velocity/identity/both", case,
+                            scaling, repeats)
+        add(row)
+    case = cases[0]
+    for count in SPHERE_COUNTS:
+        spheres = obstacle_spheres(count)
+        row, _ = projik_row(f"projik scaling cobot7 manipulability + clearance to {count} "
+                            "spheres", case, scaling, repeats, spheres)
+        add(row)
+    return records
+
+
+# --------------------------------------------------------------------------- report
+def machine_facts(repeats: int, steps: int) -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        affinity = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        affinity = None
+    try:
+        blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
+        blas = f"{blas.get('name')} {blas.get('version')}"
+    except Exception:  # numpy < 1.26 has no mode="dicts"; the fact is optional
+        blas = None
+
+    def version(dist):
+        try:
+            return importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            return None
+
+    source = Path(projik.__file__).resolve().parent
+
+    def git(*command):
+        try:
+            return subprocess.run(["git", *command], cwd=source, capture_output=True,
+                                  text=True, timeout=10).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            return ""
+
+    commit = git("rev-parse", "HEAD")
+    changed = git("status", "--porcelain", "--", ".") if commit else ""
+    return {
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "cores_available": affinity,
+        "load_average_start": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numpy_blas": blas,
+        "pinocchio": pin.__version__,
+        "projik": version("projik"),
+        "projik_source": str(source),
+        "projik_commit": commit or None,
+        "projik_uncommitted_changes": bool(changed) if commit else None,
+        "pin_pink": version("pin-pink"),
+        "daqp": version("daqp"),
+        "blas_threads": {v: os.environ.get(v) for v in
+                         ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")},
+        "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"),
+        "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "dt_s": DT,
+        "steps": steps,
+        "repeats": repeats,
+    }
+
+
+def comparisons(records: list[dict]) -> dict:
+    """pink / projik on the Panda pose task, and the project's targets."""
+    by_name = {r["name"]: r for r in records}
+    projik_us = (by_name.get(PANDA_REFERENCE_ROW) or {}).get("us_per_step_median")
+    ratios = {}
+    for r in records:
+        if r["solver"] == "pink":
+            pink_us = r["us_per_step_median"]
+            ratios[r["name"]] = (pink_us / projik_us if pink_us and projik_us else None)
+    targets = []
+    for name, limit in TARGETS:
+        measured = (by_name.get(name) or {}).get("us_per_step_median")
+        targets.append({"row": name, "us_per_step_at_most": limit, "measured": measured,
+                        "met": measured is not None and measured <= limit})
+    first = ratios.get(f"pink panda pose (posture cost {next(iter(PINK_POSTURE_COSTS))})")
+    targets.append({"row": f"pink / {PANDA_REFERENCE_ROW}", "ratio_at_least":
+                    PINK_SPEEDUP_TARGET, "measured": first,
+                    "met": first is not None and first >= PINK_SPEEDUP_TARGET})
+    return {"pink_over_projik": {"projik_row": PANDA_REFERENCE_ROW, "ratios": ratios},
+            "targets": targets}
+
+
+def _fmt(value, spec):
+    return "-" if value is None else format(value, spec)
+
+
+_WIDTH = 62
+
+
+def _row_line(r: dict) -> str:
+    return (f"{r['name']:<{_WIDTH}} {_fmt(r['us_per_step_median'], '9.1f')} "
+            f"{_fmt(r['us_per_step_p95'], '9.1f')} {_fmt(r['max_position_error_m'], '10.2e')}"
+            f"  {r['status']}")
+
+
+def _header() -> str:
+    return (f"{'row':<{_WIDTH}} {'median':>9} {'p95':>9} {'max |e|':>10}  status\n"
+            f"{'':<{_WIDTH}} {'[us]':>9} {'[us]':>9} {'[m]':>10}")
+
+
+def report(summary: dict) -> str:
+    """The lines under the table: pink / projik, and the targets."""
+    lines = []
+    ratios = summary["pink_over_projik"]
+    for name, ratio in ratios["ratios"].items():
+        lines.append(f"{name} / {ratios['projik_row']}: {_fmt(ratio, '.2f')}")
+    for t in summary["targets"]:
+        bound = (f"<= {t['us_per_step_at_most']:g} us" if "us_per_step_at_most" in t
+                 else f">= {t['ratio_at_least']:g}x")
+        lines.append(f"target {t['row']}: {bound}, measured {_fmt(t['measured'], '.2f')}"
+                     f" -> {'met' if t['met'] else 'not met'}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    steps = args.steps or (QUICK_STEPS if args.quick else FULL_STEPS)
+    repeats = args.repeats or (QUICK_REPEATS if args.quick else FULL_REPEATS)
+    out: Path = args.out
+    if out.exists() and not out.is_dir():
+        sys.stderr.write(f"error: --out {out} exists and is not a folder\n")
+        return 2
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        sys.stderr.write(f"error: cannot create --out {out}: {exc.strerror}\n")
+        return 2
+    warnings.filterwarnings("ignore", category=UserWarning, module="pinocchio")
+    np.seterr(all="ignore")  # a diverging reference is reported by its status
+    print(f"benchmark: {steps} steps of {DT * 1e3:g} ms, {repeats} timed runs per row "
+          f"(+1 warm-up) -> {out}/bench.json")
+    print(_header())
+    machine = machine_facts(repeats, steps)  # before the run: the commit that was imported
+    try:
+        records = run_benchmark(steps, repeats)
+    except ProjikError as exc:
+        sys.stderr.write(f"error: {exc}\n")
+        return 1
+    if hasattr(os, "getloadavg"):  # other work on the machine during the run shows here
+        machine["load_average_end"] = list(os.getloadavg())
+    summary = comparisons(records)
+    bench = {"machine": machine, "records": records, **summary}
+    (out / "bench.json").write_text(json.dumps(bench, indent=2) + "\n")
+    print()
+    print(report(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,154 @@
+"""scripts/benchmark.py, run as a user runs it (``--quick``): bench.json holds every row with
+finite numbers, projik's projected runs are exact, and bad arguments give one ``error:`` line.
+
+No timing is asserted: how fast a step is belongs to the benchmark, not to the tests.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+from dh_models import REPO
+
+BENCHMARK = REPO / "scripts" / "benchmark.py"
+
+_PROJIK = [f"projik {case} {level}/{weight}/{projection}"
+           for case in ("cobot7 position", "panda pose")
+           for level in ("velocity", "acceleration")
+           for weight in ("identity", "mass")
+           for projection in ("both", "none")]
+EXPECTED = {
+    *_PROJIK,
+    "numpy-reference cobot7 position", "dls-reference cobot7 position",
+    "numpy-reference panda pose", "dls-reference panda pose",
+    "pink panda pose (posture cost 1e-3)", "pink panda pose (posture cost 1e-6)",
+    "projik scaling chain7 velocity/identity/both",
+    "projik scaling chain14 velocity/identity/both",
+    "projik scaling chain28 velocity/identity/both",
+    *(f"projik scaling cobot7 manipulability + clearance to {k} spheres" for k in (0, 1, 4, 16)),
+}
+FIELDS = {"name", "solver", "robot", "dof", "task", "level", "weight", "projection", "objective",
+          "obstacles", "steps", "us_per_step_median", "us_per_step_p95", "us_per_step_mean",
+          "samples", "max_position_error_m", "status", "note"}
+
+
+def _run(*args) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(BENCHMARK), *map(str, args)], cwd=REPO,
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    result = _run("--quick", "--out", out)
+    assert result.returncode == 0, result.stderr
+    bench = json.loads((out / "bench.json").read_text())
+    return bench, {r["name"]: r for r in bench["records"]}, result.stdout
+
+
+def _not_installed(row) -> bool:
+    return row["solver"] == "pink" and row["status"] == "not installed"
+
+
+def test_every_row_is_there_once(quick):
+    bench, rows, _ = quick
+    names = [r["name"] for r in bench["records"]]
+    assert len(names) == len(set(names))
+    assert set(names) == EXPECTED
+
+
+def test_rows_have_their_fields(quick):
+    _, rows, _ = quick
+    for row in rows.values():
+        assert set(row) == FIELDS, row["name"]
+        assert row["solver"] in ("projik", "numpy-reference", "dls-reference", "pink")
+        assert row["task"] in ("position", "pose")
+        assert row["steps"] == 300
+    assert {rows[n]["dof"] for n in rows if "chain" in n} == {7, 14, 28}
+    assert rows["projik panda pose velocity/identity/both"]["dof"] == 7
+    assert [rows[f"projik scaling cobot7 manipulability + clearance to {k} spheres"]["obstacles"]
+            for k in (0, 1, 4, 16)] == [0, 1, 4, 16]
+
+
+def test_timings_and_errors_are_finite(quick):
+    _, rows, _ = quick
+    for name, row in rows.items():
+        if _not_installed(row):
+            assert row["us_per_step_median"] is None and row["us_per_step_p95"] is None
+            assert row["note"], name
+            continue
+        assert row["status"] == "ok", (name, row["status"], row["note"])
+        for key in ("us_per_step_median", "us_per_step_p95", "us_per_step_mean",
+                    "max_position_error_m"):
+            assert isinstance(row[key], float) and math.isfinite(row[key]), (name, key)
+        assert 0 < row["us_per_step_median"] <= row["us_per_step_p95"], name
+        assert row["samples"] > 0, name
+
+
+def test_projected_projik_rows_are_exact(quick):
+    _, rows, _ = quick
+    both = [r for r in rows.values() if r["solver"] == "projik" and r["projection"] == "both"]
+    assert len(both) == 8 + 3 + 4
+    for row in both:
+        assert row["max_position_error_m"] <= 1e-12, (row["name"], row["max_position_error_m"])
+
+
+def test_unprojected_runs_drift_and_the_references_track(quick):
+    _, rows, _ = quick
+    for name, row in rows.items():
+        if row["solver"] == "projik" and row["projection"] == "none":
+            assert row["max_position_error_m"] > 1e-9, name  # the projections do the work
+    for robot in ("cobot7 position", "panda pose"):
+        assert rows[f"dls-reference {robot}"]["max_position_error_m"] < 1e-5
+        assert rows[f"numpy-reference {robot}"]["max_position_error_m"] < 1e-2
+    for name in ("pink panda pose (posture cost 1e-3)", "pink panda pose (posture cost 1e-6)"):
+        if not _not_installed(rows[name]):
+            assert rows[name]["max_position_error_m"] < 1e-3, name
+
+
+def test_machine_facts_and_comparisons(quick):
+    bench, rows, stdout = quick
+    machine = bench["machine"]
+    for key in ("cpu", "cores", "python", "numpy", "pinocchio", "date"):
+        assert machine[key], key
+    assert machine["blas_threads"] == {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                                       "MKL_NUM_THREADS": "1"}
+    assert (machine["steps"], machine["repeats"]) == (300, 2)
+    ratios = bench["pink_over_projik"]["ratios"]
+    assert set(ratios) == {n for n in EXPECTED if n.startswith("pink")}
+    for name, ratio in ratios.items():
+        assert (ratio is None) == _not_installed(rows[name])
+        if ratio is not None:
+            assert ratio > 0
+            assert f"{name} / projik panda pose velocity/identity/both:" in stdout
+    for name in EXPECTED:
+        assert name in stdout
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--steps", "0"], "--steps"),
+    (["--steps", "many"], "--steps"),
+    (["--repeats", "0"], "--repeats"),
+    (["--fast"], "--fast"),
+])
+def test_bad_arguments_give_one_error_line(args, fragment):
+    result = _run(*args)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    assert fragment in lines[0]
+    assert result.stdout == ""
+
+
+def test_out_that_is_a_file_is_refused(tmp_path):
+    blocker = tmp_path / "bench"
+    blocker.write_text("not a folder")
+    result = _run("--quick", "--out", blocker)
+    assert result.returncode == 2
+    assert result.stderr.splitlines() == [f"error: --out {blocker} exists and is not a folder"]
+    assert blocker.read_text() == "not a folder"
