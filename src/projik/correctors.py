@@ -23,7 +23,7 @@ TOLERANCE = 1e-13
 MAX_ITERATIONS = 20
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Target:
     """A task-space target: position [m] and, for the pose task, orientation."""
 
@@ -37,7 +37,7 @@ def task_error(state: KinematicState, target: Target) -> np.ndarray:
     e = target.position - state.position
     if target.rotation is None:
         return e
-    return np.concatenate((e, pin.log3(target.rotation @ state.rotation.T)))
+    return np.concatenate((e, pin.log3(target.rotation.dot(state.rotation.T))))
 
 
 def error_norm(error: np.ndarray) -> float:

@@ -284,10 +284,14 @@ class Tracker:
         """Track the whole trajectory; stops early (status ``unreachable``) when a
         coordinate projection does not converge, keeping the history so far."""
         robot, cfg, objective = self.robot, self.config, self.objective
-        rows, dt = self.rows, cfg.dt
+        rows, dt = self.rows, cfg.dt  # [s], the nominal step
         n = robot.dof
-        steps = int(round(self.trajectory.duration / dt))
+        duration = self.trajectory.duration
+        # the last step is shortened so that the run ends exactly at t_f
+        steps = max(1, math.ceil(duration / dt - 1e-9))
         times = np.arange(steps + 1) * dt
+        times[-1] = duration
+        step_sizes = np.diff(times).tolist()
         X_d, Xdot_d, Xddot_d = self.trajectory.sample_many(times)
         if rows == 6:  # the orientation is held: zero angular velocity and acceleration
             Xdot_d = np.hstack((Xdot_d, np.zeros((steps + 1, 3))))
@@ -367,11 +371,12 @@ class Tracker:
                 if k == steps:
                     break
                 # -- integrate over dt
+                h = step_sizes[k]
                 if acceleration:
-                    q_star = q + dt * qdot + (0.5 * dt * dt) * qddot
-                    qdot_star = qdot + dt * qddot
+                    q_star = q + h * qdot + (0.5 * h * h) * qddot
+                    qdot_star = qdot + h * qddot
                 else:
-                    q_star = q + dt * qdot
+                    q_star = q + h * qdot
                 # -- project onto the manifolds at t_{k+1}
                 if project_q:
                     proj = project_coordinates(robot, q_star, Target(X_d[k + 1], rotation),
@@ -412,7 +417,7 @@ class Tracker:
         qddot = QDD[:c]
         if not acceleration and c > 1:  # backward difference of the law's velocities
             qddot = np.vstack((np.zeros((1, qdot.shape[1])),
-                               np.diff(qdot, axis=0) / self.config.dt))
+                               np.diff(qdot, axis=0) / np.diff(times[:c])[:, None]))
         residual = np.einsum("kij,kj->ki", J, qdot) - Xdot_d[:c]
         gram = np.einsum("kij,klj->kil", J, J)
         manip = np.sqrt(np.clip(np.linalg.det(gram), 0.0, None)) if c else np.empty(0)
