@@ -1,0 +1,333 @@
+"""Figures of a run, after the seed paper's Figs. 3 and 4, drawn on matplotlib's Agg canvas.
+
+:func:`write_figures` writes four PNGs:
+
+- ``configuration.png``: the arm (segments between joint origins, then to the end
+  effector) at a few instants, in 3-D with equal axis scaling, with the desired path, the
+  end-effector trace and the obstacle spheres (Fig. 3a/4a);
+- ``error.png``: :math:`|e_1|, |e_2|, |e_3|` and :math:`\\lVert e\\rVert` [m] against time on a
+  log scale, and the same run without projection when given (Fig. 3b/4b);
+- ``joints.png``: :math:`q_1 \\dots q_n` [rad] against time with the joint limits (Fig. 3c/4c);
+- ``objective.png``: the null-space objective :math:`\\phi(q)` against time, and the obstacle
+  clearance [m] when there are obstacles.
+
+Each figure is also available as a function returning a :class:`~matplotlib.figure.Figure`;
+none touches pyplot or the global backend, so the module is safe in any program.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import matplotlib
+import mpl_toolkits.mplot3d  # noqa: F401  (registers the "3d" projection)
+import numpy as np
+import pinocchio as pin
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from .objectives import Sphere
+from .robot import Robot
+from .tracking import TrackingResult
+
+#: Errors are drawn on a log axis: exact zeros are raised to this floor [m].
+ERROR_FLOOR = 1e-18
+DPI = 110
+FIGSIZE = (8.0, 5.0)
+FIGSIZE_TALL = (8.0, 6.0)
+#: How many instants ``configuration.png`` draws the arm at.
+INSTANTS = 7
+FIGURES = ("configuration", "error", "joints", "objective")
+#: Limits beyond this size [rad] are "unlimited" (URDF continuous joints) and not drawn.
+_UNLIMITED = 1e3
+
+
+def _new_figure(size=FIGSIZE) -> Figure:
+    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _rows(points) -> np.ndarray:
+    """``points`` as a (K, 3) array of finite rows (empty for ``None``)."""
+    if points is None:
+        return np.empty((0, 3))
+    p = np.asarray(points, float).reshape(-1, 3)
+    return p[np.all(np.isfinite(p), axis=1)]
+
+
+def _no_samples(ax) -> None:
+    text = getattr(ax, "text2D", ax.text)  # a 3-D axes places 2-D text with text2D
+    text(0.5, 0.5, "no samples", transform=ax.transAxes, ha="center", va="center",
+         color="0.4")
+
+
+def instant_indices(rows: int, count: int = INSTANTS) -> np.ndarray:
+    """``count`` history rows evenly spread from the first to the last (fewer if short)."""
+    if rows <= 0:
+        return np.zeros(0, dtype=int)
+    return np.unique(np.round(np.linspace(0, rows - 1, min(count, rows))).astype(int))
+
+
+# --------------------------------------------------------------------- configuration
+def arm_points(robot: Robot, q, data: pin.Data | None = None) -> np.ndarray:
+    """Joint origins [m] from the base to the end-effector's joint, then the end effector.
+
+    Follows the parents of the end-effector's joint, so the polyline is the kinematic chain
+    even when the model has other branches. Shape (m + 1, 3).
+    """
+    model = robot.model
+    data = data if data is not None else model.createData()
+    pin.forwardKinematics(model, data, np.asarray(q, float))
+    chain, j = [], robot.ee_joint_id
+    while True:
+        chain.append(j)
+        if j == 0:
+            break
+        j = model.parents[j]
+    oMf = pin.updateFramePlacement(model, data, robot.ee_frame_id)
+    return np.array([data.oMi[j].translation for j in reversed(chain)] + [oMf.translation])
+
+
+def _sphere_surface(ax, sphere: Sphere, **style) -> np.ndarray:
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 24), np.linspace(0, np.pi, 12))
+    c, r = np.asarray(sphere.centre, float), float(sphere.radius)
+    x, y, z = (c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v),
+               c[2] + r * np.cos(v))
+    ax.plot_surface(x, y, z, **style)
+    return c + r * np.vstack((np.eye(3), -np.eye(3)))
+
+
+def _equal_axes(ax, points: np.ndarray) -> None:
+    """Same scale on x, y and z: a cube around ``points``."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    centre, half = 0.5 * (lo + hi), 0.5 * max(float(np.max(hi - lo)), 0.1) * 1.05
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1.0, 1.0, 1.0))
+
+
+def configuration_figure(robot: Robot, result: TrackingResult, *, title: str = "",
+                         trajectory_points=None, obstacles=(), instants: int = INSTANTS
+                         ) -> Figure:
+    """The arm at ``instants`` instants along the path, in 3-D (paper Fig. 3a/4a)."""
+    fig = _new_figure(FIGSIZE_TALL)
+    ax = fig.add_subplot(projection="3d")
+    h = result.history
+    seen = [np.zeros((1, 3))]
+    path = _rows(trajectory_points)
+    if len(path):
+        ax.plot(*path.T, color="tab:green", lw=4.0, alpha=0.45, label="desired path")
+        seen.append(path)
+    trace = _rows(h.x)
+    if len(trace):
+        ax.plot(*trace.T, "--", color="tab:red", lw=1.2, label="end-effector trace")
+        seen.append(trace)
+    cmap = matplotlib.colormaps["viridis"]
+    data = robot.model.createData()
+    rows = instant_indices(len(h), instants)
+    for j, k in enumerate(rows):
+        arm = arm_points(robot, h.q[k], data)
+        colour = cmap(0.9 * j / max(len(rows) - 1, 1))
+        ax.plot(*arm.T, "-o", color=colour, lw=2.0, ms=3, label=f"arm, t = {h.t[k]:.2f} s")
+        seen.append(arm)
+    for sphere in obstacles:
+        seen.append(_sphere_surface(ax, sphere, color="tab:purple", alpha=0.35, lw=0))
+    if len(rows) == 0:
+        _no_samples(ax)
+    _equal_axes(ax, np.concatenate(seen))
+    ax.view_init(elev=22, azim=-40)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title("Configuration along the path")
+    ax.legend(loc="upper left", fontsize="x-small", bbox_to_anchor=(-0.05, 1.0))
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+# ---------------------------------------------------------------------------- error
+def error_plot_data(result: TrackingResult, baseline: TrackingResult | None = None
+                    ) -> dict[str, np.ndarray]:
+    """The arrays ``error.png`` plots [s], [m].
+
+    ``t``; ``e1, e2, e3``: :math:`|e_i|` with ``e = x_desired - x``; ``norm``:
+    :math:`\\lVert e\\rVert`; with ``baseline``, ``baseline_t`` and ``baseline_norm``. Errors
+    below :data:`ERROR_FLOOR` are raised to it for the log axis; NaN stays NaN (not drawn).
+    """
+    h = result.history
+    e = np.abs(h.error)
+    data = {"t": h.t.copy(),
+            "e1": np.maximum(e[:, 0], ERROR_FLOOR),
+            "e2": np.maximum(e[:, 1], ERROR_FLOOR),
+            "e3": np.maximum(e[:, 2], ERROR_FLOOR),
+            "norm": np.maximum(h.position_error_norm, ERROR_FLOOR)}
+    if baseline is not None:
+        data["baseline_t"] = baseline.history.t.copy()
+        data["baseline_norm"] = np.maximum(baseline.history.position_error_norm, ERROR_FLOOR)
+    return data
+
+
+def error_figure(result: TrackingResult, baseline: TrackingResult | None = None, *,
+                 title: str = "") -> Figure:
+    """Position errors against time, log scale (paper Fig. 3b/4b)."""
+    data = error_plot_data(result, baseline)
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    marker = "o" if len(data["t"]) == 1 else None
+    for key, colour, label in (("e1", "tab:blue", "$|e_1|$ (x)"),
+                               ("e2", "tab:orange", "$|e_2|$ (y)"),
+                               ("e3", "tab:green", "$|e_3|$ (z)")):
+        ax.plot(data["t"], data[key], color=colour, lw=0.8, marker=marker, label=label)
+    ax.plot(data["t"], data["norm"], color="black", lw=1.4, marker=marker,
+            label=r"$\Vert e \Vert$")
+    if "baseline_norm" in data:
+        ax.plot(data["baseline_t"], data["baseline_norm"], "--", color="tab:red", lw=1.4,
+                marker="o" if len(data["baseline_t"]) == 1 else None,
+                label=r"$\Vert e \Vert$ without projection")
+    ax.set_yscale("log")
+    if len(data["t"]) == 0:
+        ax.set_ylim(ERROR_FLOOR, 1.0)
+        _no_samples(ax)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("position error [m]")
+    ax.set_title(r"End-effector position error $e = x_d - x$"
+                 f" (zeros drawn at {ERROR_FLOOR:.0e} m)")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.legend(fontsize="small", ncols=2)
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+# --------------------------------------------------------------------------- joints
+def joints_figure(robot: Robot, result: TrackingResult, *, title: str = "") -> Figure:
+    """Joint positions against time with the joint limits (paper Fig. 3c/4c)."""
+    h = result.history
+    n = robot.dof
+    cols = 2 if n > 1 else 1
+    rows = math.ceil(n / cols)
+    fig = _new_figure(FIGSIZE_TALL)
+    axes = np.atleast_1d(fig.subplots(rows, cols, sharex=True, squeeze=False)).ravel()
+    lower, upper = robot.lower, robot.upper
+    marker = "o" if len(h) == 1 else None
+    for i, ax in enumerate(axes):
+        if i >= n:
+            ax.set_axis_off()
+            continue
+        ax.plot(h.t, h.q[:, i], color="tab:blue", lw=1.2, marker=marker, label="$q_i$")
+        values = [v for v in h.q[:, i] if np.isfinite(v)]
+        for limit in (lower[i], upper[i]):
+            if np.isfinite(limit) and abs(limit) < _UNLIMITED:
+                ax.axhline(limit, color="tab:red", ls="--", lw=1.0, label="joint limits")
+                values.append(limit)
+        if values:
+            lo, hi = min(values), max(values)
+            pad = 0.08 * max(hi - lo, 0.1)
+            ax.set_ylim(lo - pad, hi + pad)
+        ax.set_ylabel(f"$q_{{{i + 1}}}$ [rad]")
+        ax.grid(True, alpha=0.3)
+        if i == 0:
+            handles, labels = ax.get_legend_handles_labels()
+            unique = dict(zip(labels, handles, strict=True))
+            ax.legend(unique.values(), unique.keys(), fontsize="x-small", loc="best")
+        if len(h) == 0:
+            _no_samples(ax)
+    for ax in axes[-cols:]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle((title + "\n" if title else "") + "Joint positions and limits")
+    return fig
+
+
+# ------------------------------------------------------------------------ objective
+def objective_label(result: TrackingResult) -> str:
+    """Axis label of :math:`\\phi` for the run's objective, with its unit."""
+    name = result.objective
+    if name == "manipulability":
+        unit = "[m$^3$]" if result.config.task == "position" else "[-] (mixed units)"
+        return r"manipulability $\sqrt{\det(JJ^T)}$ " + unit
+    if name == "joint-limits":
+        return r"joint-limit distance $\phi$ (11) [-]"
+    if name == "obstacle":
+        return r"obstacle clearance $\phi$ [m]"
+    if name == "none":
+        return r"$\phi = 0$ (no objective)"
+    return rf"$\phi$ ({name})"
+
+
+def objective_figure(result: TrackingResult, *, title: str = "") -> Figure:
+    """The objective :math:`\\phi(q)` against time, and the obstacle clearance if any."""
+    h = result.history
+    clearance = np.isfinite(h.clearance).any() if len(h) else False
+    separate = clearance and result.objective != "obstacle"
+    fig = _new_figure()
+    axes = fig.subplots(2 if separate else 1, 1, sharex=True, squeeze=False).ravel()
+    marker = "o" if len(h) == 1 else None
+    ax = axes[0]
+    ax.plot(h.t, h.phi, color="tab:blue", lw=1.4, marker=marker, label=r"$\phi(q)$")
+    ax.set_ylabel(objective_label(result))
+    ax.set_title(f"Null-space objective: {result.objective}")
+    if clearance:
+        target = axes[1] if separate else ax
+        target.plot(h.t, h.clearance, "--" if not separate else "-", color="tab:purple",
+                    lw=1.2, marker=marker, label="clearance to the nearest obstacle")
+        target.axhline(0.0, color="tab:red", lw=0.8, label="contact")
+        if separate:
+            target.set_ylabel("obstacle clearance [m]")
+        target.legend(fontsize="small")
+    for a in axes:
+        a.grid(True, alpha=0.3)
+        if len(h) == 0:
+            _no_samples(a)
+    axes[-1].set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+# ---------------------------------------------------------------------------- files
+def _save(fig: Figure, path: Path) -> Path:
+    """Write ``fig`` as PNG through a temporary file, so a crash leaves no half image."""
+    tmp = path.with_name(path.name + ".tmp")
+    fig.savefig(tmp, format="png", dpi=DPI)
+    os.replace(tmp, path)
+    return path
+
+
+def write_figures(robot: Robot, result: TrackingResult, out_dir: str | Path, *,
+                  title: str, trajectory_points, baseline: TrackingResult | None = None,
+                  obstacles=()) -> dict[str, Path]:
+    """Write ``configuration.png``, ``error.png``, ``joints.png`` and ``objective.png``.
+
+    Args:
+        robot: The robot of the run.
+        result: The run.
+        out_dir: Output folder (created).
+        title: Figure title: robot, trajectory, level and weighting.
+        trajectory_points: Desired path [m], (K, 3).
+        baseline: The same run without projection, drawn in ``error.png``.
+        obstacles: Obstacle spheres to draw in ``configuration.png``.
+
+    Returns:
+        Figure name (``configuration``, ``error``, ``joints``, ``objective``) -> file.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    figures = {
+        "configuration": configuration_figure(robot, result, title=title,
+                                              trajectory_points=trajectory_points,
+                                              obstacles=obstacles),
+        "error": error_figure(result, baseline, title=title),
+        "joints": joints_figure(robot, result, title=title),
+        "objective": objective_figure(result, title=title),
+    }
+    return {name: _save(fig, out / f"{name}.png") for name, fig in figures.items()}
+
+
+__all__ = ["write_figures", "error_plot_data", "configuration_figure", "error_figure",
+           "joints_figure", "objective_figure", "arm_points", "instant_indices",
+           "objective_label", "ERROR_FLOOR", "FIGURES"]
