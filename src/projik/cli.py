@@ -235,9 +235,16 @@ def _write_visuals(args, robot, trajectory, result, baseline, obstacles, out, su
     if args.viz:
         from .viewer import LiveViewer
         viewer = LiveViewer(robot)
-        print(f"meshcat: {viewer.url}")
+        print(f"meshcat: {viewer.url}", flush=True)
+        interactive = sys.stdin is not None and sys.stdin.isatty()
         try:
+            if interactive:  # give the user time to open the page before it plays
+                input("open the URL in a browser, then press Enter to play ")
             viewer.play(result, speed=args.speed, trajectory_points=points, obstacles=obstacles)
+            if interactive:
+                input("press Enter to close the viewer ")
+        except EOFError:
+            pass
         finally:
             viewer.close()
 
