@@ -189,10 +189,8 @@ class ObstacleScene:
             return None
         gm, gd = self.geometry_model, self.geometry_data
         pin.updateGeometryPlacements(robot.model, robot.data, gm, gd)
-        pin.computeDistances(gm, gd)
-        results = gd.distanceResults
-        best = min(range(len(results)), key=lambda k: results[k].min_distance)
-        res = results[best]
+        best = pin.computeDistances(gm, gd)  # index of the closest pair
+        res = gd.distanceResults[best]
         pair = gm.collisionPairs[best]
         p_robot = np.array(res.getNearestPoint1())
         p_obstacle = np.array(res.getNearestPoint2())

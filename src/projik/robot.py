@@ -44,9 +44,9 @@ class KinematicState:
         position: End-effector origin in the world [m], shape (3,).
         rotation: End-effector orientation in the world, shape (3, 3).
         jacobian: World-aligned frame Jacobian, shape (6, n): linear rows first.
-        hessian_matrix: Pinocchio's WORLD kinematic Hessian of the end-effector body as an
-            (n, 6n) matrix, ``hessian_matrix[k, 6 i + r] = d J^W[r, i] / d q_k``, when
-            requested (see :meth:`Robot.hessian_contraction`).
+        hessian_matrix: The kinematic Hessian of the world-aligned Jacobian as an (n, 6n)
+            matrix, ``hessian_matrix[k, 6 i + r] = d J[r, i] / d q_k``, when requested (see
+            :meth:`Robot.hessian_contraction`).
     """
 
     __slots__ = ("q", "position", "rotation", "jacobian", "hessian_matrix", "_hessian")
@@ -64,26 +64,12 @@ class KinematicState:
         return self.jacobian[:3] if task == "position" else self.jacobian
 
     @property
-    def hessian(self) -> np.ndarray:
+    def hessian(self) -> np.ndarray | None:
         """``hessian[:, i, k] = d J[:, i] / d q_k`` of the world-aligned Jacobian, (6, n, n),
-        or ``None`` when the state was computed without ``hessian=True``.
-
-        In WORLD axes a Jacobian column is the body's spatial twist, the same for every point
-        of the body. The world-aligned Jacobian of the point ``p`` has linear rows
-        ``J_lin = J^W_lin + J^W_ang x p``, whose derivative along ``q_k`` also picks up
-        ``J_ang[:, i] x dp/dq_k = J_ang[:, i] x J_lin[:, k]``.
-        """
-        if self._hessian is None:
-            if self.hessian_matrix is None:  # computed without hessian=True
-                return None
+        or ``None`` when the state was computed without ``hessian=True``."""
+        if self._hessian is None and self.hessian_matrix is not None:
             n = self.jacobian.shape[1]
-            Hw = self.hessian_matrix.reshape(n, n, 6).transpose(2, 1, 0)  # [r, i, k]
-            J = self.jacobian
-            H = np.empty((6, n, n))
-            H[3:] = Hw[3:]
-            H[:3] = (Hw[:3] + np.cross(Hw[3:], self.position, axis=0)
-                     + np.cross(J[3:, :, None], J[:3, None, :], axis=0))
-            self._hessian = H
+            self._hessian = self.hessian_matrix.reshape(n, n, 6).transpose(2, 1, 0).copy()
         return self._hessian
 
 
@@ -243,41 +229,26 @@ class Robot:
     def add_hessian(self, state: KinematicState) -> KinematicState:
         """Attach the kinematic Hessian to ``state``, the state of the last kinematics call.
 
-        Reuses the joint Jacobians in Pinocchio's data: call it before any other
-        Pinocchio computation at another configuration.
+        Pinocchio's ``computeJointKinematicHessians`` reuses the joint Jacobians in its data:
+        call this before any other Pinocchio computation at another configuration.
         """
         pin.computeJointKinematicHessians(self.model, self.data)
-        raw = pin.getJointKinematicHessian(self.model, self.data, self.ee_joint_id, _WORLD)
+        raw = pin.getFrameKinematicHessian(self.model, self.data, self.ee_frame_id, _LWA)
         state.hessian_matrix = _hessian_matrix(raw)
         return state
 
     def hessian_contraction(self, state: KinematicState, G: np.ndarray) -> np.ndarray:
-        """:math:`g_k = \\sum_{r,i} G_{ri}\\, \\partial J_{ri} / \\partial q_k` for the
-        world-aligned Jacobian (``G`` with 3 rows: position rows only; 6 rows: all).
+        """:math:`g_k = \\sum_{r,i} G_{ri}\\, \\partial J_{ri} / \\partial q_k` of the
+        world-aligned Jacobian (``G`` with 3 rows: the position rows; 6 rows: all of them).
 
         The gradient of any scalar :math:`s(J(q))` is this with :math:`G = \\partial s /
-        \\partial J`; e.g. the manipulability gradient (10). Exact, from Pinocchio's WORLD
-        Hessian :math:`\\mathcal H^W`, without forming the (6, n, n) tensor (triple-product
-        identities on the two cross products of :attr:`KinematicState.hessian`):
-
-        .. math::
-
-            g = \\mathcal H^W \\mathrm{vec}\\begin{bmatrix} G_{lin} \\\\
-            p \\times G_{lin} + G_{ang} \\end{bmatrix}
-            + J_{lin}^T \\sum_i G_{lin,i} \\times J_{ang,i}
+        \\partial J`, e.g. the manipulability gradient (10). One matrix-vector product with
+        the Hessian as stored, without forming the (6, n, n) tensor.
         """
-        J = state.jacobian
-        x, y, z = state.position.tolist()
-        G_lin = G[:3]
-        # rows i of vec: [G_lin[:, i], p x G_lin[:, i]] = G_lin[:, i]^T [I, -skew(p)]
-        vec = G_lin.T.dot(np.array(((1.0, 0.0, 0.0, 0.0, z, -y),
-                                    (0.0, 1.0, 0.0, -z, 0.0, x),
-                                    (0.0, 0.0, 1.0, y, -x, 0.0))))
-        if G.shape[0] == 6:
-            vec[:, 3:] += G[3:].T
-        M = G_lin.dot(J[3:].T).tolist()
-        s = (M[1][2] - M[2][1], M[2][0] - M[0][2], M[0][1] - M[1][0])
-        return state.hessian_matrix.dot(vec.ravel()) + J[:3].T.dot(s)
+        n = G.shape[1]
+        buf = np.zeros((n, 6))
+        buf[:, : G.shape[0]] = G.T
+        return state.hessian_matrix.dot(buf.ravel())
 
     def ee_pose(self, q) -> pin.SE3:
         """End-effector placement in the world (eq. 2)."""
