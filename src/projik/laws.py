@@ -14,16 +14,17 @@ and says so in :attr:`WeightedPseudoInverse.singular`; it never returns NaN.
 from __future__ import annotations
 
 import functools
+import math
 
 import numpy as np
 
 try:  # eigenpy comes with Pinocchio
-    from eigenpy import LLT as _LLT
+    from eigenpy import LDLT as _LDLT
     from eigenpy import ComputationInfo as _ComputationInfo
 
     _SUCCESS = _ComputationInfo.Success
 except ImportError:  # pragma: no cover
-    _LLT = None
+    _LDLT = None
 
 #: Default threshold on the smallest singular value of J [m/rad for position rows].
 SINGULAR_THRESHOLD = 1e-3
@@ -31,8 +32,8 @@ SINGULAR_THRESHOLD = 1e-3
 DAMPING = 1e-2
 
 
-def _inverse_spd3(A: np.ndarray) -> tuple[list[list[float]], float] | None:
-    """Closed-form inverse of a symmetric 3x3 matrix, and the trace of the inverse.
+def _inverse_spd3(A: np.ndarray) -> tuple[list[list[float]], float, float] | None:
+    """Closed-form inverse of a symmetric 3x3 matrix, the trace of the inverse, and det.
 
     ``None`` when it is not positive definite (det <= 0). Python floats: for a 3x3 this is
     several times cheaper than a call into LAPACK.
@@ -49,7 +50,7 @@ def _inverse_spd3(A: np.ndarray) -> tuple[list[list[float]], float] | None:
     m22 = a * d - b * b
     r = 1.0 / det
     inv = [[m00 * r, m01 * r, m02 * r], [m01 * r, m11 * r, m12 * r], [m02 * r, m12 * r, m22 * r]]
-    return inv, (m00 + m11 + m22) * r
+    return inv, (m00 + m11 + m22) * r, det
 
 
 @functools.cache
@@ -59,23 +60,27 @@ def _identity(m: int) -> np.ndarray:
     return identity
 
 
-def _inverse_spd(A: np.ndarray) -> tuple[np.ndarray, float] | None:
-    """Inverse of a small symmetric positive definite matrix and the trace of the inverse."""
+def _inverse_spd(A: np.ndarray) -> tuple[np.ndarray, float, float] | None:
+    """Inverse of a small symmetric positive definite matrix, the trace of the inverse and
+    the determinant; ``None`` when ``A`` is not positive definite."""
     if A.shape == (3, 3):
         result = _inverse_spd3(A)
-        return None if result is None else (np.array(result[0]), result[1])
-    if _LLT is not None:  # Eigen's Cholesky through eigenpy: a few times cheaper than LAPACK's
-        llt = _LLT(A)
-        if llt.info() != _SUCCESS:
+        return None if result is None else (np.array(result[0]), result[1], result[2])
+    if _LDLT is not None:  # Eigen's LDL^T through eigenpy: a few times cheaper than LAPACK's
+        ldlt = _LDLT(A)
+        d = ldlt.vectorD().tolist()
+        if ldlt.info() != _SUCCESS or not min(d) > 0.0:
             return None
-        inv = llt.solve(_identity(A.shape[0]))
+        inv = ldlt.solve(_identity(A.shape[0]))
+        det = math.prod(d)
     else:  # pragma: no cover
         try:
             inv = np.linalg.inv(A)
         except np.linalg.LinAlgError:
             return None
+        det = float(np.linalg.det(A))
     trace = float(inv.trace())
-    return (inv, trace) if trace > 0.0 and np.isfinite(trace) else None
+    return (inv, trace, det) if trace > 0.0 and math.isfinite(trace) else None
 
 
 class WeightedPseudoInverse:
@@ -96,7 +101,7 @@ class WeightedPseudoInverse:
         damping: :math:`\\lambda` of the damped fallback.
     """
 
-    __slots__ = ("J", "W_inv", "WJt", "A", "A_inv", "singular", "sigma_min")
+    __slots__ = ("J", "W_inv", "WJt", "A", "A_inv", "det", "singular", "sigma_min")
 
     def __init__(self, J: np.ndarray, W_inv: np.ndarray | None = None,
                  singular_threshold: float = SINGULAR_THRESHOLD, damping: float = DAMPING):
@@ -115,8 +120,10 @@ class WeightedPseudoInverse:
                 self.singular = True
                 inverse = _inverse_spd(A + (damping**2 + 1e-300) * np.eye(A.shape[0]))
                 if inverse is None:  # not even damping helps (NaN input): stay finite
-                    inverse = (np.zeros_like(A), 0.0)
+                    inverse = (np.zeros_like(A), 0.0, 0.0)
         self.A_inv = inverse[0]
+        #: det(A) of the factorized (damped, when singular) matrix
+        self.det = inverse[2]
 
     def apply(self, y: np.ndarray) -> np.ndarray:
         """:math:`J_W^+ y`."""

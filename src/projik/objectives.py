@@ -68,27 +68,17 @@ class Manipulability(Objective):
         J = state.jacobian[:m]
         if (pinv is not None and pinv.W_inv is None and not pinv.singular
                 and pinv.J.shape[0] == m):
-            A, A_inv = pinv.A, pinv.A_inv
+            A_inv, det = pinv.A_inv, pinv.det
         else:
-            A = J.dot(J.T)
-            A_inv = None
-        det = _det(A)
-        if not det > 0.0:  # exactly singular: phi = 0, no usable gradient
-            return 0.0, np.zeros(J.shape[1])
-        if A_inv is None:
-            A_inv = _inverse_spd(A)[0]
+            inverse = _inverse_spd(J.dot(J.T))
+            if inverse is None:  # singular: phi = 0, no usable gradient
+                return 0.0, np.zeros(J.shape[1])
+            A_inv, det = inverse[0], inverse[2]
         phi = math.sqrt(det)
         # d phi / dq_k = phi tr(A^-1 dJ_k J^T) = phi sum_{r,i} [A^-1 J]_{ri} dJ_{ri}/dq_k
         grad = robot.hessian_contraction(state, A_inv.dot(J))
         grad *= phi
         return phi, grad
-
-
-def _det(A: np.ndarray) -> float:
-    if A.shape == (3, 3):
-        (a, b, c), (d, e, f), (g, h, i) = A.tolist()
-        return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
-    return float(np.linalg.det(A))
 
 
 def manipulability(J: np.ndarray) -> float:

@@ -309,14 +309,11 @@ class Tracker:
         project_v = cfg.velocity
         project_q = cfg.coordinate
 
-        # what the loop records; the rest is derived from it afterwards
-        Q = np.empty((steps + 1, n))
-        QD = np.empty((steps + 1, n))
-        QDD = np.zeros((steps + 1, n))
-        P = np.empty((steps + 1, 3))
-        JJ = np.empty((steps + 1, rows, n))
-        R = np.empty((steps + 1, 3, 3)) if rows == 6 else None
-        phis, iters, singular, clearances = [], [], [], []
+        # what the loop records (references to arrays it never mutates); the rest of the
+        # history is derived from it afterwards, vectorized
+        record = []
+        clearances = []
+        qddot = None
 
         t0 = time.perf_counter()
         proj = project_coordinates(robot, q_nominal, Target(X_d[0], rotation), None, tol,
@@ -354,19 +351,11 @@ class Tracker:
                     jdot_qdot = robot.jdot_qdot_state(state, qdot)
                     z0 = alpha * grad - kd * qdot
                     qddot = pinv.solve(Xddot_d[k] - jdot_qdot[:rows], z0)    # law (8)
-                    QDD[k] = qddot
                 else:
                     # law (6); it is itself the W-metric velocity projection (16) of z0
                     qdot = pinv.solve(Xdot_d[k], alpha * grad)
-                Q[k] = q
-                QD[k] = qdot
-                P[k] = state.position
-                JJ[k] = J
-                if R is not None:
-                    R[k] = state.rotation
-                phis.append(phi)
-                iters.append(iterations)
-                singular.append(pinv.singular)
+                record.append((q, qdot, qddot, state.position, J, state.rotation, phi,
+                               iterations, pinv.singular))
                 count = k + 1
                 if k == steps:
                     break
@@ -396,8 +385,7 @@ class Tracker:
                         break
                     q, state, iterations = q_star, robot.kinematics(q_star), 0
         loop_time = time.perf_counter() - t0
-        history = self._history(count, times, Q, QD, QDD, P, JJ, R, X_d, Xdot_d, phis, iters,
-                                singular, clearances, acceleration, rotation, scene)
+        history = self._history(record, times, X_d, Xdot_d, clearances, rotation, scene)
         if status == "ok" and history.singular.any():
             status = "singular"
             message = f"the damped fallback was used at {int(history.singular.sum())} steps"
@@ -408,21 +396,32 @@ class Tracker:
                               time.perf_counter() - t0, objective.name, robot.lower,
                               robot.upper, loop_time)
 
-    def _history(self, count, times, Q, QD, QDD, P, JJ, R, X_d, Xdot_d, phis, iters,
-                 singular, clearances, acceleration, rotation, scene) -> TrackingHistory:
-        """Assemble the history of the first ``count`` steps, vectorized."""
-        c = count
-        J = JJ[:c]
-        qdot = QD[:c]
-        qddot = QDD[:c]
-        if not acceleration and c > 1:  # backward difference of the law's velocities
-            qddot = np.vstack((np.zeros((1, qdot.shape[1])),
+    def _history(self, record, times, X_d, Xdot_d, clearances, rotation,
+                 scene) -> TrackingHistory:
+        """Assemble the history of the recorded steps, vectorized."""
+        c = len(record)
+        n, rows = self.robot.dof, self.rows
+        if c:
+            q = np.array([r[0] for r in record])
+            qdot = np.array([r[1] for r in record])
+            P = np.array([r[3] for r in record])
+            J = np.array([r[4] for r in record])
+            phis = [r[6] for r in record]
+        else:
+            q, qdot, P = np.empty((0, n)), np.empty((0, n)), np.empty((0, 3))
+            J, phis = np.empty((0, rows, n)), []
+        if self.config.level == "acceleration":
+            qddot = np.array([r[2] for r in record]).reshape(c, n)
+        elif c > 1:  # backward difference of the law's velocities
+            qddot = np.vstack((np.zeros((1, n)),
                                np.diff(qdot, axis=0) / np.diff(times[:c])[:, None]))
+        else:
+            qddot = np.zeros((c, n))
         residual = np.einsum("kij,kj->ki", J, qdot) - Xdot_d[:c]
         gram = np.einsum("kij,klj->kil", J, J)
         manip = np.sqrt(np.clip(np.linalg.det(gram), 0.0, None)) if c else np.empty(0)
-        if R is not None:
-            angle = np.array([np.linalg.norm(pin.log3(rotation @ R[k].T)) for k in range(c)])
+        if rows == 6:
+            angle = np.array([np.linalg.norm(pin.log3(rotation @ r[5].T)) for r in record])
         else:
             angle = np.zeros(c)
         clearance = (np.array(clearances[:c]) if scene is not None
@@ -430,12 +429,12 @@ class Tracker:
         if isinstance(self.objective, ObstacleDistance):
             clearance = np.array(phis[:c])
         return TrackingHistory(
-            t=times[:c].copy(), q=Q[:c].copy(), qdot=qdot.copy(), qddot=qddot.copy(),
-            x=P[:c].copy(), x_desired=X_d[:c].copy(), error=X_d[:c] - P[:c],
+            t=times[:c].copy(), q=q, qdot=qdot, qddot=qddot,
+            x=P, x_desired=X_d[:c].copy(), error=X_d[:c] - P,
             orientation_error=angle, velocity_residual=np.linalg.norm(residual, axis=1),
             phi=np.array(phis[:c], dtype=float), manipulability=manip, clearance=clearance,
-            singular=np.array(singular[:c], dtype=bool),
-            projection_iterations=np.array(iters[:c], dtype=int))
+            singular=np.array([r[8] for r in record], dtype=bool),
+            projection_iterations=np.array([r[7] for r in record], dtype=int))
 
 
 def track(robot: Robot, trajectory: Trajectory, config: TrackingConfig | None = None,
