@@ -219,9 +219,9 @@ class Robot:
         """
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
-        oMf = pin.updateFramePlacement(model, data, self.ee_frame_id)
+        T = pin.updateFramePlacement(model, data, self.ee_frame_id).homogeneous  # a copy
         J = pin.getFrameJacobian(model, data, self.ee_frame_id, _LWA)
-        state = KinematicState(q, oMf.translation, oMf.rotation, J)  # copies, not views
+        state = KinematicState(q, T[:3, 3], T[:3, :3], J)
         if hessian:
             self.add_hessian(state)
         return state
