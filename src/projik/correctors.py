@@ -109,7 +109,7 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
         state = robot.kinematics(q)
         error = task_error(state, target)
         residual = error_norm(error)
-        if not np.isfinite(residual):
+        if not math.isfinite(residual):
             break
     return CoordinateProjection(q, iterations, residual, bool(residual <= tol), state)
 
