@@ -63,24 +63,66 @@ def _identity(m: int) -> np.ndarray:
 def _inverse_spd(A: np.ndarray) -> tuple[np.ndarray, float, float] | None:
     """Inverse of a small symmetric positive definite matrix, the trace of the inverse and
     the determinant; ``None`` when ``A`` is not positive definite."""
-    if A.shape == (3, 3):
+    factor = _factor_spd(A)
+    if factor is None:
+        return None
+    inv = factor.inverse()
+    return inv, sum(inv.diagonal().tolist()), factor.det
+
+
+class _SPDFactor:
+    """A factorized small SPD matrix: closed-form inverse (3x3) or Eigen's LDL^T.
+
+    Attributes:
+        det: Determinant.
+        lambda_min_bound: A lower bound on the smallest eigenvalue, free to compute:
+            ``1 / tr(A^-1)`` (3x3) or ``det ((m-1)/tr A)^(m-1)`` (AM-GM on the others).
+    """
+
+    __slots__ = ("inv", "ldlt", "det", "lambda_min_bound")
+
+    def __init__(self, inv, ldlt, det, lambda_min_bound):
+        self.inv = inv
+        self.ldlt = ldlt
+        self.det = det
+        self.lambda_min_bound = lambda_min_bound
+
+    def solve(self, y: np.ndarray) -> np.ndarray:
+        """:math:`A^{-1} y` for a vector or a matrix ``y``."""
+        return self.inv.dot(y) if self.inv is not None else self.ldlt.solve(y)
+
+    def inverse(self) -> np.ndarray:
+        if self.inv is None:
+            self.inv = self.ldlt.solve(_identity(self.ldlt.rows()))
+        return self.inv
+
+
+def _factor_spd(A: np.ndarray) -> _SPDFactor | None:
+    """Factorize a small symmetric matrix; ``None`` when it is not positive definite."""
+    m = A.shape[0]
+    if m == 3:
         result = _inverse_spd3(A)
-        return None if result is None else (np.array(result[0]), result[1], result[2])
-    if _LDLT is not None:  # Eigen's LDL^T through eigenpy: a few times cheaper than LAPACK's
+        if result is None:
+            return None
+        inv, trace_inv, det = result
+        return _SPDFactor(np.array(inv), None, det, 1.0 / trace_inv)
+    if _LDLT is not None:  # Eigen's LDL^T through eigenpy: a few times cheaper than LAPACK
         ldlt = _LDLT(A)
         d = ldlt.vectorD().tolist()
         if ldlt.info() != _SUCCESS or not min(d) > 0.0:
             return None
-        inv = ldlt.solve(_identity(A.shape[0]))
         det = math.prod(d)
-    else:  # pragma: no cover
-        try:
-            inv = np.linalg.inv(A)
-        except np.linalg.LinAlgError:
-            return None
-        det = float(np.linalg.det(A))
-    trace = sum(inv.diagonal().tolist())  # ndarray.trace costs four times as much
-    return (inv, trace, det) if trace > 0.0 and math.isfinite(trace) else None
+        trace = sum(A.diagonal().tolist())
+        bound = det * ((m - 1) / trace) ** (m - 1) if m > 1 else det
+        return _SPDFactor(None, ldlt, det, bound)
+    try:  # pragma: no cover
+        inv = np.linalg.inv(A)
+    except np.linalg.LinAlgError:  # pragma: no cover
+        return None
+    trace_inv = float(inv.trace())  # pragma: no cover
+    if not (trace_inv > 0.0 and math.isfinite(trace_inv)):  # pragma: no cover
+        return None
+    return _SPDFactor(inv, None, float(np.linalg.det(A)), 1.0 / trace_inv)  # pragma: no cover
 
 
 class WeightedPseudoInverse:
@@ -96,12 +138,13 @@ class WeightedPseudoInverse:
         J: Task Jacobian, shape (m, n).
         W_inv: :math:`W^{-1}`, shape (n, n), symmetric positive definite; ``None`` for W = I.
         singular_threshold: Below this smallest singular value of :math:`J W^{-1/2}` use
-            damped least squares. Tested for free first: :math:`\\lambda_{min}(A) \\ge
-            1/\\mathrm{tr}(A^{-1})`; the eigenvalues are computed only when that test fails.
+            damped least squares. A free lower bound on :math:`\\lambda_{min}(A)` is tested
+            first (:math:`1/\\mathrm{tr}(A^{-1})` for 3 rows, :math:`\\det A\\,((m-1)/
+            \\mathrm{tr} A)^{m-1}` otherwise); the eigenvalues are computed only when it fails.
         damping: :math:`\\lambda` of the damped fallback.
     """
 
-    __slots__ = ("J", "W_inv", "WJt", "A", "A_inv", "det", "singular", "sigma_min")
+    __slots__ = ("J", "W_inv", "WJt", "A", "factor", "singular", "sigma_min")
 
     def __init__(self, J: np.ndarray, W_inv: np.ndarray | None = None,
                  singular_threshold: float = SINGULAR_THRESHOLD, damping: float = DAMPING):
@@ -110,34 +153,45 @@ class WeightedPseudoInverse:
         self.WJt = J.T if W_inv is None else W_inv.dot(J.T)
         self.A = A = J.dot(self.WJt)
         self.singular = False
-        self.sigma_min = None  # only computed when the cheap test cannot rule it out
-        inverse = _inverse_spd(A)
-        # lambda_min(A) >= 1 / trace(A^-1): a sufficient test that costs nothing more
-        if inverse is None or not inverse[1] * singular_threshold**2 <= 1.0:
+        self.sigma_min = None  # only computed when the free bound cannot rule it out
+        factor = _factor_spd(A)
+        if factor is None or not factor.lambda_min_bound >= singular_threshold**2:
             eig = np.linalg.eigvalsh(A) if np.all(np.isfinite(A)) else np.zeros(1)
             self.sigma_min = float(np.sqrt(max(eig[0], 0.0)))
-            if not self.sigma_min >= singular_threshold:
+            if factor is None or not self.sigma_min >= singular_threshold:
                 self.singular = True
-                inverse = _inverse_spd(A + (damping**2 + 1e-300) * np.eye(A.shape[0]))
-                if inverse is None:  # not even damping helps (NaN input): stay finite
-                    inverse = (np.zeros_like(A), 0.0, 0.0)
-        self.A_inv = inverse[0]
-        #: det(A) of the factorized (damped, when singular) matrix
-        self.det = inverse[2]
+                factor = _factor_spd(A + (damping**2 + 1e-300) * np.eye(A.shape[0]))
+                if factor is None:  # not even damping helps (NaN input): stay finite
+                    factor = _SPDFactor(np.zeros_like(A), None, 0.0, 0.0)
+        self.factor = factor
+
+    @property
+    def A_inv(self) -> np.ndarray:
+        """:math:`A^{-1} = (J W^{-1} J^T)^{-1}` (damped when singular)."""
+        return self.factor.inverse()
+
+    @property
+    def det(self) -> float:
+        """:math:`\\det A` of the factorized (damped, when singular) matrix."""
+        return self.factor.det
+
+    def solve_gram(self, y: np.ndarray) -> np.ndarray:
+        """:math:`A^{-1} y` (vector or matrix ``y``) with the stored factorization."""
+        return self.factor.solve(y)
 
     def apply(self, y: np.ndarray) -> np.ndarray:
         """:math:`J_W^+ y`."""
-        return self.WJt.dot(self.A_inv.dot(y))
+        return self.WJt.dot(self.factor.solve(y))
 
     def nullspace(self, z: np.ndarray) -> np.ndarray:
         """:math:`(I - J_W^+ J) z`: the part of ``z`` that moves no task coordinate."""
-        return z - self.WJt.dot(self.A_inv.dot(self.J.dot(z)))
+        return z - self.WJt.dot(self.factor.solve(self.J.dot(z)))
 
     def solve(self, y: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
         """:math:`J_W^+ y + (I - J_W^+ J) z` with one product chain."""
         if z is None:
             return self.apply(y)
-        return z + self.WJt.dot(self.A_inv.dot(y - self.J.dot(z)))
+        return z + self.WJt.dot(self.factor.solve(y - self.J.dot(z)))
 
     def matrix(self) -> np.ndarray:
         """:math:`J_W^+` as an (n, m) array."""

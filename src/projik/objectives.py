@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidParameter
-from .laws import WeightedPseudoInverse, _inverse_spd
+from .laws import WeightedPseudoInverse
 from .robot import KinematicState, Robot
 
 OBJECTIVES = ("manipulability", "joint-limits", "obstacle", "none")
@@ -66,17 +66,15 @@ class Manipulability(Objective):
     def evaluate(self, robot, state, pinv=None):
         m = self.rows
         J = state.jacobian[:m]
-        if (pinv is not None and pinv.W_inv is None and not pinv.singular
+        if not (pinv is not None and pinv.W_inv is None and not pinv.singular
                 and pinv.J.shape[0] == m):
-            A_inv, det = pinv.A_inv, pinv.det
-        else:
-            inverse = _inverse_spd(J.dot(J.T))
-            if inverse is None:  # singular: phi = 0, no usable gradient
-                return 0.0, np.zeros(J.shape[1])
-            A_inv, det = inverse[0], inverse[2]
+            pinv = WeightedPseudoInverse(J, None, singular_threshold=0.0)
+        det = pinv.det
+        if pinv.singular or not det > 0.0:  # singular: phi = 0, no usable gradient
+            return 0.0, np.zeros(J.shape[1])
         phi = math.sqrt(det)
         # d phi / dq_k = phi tr(A^-1 dJ_k J^T) = phi sum_{r,i} [A^-1 J]_{ri} dJ_{ri}/dq_k
-        grad = robot.hessian_contraction(state, A_inv.dot(J))
+        grad = robot.hessian_contraction(state, pinv.solve_gram(J))
         grad *= phi
         return phi, grad
 
