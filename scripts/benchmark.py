@@ -54,10 +54,12 @@ timed on its own with :func:`time.perf_counter_ns`:
   loop stop evaluating the objective once per step, the stamps no longer match the steps:
   the median then falls back to the loop's mean and the p95 is null, with a note.
 
-``us_per_step_median`` and ``us_per_step_p95`` are over the per-step samples of all timed
-runs together; ``us_per_step_mean`` is the mean cost of the loop (for projik
-``TrackingResult.us_per_step``, median over the runs). The garbage collector stays on (it is
-part of what a step costs) and BLAS runs on one thread (set below, before numpy loads).
+``us_per_step_median`` is the median over the timed runs of each run's per-step median (a
+burst of load on a shared machine spoils one run, not the row); ``us_per_step_p95`` is over
+the per-step samples of all timed runs together; ``us_per_step_mean`` is the mean cost of
+the loop (for projik ``TrackingResult.us_per_step``, median over the runs). The garbage
+collector stays on (it is part of what a step costs) and BLAS runs on one thread (set below,
+before numpy loads).
 ``max_position_error_m`` is :math:`\\max_k \\lVert x_d(t_k) - x(q_k)\\rVert` over the run.
 
 ``--steps N`` runs every path in N steps of 1 ms. Below 5000 the line is shortened to
@@ -99,7 +101,7 @@ from projik.trajectories import POINT_A, POINT_B, Trajectory, make_trajectory  #
 DT = 1e-3                       # s, every row
 FULL_STEPS = 5000               # the paper's 5 s path at 1 ms
 QUICK_STEPS = 300
-FULL_REPEATS = 5
+FULL_REPEATS = 7
 QUICK_REPEATS = 2
 ALPHA = 1.0                     # gain of the objective gradient, projik's default
 PANDA_OFFSET = (0.0, 0.25, 0.25)    # m, end minus start of the Panda's line
@@ -233,8 +235,10 @@ def _timing(samples_ns: list[np.ndarray], means_us: list[float]) -> Timing:
     mean = float(np.median(means_us)) if means_us else None
     if not pooled.size:
         return Timing(mean, None, mean, 0)
-    median, p95 = np.percentile(pooled, [50, 95])
-    return Timing(float(median), float(p95), mean, int(pooled.size))
+    # median of the runs' medians: a burst of load on a shared machine spoils a run, not
+    # the row; the p95 is over all the steps
+    median = float(np.median([np.median(s) for s in samples_ns])) / 1e3
+    return Timing(median, float(np.percentile(pooled, 95)), mean, int(pooled.size))
 
 
 class _StampedManipulability(Manipulability):
@@ -272,8 +276,8 @@ def time_projik(case: Case, config: TrackingConfig, repeats: int,
             hooked = False
     if not hooked:
         timing = _timing([], means)
-        timing.note = ("the loop no longer asks for one target per step: median is the "
-                       "loop's mean, no p95")
+        timing.note = ("the loop no longer evaluates the objective once per step: median "
+                       "is the loop's mean, no p95")
         return timing, summary, q_start
     return _timing(samples, means), summary, q_start
 
