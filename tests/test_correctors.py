@@ -8,7 +8,6 @@ solution in the metric Q, and leave an already feasible velocity alone."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from projik.correctors import (
     MAX_ITERATIONS,
@@ -21,25 +20,10 @@ from projik.correctors import (
     task_error,
 )
 from projik.laws import WeightedPseudoInverse
-from projik.robot import Robot, load_robot
+from projik.robot import Robot
 
 SCALES = (1e-3, 1e-2, 1e-1)  # norm of the perturbation of q* off the manifold [rad]
 N_CONFIGS = 4
-
-
-@pytest.fixture(scope="module")
-def cobot7() -> Robot:
-    return load_robot("cobot7")
-
-
-@pytest.fixture(scope="module")
-def panda() -> Robot:
-    return load_robot("panda")
-
-
-@pytest.fixture(params=["cobot7", "panda"])
-def robot(request) -> Robot:
-    return request.getfixturevalue(request.param)
 
 
 def _configs(robot: Robot, seed: int, n: int = N_CONFIGS) -> np.ndarray:

@@ -18,25 +18,10 @@ from projik.laws import (
     velocity_law,
     weighted_pseudoinverse,
 )
-from projik.robot import Robot, load_robot
+from projik.robot import Robot
 
 N_CONFIGS = 6
 TASK_ROWS = {"position": 3, "pose": 6}
-
-
-@pytest.fixture(scope="module")
-def cobot7() -> Robot:
-    return load_robot("cobot7")
-
-
-@pytest.fixture(scope="module")
-def panda() -> Robot:
-    return load_robot("panda")
-
-
-@pytest.fixture(params=["cobot7", "panda"])
-def robot(request) -> Robot:
-    return request.getfixturevalue(request.param)
 
 
 def _configs(robot: Robot, seed: int, n: int = N_CONFIGS) -> np.ndarray:

@@ -21,26 +21,11 @@ from projik.objectives import (
     make_objective,
     manipulability,
 )
-from projik.robot import Robot, load_robot
+from projik.robot import Robot
 
 H = 1e-6  # central-difference step [rad]
 GRAD_RTOL = 1e-6  # |grad - grad_fd| <= GRAD_RTOL * max(|grad|, 1)
 N_CONFIGS = 5
-
-
-@pytest.fixture(scope="module")
-def cobot7() -> Robot:
-    return load_robot("cobot7")
-
-
-@pytest.fixture(scope="module")
-def panda() -> Robot:
-    return load_robot("panda")
-
-
-@pytest.fixture(params=["cobot7", "panda"])
-def robot(request) -> Robot:
-    return request.getfixturevalue(request.param)
 
 
 def _configs(robot: Robot, seed: int, n: int = N_CONFIGS) -> np.ndarray:

@@ -25,17 +25,11 @@ from projik.plots import (
     objective_label,
     write_figures,
 )
-from projik.robot import load_robot
 from projik.tracking import TrackingConfig, track
 from projik.trajectories import make_trajectory
 
 OBSTACLE = Sphere((0.40, 0.0, 0.52), 0.06)
 TITLE = "cobot7, linear path, velocity level, W = I"
-
-
-@pytest.fixture(scope="module")
-def cobot7():
-    return load_robot("cobot7")
 
 
 @pytest.fixture(scope="module")

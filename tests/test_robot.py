@@ -16,21 +16,6 @@ FD_TOL = 1e-6
 N_CONFIGS = 10
 
 
-@pytest.fixture(scope="module")
-def cobot7() -> Robot:
-    return load_robot("cobot7")
-
-
-@pytest.fixture(scope="module")
-def panda() -> Robot:
-    return load_robot("panda")
-
-
-@pytest.fixture(params=["cobot7", "panda"])
-def robot(request) -> Robot:
-    return request.getfixturevalue(request.param)
-
-
 def _configs(robot: Robot, seed: int, n: int = N_CONFIGS) -> np.ndarray:
     rng = np.random.default_rng(seed)
     # Inside the limits, away from them so q +- h stays inside too.

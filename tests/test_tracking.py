@@ -12,7 +12,6 @@ import pytest
 from projik.cli import DEFAULT_OBSTACLES
 from projik.errors import InvalidParameter
 from projik.objectives import make_objective
-from projik.robot import Robot, load_robot
 from projik.tracking import (
     Tracker,
     TrackingConfig,
@@ -24,16 +23,6 @@ from projik.trajectories import LinearTrajectory, make_trajectory
 
 DT = 0.01
 EXACT = 1e-12  # [m], [m/s], [rad]: what the projections must hold
-
-
-@pytest.fixture(scope="module")
-def cobot7() -> Robot:
-    return load_robot("cobot7")
-
-
-@pytest.fixture(scope="module")
-def panda() -> Robot:
-    return load_robot("panda")
 
 
 def _run(robot, traj="linear", duration=1.0, objective="manipulability", obstacles=None,
