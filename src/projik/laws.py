@@ -32,8 +32,9 @@ SINGULAR_THRESHOLD = 1e-3
 DAMPING = 1e-2
 
 
-def _inverse_spd3(A: np.ndarray) -> tuple[list[list[float]], float, float] | None:
-    """Closed-form inverse of a symmetric 3x3 matrix, the trace of the inverse, and det.
+def _inverse_spd3(A: np.ndarray) -> tuple[list[float], float, float] | None:
+    """Closed-form inverse of a symmetric 3x3 matrix (row-major, flat), the trace of the
+    inverse, and det.
 
     ``None`` when it is not positive definite (det <= 0). Python floats: for a 3x3 this is
     several times cheaper than a call into LAPACK.
@@ -49,7 +50,7 @@ def _inverse_spd3(A: np.ndarray) -> tuple[list[list[float]], float, float] | Non
     m12 = b * c - a * e
     m22 = a * d - b * b
     r = 1.0 / det
-    inv = [[m00 * r, m01 * r, m02 * r], [m01 * r, m11 * r, m12 * r], [m02 * r, m12 * r, m22 * r]]
+    inv = [m00 * r, m01 * r, m02 * r, m01 * r, m11 * r, m12 * r, m02 * r, m12 * r, m22 * r]
     return inv, (m00 + m11 + m22) * r, det
 
 
@@ -105,7 +106,8 @@ def _factor_spd(A: np.ndarray) -> _SPDFactor | None:
         if result is None:
             return None
         inv, trace_inv, det = result
-        return _SPDFactor(np.array(inv), None, det, 1.0 / trace_inv)
+        # a flat list converts faster than a nested one
+        return _SPDFactor(np.array(inv).reshape(3, 3), None, det, 1.0 / trace_inv)
     if _LDLT is not None:  # Eigen's LDL^T through eigenpy: a few times cheaper than LAPACK
         ldlt = _LDLT(A)
         d = ldlt.vectorD().tolist()

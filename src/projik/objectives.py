@@ -45,7 +45,8 @@ class Objective:
         """``(phi, dphi/dq)`` at ``state``.
 
         ``pinv``, the unweighted pseudo-inverse of the task Jacobian at the same state when
-        the caller has it, lets an objective reuse its factorization.
+        the caller has it, lets an objective reuse its factorization. The gradient must be a
+        fresh array: the tracking loop scales it in place.
         """
         raise NotImplementedError
 

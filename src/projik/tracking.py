@@ -300,6 +300,9 @@ class Tracker:
         start_state = robot.kinematics(q_nominal)
         self.rotation = start_state.rotation.copy() if rows == 6 else None
         rotation = self.rotation
+        # per-step targets and rows made ahead, so that the loop only indexes lists
+        targets = [Target(x, rotation) for x in X_d]
+        xdot_rows, xddot_rows = list(Xdot_d), list(Xddot_d)
         acceleration = cfg.level == "acceleration"
         mass = cfg.weight == "mass"
         use_hessian = objective.needs_hessian
@@ -316,7 +319,7 @@ class Tracker:
         qddot = None
 
         t0 = time.perf_counter()
-        proj = project_coordinates(robot, q_nominal, Target(X_d[0], rotation), None, tol,
+        proj = project_coordinates(robot, q_nominal, targets[0], None, tol,
                                    max(100, max_it), start_state)
         status, message, count = "ok", "", 0
         if not proj.converged:
@@ -346,14 +349,16 @@ class Tracker:
                         clearances.append(scene.closest(robot).distance)
                 if acceleration:
                     # velocity projection (16); the start velocity is always projected
-                    qdot = (pinv.solve(Xdot_d[k], qdot_star) if project_v or k == 0
+                    qdot = (pinv.solve(xdot_rows[k], qdot_star) if project_v or k == 0
                             else qdot_star)
                     jdot_qdot = robot.jdot_qdot_state(state, qdot)
-                    z0 = alpha * grad - kd * qdot
-                    qddot = pinv.solve(Xddot_d[k] - jdot_qdot[:rows], z0)    # law (8)
+                    grad *= alpha
+                    grad -= kd * qdot  # z0 = alpha dphi/dq - kd qdot, in place
+                    qddot = pinv.solve(xddot_rows[k] - jdot_qdot[:rows], grad)   # law (8)
                 else:
                     # law (6); it is itself the W-metric velocity projection (16) of z0
-                    qdot = pinv.solve(Xdot_d[k], alpha * grad)
+                    grad *= alpha  # z0 = alpha dphi/dq (9), in place
+                    qdot = pinv.solve(xdot_rows[k], grad)
                 record.append((q, qdot, qddot, state.position, J, state.rotation, phi,
                                iterations, pinv.singular))
                 count = k + 1
@@ -368,7 +373,7 @@ class Tracker:
                     q_star = q + h * qdot
                 # -- project onto the manifolds at t_{k+1}
                 if project_q:
-                    proj = project_coordinates(robot, q_star, Target(X_d[k + 1], rotation),
+                    proj = project_coordinates(robot, q_star, targets[k + 1],
                                                W_inv, tol, max_it)
                     if not proj.converged:
                         status = "unreachable"
