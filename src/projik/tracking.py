@@ -30,7 +30,6 @@ from .correctors import (
     MAX_ITERATIONS,
     TOLERANCE,
     Target,
-    error_norm,
     project_coordinates,
 )
 from .errors import InvalidParameter
@@ -264,21 +263,6 @@ class Tracker:
         self.rows = 3 if config.task == "position" else 6
         self.rotation = None  # the held orientation, fixed at the start of run()
 
-    # ------------------------------------------------------------------ pieces
-    def target(self, t: float) -> tuple[Target, np.ndarray, np.ndarray]:
-        """Target and the desired task velocity [m/s] and acceleration [m/s^2] at ``t``."""
-        x, xdot, xddot = self.trajectory.sample(t)
-        if self.rows == 6:
-            zero = np.zeros(3)
-            xdot = np.concatenate((xdot, zero))
-            xddot = np.concatenate((xddot, zero))
-        return Target(x, self.rotation), xdot, xddot
-
-    def _weight_inverse(self, q: np.ndarray) -> np.ndarray | None:
-        if self.config.weight == "identity":
-            return None
-        return self.robot.inverse_mass_matrix(q)
-
     # --------------------------------------------------------------------- run
     def run(self, q_start: np.ndarray | None = None) -> TrackingResult:
         """Track the whole trajectory; stops early (status ``unreachable``) when a
@@ -394,10 +378,7 @@ class Tracker:
         if status == "ok" and history.singular.any():
             status = "singular"
             message = f"the damped fallback was used at {int(history.singular.sum())} steps"
-        steps_done = max(count - 1, 0) if status != "unreachable" else count
-        if status == "unreachable" and count == 0:
-            steps_done = 0
-        return TrackingResult(history, status, message, cfg, steps_done,
+        return TrackingResult(history, status, message, cfg, max(count - 1, 0),
                               time.perf_counter() - t0, objective.name, robot.lower,
                               robot.upper, loop_time)
 
@@ -450,10 +431,4 @@ def track(robot: Robot, trajectory: Trajectory, config: TrackingConfig | None = 
         q_start)
 
 
-def orientation_angle(R_desired: np.ndarray, R: np.ndarray) -> float:
-    """Angle of :math:`R_d R^T` [rad]."""
-    return float(np.linalg.norm(pin.log3(R_desired @ R.T)))
-
-
-__all__ = ["TrackingConfig", "TrackingHistory", "TrackingResult", "Tracker", "track",
-           "error_norm", "orientation_angle"]
+__all__ = ["TrackingConfig", "TrackingHistory", "TrackingResult", "Tracker", "track"]
