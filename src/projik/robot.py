@@ -215,7 +215,8 @@ class Robot:
         """Forward kinematics, world-aligned Jacobian and, optionally, its Hessian, at ``q``.
 
         One pass of Pinocchio's ``computeJointJacobians`` (which includes the forward
-        kinematics); ``hessian=True`` adds ``computeJointKinematicHessians``.
+        kinematics); ``hessian=True`` adds ``computeJointKinematicHessians``. This is the hot
+        path: ``q`` is not validated here (the other methods check its shape).
         """
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
