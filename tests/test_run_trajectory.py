@@ -4,7 +4,6 @@ errors, and the files it writes (summary.json, trajectory.csv)."""
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import subprocess
 import sys
@@ -24,16 +23,6 @@ SUMMARY_KEYS = ("robot", "traj", "level", "weight", "objective", "projection", "
                 "max_velocity_residual", "min_manipulability", "min_joint_limit_margin_rad",
                 "min_obstacle_clearance_m", "max_projection_iterations", "wall_time_s",
                 "us_per_step")
-
-
-def _missing_output_flags() -> list[str]:
-    """Skip the figures / the offline animation only while their module does not exist yet."""
-    flags = []
-    if importlib.util.find_spec("projik.plots") is None:
-        flags.append("--no-plots")
-    if importlib.util.find_spec("projik.viewer") is None:
-        flags.append("--no-html")
-    return flags
 
 
 def _run(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -60,7 +49,7 @@ def _assert_one_error_line(proc: subprocess.CompletedProcess) -> str:
 def default_run(tmp_path_factory):
     """``scripts/run_trajectory.py --traj linear``: the full 5 s at dt = 1 ms."""
     out = tmp_path_factory.mktemp("linear")
-    proc = _run("--traj", "linear", "--out", str(out), *_missing_output_flags(), cwd=out)
+    proc = _run("--traj", "linear", "--out", str(out), cwd=out)
     return proc, out
 
 
@@ -72,10 +61,9 @@ def test_default_run_succeeds(default_run):
     assert (out / "summary.json").is_file()
     assert (out / "trajectory.csv").is_file()
     assert not list(out.glob("*.tmp"))  # the atomic writers left nothing behind
-    if "--no-html" not in _missing_output_flags():
-        assert (out / "animation.html").stat().st_size > 0
-    if "--no-plots" not in _missing_output_flags():
-        assert list(out.glob("*.png"))
+    assert (out / "animation.html").stat().st_size > 0
+    assert sorted(p.name for p in out.glob("*.png")) == [
+        "configuration.png", "error.png", "joints.png", "objective.png"]
 
 
 def test_default_run_summary(default_run):
@@ -128,7 +116,7 @@ def test_short_curve_run_at_the_acceleration_level_with_the_mass_weight(tmp_path
     out = tmp_path / "curve"
     proc = _run("--traj", "curve", "--level", "acceleration", "--weight", "mass",
                 "--duration", "1", "--dt", "0.01", "--out", str(out),
-                *_missing_output_flags(), cwd=tmp_path)
+                cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     s = json.loads((out / "summary.json").read_text())
     assert (s["traj"], s["level"], s["weight"]) == ("curve", "acceleration", "mass")
@@ -152,7 +140,7 @@ def test_short_curve_run_at_the_acceleration_level_with_the_mass_weight(tmp_path
 ])
 def test_readme_commands(tmp_path, args):
     out = tmp_path / "out"
-    proc = _run(*args, "--out", str(out), *_missing_output_flags(), cwd=tmp_path)
+    proc = _run(*args, "--out", str(out), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "ok", s["message"]
@@ -173,7 +161,7 @@ def test_readme_commands(tmp_path, args):
 def test_unreachable_end_stops_with_the_history_so_far(tmp_path):
     out = tmp_path / "far"
     proc = _run("--traj", "linear", "--end", "3,0,0", "--out", str(out),
-                *_missing_output_flags(), cwd=tmp_path)
+                cwd=tmp_path)
     assert proc.returncode == 1, proc.stderr
     line = _assert_one_error_line(proc)
     assert "out of reach" in line
@@ -219,3 +207,18 @@ def test_help_lists_the_flags(tmp_path):
                  "--no-html", "--viz"):
         assert flag in proc.stdout, flag
     assert "linear" in proc.stdout and "curve" in proc.stdout
+
+
+# ------------------------------------------------------------------------ live viewer
+def test_viz_plays_and_exits_without_a_terminal(tmp_path):
+    """``--viz`` with no terminal on stdin plays at once, prints the URL and shuts down."""
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), "--duration", "0.2", "--dt", "0.01", "--viz",
+         "--speed", "20", "--no-plots", "--no-html", "--out", str(tmp_path)],
+        cwd=tmp_path, capture_output=True, text=True, timeout=TIMEOUT,
+        stdin=subprocess.DEVNULL)
+    assert proc.returncode == 0, proc.stderr
+    urls = [line for line in proc.stdout.splitlines() if line.startswith("meshcat: http://")]
+    assert len(urls) == 1, proc.stdout
+    assert "127.0.0.1" in urls[0] or "localhost" in urls[0]
+    assert "Traceback" not in proc.stderr
