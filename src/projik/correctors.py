@@ -131,6 +131,13 @@ class VelocityProjection:
     converged: bool
 
 
+def projected_velocity(pinv: WeightedPseudoInverse, qdot_star: np.ndarray,
+                       xdot: np.ndarray) -> np.ndarray:
+    """The joint velocity of :func:`project_velocity` alone, without the residual check
+    (the tracking loop derives its residuals afterwards, for the whole run at once)."""
+    return pinv.solve(xdot, qdot_star)
+
+
 def project_velocity(pinv: WeightedPseudoInverse, qdot_star: np.ndarray,
                      xdot: np.ndarray) -> VelocityProjection:
     """Velocity projection (15-16): nearest :math:`\\dot q` to :math:`\\dot q^*` with
@@ -147,7 +154,7 @@ def project_velocity(pinv: WeightedPseudoInverse, qdot_star: np.ndarray,
         qdot_star: Integrated joint velocity [rad/s].
         xdot: Desired task velocity [m/s] (and [rad/s]).
     """
-    qdot = pinv.solve(xdot, qdot_star)
+    qdot = projected_velocity(pinv, qdot_star, xdot)
     r = pinv.J.dot(qdot) - xdot
     residual = float(np.sqrt(r @ r))
     scale = 1.0 + float(np.sqrt(xdot @ xdot))

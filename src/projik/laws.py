@@ -61,16 +61,6 @@ def _identity(m: int) -> np.ndarray:
     return identity
 
 
-def _inverse_spd(A: np.ndarray) -> tuple[np.ndarray, float, float] | None:
-    """Inverse of a small symmetric positive definite matrix, the trace of the inverse and
-    the determinant; ``None`` when ``A`` is not positive definite."""
-    factor = _factor_spd(A)
-    if factor is None:
-        return None
-    inv = factor.inverse()
-    return inv, sum(inv.diagonal().tolist()), factor.det
-
-
 class _SPDFactor:
     """A factorized small SPD matrix: closed-form inverse (3x3) or Eigen's LDL^T.
 

@@ -271,12 +271,6 @@ class Robot:
         """``H[:, i, k] = d J[:, i] / d q_k`` of the (6, n) world-aligned Jacobian."""
         return self.kinematics(self._check_q(q), hessian=True).hessian.copy()
 
-    def jdot_qdot_state(self, state: KinematicState, qdot: np.ndarray) -> np.ndarray:
-        """:math:`\\dot J \\dot q` (6,) at ``state.q``: the hot-path form of :meth:`jdot_qdot`."""
-        pin.forwardKinematics(self.model, self.data, state.q, qdot, self._zero_v)
-        return pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id,
-                                                 _LWA).vector
-
     def jdot_qdot(self, q, qdot, task: str = "pose") -> np.ndarray:
         """:math:`\\dot J(q, \\dot q)\\, \\dot q` of the world-aligned Jacobian (eq. 5).
 
@@ -284,10 +278,14 @@ class Robot:
         acceleration: linear part [m/s^2], angular part [rad/s^2].
         """
         _check_task(task)
-        q, qdot = self._check_q(q), self._check_q(qdot)
-        pin.forwardKinematics(self.model, self.data, q, qdot, np.zeros(self.model.nv))
-        a = pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id, _LWA)
-        return a.linear.copy() if task == "position" else a.vector.copy()
+        a = self.jdot_qdot_unchecked(self._check_q(q), self._check_q(qdot))
+        return a[:3].copy() if task == "position" else a
+
+    def jdot_qdot_unchecked(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
+        """:meth:`jdot_qdot` of the pose rows, (6,), without validating the inputs (hot path)."""
+        pin.forwardKinematics(self.model, self.data, q, qdot, self._zero_v)
+        return pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id,
+                                                 _LWA).vector
 
     def jacobian_time_variation(self, q, qdot, task: str = "pose") -> np.ndarray:
         """:math:`\\dot J(q, \\dot q)` of the world-aligned frame Jacobian."""

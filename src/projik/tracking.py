@@ -31,9 +31,16 @@ from .correctors import (
     TOLERANCE,
     Target,
     project_coordinates,
+    projected_velocity,
 )
 from .errors import InvalidParameter
-from .laws import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse
+from .laws import (
+    DAMPING,
+    SINGULAR_THRESHOLD,
+    WeightedPseudoInverse,
+    acceleration_law,
+    velocity_law,
+)
 from .objectives import NoObjective, Objective, ObstacleDistance, ObstacleScene, Sphere
 from .robot import TASKS, Robot
 from .trajectories import Trajectory
@@ -261,7 +268,6 @@ class Tracker:
         self.scene = scene if scene is not None else (
             ObstacleScene(robot, self.obstacles) if self.obstacles else None)
         self.rows = 3 if config.task == "position" else 6
-        self.rotation = None  # the held orientation, fixed at the start of run()
 
     # --------------------------------------------------------------------- run
     def run(self, q_start: np.ndarray | None = None) -> TrackingResult:
@@ -282,8 +288,8 @@ class Tracker:
             Xddot_d = np.hstack((Xddot_d, np.zeros((steps + 1, 3))))
         q_nominal = robot.nominal if q_start is None else np.asarray(q_start, float)
         start_state = robot.kinematics(q_nominal)
-        self.rotation = start_state.rotation.copy() if rows == 6 else None
-        rotation = self.rotation
+        # the pose task holds the orientation of the start posture
+        rotation = start_state.rotation.copy() if rows == 6 else None
         # per-step targets and rows made ahead, so that the loop only indexes lists
         targets = [Target(x, rotation) for x in X_d]
         xdot_rows, xddot_rows = list(Xdot_d), list(Xddot_d)
@@ -333,16 +339,16 @@ class Tracker:
                         clearances.append(scene.closest(robot).distance)
                 if acceleration:
                     # velocity projection (16); the start velocity is always projected
-                    qdot = (pinv.solve(xdot_rows[k], qdot_star) if project_v or k == 0
-                            else qdot_star)
-                    jdot_qdot = robot.jdot_qdot_state(state, qdot)
+                    qdot = (projected_velocity(pinv, qdot_star, xdot_rows[k])
+                            if project_v or k == 0 else qdot_star)
+                    jdot_qdot = robot.jdot_qdot_unchecked(q, qdot)[:rows]
                     grad *= alpha
                     grad -= kd * qdot  # z0 = alpha dphi/dq - kd qdot, in place
-                    qddot = pinv.solve(xddot_rows[k] - jdot_qdot[:rows], grad)   # law (8)
+                    qddot = acceleration_law(pinv, xddot_rows[k], jdot_qdot, grad)
                 else:
                     # law (6); it is itself the W-metric velocity projection (16) of z0
                     grad *= alpha  # z0 = alpha dphi/dq (9), in place
-                    qdot = pinv.solve(xdot_rows[k], grad)
+                    qdot = velocity_law(pinv, xdot_rows[k], grad)
                 record.append((q, qdot, qddot, state.position, J, state.rotation, phi,
                                iterations, pinv.singular))
                 count = k + 1
