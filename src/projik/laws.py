@@ -15,16 +15,16 @@ from __future__ import annotations
 
 import functools
 import math
+import struct
 
 import numpy as np
 
 try:  # eigenpy comes with Pinocchio
     from eigenpy import LDLT as _LDLT
-    from eigenpy import ComputationInfo as _ComputationInfo
-
-    _SUCCESS = _ComputationInfo.Success
 except ImportError:  # pragma: no cover
     _LDLT = None
+
+_PACK9 = struct.Struct("9d").pack
 
 #: Default threshold on the smallest singular value of J [m/rad for position rows].
 SINGULAR_THRESHOLD = 1e-3
@@ -32,9 +32,8 @@ SINGULAR_THRESHOLD = 1e-3
 DAMPING = 1e-2
 
 
-def _inverse_spd3(A: np.ndarray) -> tuple[list[float], float, float] | None:
-    """Closed-form inverse of a symmetric 3x3 matrix (row-major, flat), the trace of the
-    inverse, and det.
+def _inverse_spd3(A: np.ndarray) -> tuple[np.ndarray, float, float] | None:
+    """Closed-form inverse of a symmetric 3x3 matrix, the trace of the inverse, and det.
 
     ``None`` when it is not positive definite (det <= 0). Python floats: for a 3x3 this is
     several times cheaper than a call into LAPACK.
@@ -50,7 +49,9 @@ def _inverse_spd3(A: np.ndarray) -> tuple[list[float], float, float] | None:
     m12 = b * c - a * e
     m22 = a * d - b * b
     r = 1.0 / det
-    inv = [m00 * r, m01 * r, m02 * r, m01 * r, m11 * r, m12 * r, m02 * r, m12 * r, m22 * r]
+    # packed bytes convert to an array faster than a list does; the array is read-only
+    inv = np.frombuffer(_PACK9(m00 * r, m01 * r, m02 * r, m01 * r, m11 * r, m12 * r,
+                               m02 * r, m12 * r, m22 * r)).reshape(3, 3)
     return inv, (m00 + m11 + m22) * r, det
 
 
@@ -62,9 +63,12 @@ def _identity(m: int) -> np.ndarray:
 
 
 class _SPDFactor:
-    """A factorized small SPD matrix: closed-form inverse (3x3) or Eigen's LDL^T.
+    """A factorized small SPD matrix :math:`A`: its closed-form inverse (3x3) or Eigen's
+    :math:`LDL^T` (other sizes).
 
     Attributes:
+        inv: :math:`A^{-1}`, or ``None`` until :meth:`inverse` is called (LDLT).
+        ldlt: The LDLT factorization, or ``None`` (3x3).
         det: Determinant.
         lambda_min_bound: A lower bound on the smallest eigenvalue, free to compute:
             ``1 / tr(A^-1)`` (3x3) or ``det ((m-1)/tr A)^(m-1)`` (AM-GM on the others).
@@ -96,15 +100,14 @@ def _factor_spd(A: np.ndarray) -> _SPDFactor | None:
         if result is None:
             return None
         inv, trace_inv, det = result
-        # a flat list converts faster than a nested one
-        return _SPDFactor(np.array(inv).reshape(3, 3), None, det, 1.0 / trace_inv)
+        return _SPDFactor(inv, None, det, 1.0 / trace_inv)
     if _LDLT is not None:  # Eigen's LDL^T through eigenpy: a few times cheaper than LAPACK
         ldlt = _LDLT(A)
         d = ldlt.vectorD().tolist()
-        if ldlt.info() != _SUCCESS or not min(d) > 0.0:
+        if not min(d) > 0.0:  # also false for NaN: no need to ask info()
             return None
         det = math.prod(d)
-        trace = sum(A.diagonal().tolist())
+        trace = A.trace()
         bound = det * ((m - 1) / trace) ** (m - 1) if m > 1 else det
         return _SPDFactor(None, ldlt, det, bound)
     try:  # pragma: no cover
@@ -125,6 +128,12 @@ class WeightedPseudoInverse:
         J_W^+ = W^{-1} J^T (J W^{-1} J^T)^{-1}
 
     ``W = I`` gives the minimum-norm solution, ``W = M(q)`` the kinetic-energy-optimal one.
+    :math:`A = J W^{-1} J^T` is factorized once. :math:`(J_W^+)^T = A^{-1} J W^{-1}`
+    (attribute :attr:`Pt`) is formed from it the first time it pays: when the
+    pseudo-inverse is applied more than once (a law, a velocity projection, the
+    manipulability gradient); a single :meth:`apply` (a Newton step of the coordinate
+    projection) does without it. Products are written row-vector first (``y.dot(Pt)``), so
+    that no transposed copy is ever made.
 
     Args:
         J: Task Jacobian, shape (m, n).
@@ -134,18 +143,25 @@ class WeightedPseudoInverse:
             first (:math:`1/\\mathrm{tr}(A^{-1})` for 3 rows, :math:`\\det A\\,((m-1)/
             \\mathrm{tr} A)^{m-1}` otherwise); the eigenvalues are computed only when it fails.
         damping: :math:`\\lambda` of the damped fallback.
+
+    Attributes:
+        JW: :math:`J W^{-1}`, (m, n) (``J`` itself for W = I).
+        A: :math:`J W^{-1} J^T`, (m, m).
+        singular: Whether the damped fallback is in use.
+        sigma_min: Smallest singular value of :math:`J W^{-1/2}`, when it had to be computed.
     """
 
-    __slots__ = ("J", "W_inv", "WJt", "A", "factor", "singular", "sigma_min")
+    __slots__ = ("J", "W_inv", "JW", "A", "factor", "_Pt", "singular", "sigma_min")
 
     def __init__(self, J: np.ndarray, W_inv: np.ndarray | None = None,
                  singular_threshold: float = SINGULAR_THRESHOLD, damping: float = DAMPING):
         self.J = J
         self.W_inv = W_inv
-        self.WJt = J.T if W_inv is None else W_inv.dot(J.T)
-        self.A = A = J.dot(self.WJt)
+        self.JW = JW = J if W_inv is None else J.dot(W_inv)
+        self.A = A = JW.dot(J.T)
         self.singular = False
         self.sigma_min = None  # only computed when the free bound cannot rule it out
+        self._Pt = None
         factor = _factor_spd(A)
         if factor is None or not factor.lambda_min_bound >= singular_threshold**2:
             eig = np.linalg.eigvalsh(A) if np.all(np.isfinite(A)) else np.zeros(1)
@@ -156,6 +172,23 @@ class WeightedPseudoInverse:
                 if factor is None:  # not even damping helps (NaN input): stay finite
                     factor = _SPDFactor(np.zeros_like(A), None, 0.0, 0.0)
         self.factor = factor
+
+    @property
+    def Pt(self) -> np.ndarray:
+        """:math:`(J_W^+)^T = A^{-1} J W^{-1}`, (m, n), formed once from the factorization."""
+        if self._Pt is None:
+            self._Pt = self.factor.solve(self.JW)
+        return self._Pt
+
+    @property
+    def P(self) -> np.ndarray:
+        """:math:`J_W^+`, (n, m) (a transposed view of :attr:`Pt`)."""
+        return self.Pt.T
+
+    @property
+    def WJt(self) -> np.ndarray:
+        """:math:`W^{-1} J^T`, (n, m)."""
+        return self.JW.T
 
     @property
     def A_inv(self) -> np.ndarray:
@@ -173,25 +206,27 @@ class WeightedPseudoInverse:
 
     def apply(self, y: np.ndarray) -> np.ndarray:
         """:math:`J_W^+ y`."""
-        return self.WJt.dot(self.factor.solve(y))
+        if self._Pt is None:
+            return self.factor.solve(y).dot(self.JW)
+        return y.dot(self._Pt)
 
     def nullspace(self, z: np.ndarray) -> np.ndarray:
         """:math:`(I - J_W^+ J) z`: the part of ``z`` that moves no task coordinate."""
-        return z - self.WJt.dot(self.factor.solve(self.J.dot(z)))
+        return z - self.J.dot(z).dot(self.Pt)
 
     def solve(self, y: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
-        """:math:`J_W^+ y + (I - J_W^+ J) z` with one product chain."""
+        """:math:`J_W^+ y + (I - J_W^+ J) z = z + J_W^+ (y - J z)`."""
         if z is None:
-            return self.apply(y)
-        return z + self.WJt.dot(self.factor.solve(y - self.J.dot(z)))
+            return y.dot(self.Pt)
+        return (y - self.J.dot(z)).dot(self.Pt) + z
 
     def matrix(self) -> np.ndarray:
         """:math:`J_W^+` as an (n, m) array."""
-        return self.WJt @ self.A_inv
+        return self.P.copy()
 
     def nullspace_projector(self) -> np.ndarray:
         """:math:`N = I - J_W^+ J` as an (n, n) array (``J N = 0``, ``N N = N``)."""
-        return np.eye(self.J.shape[1]) - self.matrix() @ self.J
+        return np.eye(self.J.shape[1]) - self.P @ self.J
 
 
 def weighted_pseudoinverse(J: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:

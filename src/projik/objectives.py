@@ -41,12 +41,14 @@ class Objective:
     needs_hessian = False
 
     def evaluate(self, robot: Robot, state: KinematicState,
-                 pinv: WeightedPseudoInverse | None = None) -> tuple[float, np.ndarray]:
-        """``(phi, dphi/dq)`` at ``state``.
+                 pinv: WeightedPseudoInverse | None = None,
+                 scale: float = 1.0) -> tuple[float, np.ndarray]:
+        """``(phi, scale * dphi/dq)`` at ``state``.
 
         ``pinv``, the unweighted pseudo-inverse of the task Jacobian at the same state when
-        the caller has it, lets an objective reuse its factorization. The gradient must be a
-        fresh array: the tracking loop scales it in place.
+        the caller has it, lets an objective reuse its factorization. ``scale`` (e.g. the
+        gain :math:`\\alpha` of (9)) multiplies the gradient where it is cheapest. The
+        gradient is a fresh array: the tracking loop updates it in place.
         """
         raise NotImplementedError
 
@@ -64,7 +66,7 @@ class Manipulability(Objective):
         self.task = task
         self.rows = 3 if task == "position" else 6
 
-    def evaluate(self, robot, state, pinv=None):
+    def evaluate(self, robot, state, pinv=None, scale=1.0):
         m = self.rows
         J = state.jacobian[:m]
         if not (pinv is not None and pinv.W_inv is None and not pinv.singular
@@ -74,10 +76,9 @@ class Manipulability(Objective):
         if pinv.singular or not det > 0.0:  # singular: phi = 0, no usable gradient
             return 0.0, np.zeros(J.shape[1])
         phi = math.sqrt(det)
-        # d phi / dq_k = phi tr(A^-1 dJ_k J^T) = phi sum_{r,i} [A^-1 J]_{ri} dJ_{ri}/dq_k
-        grad = robot.hessian_contraction(state, pinv.solve_gram(J))
-        grad *= phi
-        return phi, grad
+        # d phi / dq_k = phi tr(A^-1 dJ_k J^T) = phi sum_{r,i} [A^-1 J]_{ri} dJ_{ri}/dq_k,
+        # and A^-1 J is (J^+)^T for W = I
+        return phi, robot.hessian_contraction(state, pinv.Pt, scale * phi)
 
 
 def manipulability(J: np.ndarray) -> float:
@@ -106,10 +107,13 @@ class JointLimitDistance(Objective):
                                    f"numbers, got {weights!r}")
         self.c_over_span2 = np.where(finite, c / span**2, 0.0)
 
-    def evaluate(self, robot, state, pinv=None):
+    def evaluate(self, robot, state, pinv=None, scale=1.0):
         dq = state.q - self.mean
         grad = -self.c_over_span2 * dq
-        return float(0.5 * (grad @ dq)), grad
+        phi = float(0.5 * (grad @ dq))
+        if scale != 1.0:
+            grad *= scale
+        return phi, grad
 
 
 @dataclass(frozen=True)
@@ -206,9 +210,9 @@ class ObstacleDistance(Objective):
             raise InvalidParameter("the obstacle objective needs at least one obstacle sphere")
         self.scene = ObstacleScene(robot, spheres)
 
-    def evaluate(self, robot, state, pinv=None):
+    def evaluate(self, robot, state, pinv=None, scale=1.0):
         c = self.scene.closest(robot)
-        grad = c.normal @ robot.point_jacobian(c.joint_id, c.point_robot)
+        grad = (scale * c.normal) @ robot.point_jacobian(c.joint_id, c.point_robot)
         return c.distance, grad
 
 
@@ -217,7 +221,7 @@ class NoObjective(Objective):
 
     name = "none"
 
-    def evaluate(self, robot, state, pinv=None):
+    def evaluate(self, robot, state, pinv=None, scale=1.0):
         return 0.0, np.zeros(robot.dof)
 
 

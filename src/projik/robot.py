@@ -43,21 +43,27 @@ class KinematicState:
         q: Configuration [rad].
         position: End-effector origin in the world [m], shape (3,).
         rotation: End-effector orientation in the world, shape (3, 3).
+        placement: End-effector placement, the (4, 4) homogeneous matrix that ``position``
+            and ``rotation`` view.
         jacobian: World-aligned frame Jacobian, shape (6, n): linear rows first.
         hessian_matrix: The kinematic Hessian of the world-aligned Jacobian as an (n, 6n)
             matrix, ``hessian_matrix[k, 6 i + r] = d J[r, i] / d q_k``, when requested (see
             :meth:`Robot.hessian_contraction`).
     """
 
-    __slots__ = ("q", "position", "rotation", "jacobian", "hessian_matrix", "_hessian")
+    __slots__ = ("q", "position", "placement", "jacobian", "hessian_matrix", "_hessian")
 
-    def __init__(self, q, position, rotation, jacobian, hessian_matrix=None):
+    def __init__(self, q, placement, jacobian, hessian_matrix=None):
         self.q = q
-        self.position = position
-        self.rotation = rotation
+        self.placement = placement  # the (4, 4) homogeneous matrix
+        self.position = placement[:3, 3]
         self.jacobian = jacobian
         self.hessian_matrix = hessian_matrix
         self._hessian = None
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return self.placement[:3, :3]
 
     def task_jacobian(self, task: str) -> np.ndarray:
         """The (3, n) position or (6, n) pose Jacobian."""
@@ -114,6 +120,7 @@ class Robot:
         self.package_dirs = list(package_dirs or [])
         self._zero_v = np.zeros(model.nv)
         self._upper = np.triu(np.ones((model.nv, model.nv), dtype=bool))
+        self._contraction: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.nominal = (np.array(nominal, dtype=float) if nominal is not None
                         else pin.neutral(model))
         if self.nominal.shape != (model.nq,):
@@ -222,7 +229,7 @@ class Robot:
         pin.computeJointJacobians(model, data, q)
         T = pin.updateFramePlacement(model, data, self.ee_frame_id).homogeneous  # a copy
         J = pin.getFrameJacobian(model, data, self.ee_frame_id, _LWA)
-        state = KinematicState(q, T[:3, 3], T[:3, :3], J)
+        state = KinematicState(q, T, J)
         if hessian:
             self.add_hessian(state)
         return state
@@ -238,18 +245,26 @@ class Robot:
         state.hessian_matrix = _hessian_matrix(raw)
         return state
 
-    def hessian_contraction(self, state: KinematicState, G: np.ndarray) -> np.ndarray:
-        """:math:`g_k = \\sum_{r,i} G_{ri}\\, \\partial J_{ri} / \\partial q_k` of the
-        world-aligned Jacobian (``G`` with 3 rows: the position rows; 6 rows: all of them).
+    def hessian_contraction(self, state: KinematicState, G: np.ndarray,
+                            scale: float = 1.0) -> np.ndarray:
+        """:math:`g_k = s \\sum_{r,i} G_{ri}\\, \\partial J_{ri} / \\partial q_k` of the
+        world-aligned Jacobian (``G`` with 3 rows: the position rows; 6 rows: all of them;
+        ``s`` = ``scale``), as a new array.
 
         The gradient of any scalar :math:`s(J(q))` is this with :math:`G = \\partial s /
         \\partial J`, e.g. the manipulability gradient (10). One matrix-vector product with
         the Hessian as stored, without forming the (6, n, n) tensor.
         """
-        n = G.shape[1]
-        buf = np.zeros((n, 6))
-        buf[:, : G.shape[0]] = G.T
-        return state.hessian_matrix.dot(buf.ravel())
+        rows = G.shape[0]
+        buffer = self._contraction.get(rows)
+        if buffer is None:  # (n, 6) zeros; only the first ``rows`` columns are ever written
+            full = np.zeros((self.model.nv, 6))
+            buffer = self._contraction[rows] = (full[:, :rows], full.reshape(-1))
+        buffer[0][:] = G.T
+        gradient = state.hessian_matrix.dot(buffer[1])
+        if scale != 1.0:
+            gradient *= scale
+        return gradient
 
     def ee_pose(self, q) -> pin.SE3:
         """End-effector placement in the world (eq. 2)."""
@@ -302,10 +317,11 @@ class Robot:
         return np.where(self._upper, M, M.T)  # CRBA fills the upper triangle
 
     def inverse_mass_matrix(self, q) -> np.ndarray:
-        """:math:`M(q)^{-1}`, symmetric, from Pinocchio's ``computeMinverse``."""
-        Minv = pin.computeMinverse(self.model, self.data, self._check_q(q))
-        # Pinocchio fills the upper triangle only; the lower one is scratch
-        return np.where(self._upper, Minv, Minv.T)
+        """:math:`M(q)^{-1}` [1/(kg m^2)], symmetric: CRBA, then Pinocchio's sparse
+        Cholesky factorization of :math:`M` and the inverse from it (a new array)."""
+        pin.crba(self.model, self.data, self._check_q(q))
+        pin.cholesky.decompose(self.model, self.data)
+        return pin.cholesky.computeMinv(self.model, self.data)
 
     def point_jacobian(self, joint_id: int, point) -> np.ndarray:
         """World (3, n) Jacobian of a point rigidly attached to joint ``joint_id``'s body.

@@ -325,8 +325,9 @@ class Tracker:
                 J = state.jacobian[:rows]
                 if use_hessian:
                     robot.add_hessian(state)
+                # z0 = alpha dphi/dq (9): the objective scales its fresh gradient by alpha
                 if mass:  # the objective and clearance read Pinocchio's data before M^-1
-                    phi, grad = objective.evaluate(robot, state)
+                    phi, z0 = objective.evaluate(robot, state, None, alpha)
                     if scene is not None:
                         clearances.append(scene.closest(robot).distance)
                     W_inv = robot.inverse_mass_matrix(q)
@@ -334,7 +335,7 @@ class Tracker:
                 else:
                     W_inv = None
                     pinv = WeightedPseudoInverse(J, None, threshold, damping)
-                    phi, grad = objective.evaluate(robot, state, pinv)
+                    phi, z0 = objective.evaluate(robot, state, pinv, alpha)
                     if scene is not None:
                         clearances.append(scene.closest(robot).distance)
                 if acceleration:
@@ -342,23 +343,21 @@ class Tracker:
                     qdot = (projected_velocity(pinv, qdot_star, xdot_rows[k])
                             if project_v or k == 0 else qdot_star)
                     jdot_qdot = robot.jdot_qdot_unchecked(q, qdot)[:rows]
-                    grad *= alpha
-                    grad -= kd * qdot  # z0 = alpha dphi/dq - kd qdot, in place
-                    qddot = acceleration_law(pinv, xddot_rows[k], jdot_qdot, grad)
+                    z0 -= kd * qdot  # z0 = alpha dphi/dq - kd qdot, in place
+                    qddot = acceleration_law(pinv, xddot_rows[k], jdot_qdot, z0)
                 else:
                     # law (6); it is itself the W-metric velocity projection (16) of z0
-                    grad *= alpha  # z0 = alpha dphi/dq (9), in place
-                    qdot = velocity_law(pinv, xdot_rows[k], grad)
-                record.append((q, qdot, qddot, state.position, J, state.rotation, phi,
+                    qdot = velocity_law(pinv, xdot_rows[k], z0)
+                record.append((q, qdot, qddot, state.position, J, state.placement, phi,
                                iterations, pinv.singular))
                 count = k + 1
                 if k == steps:
                     break
                 # -- integrate over dt
                 h = step_sizes[k]
-                if acceleration:
-                    q_star = q + h * qdot + (0.5 * h * h) * qddot
+                if acceleration:  # q + h qdot + h^2/2 qddot, written with qdot*
                     qdot_star = qdot + h * qddot
+                    q_star = q + (0.5 * h) * (qdot + qdot_star)
                 else:
                     q_star = q + h * qdot
                 # -- project onto the manifolds at t_{k+1}
@@ -413,7 +412,8 @@ class Tracker:
         gram = np.einsum("kij,klj->kil", J, J)
         manip = np.sqrt(np.clip(np.linalg.det(gram), 0.0, None)) if c else np.empty(0)
         if rows == 6:
-            angle = np.array([np.linalg.norm(pin.log3(rotation @ r[5].T)) for r in record])
+            angle = np.array([np.linalg.norm(pin.log3(rotation @ r[5][:3, :3].T))
+                              for r in record])
         else:
             angle = np.zeros(c)
         clearance = (np.array(clearances[:c]) if scene is not None
