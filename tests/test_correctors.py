@@ -8,6 +8,8 @@ solution in the metric Q, and leave an already feasible velocity alone."""
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
+import pytest
 
 from projik.correctors import (
     MAX_ITERATIONS,
@@ -15,6 +17,8 @@ from projik.correctors import (
     CoordinateProjection,
     Target,
     VelocityProjection,
+    _error_floats,
+    error_norm,
     project_coordinates,
     project_velocity,
     task_error,
@@ -188,3 +192,22 @@ def test_velocity_projection_leaves_a_feasible_velocity_unchanged(robot):
         result = project_velocity(pinv, feasible, xdot)
         np.testing.assert_allclose(result.qdot, feasible, rtol=0, atol=1e-12)
         assert result.residual <= 1e-12
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-12, 1e-7, 1e-6, 2e-6, 0.3, 1.5, 2.9, 3.05, np.pi - 1e-9])
+def test_error_floats_match_task_error(cobot7, angle):
+    """The Python-float error of the projection equals task_error (pin.log3) and its norm,
+    from zero rotation up to pi, where the two formulas for log3 hand over."""
+    rng = np.random.default_rng(7)
+    state = cobot7.kinematics(cobot7.nominal + rng.uniform(-0.5, 0.5, cobot7.dof))
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    rotation = pin.exp3(angle * axis) @ state.rotation
+    target = Target(state.position + rng.normal(scale=1e-3, size=3), rotation)
+    floats, residual = _error_floats(state, target)
+    exact = task_error(state, target)
+    assert np.allclose(floats, exact, rtol=1e-12, atol=1e-15)
+    assert residual == pytest.approx(error_norm(exact), rel=1e-12, abs=1e-15)
+    position_only = Target(target.position)
+    floats, residual = _error_floats(state, position_only)
+    assert np.allclose(floats, task_error(state, position_only), rtol=0, atol=1e-16)

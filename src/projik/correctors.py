@@ -9,7 +9,7 @@ the mass matrix), so the task error stays at machine precision instead of accumu
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -25,10 +25,20 @@ MAX_ITERATIONS = 20
 
 @dataclass(frozen=True, slots=True)
 class Target:
-    """A task-space target: position [m] and, for the pose task, orientation."""
+    """A task-space target: position [m] and, for the pose task, orientation.
+
+    It keeps its numbers as Python floats too, for :func:`task_residual`.
+    """
 
     position: np.ndarray
     rotation: np.ndarray | None = None
+    _floats: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        floats = tuple(np.asarray(self.position, float).tolist())
+        if self.rotation is not None:
+            floats += tuple(np.asarray(self.rotation, float).ravel().tolist())
+        object.__setattr__(self, "_floats", floats)
 
 
 def task_error(state: KinematicState, target: Target) -> np.ndarray:
@@ -47,6 +57,57 @@ def error_norm(error: np.ndarray) -> float:
     if len(e) == 3:
         return position
     return max(position, math.sqrt(e[3] * e[3] + e[4] * e[4] + e[5] * e[5]))
+
+
+#: Beyond this angle [rad] the rotation vector is left to ``pinocchio.log3``.
+_LOG3_PYTHON_MAX = 3.0
+
+
+def _error_floats(state: KinematicState, target: Target) -> tuple[list[float], float]:
+    """The task error as Python floats and its norm (:func:`error_norm`), in one pass.
+
+    Rotation: with :math:`E = R_d R^T` and :math:`s = (E - E^T)^\\vee = 2 \\sin\\theta\\, u`,
+    :math:`\\theta = \\operatorname{atan2}(\\lVert s\\rVert / 2, (\\operatorname{tr} E - 1)
+    / 2)`, accurate over :math:`[0, \\pi]`, and :math:`\\log E = \\theta / (2 \\sin\\theta)\\, s`
+    below ``_LOG3_PYTHON_MAX`` (``pinocchio.log3`` above, where :math:`\\sin\\theta` is
+    small). For the small vectors of the projection, Python floats are several times cheaper
+    than numpy calls.
+    """
+    t = target._floats
+    if len(t) == 3:
+        px, py, pz = state.position.tolist()
+        dx, dy, dz = t[0] - px, t[1] - py, t[2] - pz
+        return [dx, dy, dz], math.sqrt(dx * dx + dy * dy + dz * dz)
+    (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz), _ = (
+        state.placement.tolist())
+    x, y, z, a00, a01, a02, a10, a11, a12, a20, a21, a22 = t
+    dx, dy, dz = x - px, y - py, z - pz
+    # E_ij = sum_k Rd_ik R_jk
+    e01 = a00 * r10 + a01 * r11 + a02 * r12
+    e10 = a10 * r00 + a11 * r01 + a12 * r02
+    e02 = a00 * r20 + a01 * r21 + a02 * r22
+    e20 = a20 * r00 + a21 * r01 + a22 * r02
+    e12 = a10 * r20 + a11 * r21 + a12 * r22
+    e21 = a20 * r10 + a21 * r11 + a22 * r12
+    trace = (a00 * r00 + a01 * r01 + a02 * r02 + a10 * r10 + a11 * r11 + a12 * r12
+             + a20 * r20 + a21 * r21 + a22 * r22)
+    sx, sy, sz = e21 - e12, e02 - e20, e10 - e01
+    sin2 = math.sqrt(sx * sx + sy * sy + sz * sz)  # 2 sin(theta)
+    angle = math.atan2(0.5 * sin2, 0.5 * (trace - 1.0))
+    if angle < 1e-6:  # theta / (2 sin theta) = 1/2 + theta^2 / 12 + O(theta^4)
+        k = 0.5 + angle * angle / 12.0
+    elif angle < _LOG3_PYTHON_MAX:
+        k = angle / sin2
+    else:
+        w = pin.log3(target.rotation.dot(state.rotation.T)).tolist()
+        return [dx, dy, dz] + w, max(math.sqrt(dx * dx + dy * dy + dz * dz), angle)
+    return ([dx, dy, dz, k * sx, k * sy, k * sz],
+            max(math.sqrt(dx * dx + dy * dy + dz * dz), angle))
+
+
+def task_residual(state: KinematicState, target: Target) -> float:
+    """``error_norm(task_error(state, target))``, computed with Python floats."""
+    return _error_floats(state, target)[1]
 
 
 @dataclass(slots=True)
@@ -98,19 +159,17 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
     q = q_star
     if state is None:
         state = robot.kinematics(q)
-    error = task_error(state, target)
-    residual = error_norm(error)
+    error, residual = _error_floats(state, target)
     iterations = 0
-    while residual > tol and iterations < max_iterations:
-        J = state.jacobian[:rows]
-        rhs = error + J.dot(q - q_star) if iterations else error
+    while residual > tol and iterations < max_iterations and math.isfinite(residual):
+        J = state.jacobian if rows == 6 else state.jacobian[:3]
+        rhs = np.array(error)
+        if iterations:
+            rhs += J.dot(q - q_star)
         q = q_star + WeightedPseudoInverse(J, P_inv).apply(rhs)
         iterations += 1
         state = robot.kinematics(q)
-        error = task_error(state, target)
-        residual = error_norm(error)
-        if not math.isfinite(residual):
-            break
+        error, residual = _error_floats(state, target)
     return CoordinateProjection(q, iterations, residual, bool(residual <= tol), state)
 
 
