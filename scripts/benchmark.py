@@ -119,6 +119,8 @@ TARGETS = (  # (row, us per step at most): the project's goals, reported, not en
 )
 PINK_SPEEDUP_TARGET = 3.0
 PANDA_REFERENCE_ROW = "projik panda pose velocity/identity/both"
+#: pink row name -> {"ratios": pink / projik of each back-to-back pair, "median": ...}
+PAIRED: dict[str, dict] = {}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -493,8 +495,42 @@ def pink_rows(case: Case, q0: np.ndarray, repeats: int) -> list[dict]:
     return rows
 
 
+def paired_pink_ratios(case: Case, config: TrackingConfig, q0: np.ndarray,
+                       repeats: int) -> dict:
+    """pink / projik measured in pairs: ``repeats`` times, one projik run then one pink run
+    of each posture cost, back to back; the ratio of their per-step medians is taken
+    within each pair and the median of those ratios is reported.
+
+    A shared machine drifts between rows that are measured a minute apart; a pair sees
+    the same machine, so its ratio does not depend on that drift.
+    """
+    if pink_available():
+        return {}
+    from pink.exceptions import PinkError
+    from qpsolvers import QPError
+
+    rotation = case.robot.ee_pose(q0).rotation.copy()
+    trackers = {label: PinkTracker(case, rotation, cost)
+                for label, cost in PINK_POSTURE_COSTS.items()}
+    ratios: dict[str, list[float]] = {label: [] for label in trackers}
+    for _ in range(repeats):
+        projik_timing, _, _ = time_projik(case, config, 1)
+        for label, tracker in trackers.items():
+            try:
+                pink_timing, _ = time_loop(tracker, case, q0, 1)
+            except (PinkError, QPError):
+                continue
+            if projik_timing.median and pink_timing.median:
+                ratios[label].append(pink_timing.median / projik_timing.median)
+    return {f"pink {case.label} (posture cost {label})":
+            {"ratios": values, "median": float(np.median(values)) if values else None}
+            for label, values in ratios.items()}
+
+
 def run_benchmark(steps: int, repeats: int, progress=print) -> list[dict]:
-    """Measure every row; ``progress`` gets one line per row."""
+    """Measure every row; ``progress`` gets one line per row. The paired pink / projik
+    ratios land in :data:`PAIRED`."""
+    PAIRED.clear()
     cobot7 = load_robot("cobot7")
     panda = load_robot("panda")
     cases = [Case("cobot7 position", cobot7, "position", _line(POINT_A, POINT_B, steps), steps),
@@ -523,6 +559,9 @@ def run_benchmark(steps: int, repeats: int, progress=print) -> list[dict]:
         if case.task == "pose":
             for row in pink_rows(case, q_start, repeats):
                 add(row)
+            config = TrackingConfig(task="pose", level="velocity", weight="identity",
+                                    projection="both", alpha=ALPHA, dt=DT)
+            PAIRED.update(paired_pink_ratios(case, config, q_start, repeats))
 
     scaling = TrackingConfig(task="position", level="velocity", weight="identity",
                              projection="both", alpha=ALPHA, dt=DT)
@@ -604,8 +643,9 @@ def machine_facts(repeats: int, steps: int) -> dict:
     }
 
 
-def comparisons(records: list[dict]) -> dict:
-    """pink / projik on the Panda pose task, and the project's targets."""
+def comparisons(records: list[dict], paired: dict | None = None) -> dict:
+    """pink / projik on the Panda pose task (from the rows, and from the back-to-back pairs
+    of :func:`paired_pink_ratios`), and the project's targets."""
     by_name = {r["name"]: r for r in records}
     projik_us = (by_name.get(PANDA_REFERENCE_ROW) or {}).get("us_per_step_median")
     ratios = {}
@@ -618,11 +658,15 @@ def comparisons(records: list[dict]) -> dict:
         measured = (by_name.get(name) or {}).get("us_per_step_median")
         targets.append({"row": name, "us_per_step_at_most": limit, "measured": measured,
                         "met": measured is not None and measured <= limit})
-    first = ratios.get(f"pink panda pose (posture cost {next(iter(PINK_POSTURE_COSTS))})")
+    first_name = f"pink panda pose (posture cost {next(iter(PINK_POSTURE_COSTS))})"
+    first = (paired or {}).get(first_name, {}).get("median")
+    if first is None:
+        first = ratios.get(first_name)
     targets.append({"row": f"pink / {PANDA_REFERENCE_ROW}", "ratio_at_least":
                     PINK_SPEEDUP_TARGET, "measured": first,
                     "met": first is not None and first >= PINK_SPEEDUP_TARGET})
-    return {"pink_over_projik": {"projik_row": PANDA_REFERENCE_ROW, "ratios": ratios},
+    return {"pink_over_projik": {"projik_row": PANDA_REFERENCE_ROW, "ratios": ratios,
+                                 "paired": paired or {}},
             "targets": targets}
 
 
@@ -650,6 +694,10 @@ def report(summary: dict) -> str:
     ratios = summary["pink_over_projik"]
     for name, ratio in ratios["ratios"].items():
         lines.append(f"{name} / {ratios['projik_row']}: {_fmt(ratio, '.2f')}")
+    for name, pair in ratios.get("paired", {}).items():
+        lines.append(f"{name} / {ratios['projik_row']}, in {len(pair['ratios'])} back-to-back "
+                     f"pairs: median {_fmt(pair['median'], '.2f')} (pairs "
+                     f"{', '.join(format(r, '.2f') for r in pair['ratios'])})")
     for t in summary["targets"]:
         bound = (f"<= {t['us_per_step_at_most']:g} us" if "us_per_step_at_most" in t
                  else f">= {t['ratio_at_least']:g}x")
@@ -684,7 +732,7 @@ def main(argv=None) -> int:
         return 1
     if hasattr(os, "getloadavg"):  # other work on the machine during the run shows here
         machine["load_average_end"] = list(os.getloadavg())
-    summary = comparisons(records)
+    summary = comparisons(records, PAIRED)
     bench = {"machine": machine, "records": records, **summary}
     (out / "bench.json").write_text(json.dumps(bench, indent=2) + "\n")
     print()

@@ -11,6 +11,7 @@ import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from dh_models import REPO
 
@@ -127,6 +128,14 @@ def test_machine_facts_and_comparisons(quick):
             assert f"{name} / projik panda pose velocity/identity/both:" in stdout
     for name in EXPECTED:
         assert name in stdout
+    paired = bench["pink_over_projik"]["paired"]
+    installed = {name for name in ratios if ratios[name] is not None}
+    assert set(paired) == installed  # measured in pairs exactly when pink is there
+    for name, pair in paired.items():
+        assert len(pair["ratios"]) == machine["repeats"]
+        assert all(np.isfinite(r) and r > 0 for r in pair["ratios"])
+        assert pair["median"] == pytest.approx(float(np.median(pair["ratios"])))
+        assert f"{name} / projik panda pose velocity/identity/both, in 2 back-to-back" in stdout
 
 
 @pytest.mark.parametrize("args, fragment", [
