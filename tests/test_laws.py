@@ -37,7 +37,7 @@ def _configs(robot: Robot, seed: int, n: int = N_CONFIGS) -> np.ndarray:
 
 
 def _weights(robot: Robot, q: np.ndarray, weight: str):
-    """(W, W_inv) with W_inv from Pinocchio's computeMinverse, or (I, None)."""
+    """(W, W_inv) with W_inv from Pinocchio's Cholesky of M(q), or (I, None)."""
     if weight == "identity":
         return np.eye(robot.dof), None
     return robot.mass_matrix(q), robot.inverse_mass_matrix(q)
@@ -223,3 +223,26 @@ def test_threshold_decides_the_fallback(cobot7):
     # damped: no longer an exact right inverse, but close to it (lambda = 1e-2)
     residual = np.abs(J @ above.matrix() - np.eye(3)).max()
     assert 1e-6 < residual < 1e-2 / sigma_min**2
+
+
+def test_every_way_of_applying_the_pseudoinverse_agrees(robot):
+    """apply (with and without J_W^+ formed), apply_floats (Python floats for 3 rows),
+    solve, nullspace and the explicit matrix give the same numbers, W = I and W = M."""
+    rng = np.random.default_rng(11)
+    for _, _, J, _, W_inv in _cases(robot, seed=11):
+        m = J.shape[0]
+        y, z = rng.normal(size=m), rng.normal(size=J.shape[1])
+        reference = W_inv if W_inv is not None else np.eye(J.shape[1])
+        exact = reference @ J.T @ np.linalg.solve(J @ reference @ J.T, y)
+        fresh = WeightedPseudoInverse(J, W_inv)
+        first = fresh.apply(y)  # J_W^+ not formed yet
+        floats = WeightedPseudoInverse(J, W_inv).apply_floats(y.tolist())
+        formed = WeightedPseudoInverse(J, W_inv)
+        matrix = formed.matrix()
+        for value in (first, floats, formed.apply(y), formed.apply_floats(y.tolist()),
+                      matrix @ y, formed.solve(y)):
+            assert np.allclose(value, exact, rtol=1e-10, atol=1e-12)
+        assert np.allclose(formed.solve(y, z), exact + formed.nullspace(z), atol=1e-12)
+        assert np.allclose(J @ formed.nullspace(z), 0.0, atol=1e-12)
+        assert np.allclose(fresh.factor.solve_floats(y.tolist()),
+                           np.linalg.solve(fresh.A, y), rtol=1e-10, atol=1e-12)

@@ -163,10 +163,12 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
     iterations = 0
     while residual > tol and iterations < max_iterations and math.isfinite(residual):
         J = state.jacobian if rows == 6 else state.jacobian[:3]
-        rhs = np.array(error)
+        pinv = WeightedPseudoInverse(J, P_inv)
         if iterations:
-            rhs += J.dot(q - q_star)
-        q = q_star + WeightedPseudoInverse(J, P_inv).apply(rhs)
+            step = pinv.apply(np.array(error) + J.dot(q - q_star))
+        else:  # q = q*: the right-hand side is the error itself
+            step = pinv.apply_floats(error)
+        q = q_star + step
         iterations += 1
         state = robot.kinematics(q)
         error, residual = _error_floats(state, target)

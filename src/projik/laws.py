@@ -32,8 +32,9 @@ SINGULAR_THRESHOLD = 1e-3
 DAMPING = 1e-2
 
 
-def _inverse_spd3(A: np.ndarray) -> tuple[np.ndarray, float, float] | None:
-    """Closed-form inverse of a symmetric 3x3 matrix, the trace of the inverse, and det.
+def _inverse_spd3(A: np.ndarray) -> tuple[tuple[float, ...], float, float] | None:
+    """Closed-form inverse of a symmetric 3x3 matrix (its 9 entries, row-major, as Python
+    floats), the trace of the inverse, and det.
 
     ``None`` when it is not positive definite (det <= 0). Python floats: for a 3x3 this is
     several times cheaper than a call into LAPACK.
@@ -49,9 +50,7 @@ def _inverse_spd3(A: np.ndarray) -> tuple[np.ndarray, float, float] | None:
     m12 = b * c - a * e
     m22 = a * d - b * b
     r = 1.0 / det
-    # packed bytes convert to an array faster than a list does; the array is read-only
-    inv = np.frombuffer(_PACK9(m00 * r, m01 * r, m02 * r, m01 * r, m11 * r, m12 * r,
-                               m02 * r, m12 * r, m22 * r)).reshape(3, 3)
+    inv = (m00 * r, m01 * r, m02 * r, m01 * r, m11 * r, m12 * r, m02 * r, m12 * r, m22 * r)
     return inv, (m00 + m11 + m22) * r, det
 
 
@@ -67,28 +66,44 @@ class _SPDFactor:
     :math:`LDL^T` (other sizes).
 
     Attributes:
-        inv: :math:`A^{-1}`, or ``None`` until :meth:`inverse` is called (LDLT).
+        inv: :math:`A^{-1}` as an array, made when first needed.
+        floats: The 3x3 inverse as 9 Python floats (row-major), or ``None`` (LDLT).
         ldlt: The LDLT factorization, or ``None`` (3x3).
         det: Determinant.
         lambda_min_bound: A lower bound on the smallest eigenvalue, free to compute:
             ``1 / tr(A^-1)`` (3x3) or ``det ((m-1)/tr A)^(m-1)`` (AM-GM on the others).
     """
 
-    __slots__ = ("inv", "ldlt", "det", "lambda_min_bound")
+    __slots__ = ("inv", "floats", "ldlt", "det", "lambda_min_bound")
 
-    def __init__(self, inv, ldlt, det, lambda_min_bound):
+    def __init__(self, inv, ldlt, det, lambda_min_bound, floats=None):
         self.inv = inv
+        self.floats = floats
         self.ldlt = ldlt
         self.det = det
         self.lambda_min_bound = lambda_min_bound
 
     def solve(self, y: np.ndarray) -> np.ndarray:
         """:math:`A^{-1} y` for a vector or a matrix ``y``."""
-        return self.inv.dot(y) if self.inv is not None else self.ldlt.solve(y)
+        if self.ldlt is not None:
+            return self.ldlt.solve(y)
+        return self.inverse().dot(y)
+
+    def solve_floats(self, y: list[float]) -> list[float]:
+        """:math:`A^{-1} y` for a task vector given as Python floats, as Python floats
+        (3 rows: with the closed-form inverse, no numpy call)."""
+        if self.floats is None:
+            return self.solve(np.array(y)).tolist()
+        a, b, c, _, d, e, _, _, f = self.floats
+        y0, y1, y2 = y
+        return [a * y0 + b * y1 + c * y2, b * y0 + d * y1 + e * y2, c * y0 + e * y1 + f * y2]
 
     def inverse(self) -> np.ndarray:
         if self.inv is None:
-            self.inv = self.ldlt.solve(_identity(self.ldlt.rows()))
+            if self.floats is not None:  # packed bytes convert faster than a list; read-only
+                self.inv = np.frombuffer(_PACK9(*self.floats)).reshape(3, 3)
+            else:
+                self.inv = self.ldlt.solve(_identity(self.ldlt.rows()))
         return self.inv
 
 
@@ -99,8 +114,8 @@ def _factor_spd(A: np.ndarray) -> _SPDFactor | None:
         result = _inverse_spd3(A)
         if result is None:
             return None
-        inv, trace_inv, det = result
-        return _SPDFactor(inv, None, det, 1.0 / trace_inv)
+        floats, trace_inv, det = result
+        return _SPDFactor(None, None, det, 1.0 / trace_inv, floats)
     if _LDLT is not None:  # Eigen's LDL^T through eigenpy: a few times cheaper than LAPACK
         ldlt = _LDLT(A)
         d = ldlt.vectorD().tolist()
@@ -209,6 +224,14 @@ class WeightedPseudoInverse:
         if self._Pt is None:
             return self.factor.solve(y).dot(self.JW)
         return y.dot(self._Pt)
+
+    def apply_floats(self, y: list[float]) -> np.ndarray:
+        """:math:`J_W^+ y` for a task vector given as Python floats (a Newton step of the
+        coordinate projection): :math:`A^{-1} y` in floats, then one product with
+        :math:`J W^{-1}`."""
+        if self._Pt is None and self.factor.floats is not None:
+            return np.array(self.factor.solve_floats(y)).dot(self.JW)
+        return self.apply(np.array(y))
 
     def nullspace(self, z: np.ndarray) -> np.ndarray:
         """:math:`(I - J_W^+ J) z`: the part of ``z`` that moves no task coordinate."""
