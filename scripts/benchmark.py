@@ -119,8 +119,6 @@ TARGETS = (  # (row, us per step at most): the project's goals, reported, not en
 )
 PINK_SPEEDUP_TARGET = 3.0
 PANDA_REFERENCE_ROW = "projik panda pose velocity/identity/both"
-#: pink row name -> {"ratios": pink / projik of each back-to-back pair, "median": ...}
-PAIRED: dict[str, dict] = {}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -527,10 +525,10 @@ def paired_pink_ratios(case: Case, config: TrackingConfig, q0: np.ndarray,
             for label, values in ratios.items()}
 
 
-def run_benchmark(steps: int, repeats: int, progress=print) -> list[dict]:
-    """Measure every row; ``progress`` gets one line per row. The paired pink / projik
-    ratios land in :data:`PAIRED`."""
-    PAIRED.clear()
+def run_benchmark(steps: int, repeats: int, progress=print) -> tuple[list[dict], dict]:
+    """Measure every row; ``progress`` gets one line per row. Returns the rows and the
+    paired pink / projik ratios (pink row name -> ``{"ratios": [...], "median": ...}``)."""
+    paired: dict[str, dict] = {}
     cobot7 = load_robot("cobot7")
     panda = load_robot("panda")
     cases = [Case("cobot7 position", cobot7, "position", _line(POINT_A, POINT_B, steps), steps),
@@ -561,7 +559,7 @@ def run_benchmark(steps: int, repeats: int, progress=print) -> list[dict]:
                 add(row)
             config = TrackingConfig(task="pose", level="velocity", weight="identity",
                                     projection="both", alpha=ALPHA, dt=DT)
-            PAIRED.update(paired_pink_ratios(case, config, q_start, repeats))
+            paired.update(paired_pink_ratios(case, config, q_start, repeats))
 
     scaling = TrackingConfig(task="position", level="velocity", weight="identity",
                              projection="both", alpha=ALPHA, dt=DT)
@@ -577,7 +575,7 @@ def run_benchmark(steps: int, repeats: int, progress=print) -> list[dict]:
         row, _ = projik_row(f"projik scaling cobot7 manipulability + clearance to {count} "
                             "spheres", case, scaling, repeats, spheres)
         add(row)
-    return records
+    return records, paired
 
 
 # --------------------------------------------------------------------------- report
@@ -726,13 +724,13 @@ def main(argv=None) -> int:
     print(_header())
     machine = machine_facts(repeats, steps)  # before the run: the commit that was imported
     try:
-        records = run_benchmark(steps, repeats)
+        records, paired = run_benchmark(steps, repeats)
     except ProjikError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 1
     if hasattr(os, "getloadavg"):  # other work on the machine during the run shows here
         machine["load_average_end"] = list(os.getloadavg())
-    summary = comparisons(records, PAIRED)
+    summary = comparisons(records, paired)
     bench = {"machine": machine, "records": records, **summary}
     (out / "bench.json").write_text(json.dumps(bench, indent=2) + "\n")
     print()

@@ -91,6 +91,9 @@ def _child(case: str, steps: int, helper: str) -> None:
     clock.armed = True
     result = Tracker(robot, trajectory, config, Manipulability(task)).run()
     clock.armed = False
+    if clock.calls != 3:  # the toggles would not bracket the loop: the count means nothing
+        raise SystemExit(f"error: Tracker.run read the clock {clock.calls} times, not 3 "
+                         "(start, end of loop, end of run); update this script")
     print(f"STEPS {result.steps} ERROR {result.summary()['max_position_error_m']:.2e}")
 
 

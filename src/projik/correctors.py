@@ -27,7 +27,7 @@ MAX_ITERATIONS = 20
 class Target:
     """A task-space target: position [m] and, for the pose task, orientation.
 
-    It keeps its numbers as Python floats too, for :func:`task_residual`.
+    It keeps its numbers as Python floats too, for the projection's error.
     """
 
     position: np.ndarray
@@ -99,15 +99,10 @@ def _error_floats(state: KinematicState, target: Target) -> tuple[list[float], f
     elif angle < _LOG3_PYTHON_MAX:
         k = angle / sin2
     else:
-        w = pin.log3(target.rotation.dot(state.rotation.T)).tolist()
+        w = task_error(state, target).tolist()[3:]
         return [dx, dy, dz] + w, max(math.sqrt(dx * dx + dy * dy + dz * dz), angle)
     return ([dx, dy, dz, k * sx, k * sy, k * sz],
             max(math.sqrt(dx * dx + dy * dy + dz * dz), angle))
-
-
-def task_residual(state: KinematicState, target: Target) -> float:
-    """``error_norm(task_error(state, target))``, computed with Python floats."""
-    return _error_floats(state, target)[1]
 
 
 @dataclass(slots=True)

@@ -201,23 +201,9 @@ class WeightedPseudoInverse:
         return self.Pt.T
 
     @property
-    def WJt(self) -> np.ndarray:
-        """:math:`W^{-1} J^T`, (n, m)."""
-        return self.JW.T
-
-    @property
-    def A_inv(self) -> np.ndarray:
-        """:math:`A^{-1} = (J W^{-1} J^T)^{-1}` (damped when singular)."""
-        return self.factor.inverse()
-
-    @property
     def det(self) -> float:
         """:math:`\\det A` of the factorized (damped, when singular) matrix."""
         return self.factor.det
-
-    def solve_gram(self, y: np.ndarray) -> np.ndarray:
-        """:math:`A^{-1} y` (vector or matrix ``y``) with the stored factorization."""
-        return self.factor.solve(y)
 
     def apply(self, y: np.ndarray) -> np.ndarray:
         """:math:`J_W^+ y`."""
