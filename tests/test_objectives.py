@@ -290,3 +290,20 @@ def test_make_objective_names(cobot7):
     with pytest.raises(InvalidParameter,
                        match="unknown objective 'comfort'.*manipulability, joint-limits"):
         make_objective("comfort", cobot7)
+
+
+@pytest.mark.parametrize("name", ["manipulability", "joint-limits", "obstacle", "none"])
+@pytest.mark.parametrize("scale", [2.5, -0.3])
+def test_scale_multiplies_the_gradient_only(cobot7, name, scale):
+    """evaluate(..., scale) returns the same phi and scale times the same gradient, as a
+    fresh array, with and without the caller's pseudo-inverse."""
+    obstacles = [Sphere((0.3, 0.2, 0.3), 0.05)]
+    objective = make_objective(name, cobot7, "position", obstacles)
+    for q in _configs(cobot7, seed=5, n=3):
+        state = cobot7.kinematics(q, hessian=objective.needs_hessian)
+        phi, grad = objective.evaluate(cobot7, state)
+        pinv = WeightedPseudoInverse(state.jacobian[:3])
+        phi_s, grad_s = objective.evaluate(cobot7, state, pinv, scale)
+        assert phi_s == pytest.approx(phi, rel=1e-12, abs=1e-15)
+        np.testing.assert_allclose(grad_s, scale * grad, rtol=1e-12, atol=1e-15)
+        assert grad_s is not grad and not np.shares_memory(grad_s, grad)
