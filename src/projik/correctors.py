@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from .laws import WeightedPseudoInverse
+from .laws import WeightedPseudoInverse, apply_pseudoinverse
 from .robot import KinematicState, Robot
 
 #: Default tolerance of the coordinate projection on the task error [m] (and [rad]).
@@ -127,7 +127,8 @@ class CoordinateProjection:
 def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
                         P_inv: np.ndarray | None = None, tol: float = TOLERANCE,
                         max_iterations: int = MAX_ITERATIONS,
-                        state: KinematicState | None = None) -> CoordinateProjection:
+                        state: KinematicState | None = None,
+                        hessian: bool = False) -> CoordinateProjection:
     """Coordinate projection (14): the point of :math:`f(q) = x` nearest to :math:`q^*`.
 
     Solves :math:`\\min \\tfrac12 (q - q^*)^T P (q - q^*)` s.t. :math:`f(q) = x` by the
@@ -149,24 +150,35 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
         tol: Tolerance on the task error [m] / [rad].
         max_iterations: Newton iterations at most.
         state: Kinematics already computed at ``q_star`` (saves one evaluation).
+        hessian: Attach the kinematic Hessian to the returned state (for the next step's
+            manipulability gradient), in the same Pinocchio pass that completes it.
+
+    The iterates are evaluated by :meth:`Robot.frame_kinematics`; the configuration
+    returned is then completed (:meth:`Robot.complete_kinematics`), so that Pinocchio's data
+    holds the full kinematics at ``q``, as after :meth:`Robot.kinematics`.
     """
     rows = 3 if target.rotation is None else 6
     q = q_star
-    if state is None:
-        state = robot.kinematics(q)
+    computed = state is None
+    if computed:
+        state = robot.frame_kinematics(q)
     error, residual = _error_floats(state, target)
     iterations = 0
     while residual > tol and iterations < max_iterations and math.isfinite(residual):
         J = state.jacobian if rows == 6 else state.jacobian[:3]
-        pinv = WeightedPseudoInverse(J, P_inv)
         if iterations:
-            step = pinv.apply(np.array(error) + J.dot(q - q_star))
+            y = (np.array(error) + J.dot(q - q_star)).tolist()
         else:  # q = q*: the right-hand side is the error itself
-            step = pinv.apply_floats(error)
-        q = q_star + step
+            y = error
+        q = q_star + apply_pseudoinverse(J, P_inv, y)
         iterations += 1
-        state = robot.kinematics(q)
+        state = robot.frame_kinematics(q)
+        computed = True
         error, residual = _error_floats(state, target)
+    if computed:
+        robot.complete_kinematics(state, hessian)
+    elif hessian:
+        robot.add_hessian(state)
     return CoordinateProjection(q, iterations, residual, bool(residual <= tol), state)
 
 

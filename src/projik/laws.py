@@ -32,28 +32,6 @@ SINGULAR_THRESHOLD = 1e-3
 DAMPING = 1e-2
 
 
-def _inverse_spd3(A: np.ndarray) -> tuple[tuple[float, ...], float, float] | None:
-    """Closed-form inverse of a symmetric 3x3 matrix (its 9 entries, row-major, as Python
-    floats), the trace of the inverse, and det.
-
-    ``None`` when it is not positive definite (det <= 0). Python floats: for a 3x3 this is
-    several times cheaper than a call into LAPACK.
-    """
-    (a, b, c), (_, d, e), (_, _, f) = A.tolist()
-    m00 = d * f - e * e
-    m01 = c * e - b * f
-    m02 = b * e - c * d
-    det = a * m00 + b * m01 + c * m02
-    if not det > 0.0:
-        return None
-    m11 = a * f - c * c
-    m12 = b * c - a * e
-    m22 = a * d - b * b
-    r = 1.0 / det
-    inv = (m00 * r, m01 * r, m02 * r, m01 * r, m11 * r, m12 * r, m02 * r, m12 * r, m22 * r)
-    return inv, (m00 + m11 + m22) * r, det
-
-
 @functools.cache
 def _identity(m: int) -> np.ndarray:
     identity = np.eye(m)
@@ -62,26 +40,31 @@ def _identity(m: int) -> np.ndarray:
 
 
 class _SPDFactor:
-    """A factorized small SPD matrix :math:`A`: its closed-form inverse (3x3) or Eigen's
+    """A factorized small SPD matrix :math:`A`: its adjugate in closed form (3x3) or Eigen's
     :math:`LDL^T` (other sizes).
 
+    For 3x3, :math:`A^{-1} = \\operatorname{adj}(A) / \\det A` is kept as the six distinct
+    cofactors and :math:`1/\\det A`, Python floats: for a 3x3 this is several times
+    cheaper than a call into LAPACK, and a single solve needs no inverse at all.
+
     Attributes:
-        inv: :math:`A^{-1}` as an array, made when first needed.
-        floats: The 3x3 inverse as 9 Python floats (row-major), or ``None`` (LDLT).
+        adj: The cofactors ``(c00, c01, c02, c11, c12, c22)`` (3x3), or ``None``.
+        r: :math:`1 / \\det A` (3x3).
         ldlt: The LDLT factorization, or ``None`` (3x3).
         det: Determinant.
         lambda_min_bound: A lower bound on the smallest eigenvalue, free to compute:
             ``1 / tr(A^-1)`` (3x3) or ``det ((m-1)/tr A)^(m-1)`` (AM-GM on the others).
     """
 
-    __slots__ = ("inv", "floats", "ldlt", "det", "lambda_min_bound")
+    __slots__ = ("adj", "r", "ldlt", "det", "lambda_min_bound", "inv")
 
-    def __init__(self, inv, ldlt, det, lambda_min_bound, floats=None):
-        self.inv = inv
-        self.floats = floats
-        self.ldlt = ldlt
+    def __init__(self, det, lambda_min_bound, adj=None, r=0.0, ldlt=None, inv=None):
         self.det = det
         self.lambda_min_bound = lambda_min_bound
+        self.adj = adj
+        self.r = r
+        self.ldlt = ldlt
+        self.inv = inv  # A^-1 as an array, made when first needed
 
     def solve(self, y: np.ndarray) -> np.ndarray:
         """:math:`A^{-1} y` for a vector or a matrix ``y``."""
@@ -91,40 +74,61 @@ class _SPDFactor:
 
     def solve_floats(self, y: list[float]) -> list[float]:
         """:math:`A^{-1} y` for a task vector given as Python floats, as Python floats
-        (3 rows: with the closed-form inverse, no numpy call)."""
-        if self.floats is None:
+        (3 rows: from the cofactors, no numpy call)."""
+        if self.adj is None:
             return self.solve(np.array(y)).tolist()
-        a, b, c, _, d, e, _, _, f = self.floats
+        a, b, c, d, e, f = self.adj
         y0, y1, y2 = y
-        return [a * y0 + b * y1 + c * y2, b * y0 + d * y1 + e * y2, c * y0 + e * y1 + f * y2]
+        r = self.r
+        return [(a * y0 + b * y1 + c * y2) * r, (b * y0 + d * y1 + e * y2) * r,
+                (c * y0 + e * y1 + f * y2) * r]
 
     def inverse(self) -> np.ndarray:
+        """:math:`A^{-1}` as an array (read-only for 3x3)."""
         if self.inv is None:
-            if self.floats is not None:  # packed bytes convert faster than a list; read-only
-                self.inv = np.frombuffer(_PACK9(*self.floats)).reshape(3, 3)
+            if self.adj is not None:  # packed bytes convert faster than a list
+                a, b, c, d, e, f = self.adj
+                r = self.r
+                self.inv = np.frombuffer(_PACK9(a * r, b * r, c * r, b * r, d * r, e * r,
+                                                c * r, e * r, f * r)).reshape(3, 3)
             else:
                 self.inv = self.ldlt.solve(_identity(self.ldlt.rows()))
         return self.inv
 
 
+def _cofactors3(A: np.ndarray) -> tuple[float, tuple[float, ...]] | None:
+    """``(det, (c00, c01, c02, c11, c12, c22))``: the determinant and the six distinct
+    cofactors (adjugate entries) of a symmetric 3x3 matrix, as Python floats; ``None`` when
+    it is not positive definite (Sylvester's criterion, which NaN fails too)."""
+    (a, b, c), (_, d, e), (_, _, f) = A.tolist()
+    c00 = d * f - e * e
+    c01 = c * e - b * f
+    c02 = b * e - c * d
+    c22 = a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    if not (det > 0.0 and c22 > 0.0 and a > 0.0):
+        return None
+    return det, (c00, c01, c02, a * f - c * c, b * c - a * e, c22)
+
+
 def _factor_spd(A: np.ndarray) -> _SPDFactor | None:
     """Factorize a small symmetric matrix; ``None`` when it is not positive definite."""
-    m = A.shape[0]
+    m = len(A)
     if m == 3:
-        result = _inverse_spd3(A)
-        if result is None:
+        cofactors = _cofactors3(A)
+        if cofactors is None:
             return None
-        floats, trace_inv, det = result
-        return _SPDFactor(None, None, det, 1.0 / trace_inv, floats)
+        det, adj = cofactors
+        return _SPDFactor(det, det / (adj[0] + adj[3] + adj[5]), adj, 1.0 / det)
     if _LDLT is not None:  # Eigen's LDL^T through eigenpy: a few times cheaper than LAPACK
         ldlt = _LDLT(A)
         d = ldlt.vectorD().tolist()
         if not min(d) > 0.0:  # also false for NaN: no need to ask info()
             return None
         det = math.prod(d)
-        trace = A.trace()
+        trace = math.fsum(A.diagonal().tolist())
         bound = det * ((m - 1) / trace) ** (m - 1) if m > 1 else det
-        return _SPDFactor(None, ldlt, det, bound)
+        return _SPDFactor(det, bound, None, 0.0, ldlt)
     try:  # pragma: no cover
         inv = np.linalg.inv(A)
     except np.linalg.LinAlgError:  # pragma: no cover
@@ -132,7 +136,7 @@ def _factor_spd(A: np.ndarray) -> _SPDFactor | None:
     trace_inv = float(inv.trace())  # pragma: no cover
     if not (trace_inv > 0.0 and math.isfinite(trace_inv)):  # pragma: no cover
         return None
-    return _SPDFactor(inv, None, float(np.linalg.det(A)), 1.0 / trace_inv)  # pragma: no cover
+    return _SPDFactor(float(np.linalg.det(A)), 1.0 / trace_inv, inv=inv)  # pragma: no cover
 
 
 class WeightedPseudoInverse:
@@ -185,7 +189,7 @@ class WeightedPseudoInverse:
                 self.singular = True
                 factor = _factor_spd(A + (damping**2 + 1e-300) * np.eye(A.shape[0]))
                 if factor is None:  # not even damping helps (NaN input): stay finite
-                    factor = _SPDFactor(np.zeros_like(A), None, 0.0, 0.0)
+                    factor = _SPDFactor(0.0, 0.0, inv=np.zeros_like(A))
         self.factor = factor
 
     @property
@@ -215,7 +219,7 @@ class WeightedPseudoInverse:
         """:math:`J_W^+ y` for a task vector given as Python floats (a Newton step of the
         coordinate projection): :math:`A^{-1} y` in floats, then one product with
         :math:`J W^{-1}`."""
-        if self._Pt is None and self.factor.floats is not None:
+        if self._Pt is None and self.factor.adj is not None:
             return np.array(self.factor.solve_floats(y)).dot(self.JW)
         return self.apply(np.array(y))
 
@@ -236,6 +240,31 @@ class WeightedPseudoInverse:
     def nullspace_projector(self) -> np.ndarray:
         """:math:`N = I - J_W^+ J` as an (n, n) array (``J N = 0``, ``N N = N``)."""
         return np.eye(self.J.shape[1]) - self.P @ self.J
+
+
+def apply_pseudoinverse(J: np.ndarray, W_inv: np.ndarray | None, y: list[float],
+                        singular_threshold: float = SINGULAR_THRESHOLD,
+                        damping: float = DAMPING) -> np.ndarray:
+    """:math:`J_W^+ y` (13) for a single task vector ``y`` (Python floats), without keeping a
+    :class:`WeightedPseudoInverse`: the coordinate projection's Newton step.
+
+    For 3 rows, :math:`A = J W^{-1} J^T` is solved from its cofactors in Python floats after
+    the same free singularity test as :class:`WeightedPseudoInverse` (:math:`1/\\mathrm{tr}
+    (A^{-1}) \\ge` ``singular_threshold`` :math:`^2`), then one product with
+    :math:`J W^{-1}` gives the step. Other sizes, and any Jacobian that fails that test, go
+    through :class:`WeightedPseudoInverse` (exact test, damped fallback).
+    """
+    if len(J) == 3:
+        JW = J if W_inv is None else J.dot(W_inv)
+        cofactors = _cofactors3(JW.dot(J.T))
+        if cofactors is not None:
+            det, (a, b, c, d, e, f) = cofactors
+            if det >= singular_threshold * singular_threshold * (a + d + f):
+                y0, y1, y2 = y
+                r = 1.0 / det
+                return np.array([(a * y0 + b * y1 + c * y2) * r, (b * y0 + d * y1 + e * y2) * r,
+                                 (c * y0 + e * y1 + f * y2) * r]).dot(JW)
+    return WeightedPseudoInverse(J, W_inv, singular_threshold, damping).apply_floats(y)
 
 
 def weighted_pseudoinverse(J: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:

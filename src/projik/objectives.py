@@ -68,13 +68,12 @@ class Manipulability(Objective):
 
     def evaluate(self, robot, state, pinv=None, scale=1.0):
         m = self.rows
-        J = state.jacobian[:m]
         if not (pinv is not None and pinv.W_inv is None and not pinv.singular
-                and pinv.J.shape[0] == m):
-            pinv = WeightedPseudoInverse(J, None, singular_threshold=0.0)
-        det = pinv.det
+                and len(pinv.J) == m):
+            pinv = WeightedPseudoInverse(state.jacobian[:m], None, singular_threshold=0.0)
+        det = pinv.factor.det
         if pinv.singular or not det > 0.0:  # singular: phi = 0, no usable gradient
-            return 0.0, np.zeros(J.shape[1])
+            return 0.0, np.zeros(state.jacobian.shape[1])
         phi = math.sqrt(det)
         # d phi / dq_k = phi tr(A^-1 dJ_k J^T) = phi sum_{r,i} [A^-1 J]_{ri} dJ_{ri}/dq_k,
         # and A^-1 J is (J^+)^T for W = I

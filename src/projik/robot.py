@@ -18,6 +18,7 @@ names of the bundled robots (``cobot7``, ``panda``).
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
 import importlib.resources
 import math
@@ -121,6 +122,9 @@ class Robot:
         self._zero_v = np.zeros(model.nv)
         self._upper = np.triu(np.ones((model.nv, model.nv), dtype=bool))
         self._contraction: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        # a live view of the end-effector placement in Pinocchio's data (the vector of frame
+        # placements is allocated once, with the data)
+        self._ee_placement = self.data.oMf[self.ee_frame_id]
         self.nominal = (np.array(nominal, dtype=float) if nominal is not None
                         else pin.neutral(model))
         if self.nominal.shape != (model.nq,):
@@ -234,13 +238,42 @@ class Robot:
             self.add_hessian(state)
         return state
 
+    def frame_kinematics(self, q) -> KinematicState:
+        """The end-effector placement and world-aligned Jacobian at ``q``, in one pass
+        along the end-effector's chain (Pinocchio's ``computeFrameJacobian``): cheaper than
+        :meth:`kinematics`, for the intermediate iterates of the coordinate projection.
+
+        Pinocchio's data then holds the placements of the joints on that chain but not the
+        joint Jacobians: call :meth:`complete_kinematics` before anything that reads them
+        (:meth:`add_hessian`, :meth:`point_jacobian`, the obstacle scene). Hot path: ``q``
+        is not validated.
+        """
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id, _LWA)
+        return KinematicState(q, self._ee_placement.homogeneous, J)  # homogeneous: a copy
+
+    def complete_kinematics(self, state: KinematicState,
+                            hessian: bool = False) -> KinematicState:
+        """Bring Pinocchio's data to what :meth:`kinematics` leaves at ``state.q`` (every
+        joint placement and joint Jacobian), after :meth:`frame_kinematics`; with
+        ``hessian=True``, also attach the kinematic Hessian (:meth:`add_hessian`), computed
+        in the same Pinocchio pass."""
+        if hessian:
+            pin.computeJointKinematicHessians(self.model, self.data, state.q)
+            return self._attach_hessian(state)
+        pin.computeJointJacobians(self.model, self.data, state.q)
+        return state
+
     def add_hessian(self, state: KinematicState) -> KinematicState:
-        """Attach the kinematic Hessian to ``state``, the state of the last kinematics call.
+        """Attach the kinematic Hessian to ``state``, the state of the last call to
+        :meth:`kinematics` (or :meth:`complete_kinematics`).
 
         Pinocchio's ``computeJointKinematicHessians`` reuses the joint Jacobians in its data:
         call this before any other Pinocchio computation at another configuration.
         """
         pin.computeJointKinematicHessians(self.model, self.data)
+        return self._attach_hessian(state)
+
+    def _attach_hessian(self, state: KinematicState) -> KinematicState:
         raw = pin.getFrameKinematicHessian(self.model, self.data, self.ee_frame_id, _LWA)
         state.hessian_matrix = _hessian_matrix(raw)
         return state
@@ -345,17 +378,13 @@ def _hessian_matrix(H: np.ndarray) -> np.ndarray:
     its raw buffer already is ``T``; :func:`_hessian_layout` checks once which layout this
     Pinocchio uses.
     """
-    if _HESSIAN_LAYOUT[0] is None:
-        _HESSIAN_LAYOUT[0] = _hessian_layout()
     n = H.shape[2]
-    if _HESSIAN_LAYOUT[0] == "F":
+    if _hessian_layout() == "F":
         return H.reshape(n, 6 * n)
     return np.ascontiguousarray(np.asarray(H).transpose(2, 1, 0)).reshape(n, 6 * n)
 
 
-_HESSIAN_LAYOUT: list[str | None] = [None]
-
-
+@functools.cache
 def _hessian_layout() -> str:
     """Compare Pinocchio's kinematic Hessian with the exact formula on a 3-joint chain.
 

@@ -281,7 +281,7 @@ class Tracker:
         steps = max(1, math.ceil(duration / dt - 1e-9))
         times = np.arange(steps + 1) * dt
         times[-1] = duration
-        step_sizes = np.diff(times).tolist()
+        step_sizes = np.diff(times)  # [s]
         X_d, Xdot_d, Xddot_d = self.trajectory.sample_many(times)
         if rows == 6:  # the orientation is held: zero angular velocity and acceleration
             Xdot_d = np.hstack((Xdot_d, np.zeros((steps + 1, 3))))
@@ -292,12 +292,19 @@ class Tracker:
         rotation = start_state.rotation.copy() if rows == 6 else None
         # per-step targets and rows made ahead, so that the loop only indexes lists
         targets = [Target(x, rotation) for x in X_d]
-        xdot_rows, xddot_rows = list(Xdot_d), list(Xddot_d)
         acceleration = cfg.level == "acceleration"
+        # Law (6) is linear in (xdot_d, z0): fed h xdot_d and h z0 it gives the step's
+        # displacement h qdot directly (one vector operation fewer per step); qdot = dq / h
+        # is derived with the history. The last row, which takes no step, uses the last h.
+        h_rows = np.append(step_sizes, step_sizes[-1])  # [s], one per row
+        step_sizes = step_sizes.tolist()
+        xdot_rows = list(Xdot_d) if acceleration else list(Xdot_d * h_rows[:, None])
+        xddot_rows = list(Xddot_d)
+        gains = (np.full(steps + 1, cfg.alpha) if acceleration else cfg.alpha * h_rows).tolist()
         mass = cfg.weight == "mass"
         use_hessian = objective.needs_hessian
         scene = None if isinstance(objective, ObstacleDistance) else self.scene
-        alpha, kd, tol, max_it = cfg.alpha, cfg.kd, cfg.tol, cfg.max_iterations
+        kd, tol, max_it = cfg.kd, cfg.tol, cfg.max_iterations
         threshold, damping = cfg.singular_threshold, cfg.damping
         project_v = cfg.velocity
         project_q = cfg.coordinate
@@ -310,7 +317,7 @@ class Tracker:
 
         t0 = time.perf_counter()
         proj = project_coordinates(robot, q_nominal, targets[0], None, tol,
-                                   max(100, max_it), start_state)
+                                   max(100, max_it), start_state, use_hessian)
         status, message, count = "ok", "", 0
         if not proj.converged:
             status = "unreachable"
@@ -321,13 +328,15 @@ class Tracker:
             q, state, iterations = proj.q, proj.state, proj.iterations
             qdot_star = np.zeros(n)
             for k in range(steps + 1):
-                # -- at (q_k): the kinematics come from the projection's last evaluation
+                # -- at (q_k): the kinematics (and the Hessian the objective needs) come from
+                # the projection's last evaluation
                 J = state.jacobian[:rows]
-                if use_hessian:
+                if use_hessian and state.hessian_matrix is None:
                     robot.add_hessian(state)
-                # z0 = alpha dphi/dq (9): the objective scales its fresh gradient by alpha
+                # z0 = alpha dphi/dq (9), times h at the velocity level: the objective
+                # scales its fresh gradient by that gain
                 if mass:  # the objective and clearance read Pinocchio's data before M^-1
-                    phi, z0 = objective.evaluate(robot, state, None, alpha)
+                    phi, z0 = objective.evaluate(robot, state, None, gains[k])
                     if scene is not None:
                         clearances.append(scene.closest(robot).distance)
                     W_inv = robot.inverse_mass_matrix(q)
@@ -335,7 +344,7 @@ class Tracker:
                 else:
                     W_inv = None
                     pinv = WeightedPseudoInverse(J, None, threshold, damping)
-                    phi, z0 = objective.evaluate(robot, state, pinv, alpha)
+                    phi, z0 = objective.evaluate(robot, state, pinv, gains[k])
                     if scene is not None:
                         clearances.append(scene.closest(robot).distance)
                 if acceleration:
@@ -346,24 +355,26 @@ class Tracker:
                     z0 -= kd * qdot  # z0 = alpha dphi/dq - kd qdot, in place
                     qddot = acceleration_law(pinv, xddot_rows[k], jdot_qdot, z0)
                 else:
-                    # law (6); it is itself the W-metric velocity projection (16) of z0
-                    qdot = velocity_law(pinv, xdot_rows[k], z0)
+                    # law (6) fed (h xdot_d, h z0): the step's displacement dq = h qdot [rad]
+                    # (recorded as it is; the history divides it by h). Law (6) is itself
+                    # the W-metric velocity projection (16) of z0.
+                    qdot = dq = velocity_law(pinv, xdot_rows[k], z0)
                 record.append((q, qdot, qddot, state.position, J, state.placement, phi,
                                iterations, pinv.singular))
                 count = k + 1
                 if k == steps:
                     break
                 # -- integrate over dt
-                h = step_sizes[k]
                 if acceleration:  # q + h qdot + h^2/2 qddot, written with qdot*
+                    h = step_sizes[k]
                     qdot_star = qdot + h * qddot
                     q_star = q + (0.5 * h) * (qdot + qdot_star)
-                else:
-                    q_star = q + h * qdot
+                else:  # q + h qdot
+                    q_star = q + dq
                 # -- project onto the manifolds at t_{k+1}
                 if project_q:
                     proj = project_coordinates(robot, q_star, targets[k + 1],
-                                               W_inv, tol, max_it)
+                                               W_inv, tol, max_it, None, use_hessian)
                     if not proj.converged:
                         status = "unreachable"
                         message = (f"coordinate projection did not converge at t = "
@@ -379,7 +390,8 @@ class Tracker:
                         break
                     q, state, iterations = q_star, robot.kinematics(q_star), 0
         loop_time = time.perf_counter() - t0
-        history = self._history(record, times, X_d, Xdot_d, clearances, rotation, scene)
+        history = self._history(record, times, X_d, Xdot_d, clearances, rotation, scene,
+                                None if acceleration else h_rows)
         if status == "ok" and history.singular.any():
             status = "singular"
             message = f"the damped fallback was used at {int(history.singular.sum())} steps"
@@ -387,14 +399,17 @@ class Tracker:
                               time.perf_counter() - t0, objective.name, robot.lower,
                               robot.upper, loop_time)
 
-    def _history(self, record, times, X_d, Xdot_d, clearances, rotation,
-                 scene) -> TrackingHistory:
-        """Assemble the history of the recorded steps, vectorized."""
+    def _history(self, record, times, X_d, Xdot_d, clearances, rotation, scene,
+                 h_rows=None) -> TrackingHistory:
+        """Assemble the history of the recorded steps, vectorized. ``h_rows``: the step
+        sizes [s] when the record holds displacements h qdot (velocity level)."""
         c = len(record)
         n, rows = self.robot.dof, self.rows
         if c:
             q = np.array([r[0] for r in record])
             qdot = np.array([r[1] for r in record])
+            if h_rows is not None:
+                qdot /= h_rows[:c, None]
             P = np.array([r[3] for r in record])
             J = np.array([r[4] for r in record])
             phis = [r[6] for r in record]
