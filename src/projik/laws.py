@@ -25,6 +25,7 @@ except ImportError:  # pragma: no cover
     _LDLT = None
 
 _PACK9 = struct.Struct("9d").pack
+_SHAPE33 = (3, 3)
 
 #: Default threshold on the smallest singular value of J [m/rad for position rows].
 SINGULAR_THRESHOLD = 1e-3
@@ -86,11 +87,11 @@ class _SPDFactor:
     def inverse(self) -> np.ndarray:
         """:math:`A^{-1}` as an array (read-only for 3x3)."""
         if self.inv is None:
-            if self.adj is not None:  # packed bytes convert faster than a list
+            if self.adj is not None:  # an array over packed bytes: cheaper than from a list
                 a, b, c, d, e, f = self.adj
                 r = self.r
-                self.inv = np.frombuffer(_PACK9(a * r, b * r, c * r, b * r, d * r, e * r,
-                                                c * r, e * r, f * r)).reshape(3, 3)
+                self.inv = np.ndarray(_SHAPE33, np.float64, _PACK9(
+                    a * r, b * r, c * r, b * r, d * r, e * r, c * r, e * r, f * r))
             else:
                 self.inv = self.ldlt.solve(_identity(self.ldlt.rows()))
         return self.inv
@@ -188,15 +189,19 @@ class WeightedPseudoInverse:
             if factor is None or not self.sigma_min >= singular_threshold:
                 self.singular = True
                 factor = _factor_spd(A + (damping**2 + 1e-300) * np.eye(A.shape[0]))
-                if factor is None:  # not even damping helps (NaN input): stay finite
+                if factor is None:  # not even damping helps (NaN input): stay finite,
+                    # with J_W^+ = 0 (no task motion) and the null space everything
                     factor = _SPDFactor(0.0, 0.0, inv=np.zeros_like(A))
+                    self.J = self.JW = np.zeros_like(JW)
         self.factor = factor
 
     @property
     def Pt(self) -> np.ndarray:
         """:math:`(J_W^+)^T = A^{-1} J W^{-1}`, (m, n), formed once from the factorization."""
         if self._Pt is None:
-            self._Pt = self.factor.solve(self.JW)
+            factor = self.factor
+            self._Pt = (factor.ldlt.solve(self.JW) if factor.ldlt is not None
+                        else factor.inverse().dot(self.JW))
         return self._Pt
 
     @property

@@ -70,7 +70,7 @@ class Manipulability(Objective):
         m = self.rows
         if not (pinv is not None and pinv.W_inv is None and not pinv.singular
                 and len(pinv.J) == m):
-            pinv = WeightedPseudoInverse(state.jacobian[:m], None, singular_threshold=0.0)
+            pinv = WeightedPseudoInverse(state.jacobian[:m], None, 0.0)  # never damped
         det = pinv.factor.det
         if pinv.singular or not det > 0.0:  # singular: phi = 0, no usable gradient
             return 0.0, np.zeros(state.jacobian.shape[1])
