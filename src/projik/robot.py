@@ -329,11 +329,13 @@ class Robot:
         a = self.jdot_qdot_unchecked(self._check_q(q), self._check_q(qdot))
         return a[:3].copy() if task == "position" else a
 
-    def jdot_qdot_unchecked(self, q: np.ndarray, qdot: np.ndarray) -> np.ndarray:
-        """:meth:`jdot_qdot` of the pose rows, (6,), without validating the inputs (hot path)."""
+    def jdot_qdot_unchecked(self, q: np.ndarray, qdot: np.ndarray,
+                            rows: int = 6) -> np.ndarray:
+        """:meth:`jdot_qdot` of the pose rows, (6,), or of the position rows (``rows=3``),
+        without validating the inputs (hot path)."""
         pin.forwardKinematics(self.model, self.data, q, qdot, self._zero_v)
-        return pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id,
-                                                 _LWA).vector
+        a = pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id, _LWA)
+        return a.linear if rows == 3 else a.vector
 
     def jacobian_time_variation(self, q, qdot, task: str = "pose") -> np.ndarray:
         """:math:`\\dot J(q, \\dot q)` of the world-aligned frame Jacobian."""
@@ -352,7 +354,11 @@ class Robot:
     def inverse_mass_matrix(self, q) -> np.ndarray:
         """:math:`M(q)^{-1}` [1/(kg m^2)], symmetric: CRBA, then Pinocchio's sparse
         Cholesky factorization of :math:`M` and the inverse from it (a new array)."""
-        pin.crba(self.model, self.data, self._check_q(q))
+        return self.inverse_mass_matrix_unchecked(self._check_q(q))
+
+    def inverse_mass_matrix_unchecked(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`inverse_mass_matrix` without validating ``q`` (hot path)."""
+        pin.crba(self.model, self.data, q)
         pin.cholesky.decompose(self.model, self.data)
         return pin.cholesky.computeMinv(self.model, self.data)
 

@@ -339,7 +339,7 @@ class Tracker:
                     phi, z0 = objective.evaluate(robot, state, None, gains[k])
                     if scene is not None:
                         clearances.append(scene.closest(robot).distance)
-                    W_inv = robot.inverse_mass_matrix(q)
+                    W_inv = robot.inverse_mass_matrix_unchecked(q)
                     pinv = WeightedPseudoInverse(J, W_inv, threshold, damping)
                 else:
                     W_inv = None
@@ -351,7 +351,7 @@ class Tracker:
                     # velocity projection (16); the start velocity is always projected
                     qdot = (projected_velocity(pinv, qdot_star, xdot_rows[k])
                             if project_v or k == 0 else qdot_star)
-                    jdot_qdot = robot.jdot_qdot_unchecked(q, qdot)[:rows]
+                    jdot_qdot = robot.jdot_qdot_unchecked(q, qdot, rows)
                     z0 -= kd * qdot  # z0 = alpha dphi/dq - kd qdot, in place
                     qddot = acceleration_law(pinv, xddot_rows[k], jdot_qdot, z0)
                 else:
