@@ -3,7 +3,7 @@
 
 Usage::
 
-    python scripts/benchmark.py                 # 5000 steps (the paper's 5 s at 1 ms), 5 runs
+    python scripts/benchmark.py                 # 5000 steps (the paper's 5 s at 1 ms), 7 runs
     python scripts/benchmark.py --quick         # 300 steps, 2 runs (what the test runs)
     python scripts/benchmark.py --steps 2000 --repeats 3 --out results/bench/
 
@@ -61,6 +61,13 @@ the loop (for projik ``TrackingResult.us_per_step``, median over the runs). The 
 collector stays on (it is part of what a step costs) and BLAS runs on one thread (set below,
 before numpy loads).
 ``max_position_error_m`` is :math:`\\max_k \\lVert x_d(t_k) - x(q_k)\\rVert` over the run.
+
+Targets. The two rows with a target in µs (:data:`TARGETS`) are measured once more at the
+end, interleaved: ``--repeats`` rounds of one run of each (:func:`interleaved_target_timings`),
+and the targets read the median of those runs. Within a row the runs come one after the
+other, so one burst of load on a shared machine can spoil all of them; interleaved, it
+spoils one run of each row, which the median drops. The table keeps its own number, and
+``bench.json`` has both. pink / projik reads the back-to-back pairs for the same reason.
 
 ``--steps N`` runs every path in N steps of 1 ms. Below 5000 the line is shortened to
 N/5000 of its length (same start and direction), so the mean end-effector speed stays that
@@ -525,9 +532,32 @@ def paired_pink_ratios(case: Case, config: TrackingConfig, q0: np.ndarray,
             for label, values in ratios.items()}
 
 
-def run_benchmark(steps: int, repeats: int, progress=print) -> tuple[list[dict], dict]:
-    """Measure every row; ``progress`` gets one line per row. Returns the rows and the
-    paired pink / projik ratios (pink row name -> ``{"ratios": [...], "median": ...}``)."""
+def interleaved_target_timings(case: Case, repeats: int) -> dict:
+    """The rows with a target in µs (:data:`TARGETS`, cobot7) measured again, interleaved:
+    ``repeats`` rounds of one run of each (after its warm-up), so that a burst of load on a
+    shared machine lands on one run of every row rather than on all the runs of one row.
+
+    Returns row name -> ``{"medians": [per-run medians, us], "median": their median}``.
+    """
+    configs = {}
+    for name, _ in TARGETS:
+        level, weight, projection = name.rsplit(" ", 1)[1].split("/")
+        configs[name] = TrackingConfig(task=case.task, level=level, weight=weight,
+                                       projection=projection, alpha=ALPHA, dt=DT)
+    medians: dict[str, list[float]] = {name: [] for name in configs}
+    for _ in range(repeats):
+        for name, config in configs.items():
+            timing, _, _ = time_projik(case, config, 1)
+            if timing.median is not None:
+                medians[name].append(timing.median)
+    return {name: {"medians": values, "median": float(np.median(values)) if values else None}
+            for name, values in medians.items()}
+
+
+def run_benchmark(steps: int, repeats: int, progress=print) -> tuple[list[dict], dict, dict]:
+    """Measure every row; ``progress`` gets one line per row. Returns the rows, the
+    paired pink / projik ratios (pink row name -> ``{"ratios": [...], "median": ...}``) and
+    the interleaved timings of the target rows (:func:`interleaved_target_timings`)."""
     paired: dict[str, dict] = {}
     cobot7 = load_robot("cobot7")
     panda = load_robot("panda")
@@ -575,7 +605,7 @@ def run_benchmark(steps: int, repeats: int, progress=print) -> tuple[list[dict],
         row, _ = projik_row(f"projik scaling cobot7 manipulability + clearance to {count} "
                             "spheres", case, scaling, repeats, spheres)
         add(row)
-    return records, paired
+    return records, paired, interleaved_target_timings(cases[0], repeats)
 
 
 # --------------------------------------------------------------------------- report
@@ -641,9 +671,11 @@ def machine_facts(repeats: int, steps: int) -> dict:
     }
 
 
-def comparisons(records: list[dict], paired: dict | None = None) -> dict:
+def comparisons(records: list[dict], paired: dict | None = None,
+                interleaved: dict | None = None) -> dict:
     """pink / projik on the Panda pose task (from the rows, and from the back-to-back pairs
-    of :func:`paired_pink_ratios`), and the project's targets."""
+    of :func:`paired_pink_ratios`), and the project's targets (µs targets read from the
+    interleaved timings when there are some, else from the rows)."""
     by_name = {r["name"]: r for r in records}
     projik_us = (by_name.get(PANDA_REFERENCE_ROW) or {}).get("us_per_step_median")
     ratios = {}
@@ -653,8 +685,12 @@ def comparisons(records: list[dict], paired: dict | None = None) -> dict:
             ratios[r["name"]] = (pink_us / projik_us if pink_us and projik_us else None)
     targets = []
     for name, limit in TARGETS:
-        measured = (by_name.get(name) or {}).get("us_per_step_median")
+        in_table = (by_name.get(name) or {}).get("us_per_step_median")
+        measured = (interleaved or {}).get(name, {}).get("median")
+        if measured is None:
+            measured = in_table
         targets.append({"row": name, "us_per_step_at_most": limit, "measured": measured,
+                        "measured_in_table": in_table,
                         "met": measured is not None and measured <= limit})
     first_name = f"pink panda pose (posture cost {next(iter(PINK_POSTURE_COSTS))})"
     first = (paired or {}).get(first_name, {}).get("median")
@@ -665,7 +701,7 @@ def comparisons(records: list[dict], paired: dict | None = None) -> dict:
                     "met": first is not None and first >= PINK_SPEEDUP_TARGET})
     return {"pink_over_projik": {"projik_row": PANDA_REFERENCE_ROW, "ratios": ratios,
                                  "paired": paired or {}},
-            "targets": targets}
+            "interleaved": interleaved or {}, "targets": targets}
 
 
 def _fmt(value, spec):
@@ -696,11 +732,18 @@ def report(summary: dict) -> str:
         lines.append(f"{name} / {ratios['projik_row']}, in {len(pair['ratios'])} back-to-back "
                      f"pairs: median {_fmt(pair['median'], '.2f')} (pairs "
                      f"{', '.join(format(r, '.2f') for r in pair['ratios'])})")
+    for name, runs in summary.get("interleaved", {}).items():
+        lines.append(f"{name}, {len(runs['medians'])} runs interleaved with the other target "
+                     f"row: median {_fmt(runs['median'], '.2f')} us (runs "
+                     f"{', '.join(format(m, '.1f') for m in runs['medians'])})")
     for t in summary["targets"]:
         bound = (f"<= {t['us_per_step_at_most']:g} us" if "us_per_step_at_most" in t
                  else f">= {t['ratio_at_least']:g}x")
-        lines.append(f"target {t['row']}: {bound}, measured {_fmt(t['measured'], '.2f')}"
-                     f" -> {'met' if t['met'] else 'not met'}")
+        where = ""
+        if "measured_in_table" in t and t["measured_in_table"] != t["measured"]:
+            where = f" interleaved ({_fmt(t['measured_in_table'], '.2f')} in the table)"
+        lines.append(f"target {t['row']}: {bound}, measured{where} "
+                     f"{_fmt(t['measured'], '.2f')} -> {'met' if t['met'] else 'not met'}")
     return "\n".join(lines)
 
 
@@ -724,13 +767,13 @@ def main(argv=None) -> int:
     print(_header())
     machine = machine_facts(repeats, steps)  # before the run: the commit that was imported
     try:
-        records, paired = run_benchmark(steps, repeats)
+        records, paired, interleaved = run_benchmark(steps, repeats)
     except ProjikError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 1
     if hasattr(os, "getloadavg"):  # other work on the machine during the run shows here
         machine["load_average_end"] = list(os.getloadavg())
-    summary = comparisons(records, paired)
+    summary = comparisons(records, paired, interleaved)
     bench = {"machine": machine, "records": records, **summary}
     (out / "bench.json").write_text(json.dumps(bench, indent=2) + "\n")
     print()

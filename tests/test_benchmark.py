@@ -138,6 +138,24 @@ def test_machine_facts_and_comparisons(quick):
         assert f"{name} / projik panda pose velocity/identity/both, in 2 back-to-back" in stdout
 
 
+def test_targets_read_the_interleaved_runs(quick):
+    bench, rows, stdout = quick
+    interleaved = bench["interleaved"]
+    limits = {t["row"]: t for t in bench["targets"] if "us_per_step_at_most" in t}
+    assert set(interleaved) == set(limits) == {
+        "projik cobot7 position velocity/identity/both",
+        "projik cobot7 position acceleration/mass/both"}
+    for name, runs in interleaved.items():
+        assert len(runs["medians"]) == bench["machine"]["repeats"]
+        assert all(np.isfinite(m) and m > 0 for m in runs["medians"])
+        assert runs["median"] == pytest.approx(float(np.median(runs["medians"])))
+        target = limits[name]
+        assert target["measured"] == runs["median"]
+        assert target["measured_in_table"] == rows[name]["us_per_step_median"]
+        assert target["met"] == (runs["median"] <= target["us_per_step_at_most"])
+        assert f"{name}, 2 runs interleaved with the other target row" in stdout
+
+
 @pytest.mark.parametrize("args, fragment", [
     (["--steps", "0"], "--steps"),
     (["--steps", "many"], "--steps"),
