@@ -255,9 +255,9 @@ class _StampedManipulability(Manipulability):
         super().__init__(task)
         self.stamps: list[int] = []
 
-    def evaluate(self, *args, **kwargs):
+    def evaluate(self, robot, state, pinv=None, scale=1.0):
         self.stamps.append(time.perf_counter_ns())
-        return super().evaluate(*args, **kwargs)
+        return Manipulability.evaluate(self, robot, state, pinv, scale)
 
 
 def time_projik(case: Case, config: TrackingConfig, repeats: int,
