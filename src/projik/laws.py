@@ -3,7 +3,9 @@ acceleration law (8), with the null-space term :math:`(I - J_W^+ J) z_0` (9).
 
 All of them go through one :class:`WeightedPseudoInverse`, built once per configuration:
 it factors :math:`A = J W^{-1} J^T` once and then applies :math:`J_W^+` and the null-space
-projector as matrix-vector products, never forming an SVD-based ``pinv``.
+projector as matrix-vector products, never forming an SVD-based ``pinv``. A single
+application to one vector (the coordinate projection's Newton step) goes through
+:func:`apply_pseudoinverse`, which solves the same system without keeping the object.
 
 Near a singularity (smallest singular value of :math:`J W^{-1/2}`, i.e. of :math:`J` for
 :math:`W = I`, below ``singular_threshold``) it falls back to damped least squares,
