@@ -224,11 +224,11 @@ class WeightedPseudoInverse:
 
     def apply_floats(self, y: list[float]) -> np.ndarray:
         """:math:`J_W^+ y` for a task vector given as Python floats (a Newton step of the
-        coordinate projection): :math:`A^{-1} y` in floats, then one product with
-        :math:`J W^{-1}`."""
-        if self._Pt is None and self.factor.adj is not None:
-            return np.array(self.factor.solve_floats(y)).dot(self.JW)
-        return self.apply(np.array(y))
+        coordinate projection): :math:`A^{-1} y` (in floats for 3 rows), then one product
+        with :math:`J W^{-1}`."""
+        if self._Pt is None:
+            return _apply_factor(self.factor, self.JW, y)
+        return np.array(y).dot(self._Pt)
 
     def nullspace(self, z: np.ndarray) -> np.ndarray:
         """:math:`(I - J_W^+ J) z`: the part of ``z`` that moves no task coordinate."""
@@ -249,28 +249,29 @@ class WeightedPseudoInverse:
         return np.eye(self.J.shape[1]) - self.P @ self.J
 
 
+def _apply_factor(factor: _SPDFactor, JW: np.ndarray, y: list[float]) -> np.ndarray:
+    """:math:`J_W^+ y = (A^{-1} y)^T J W^{-1}` from a factorization of :math:`A`, for a task
+    vector given as Python floats (3 rows: :math:`A^{-1} y` from the cofactors)."""
+    if factor.adj is not None:
+        return np.array(factor.solve_floats(y)).dot(JW)
+    return factor.solve(np.array(y)).dot(JW)
+
+
 def apply_pseudoinverse(J: np.ndarray, W_inv: np.ndarray | None, y: list[float],
                         singular_threshold: float = SINGULAR_THRESHOLD,
                         damping: float = DAMPING) -> np.ndarray:
     """:math:`J_W^+ y` (13) for a single task vector ``y`` (Python floats), without keeping a
     :class:`WeightedPseudoInverse`: the coordinate projection's Newton step.
 
-    For 3 rows, :math:`A = J W^{-1} J^T` is solved from its cofactors in Python floats after
-    the same free singularity test as :class:`WeightedPseudoInverse` (:math:`1/\\mathrm{tr}
-    (A^{-1}) \\ge` ``singular_threshold`` :math:`^2`), then one product with
-    :math:`J W^{-1}` gives the step. Other sizes, and any Jacobian that fails that test, go
-    through :class:`WeightedPseudoInverse` (exact test, damped fallback).
+    :math:`A = J W^{-1} J^T` is factorized and, when it passes the same free singularity
+    test as :class:`WeightedPseudoInverse` (the lower bound on :math:`\\lambda_{min}(A)`),
+    solved once. A Jacobian that fails that test goes through :class:`WeightedPseudoInverse`
+    (exact test, damped fallback), which factorizes again: rare, near singularities only.
     """
-    if len(J) == 3:
-        JW = J if W_inv is None else J.dot(W_inv)
-        cofactors = _cofactors3(JW.dot(J.T))
-        if cofactors is not None:
-            det, (a, b, c, d, e, f) = cofactors
-            if det >= singular_threshold * singular_threshold * (a + d + f):
-                y0, y1, y2 = y
-                r = 1.0 / det
-                return np.array([(a * y0 + b * y1 + c * y2) * r, (b * y0 + d * y1 + e * y2) * r,
-                                 (c * y0 + e * y1 + f * y2) * r]).dot(JW)
+    JW = J if W_inv is None else J.dot(W_inv)
+    factor = _factor_spd(JW.dot(J.T))
+    if factor is not None and factor.lambda_min_bound >= singular_threshold**2:
+        return _apply_factor(factor, JW, y)
     return WeightedPseudoInverse(J, W_inv, singular_threshold, damping).apply_floats(y)
 
 
