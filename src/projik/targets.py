@@ -1,0 +1,224 @@
+"""Task-space targets and the path protocol.
+
+A :class:`Target` is what the IK is asked to reach at one instant: a position [m] and,
+for the 6-row pose task, a rotation, with the desired twist (linear velocity [m/s] and
+angular velocity [rad/s], both in world axes) and its time derivative (linear
+acceleration [m/s^2], angular acceleration [rad/s^2]). Missing derivatives are zero.
+
+A *path* is any object with a ``duration`` [s] and a ``target(t)`` method that returns
+the :class:`Target` at time ``t`` [s] (see :class:`Path`); the line, the circle and the
+waypoint paths of :mod:`projik.trajectories` are paths, and so is any user class with
+those two members.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InvalidParameter
+
+_ZERO6 = np.zeros(6)
+_ZERO6.flags.writeable = False
+
+
+def _vector(value, size: int, name: str, unit: str) -> np.ndarray:
+    v = np.array(value, dtype=float).reshape(-1) if value is not None else None
+    if v is None or v.shape != (size,) or not np.all(np.isfinite(v)):
+        raise InvalidParameter(f"{name} must be {size} finite numbers {unit}, got {value!r}")
+    return v
+
+
+def _rotation(value) -> np.ndarray:
+    R = np.array(value, dtype=float)
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise InvalidParameter(f"rotation must be a finite 3x3 matrix, got shape {R.shape}")
+    if not (np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.linalg.det(R) > 0.0):
+        raise InvalidParameter("rotation must be a proper rotation matrix (R^T R = I, "
+                               "det R = +1)")
+    return R
+
+
+def _twist(value, name: str, unit: str) -> np.ndarray:
+    if value is None:
+        return _ZERO6
+    v = np.array(value, dtype=float).reshape(-1)
+    if v.shape == (3,):
+        v = np.concatenate((v, np.zeros(3)))
+    if v.shape != (6,) or not np.all(np.isfinite(v)):
+        raise InvalidParameter(f"{name} must be 3 (linear) or 6 (linear, angular) finite "
+                               f"numbers {unit}, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Target:
+    """A task-space target at one instant.
+
+    Args:
+        position: Desired position of the end-effector origin, world [m], (3,).
+        rotation: Desired orientation, world, (3, 3); ``None`` for a position-only target
+            (the 6-row pose task then refuses it).
+        velocity: Desired twist ``[v; omega]``, world axes, [m/s] and [rad/s], (6,); a
+            (3,) value is the linear part alone (zero angular velocity). Default zero.
+        acceleration: Its time derivative ``[a; alpha]`` [m/s^2], [rad/s^2], (6,) or (3,).
+            Default zero.
+
+    Attributes:
+        velocity, acceleration: Always (6,), read-only.
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray | None = None
+    velocity: np.ndarray = None
+    acceleration: np.ndarray = None
+    # the same numbers, arranged for the step: (3,) views for the position task and the
+    # position and rotation as Python floats for the projection's error
+    _v3: np.ndarray = field(init=False, repr=False)
+    _a3: np.ndarray = field(init=False, repr=False)
+    _floats: tuple = field(init=False, repr=False)
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        p = _vector(self.position, 3, "position", "[m]")
+        set_(self, "position", p)
+        R = None if self.rotation is None else _rotation(self.rotation)
+        set_(self, "rotation", R)
+        v = _twist(self.velocity, "velocity", "[m/s, rad/s]")
+        a = _twist(self.acceleration, "acceleration", "[m/s^2, rad/s^2]")
+        for arr in (p, v, a) + ((R,) if R is not None else ()):
+            arr.flags.writeable = False
+        set_(self, "velocity", v)
+        set_(self, "acceleration", a)
+        set_(self, "_v3", v[:3])
+        set_(self, "_a3", a[:3])
+        floats = tuple(p.tolist())
+        if R is not None:
+            floats += tuple(R.ravel().tolist())
+        set_(self, "_floats", floats)
+
+    # ------------------------------------------------------------- constructors
+    @classmethod
+    def _from_arrays(cls, position: np.ndarray, rotation: np.ndarray | None,
+                     velocity: np.ndarray, acceleration: np.ndarray) -> Target:
+        """A target from arrays a path has already made and checked (position (3,),
+        rotation (3, 3) or ``None``, velocity and acceleration (6,)): no validation, no
+        copies, for the vectorized sampling of a whole path."""
+        self = object.__new__(cls)
+        set_ = object.__setattr__
+        set_(self, "position", position)
+        set_(self, "rotation", rotation)
+        set_(self, "velocity", velocity)
+        set_(self, "acceleration", acceleration)
+        set_(self, "_v3", velocity[:3])
+        set_(self, "_a3", acceleration[:3])
+        floats = tuple(position.tolist())
+        if rotation is not None:
+            floats += tuple(rotation.ravel().tolist())
+        set_(self, "_floats", floats)
+        return self
+
+    @classmethod
+    def from_se3(cls, placement: pin.SE3, velocity=None, acceleration=None) -> Target:
+        """A pose target from a Pinocchio placement."""
+        return cls(placement.translation, placement.rotation, velocity, acceleration)
+
+    @classmethod
+    def from_quaternion(cls, position, quaternion_wxyz, velocity=None,
+                        acceleration=None) -> Target:
+        """A pose target from a position [m] and a unit quaternion ``(w, x, y, z)``
+        (normalized here; a quaternion of zero norm is an error)."""
+        q = _vector(quaternion_wxyz, 4, "quaternion (w, x, y, z)", "")
+        norm = math.sqrt(float(q @ q))
+        if not norm > 1e-12:
+            raise InvalidParameter("quaternion has zero norm")
+        w, x, y, z = (q / norm).tolist()
+        R = pin.Quaternion(w, x, y, z).toRotationMatrix()
+        return cls(position, R, velocity, acceleration)
+
+    # --------------------------------------------------------------- accessors
+    @property
+    def is_pose(self) -> bool:
+        """Whether the target has an orientation."""
+        return self.rotation is not None
+
+    @property
+    def linear_velocity(self) -> np.ndarray:
+        """[m/s], (3,)."""
+        return self._v3
+
+    @property
+    def angular_velocity(self) -> np.ndarray:
+        """[rad/s], world axes, (3,)."""
+        return self.velocity[3:]
+
+    @property
+    def linear_acceleration(self) -> np.ndarray:
+        """[m/s^2], (3,)."""
+        return self._a3
+
+    @property
+    def angular_acceleration(self) -> np.ndarray:
+        """[rad/s^2], world axes, (3,)."""
+        return self.acceleration[3:]
+
+    def task_velocity(self, rows: int) -> np.ndarray:
+        """The desired task velocity of a 3-row (position) or 6-row (pose) task."""
+        return self._v3 if rows == 3 else self.velocity
+
+    def task_acceleration(self, rows: int) -> np.ndarray:
+        """The desired task acceleration of a 3-row or 6-row task."""
+        return self._a3 if rows == 3 else self.acceleration
+
+    def placement(self) -> pin.SE3:
+        """The target as a Pinocchio placement (identity rotation for a position target)."""
+        return pin.SE3(np.eye(3) if self.rotation is None else self.rotation.copy(),
+                       self.position.copy())
+
+    def with_rotation(self, rotation) -> Target:
+        """The same target holding ``rotation`` (zero angular velocity and acceleration)."""
+        v = np.concatenate((self._v3, np.zeros(3)))
+        a = np.concatenate((self._a3, np.zeros(3)))
+        return Target(self.position, rotation, v, a)
+
+
+@runtime_checkable
+class Path(Protocol):
+    """What the tracker needs of a desired end-effector path.
+
+    Any object with these two members is a path::
+
+        class Wiggle:
+            duration = 2.0  # [s]
+
+            def target(self, t):
+                y = 0.05 * math.sin(math.pi * t)
+                return Target([0.5, y, 0.4], velocity=[0, 0.05 * math.pi * math.cos(
+                    math.pi * t), 0])
+
+    ``target(t)`` must give consistent derivatives (``velocity`` the time derivative of
+    the pose, ``acceleration`` that of ``velocity``): the laws feed them forward, and the
+    projections hold the pose and the velocity they are given.
+    """
+
+    duration: float
+
+    def target(self, t: float) -> Target:
+        """The target at ``t`` [s], ``0 <= t <= duration``."""
+        ...
+
+
+def sample_targets(path: Path, times: np.ndarray) -> list[Target]:
+    """``path.target(t)`` at every time of ``times`` [s] (the path's own vectorized
+    ``targets`` method when it has one)."""
+    many = getattr(path, "targets", None)
+    if many is not None:
+        return many(times)
+    return [path.target(float(t)) for t in times]
+
+
+__all__ = ["Path", "Target", "sample_targets"]
