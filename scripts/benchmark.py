@@ -255,9 +255,9 @@ class _StampedManipulability(Manipulability):
         super().__init__(task)
         self.stamps: list[int] = []
 
-    def evaluate(self, robot, state, pinv=None, scale=1.0):
+    def evaluate(self, robot, state, gain=1.0):
         self.stamps.append(time.perf_counter_ns())
-        return Manipulability.evaluate(self, robot, state, pinv, scale)
+        return Manipulability.evaluate(self, robot, state, gain)
 
 
 def time_projik(case: Case, config: TrackingConfig, repeats: int,

@@ -15,16 +15,16 @@ from projik.correctors import (
     MAX_ITERATIONS,
     TOLERANCE,
     CoordinateProjection,
-    Target,
     VelocityProjection,
-    _error_floats,
     error_norm,
     project_coordinates,
     project_velocity,
     task_error,
 )
+from projik._fast import error_floats
 from projik.laws import WeightedPseudoInverse
 from projik.robot import Robot
+from projik.targets import Target
 
 SCALES = (1e-3, 1e-2, 1e-1)  # norm of the perturbation of q* off the manifold [rad]
 N_CONFIGS = 4
@@ -204,10 +204,10 @@ def test_error_floats_match_task_error(cobot7, angle):
     axis /= np.linalg.norm(axis)
     rotation = pin.exp3(angle * axis) @ state.rotation
     target = Target(state.position + rng.normal(scale=1e-3, size=3), rotation)
-    floats, residual = _error_floats(state, target)
+    floats, residual = error_floats(state, target._floats)
     exact = task_error(state, target)
     assert np.allclose(floats, exact, rtol=1e-12, atol=1e-15)
     assert residual == pytest.approx(error_norm(exact), rel=1e-12, abs=1e-15)
     position_only = Target(target.position)
-    floats, residual = _error_floats(state, position_only)
+    floats, residual = error_floats(state, position_only._floats)
     assert np.allclose(floats, task_error(state, position_only), rtol=0, atol=1e-16)

@@ -14,12 +14,20 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from projik.correctors import Target, project_coordinates
-from projik.laws import WeightedPseudoInverse, _cofactors3, apply_pseudoinverse
+from projik._fast import cofactors3 as _cofactors3
+from projik._fast import newton_step
+from projik.correctors import project_coordinates
+from projik.laws import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse
 from projik.objectives import Manipulability
 from projik.robot import Robot
 from projik.tracking import Tracker, TrackingConfig
+from projik.targets import Target
 from projik.trajectories import POINT_A, LinearTrajectory
+
+
+def apply_pseudoinverse(J, W_inv, y, singular_threshold=SINGULAR_THRESHOLD, damping=DAMPING):
+    """The Newton step of the private fast module, with the defaults of the laws."""
+    return newton_step(J, W_inv, y, singular_threshold, damping)
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 EXACT = 1e-12
@@ -211,15 +219,16 @@ def test_point_jacobian_after_complete_kinematics(robot, hessian):
     state = robot.frame_kinematics(q2)
     robot.complete_kinematics(state, hessian)
     points = _points(robot, rng)
-    after_complete = [robot.point_jacobian(j, p) for j, p in points]
-    robot.kinematics(q2)
+    after_complete = [robot.point_jacobian(state, j, p) for j, p in points]
+    fresh = robot.kinematics(q2)
     for (j, p), Jp in zip(points, after_complete, strict=True):
-        np.testing.assert_allclose(Jp, robot.point_jacobian(j, p), rtol=0, atol=EXACT)
+        np.testing.assert_allclose(Jp, robot.point_jacobian(fresh, j, p), rtol=0,
+                                   atol=EXACT)
         np.testing.assert_allclose(Jp, _fd_point_jacobian(robot, q2, j, p), rtol=0,
                                    atol=1e-8)
 
 
-# ----------------------------------------------------------- 3. apply_pseudoinverse
+# ------------------------------------------------------------ 3. the Newton step
 @pytest.mark.parametrize("rows", [3, 6])
 @pytest.mark.parametrize("weight", ["identity", "mass"])
 def test_apply_pseudoinverse_matches_the_formula(robot, rows, weight):
@@ -472,5 +481,4 @@ def test_velocity_loop_with_a_short_last_step(cobot7):
         J = _frame_jacobian(cobot7, h.q[k])[:3]
         xdot = trajectory.sample(float(h.t[k]))[1]
         assert np.linalg.norm(J @ h.qdot[k] - xdot) <= EXACT
-    # the last rows divide h qdot by the right h
     _check_law_rows(cobot7, trajectory, h, [0, steps - 1, steps])

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from projik._fast import newton_step
 from projik.laws import (
     DAMPING,
     SINGULAR_THRESHOLD,
@@ -226,8 +227,9 @@ def test_threshold_decides_the_fallback(cobot7):
 
 
 def test_every_way_of_applying_the_pseudoinverse_agrees(robot):
-    """apply (with and without J_W^+ formed), apply_floats (Python floats for 3 rows),
-    solve, nullspace and the explicit matrix give the same numbers, W = I and W = M."""
+    """apply (with and without J_W^+ formed), the Newton step of the private fast module
+    (Python floats for 3 rows), solve, nullspace and the explicit matrix give the same
+    numbers, W = I and W = M."""
     rng = np.random.default_rng(11)
     for _, _, J, _, W_inv in _cases(robot, seed=11):
         m = J.shape[0]
@@ -236,11 +238,10 @@ def test_every_way_of_applying_the_pseudoinverse_agrees(robot):
         exact = reference @ J.T @ np.linalg.solve(J @ reference @ J.T, y)
         fresh = WeightedPseudoInverse(J, W_inv)
         first = fresh.apply(y)  # J_W^+ not formed yet
-        floats = WeightedPseudoInverse(J, W_inv).apply_floats(y.tolist())
+        floats = newton_step(J, W_inv, y.tolist(), 1e-3, 1e-2)
         formed = WeightedPseudoInverse(J, W_inv)
         matrix = formed.matrix()
-        for value in (first, floats, formed.apply(y), formed.apply_floats(y.tolist()),
-                      matrix @ y, formed.solve(y)):
+        for value in (first, floats, formed.apply(y), matrix @ y, formed.solve(y)):
             assert np.allclose(value, exact, rtol=1e-10, atol=1e-12)
         assert np.allclose(formed.solve(y, z), exact + formed.nullspace(z), atol=1e-12)
         assert np.allclose(J @ formed.nullspace(z), 0.0, atol=1e-12)

@@ -90,17 +90,19 @@ def test_manipulability_gradient_matches_finite_differences(robot, task):
 
 @pytest.mark.parametrize("task", ["position", "pose"])
 def test_manipulability_with_the_loops_pseudoinverse_is_the_same(robot, task):
-    # the tracking loop hands its (unweighted) pseudo-inverse over for reuse
+    # the step leaves its pseudo-inverse on the state for reuse; one of other rows, or a
+    # weighted one, must not be taken for the manipulability's own
     objective = Manipulability(task)
     for q in _configs(robot, 11, 3):
         state = robot.kinematics(q, hessian=True)
         phi, grad = objective.evaluate(robot, state)
-        J = state.jacobian[:objective.rows]
-        for W_inv in (None, robot.inverse_mass_matrix(q)):
-            state = robot.kinematics(q, hessian=True)
-            phi_p, grad_p = objective.evaluate(robot, state, WeightedPseudoInverse(J, W_inv))
-            assert phi_p == pytest.approx(phi, rel=1e-12)
-            np.testing.assert_allclose(grad_p, grad, rtol=1e-10, atol=1e-14)
+        for rows in (3, 6):
+            for W_inv in (None, robot.inverse_mass_matrix(q)):
+                state = robot.kinematics(q, hessian=True)
+                state.task_pinv = WeightedPseudoInverse(state.jacobian[:rows], W_inv)
+                phi_p, grad_p = objective.evaluate(robot, state)
+                assert phi_p == pytest.approx(phi, rel=1e-12)
+                np.testing.assert_allclose(grad_p, grad, rtol=1e-10, atol=1e-14)
 
 
 @pytest.mark.parametrize("task", ["position", "pose"])
@@ -220,7 +222,7 @@ def test_obstacle_distance_value_matches_analytic_distances(cobot7):
         # cylinder is not exact, so penetration is left out)
         assert 0.0 < expected < 0.2
         assert phi == pytest.approx(expected, abs=1e-9)
-        closest_obstacles.add(objective.scene.closest(cobot7).obstacle)
+        closest_obstacles.add(objective.scene.closest(cobot7, cobot7.current).obstacle)
     assert closest_obstacles == {0, 1}  # both spheres are the closest somewhere
 
 
@@ -236,7 +238,7 @@ def test_obstacle_distance_to_the_end_effector_sphere(cobot7):
     phi, grad = objective.evaluate(cobot7, state)
     expected = 0.08 - ee_sphere.geometry.radius - 0.02
     assert phi == pytest.approx(expected, abs=1e-12)
-    c = objective.scene.closest(cobot7)
+    c = objective.scene.closest(cobot7, state)
     assert c.joint_id == 7
     np.testing.assert_allclose(c.normal, -state.rotation[:, 2], atol=1e-12)
     np.testing.assert_allclose(c.point_obstacle, centre - 0.02 * state.rotation[:, 2],
@@ -255,7 +257,7 @@ def test_obstacle_gradient_moves_the_closest_body_only(cobot7):
     objective = ObstacleDistance(cobot7, _spheres_near_the_arm(cobot7))
     for q in _obstacle_configs(cobot7, 10):
         phi, grad = _evaluate(objective, cobot7, q)
-        c = objective.scene.closest(cobot7)
+        c = objective.scene.closest(cobot7, cobot7.current)
         # joints beyond the closest body's joint do not move it: zero gradient there
         np.testing.assert_array_equal(grad[c.joint_id:], np.zeros(cobot7.dof - c.joint_id))
         # the joints carrying it do
@@ -274,7 +276,7 @@ def test_obstacle_scene_rejects_bad_input(cobot7):
         Sphere((0.4, 0.0, 0.5), -0.1)
     with pytest.raises(InvalidParameter, match="centre must be 3 finite numbers"):
         Sphere((0.4, math.nan, 0.5), 0.1)
-    assert ObstacleScene(cobot7, []).closest(cobot7) is None
+    assert ObstacleScene(cobot7, []).closest(cobot7, cobot7.kinematics(cobot7.nominal)) is None
 
 
 def test_make_objective_names(cobot7):
@@ -295,15 +297,15 @@ def test_make_objective_names(cobot7):
 @pytest.mark.parametrize("name", ["manipulability", "joint-limits", "obstacle", "none"])
 @pytest.mark.parametrize("scale", [2.5, -0.3])
 def test_scale_multiplies_the_gradient_only(cobot7, name, scale):
-    """evaluate(..., scale) returns the same phi and scale times the same gradient, as a
-    fresh array, with and without the caller's pseudo-inverse."""
+    """evaluate(..., gain) returns the same phi and gain times the same gradient, as a
+    fresh array, with and without the step's pseudo-inverse on the state."""
     obstacles = [Sphere((0.3, 0.2, 0.3), 0.05)]
     objective = make_objective(name, cobot7, "position", obstacles)
     for q in _configs(cobot7, seed=5, n=3):
         state = cobot7.kinematics(q, hessian=objective.needs_hessian)
         phi, grad = objective.evaluate(cobot7, state)
-        pinv = WeightedPseudoInverse(state.jacobian[:3])
-        phi_s, grad_s = objective.evaluate(cobot7, state, pinv, scale)
+        state.task_pinv = WeightedPseudoInverse(state.jacobian[:3])
+        phi_s, grad_s = objective.evaluate(cobot7, state, scale)
         assert phi_s == pytest.approx(phi, rel=1e-12, abs=1e-15)
         np.testing.assert_allclose(grad_s, scale * grad, rtol=1e-12, atol=1e-15)
         assert grad_s is not grad and not np.shares_memory(grad_s, grad)

@@ -98,7 +98,7 @@ def test_kinematics_state_is_consistent(robot):
 def test_point_jacobian_of_the_ee_origin_is_the_linear_jacobian(robot):
     q = _configs(robot, 5, 1)[0]
     state = robot.kinematics(q)
-    J_point = robot.point_jacobian(robot.ee_joint_id, state.position)
+    J_point = robot.point_jacobian(state, robot.ee_joint_id, state.position)
     np.testing.assert_allclose(J_point, state.jacobian[:3], atol=1e-12)
 
 

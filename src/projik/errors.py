@@ -49,9 +49,51 @@ class InvalidParameter(ProjikError):
     """A numerical parameter is out of its domain (negative time step, NaN, ...)."""
 
 
-class ProjectionError(ProjikError):
-    """A projection did not converge; carries the result for inspection."""
+class StateError(ProjikError):
+    """A kinematic state is used for what it does not hold: Pinocchio's data was
+    overwritten since it was computed, or it lacks the Hessian a computation needs."""
 
-    def __init__(self, message: str, result=None):
+
+class StepError(ProjikError):
+    """A step of the tracker could not be taken; the tracker's state is left as it was
+    before the step.
+
+    Attributes:
+        status: Why, in one word: ``unreachable``, ``diverged`` or ``joint_limit``.
+        time: Time [s] of the target that could not be reached.
+        result: What the failed step computed (e.g. the non-converged projection).
+    """
+
+    status = "failed"
+
+    def __init__(self, message: str, time: float | None = None, result=None):
+        self.time = time
         self.result = result
         super().__init__(message)
+
+
+class ProjectionError(StepError):
+    """The coordinate projection did not converge: the target is out of reach."""
+
+    status = "unreachable"
+
+
+class DivergenceError(StepError):
+    """The integration produced a non-finite configuration (no projection to hold it)."""
+
+    status = "diverged"
+
+
+class JointLimitError(StepError):
+    """The joints left free by the joint ranges cannot do the task.
+
+    Attributes:
+        joint: Name of the joint whose range stopped the task.
+    """
+
+    status = "joint_limit"
+
+    def __init__(self, message: str, time: float | None = None, result=None,
+                 joint: str | None = None):
+        self.joint = joint
+        super().__init__(message, time, result)

@@ -14,7 +14,9 @@ so each objective is a quantity to *increase*:
   unit normal from the obstacle to the robot.
 
 Every objective reads the :class:`~projik.robot.KinematicState` of the current
-configuration (and, for the obstacle distance, the Pinocchio data it was computed with).
+configuration (and, for the obstacle distance, the Pinocchio data it was computed with,
+which :meth:`~projik.robot.Robot.require` checks). The task an objective serves is the
+tracker's: :meth:`Objective.for_task` binds it once, when the step is built.
 """
 
 from __future__ import annotations
@@ -40,15 +42,20 @@ class Objective:
     #: Whether :meth:`evaluate` needs ``state.hessian``.
     needs_hessian = False
 
-    def evaluate(self, robot: Robot, state: KinematicState,
-                 pinv: WeightedPseudoInverse | None = None,
-                 scale: float = 1.0) -> tuple[float, np.ndarray]:
-        """``(phi, scale * dphi/dq)`` at ``state``.
+    def for_task(self, task: str) -> Objective:
+        """This objective for the ``position`` (3 rows) or ``pose`` (6 rows) task; raises
+        :class:`~projik.errors.InvalidParameter` when it was made for the other one."""
+        return self
 
-        ``pinv``, the unweighted pseudo-inverse of the task Jacobian at the same state when
-        the caller has it, lets an objective reuse its factorization. ``scale`` (e.g. the
-        gain :math:`\\alpha` of (9)) multiplies the gradient where it is cheapest. The
-        gradient is a fresh array: the tracking loop updates it in place.
+    def evaluate(self, robot: Robot, state: KinematicState,
+                 gain: float = 1.0) -> tuple[float, np.ndarray]:
+        """``(phi, gain * dphi/dq)`` at ``state``: the value and the null-space vector
+        :math:`z_0 = \\alpha\\, \\partial\\phi/\\partial q` of (9), ``gain`` being
+        :math:`\\alpha`.
+
+        The gain is applied where it is cheapest (for the manipulability, to a scalar
+        before the Hessian contraction). The gradient is a fresh array, which the caller
+        may update in place.
         """
         raise NotImplementedError
 
@@ -57,17 +64,34 @@ class Objective:
 
 
 class Manipulability(Objective):
-    """Manipulability (10) of the position (3 x n) or pose (6 x n) Jacobian [m^k]."""
+    """Manipulability (10) of the task Jacobian, position (3 x n) or pose (6 x n).
+
+    Args:
+        task: ``position`` or ``pose``; by default the task of the tracker it is used in
+            (:meth:`for_task`).
+    """
 
     name = "manipulability"
     needs_hessian = True
 
-    def __init__(self, task: str = "position"):
+    def __init__(self, task: str | None = None):
+        if task not in (None, "position", "pose"):
+            raise InvalidParameter(f"unknown task {task!r}; choose position or pose")
         self.task = task
-        self.rows = 3 if task == "position" else 6
+        self.rows = 6 if task == "pose" else 3
 
-    def evaluate(self, robot, state, pinv=None, scale=1.0):
+    def for_task(self, task: str) -> Manipulability:
+        if self.task is None:
+            return Manipulability(task)
+        if self.task != task:
+            raise InvalidParameter(f"the manipulability objective was made for the "
+                                   f"{self.task} task, the tracker runs the {task} task")
+        return self
+
+    def evaluate(self, robot, state, gain=1.0):
         m = self.rows
+        # the step's unweighted pseudo-inverse of the same rows, when it made one
+        pinv = state.task_pinv
         if not (pinv is not None and pinv.W_inv is None and not pinv.singular
                 and len(pinv.J) == m):
             pinv = WeightedPseudoInverse(state.jacobian[:m], None, 0.0)  # never damped
@@ -77,7 +101,7 @@ class Manipulability(Objective):
         phi = math.sqrt(det)
         # d phi / dq_k = phi tr(A^-1 dJ_k J^T) = phi sum_{r,i} [A^-1 J]_{ri} dJ_{ri}/dq_k,
         # and A^-1 J is (J^+)^T for W = I
-        return phi, robot.hessian_contraction(state, pinv.Pt, scale * phi)
+        return phi, robot.hessian_contraction(state, pinv.Pt, gain * phi)
 
 
 def manipulability(J: np.ndarray) -> float:
@@ -106,12 +130,12 @@ class JointLimitDistance(Objective):
                                    f"numbers, got {weights!r}")
         self.c_over_span2 = np.where(finite, c / span**2, 0.0)
 
-    def evaluate(self, robot, state, pinv=None, scale=1.0):
+    def evaluate(self, robot, state, gain=1.0):
         dq = state.q - self.mean
         grad = -self.c_over_span2 * dq
         phi = float(0.5 * (grad @ dq))
-        if scale != 1.0:
-            grad *= scale
+        if gain != 1.0:
+            grad *= gain
         return phi, grad
 
 
@@ -175,10 +199,12 @@ class ObstacleScene:
         self.geometry_data = gm.createData()
         self._parent = [g.parentJoint for g in gm.geometryObjects]
 
-    def closest(self, robot: Robot) -> Clearance | None:
-        """The closest pair, from the joint placements of the robot's last kinematics call."""
+    def closest(self, robot: Robot, state: KinematicState) -> Clearance | None:
+        """The closest pair at ``state`` (whose joint placements Pinocchio's data must hold:
+        checked)."""
         if not self.spheres:
             return None
+        robot.require(state)
         gm, gd = self.geometry_model, self.geometry_data
         pin.updateGeometryPlacements(robot.model, robot.data, gm, gd)
         best = pin.computeDistances(gm, gd)  # index of the closest pair
@@ -209,9 +235,9 @@ class ObstacleDistance(Objective):
             raise InvalidParameter("the obstacle objective needs at least one obstacle sphere")
         self.scene = ObstacleScene(robot, spheres)
 
-    def evaluate(self, robot, state, pinv=None, scale=1.0):
-        c = self.scene.closest(robot)
-        grad = (scale * c.normal) @ robot.point_jacobian(c.joint_id, c.point_robot)
+    def evaluate(self, robot, state, gain=1.0):
+        c = self.scene.closest(robot, state)
+        grad = (gain * c.normal) @ robot.point_jacobian(state, c.joint_id, c.point_robot)
         return c.distance, grad
 
 
@@ -220,13 +246,17 @@ class NoObjective(Objective):
 
     name = "none"
 
-    def evaluate(self, robot, state, pinv=None, scale=1.0):
+    def evaluate(self, robot, state, gain=1.0):
         return 0.0, np.zeros(robot.dof)
 
 
-def make_objective(name: str, robot: Robot, task: str = "position",
+def make_objective(name: str, robot: Robot, task: str | None = None,
                    obstacles: list[Sphere] | None = None, weights=None) -> Objective:
-    """Build an objective by name (one of :data:`OBJECTIVES`)."""
+    """Build an objective by name (one of :data:`OBJECTIVES`).
+
+    ``task`` is best left out: the tracker binds the objective to its own task
+    (:meth:`Objective.for_task`), and refuses one made for the other task.
+    """
     if name == "manipulability":
         return Manipulability(task)
     if name == "joint-limits":

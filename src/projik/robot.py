@@ -11,6 +11,13 @@ The hot path is :meth:`Robot.kinematics`, which runs the forward kinematics once
 returns a :class:`KinematicState`; the objectives, laws and correctors read that state
 instead of calling Pinocchio again.
 
+Pinocchio's data is scratch space that every call overwrites, and some quantities (the
+kinematic Hessian, a point Jacobian, the collision distances) are read from it rather than
+from the state. So a state knows what it holds (``complete``: every joint placement and
+joint Jacobian at ``q`` is in the data; ``hessian_matrix``), the robot knows which state its
+data holds (:attr:`Robot.current`), and every method that reads the data checks that it
+holds the state it is given (:class:`~projik.errors.StateError` otherwise).
+
 Loaders: :meth:`Robot.from_description` (a DH table, compiled to URDF in memory),
 :meth:`Robot.from_toml`, :meth:`Robot.from_urdf`, and :func:`load_robot` which also takes the
 names of the bundled robots (``cobot7``, ``panda``).
@@ -28,7 +35,7 @@ import numpy as np
 import pinocchio as pin
 
 from .description import RobotDescription, load_description
-from .errors import DimensionError, FrameNotFound, ProjikError, UnknownRobot
+from .errors import DimensionError, FrameNotFound, ProjikError, StateError, UnknownRobot
 from .urdf import urdf_string
 
 TASKS = ("position", "pose")
@@ -50,17 +57,26 @@ class KinematicState:
         hessian_matrix: The kinematic Hessian of the world-aligned Jacobian as an (n, 6n)
             matrix, ``hessian_matrix[k, 6 i + r] = d J[r, i] / d q_k``, when requested (see
             :meth:`Robot.hessian_contraction`).
+        complete: Whether the robot's data was filled with every joint placement and joint
+            Jacobian at ``q`` (:meth:`Robot.kinematics`, :meth:`Robot.complete_kinematics`);
+            ``False`` after :meth:`Robot.frame_kinematics`, which fills the end-effector's
+            chain only.
+        task_pinv: The unweighted pseudo-inverse of the task Jacobian at ``q``, when the
+            step made one (the manipulability gradient reuses its factorization).
     """
 
-    __slots__ = ("q", "position", "placement", "jacobian", "hessian_matrix", "_hessian")
+    __slots__ = ("q", "position", "placement", "jacobian", "hessian_matrix", "_hessian",
+                 "complete", "task_pinv")
 
-    def __init__(self, q, placement, jacobian, hessian_matrix=None):
+    def __init__(self, q, placement, jacobian, hessian_matrix=None, complete=False):
         self.q = q
         self.placement = placement  # the (4, 4) homogeneous matrix
         self.position = placement[:3, 3]
         self.jacobian = jacobian
         self.hessian_matrix = hessian_matrix
         self._hessian = None
+        self.complete = complete
+        self.task_pinv = None
 
     @property
     def rotation(self) -> np.ndarray:
@@ -125,6 +141,8 @@ class Robot:
         # a live view of the end-effector placement in Pinocchio's data (the vector of frame
         # placements is allocated once, with the data)
         self._ee_placement = self.data.oMf[self.ee_frame_id]
+        #: The state whose configuration Pinocchio's data holds, or ``None``.
+        self.current: KinematicState | None = None
         self.nominal = (np.array(nominal, dtype=float) if nominal is not None
                         else pin.neutral(model))
         if self.nominal.shape != (model.nq,):
@@ -233,7 +251,7 @@ class Robot:
         pin.computeJointJacobians(model, data, q)
         T = pin.updateFramePlacement(model, data, self.ee_frame_id).homogeneous  # a copy
         J = pin.getFrameJacobian(model, data, self.ee_frame_id, _LWA)
-        state = KinematicState(q, T, J)
+        self.current = state = KinematicState(q, T, J, None, True)
         if hessian:
             self.add_hessian(state)
         return state
@@ -249,7 +267,8 @@ class Robot:
         is not validated.
         """
         J = pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id, _LWA)
-        return KinematicState(q, self._ee_placement.homogeneous, J)  # homogeneous: a copy
+        self.current = state = KinematicState(q, self._ee_placement.homogeneous, J)  # a copy
+        return state
 
     def complete_kinematics(self, state: KinematicState,
                             hessian: bool = False) -> KinematicState:
@@ -259,19 +278,37 @@ class Robot:
         in the same Pinocchio pass."""
         if hessian:
             pin.computeJointKinematicHessians(self.model, self.data, state.q)
-            return self._attach_hessian(state)
-        pin.computeJointJacobians(self.model, self.data, state.q)
-        return state
+        else:
+            pin.computeJointJacobians(self.model, self.data, state.q)
+        state.complete = True
+        self.current = state
+        return self._attach_hessian(state) if hessian else state
 
     def add_hessian(self, state: KinematicState) -> KinematicState:
         """Attach the kinematic Hessian to ``state``, the state of the last call to
         :meth:`kinematics` (or :meth:`complete_kinematics`).
 
-        Pinocchio's ``computeJointKinematicHessians`` reuses the joint Jacobians in its data:
-        call this before any other Pinocchio computation at another configuration.
+        Pinocchio's ``computeJointKinematicHessians`` reuses the joint Jacobians in its data,
+        so the data must hold ``state`` (checked).
         """
+        self.require(state)
         pin.computeJointKinematicHessians(self.model, self.data)
         return self._attach_hessian(state)
+
+    def require(self, state: KinematicState) -> None:
+        """Check that Pinocchio's data holds the complete kinematics of ``state``, for a
+        computation that reads the data rather than the state.
+
+        Raises:
+            StateError: when the data was overwritten since (another configuration, a
+                call that takes a raw ``q``) or holds only the end-effector's chain.
+        """
+        if self.current is not state or not state.complete:
+            raise StateError(
+                "Pinocchio's data does not hold the complete kinematics of this state "
+                + ("(only the end-effector's chain: call complete_kinematics first)"
+                   if self.current is state else
+                   "(it was overwritten since: compute the state again with kinematics)"))
 
     def _attach_hessian(self, state: KinematicState) -> KinematicState:
         raw = pin.getFrameKinematicHessian(self.model, self.data, self.ee_frame_id, _LWA)
@@ -288,6 +325,9 @@ class Robot:
         \\partial J`, e.g. the manipulability gradient (10). One matrix-vector product with
         the Hessian as stored, without forming the (6, n, n) tensor.
         """
+        if state.hessian_matrix is None:
+            raise StateError("this state has no kinematic Hessian: compute it with "
+                             "kinematics(q, hessian=True) or add_hessian")
         rows = G.shape[0]
         buffer = self._contraction.get(rows)
         if buffer is None:  # (n, 6) zeros; only the first ``rows`` columns are ever written
@@ -302,6 +342,7 @@ class Robot:
     def ee_pose(self, q) -> pin.SE3:
         """End-effector placement in the world (eq. 2)."""
         q = self._check_q(q)
+        self.current = None  # the data now holds the placements only
         pin.forwardKinematics(self.model, self.data, q)
         return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).copy()
 
@@ -326,14 +367,21 @@ class Robot:
         acceleration: linear part [m/s^2], angular part [rad/s^2].
         """
         _check_task(task)
-        a = self.jdot_qdot_unchecked(self._check_q(q), self._check_q(qdot))
-        return a[:3].copy() if task == "position" else a
-
-    def jdot_qdot_unchecked(self, q: np.ndarray, qdot: np.ndarray,
-                            rows: int = 6) -> np.ndarray:
-        """:meth:`jdot_qdot` of the pose rows, (6,), or of the position rows (``rows=3``),
-        without validating the inputs (hot path)."""
+        q, qdot = self._check_q(q), self._check_q(qdot)
+        self.current = None
         pin.forwardKinematics(self.model, self.data, q, qdot, self._zero_v)
+        a = pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id, _LWA)
+        return a.linear.copy() if task == "position" else a.vector
+
+    def jdot_qdot_at(self, state: KinematicState, qdot: np.ndarray,
+                     rows: int = 6) -> np.ndarray:
+        """:meth:`jdot_qdot` at a state this robot made (its ``q`` is trusted, ``qdot`` of
+        shape (n,)): (6,) for the pose rows, (3,) for the position rows (``rows=3``).
+
+        Pinocchio's data keeps the joint placements and Jacobians of ``state`` (the same
+        ``q``), so a state it held stays valid.
+        """
+        pin.forwardKinematics(self.model, self.data, state.q, qdot, self._zero_v)
         a = pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id, _LWA)
         return a.linear if rows == 3 else a.vector
 
@@ -341,6 +389,7 @@ class Robot:
         """:math:`\\dot J(q, \\dot q)` of the world-aligned frame Jacobian."""
         _check_task(task)
         q, qdot = self._check_q(q), self._check_q(qdot)
+        self.current = None
         pin.computeJointJacobiansTimeVariation(self.model, self.data, q, qdot)
         pin.updateFramePlacements(self.model, self.data)
         Jdot = pin.getFrameJacobianTimeVariation(self.model, self.data, self.ee_frame_id, _LWA)
@@ -348,26 +397,35 @@ class Robot:
 
     def mass_matrix(self, q) -> np.ndarray:
         """Joint-space mass matrix :math:`M(q)` [kg m^2], symmetric (CRBA)."""
-        M = pin.crba(self.model, self.data, self._check_q(q))
+        q = self._check_q(q)
+        if self.current is not None and self.current.q is not q:
+            self.current = None
+        M = pin.crba(self.model, self.data, q)
         return np.where(self._upper, M, M.T)  # CRBA fills the upper triangle
 
     def inverse_mass_matrix(self, q) -> np.ndarray:
         """:math:`M(q)^{-1}` [1/(kg m^2)], symmetric: CRBA, then Pinocchio's sparse
         Cholesky factorization of :math:`M` and the inverse from it (a new array)."""
-        return self.inverse_mass_matrix_unchecked(self._check_q(q))
-
-    def inverse_mass_matrix_unchecked(self, q: np.ndarray) -> np.ndarray:
-        """:meth:`inverse_mass_matrix` without validating ``q`` (hot path)."""
+        q = self._check_q(q)
+        if self.current is not None and self.current.q is not q:
+            self.current = None
         pin.crba(self.model, self.data, q)
         pin.cholesky.decompose(self.model, self.data)
         return pin.cholesky.computeMinv(self.model, self.data)
 
-    def point_jacobian(self, joint_id: int, point) -> np.ndarray:
-        """World (3, n) Jacobian of a point rigidly attached to joint ``joint_id``'s body.
+    def inverse_mass_matrix_at(self, state: KinematicState) -> np.ndarray:
+        """:meth:`inverse_mass_matrix` at a state this robot made (its ``q`` is trusted).
+        CRBA leaves the joint Jacobians of the data alone, so a state it held stays valid."""
+        pin.crba(self.model, self.data, state.q)
+        pin.cholesky.decompose(self.model, self.data)
+        return pin.cholesky.computeMinv(self.model, self.data)
 
-        Uses the joint Jacobians of the last :meth:`kinematics` call. ``point`` is given in
+    def point_jacobian(self, state: KinematicState, joint_id: int, point) -> np.ndarray:
+        """World (3, n) Jacobian of a point rigidly attached to joint ``joint_id``'s body, at
+        ``state`` (which Pinocchio's data must hold complete: checked). ``point`` is given in
         world coordinates [m].
         """
+        self.require(state)
         J = pin.getJointJacobian(self.model, self.data, joint_id, _LWA)
         r = np.asarray(point) - self.data.oMi[joint_id].translation
         return J[:3] - _skew(r) @ J[3:]

@@ -1,0 +1,229 @@
+"""The fast linear algebra of the step, kept in one place.
+
+Why this module exists: the tracking step works on 3 x 7 or 6 x 7 matrices, where the
+arithmetic is nothing and the cost is per call. Under callgrind a numpy or Boost.Python call
+on such arrays costs 3,500 to 9,000 instructions, a Python float operation 150 to 200. So a
+few small computations are written here in Python floats instead of numpy calls, measured
+against the plain formulas (``tests/test_fastpaths.py`` holds each one against numpy and
+Pinocchio):
+
+- :class:`SPDFactor` / :func:`factor_spd`: the factorization of :math:`A = J W^{-1} J^T`.
+  For 3 x 3 it keeps the six cofactors and :math:`1/\\det A` as floats (a solve is 9
+  multiplications, no LAPACK call; several times cheaper than ``np.linalg.solve``); other
+  sizes use Eigen's :math:`LDL^T` through eigenpy (a few times cheaper than LAPACK). Both
+  give a free lower bound on :math:`\\lambda_{min}(A)` for the singularity test.
+- :func:`newton_step`: :math:`J_W^+ y` for one task vector ``y`` without building a
+  :class:`~projik.laws.WeightedPseudoInverse` (the coordinate projection's Newton step;
+  about 4k instructions cheaper than the object).
+- :func:`error_floats`: the task error and its norm in one pass of float arithmetic,
+  with the rotation vector :math:`\\log(R_d R^T)` written out (``pinocchio.log3`` plus the
+  norms cost about 15k instructions more).
+
+Nothing here is public: :mod:`projik.laws` and :mod:`projik.correctors` are the API.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import struct
+
+import numpy as np
+import pinocchio as pin
+
+try:  # eigenpy comes with Pinocchio
+    from eigenpy import LDLT as _LDLT
+except ImportError:  # pragma: no cover
+    _LDLT = None
+
+# a 3x3 array made over packed bytes is about 3k instructions cheaper than from a list
+_PACK9 = struct.Struct("9d").pack
+_SHAPE33 = (3, 3)
+
+
+@functools.cache
+def identity(m: int) -> np.ndarray:
+    """A read-only (m, m) identity, made once."""
+    eye = np.eye(m)
+    eye.flags.writeable = False
+    return eye
+
+
+class SPDFactor:
+    """A factorized small SPD matrix :math:`A`: its adjugate in closed form (3 x 3) or
+    Eigen's :math:`LDL^T` (other sizes).
+
+    Attributes:
+        adj: The cofactors ``(c00, c01, c02, c11, c12, c22)`` (3 x 3), or ``None``.
+        r: :math:`1 / \\det A` (3 x 3).
+        ldlt: The LDLT factorization, or ``None`` (3 x 3).
+        det: Determinant.
+        lambda_min_bound: A lower bound on the smallest eigenvalue, free to compute:
+            ``1 / tr(A^-1)`` (3 x 3) or ``det ((m-1)/tr A)^(m-1)`` (AM-GM on the others).
+    """
+
+    __slots__ = ("adj", "r", "ldlt", "det", "lambda_min_bound", "inv")
+
+    def __init__(self, det, lambda_min_bound, adj=None, r=0.0, ldlt=None, inv=None):
+        self.det = det
+        self.lambda_min_bound = lambda_min_bound
+        self.adj = adj
+        self.r = r
+        self.ldlt = ldlt
+        self.inv = inv  # A^-1 as an array, made when first needed
+
+    def solve(self, y: np.ndarray) -> np.ndarray:
+        """:math:`A^{-1} y` for a vector or a matrix ``y``."""
+        if self.ldlt is not None:
+            return self.ldlt.solve(y)
+        return self.inverse().dot(y)
+
+    def solve_floats(self, y: list[float]) -> list[float]:
+        """:math:`A^{-1} y` for a task vector given as Python floats, as Python floats
+        (3 rows: from the cofactors, no numpy call)."""
+        if self.adj is None:
+            return self.solve(np.array(y)).tolist()
+        a, b, c, d, e, f = self.adj
+        y0, y1, y2 = y
+        r = self.r
+        return [(a * y0 + b * y1 + c * y2) * r, (b * y0 + d * y1 + e * y2) * r,
+                (c * y0 + e * y1 + f * y2) * r]
+
+    def inverse(self) -> np.ndarray:
+        """:math:`A^{-1}` as an array (read-only for 3 x 3)."""
+        if self.inv is None:
+            if self.adj is not None:
+                a, b, c, d, e, f = self.adj
+                r = self.r
+                self.inv = np.ndarray(_SHAPE33, np.float64, _PACK9(
+                    a * r, b * r, c * r, b * r, d * r, e * r, c * r, e * r, f * r))
+            else:
+                self.inv = self.ldlt.solve(identity(self.ldlt.rows()))
+        return self.inv
+
+
+def cofactors3(A: np.ndarray) -> tuple[float, tuple[float, ...]] | None:
+    """``(det, (c00, c01, c02, c11, c12, c22))``: the determinant and the six distinct
+    cofactors (adjugate entries) of a symmetric 3 x 3 matrix, as Python floats; ``None``
+    when it is not positive definite (Sylvester's criterion, which NaN fails too)."""
+    (a, b, c), (_, d, e), (_, _, f) = A.tolist()
+    c00 = d * f - e * e
+    c01 = c * e - b * f
+    c02 = b * e - c * d
+    c22 = a * d - b * b
+    det = a * c00 + b * c01 + c * c02
+    if not (det > 0.0 and c22 > 0.0 and a > 0.0):
+        return None
+    return det, (c00, c01, c02, a * f - c * c, b * c - a * e, c22)
+
+
+def factor_spd(A: np.ndarray) -> SPDFactor | None:
+    """Factorize a small symmetric matrix; ``None`` when it is not positive definite."""
+    m = len(A)
+    if m == 3:
+        cofactors = cofactors3(A)
+        if cofactors is None:
+            return None
+        det, adj = cofactors
+        return SPDFactor(det, det / (adj[0] + adj[3] + adj[5]), adj, 1.0 / det)
+    if _LDLT is not None:
+        ldlt = _LDLT(A)
+        d = ldlt.vectorD().tolist()
+        if not min(d) > 0.0:  # also false for NaN: no need to ask info()
+            return None
+        det = math.prod(d)
+        trace = math.fsum(A.diagonal().tolist())  # A.trace() costs 10k instructions more
+        bound = det * ((m - 1) / trace) ** (m - 1) if m > 1 else det
+        return SPDFactor(det, bound, None, 0.0, ldlt)
+    try:  # pragma: no cover
+        inv = np.linalg.inv(A)
+    except np.linalg.LinAlgError:  # pragma: no cover
+        return None
+    trace_inv = float(inv.trace())  # pragma: no cover
+    if not (trace_inv > 0.0 and math.isfinite(trace_inv)):  # pragma: no cover
+        return None
+    return SPDFactor(float(np.linalg.det(A)), 1.0 / trace_inv, inv=inv)  # pragma: no cover
+
+
+def apply_factor(factor: SPDFactor, JW: np.ndarray, y: list[float]) -> np.ndarray:
+    """:math:`J_W^+ y = (A^{-1} y)^T J W^{-1}` from a factorization of :math:`A`, for a task
+    vector given as Python floats (3 rows: :math:`A^{-1} y` from the cofactors)."""
+    if factor.adj is not None:
+        return np.array(factor.solve_floats(y)).dot(JW)
+    return factor.solve(np.array(y)).dot(JW)
+
+
+def newton_step(J: np.ndarray, W_inv: np.ndarray | None, y: list[float],
+                singular_threshold: float, damping: float) -> np.ndarray:
+    """:math:`J_W^+ y` (13) for one task vector ``y`` (Python floats).
+
+    :math:`A = J W^{-1} J^T` is factorized and, when it passes the free singularity test
+    of :class:`~projik.laws.WeightedPseudoInverse` (the lower bound on
+    :math:`\\lambda_{min}(A)`), solved once. A Jacobian that fails it goes through
+    :class:`~projik.laws.WeightedPseudoInverse` (exact test, damped fallback): rare, near
+    singularities only.
+    """
+    JW = J if W_inv is None else J.dot(W_inv)
+    factor = factor_spd(JW.dot(J.T))
+    if factor is not None and factor.lambda_min_bound >= singular_threshold**2:
+        return apply_factor(factor, JW, y)
+    from .laws import WeightedPseudoInverse  # the slow path; laws imports this module
+
+    return WeightedPseudoInverse(J, W_inv, singular_threshold, damping).apply(np.array(y))
+
+
+#: Beyond this angle [rad] the rotation vector is left to ``pinocchio.log3``.
+LOG3_FLOAT_MAX = 3.0
+
+
+def error_floats(state, target_floats: tuple) -> tuple[list[float], float]:
+    """The task error :math:`x_d - f(q)` as Python floats and its norm, in one pass.
+
+    Args:
+        state: A :class:`~projik.robot.KinematicState` (its ``position`` and
+            ``placement``, the (4, 4) homogeneous matrix).
+        target_floats: The target's position (3 floats) and, for a pose, its rotation
+            matrix row by row (9 floats more).
+
+    Returns:
+        ``(error, norm)``: the position error [m] (3 floats) and, for a pose, the world
+        rotation vector :math:`\\log(R_d R^T)` [rad] (3 more); ``norm`` is the position
+        error norm, or the largest of it and the rotation angle.
+
+    Rotation: with :math:`E = R_d R^T` and :math:`s = (E - E^T)^\\vee = 2 \\sin\\theta\\, u`,
+    :math:`\\theta = \\operatorname{atan2}(\\lVert s\\rVert / 2, (\\operatorname{tr} E - 1)
+    / 2)`, accurate over :math:`[0, \\pi]`, and :math:`\\log E = \\theta / (2 \\sin\\theta)\\, s`
+    below :data:`LOG3_FLOAT_MAX` (``pinocchio.log3`` above, where :math:`\\sin\\theta` is
+    small).
+    """
+    t = target_floats
+    if len(t) == 3:
+        px, py, pz = state.position.tolist()
+        dx, dy, dz = t[0] - px, t[1] - py, t[2] - pz
+        return [dx, dy, dz], math.sqrt(dx * dx + dy * dy + dz * dz)
+    (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz), _ = (
+        state.placement.tolist())
+    dx, dy, dz = t[0] - px, t[1] - py, t[2] - pz
+    position = math.sqrt(dx * dx + dy * dy + dz * dz)
+    x, y, z, a00, a01, a02, a10, a11, a12, a20, a21, a22 = t
+    # E_ij = sum_k Rd_ik R_jk
+    e01 = a00 * r10 + a01 * r11 + a02 * r12
+    e10 = a10 * r00 + a11 * r01 + a12 * r02
+    e02 = a00 * r20 + a01 * r21 + a02 * r22
+    e20 = a20 * r00 + a21 * r01 + a22 * r02
+    e12 = a10 * r20 + a11 * r21 + a12 * r22
+    e21 = a20 * r10 + a21 * r11 + a22 * r12
+    trace = (a00 * r00 + a01 * r01 + a02 * r02 + a10 * r10 + a11 * r11 + a12 * r12
+             + a20 * r20 + a21 * r21 + a22 * r22)
+    sx, sy, sz = e21 - e12, e02 - e20, e10 - e01
+    sin2 = math.sqrt(sx * sx + sy * sy + sz * sz)  # 2 sin(theta)
+    angle = math.atan2(0.5 * sin2, 0.5 * (trace - 1.0))
+    if angle < 1e-6:  # theta / (2 sin theta) = 1/2 + theta^2 / 12 + O(theta^4)
+        k = 0.5 + angle * angle / 12.0
+    elif angle < LOG3_FLOAT_MAX:
+        k = angle / sin2
+    else:
+        Rd = np.array(t[3:]).reshape(3, 3)
+        w = pin.log3(Rd.dot(state.rotation.T)).tolist()
+        return [dx, dy, dz] + w, max(position, angle)
+    return [dx, dy, dz, k * sx, k * sy, k * sz], max(position, angle)

@@ -1,0 +1,395 @@
+"""One step of the paper's Fig. 2, callable once per control cycle: :class:`ProjectedIK`.
+
+A :class:`ProjectedIK` is built once from the robot, a :class:`TrackingConfig` and a
+null-space objective. :meth:`ProjectedIK.reset` puts the arm at a posture (and, given the
+first target, projects it onto that target); then every :meth:`ProjectedIK.step` takes the
+next target and the time step and returns a :class:`StepResult`:
+
+1. integrate the joint motion of the last law over :math:`\\Delta t` to
+   :math:`q^*, \\dot q^*` (velocity level: :math:`q^* = q + \\Delta t\\, \\dot q`;
+   acceleration level: :math:`\\dot q^* = \\dot q + \\Delta t\\, \\ddot q`,
+   :math:`q^* = q + \\Delta t (\\dot q + \\dot q^*) / 2`);
+2. coordinate projection (14) of :math:`q^*` onto the target pose, metric :math:`P = W`
+   (at the start of the step);
+3. velocity projection (16) of :math:`\\dot q^*` onto :math:`J \\dot q = [v; \\omega]`
+   (acceleration level), metric :math:`Q = W`;
+4. the law at the new posture: velocity (6) or acceleration (8), weighted by :math:`W = I`
+   or :math:`M(q)` (13), with :math:`z_0` from the objective (9-12). Its output is the
+   motion commanded until the next step, and what the next step integrates.
+
+At the velocity level, law (6) with its null-space term *is* the :math:`W`-metric velocity
+projection (16) of :math:`z_0` onto :math:`J \\dot q = [v; \\omega]`, so the velocity
+constraint holds by construction.
+
+The kinematics left by the projection (placement, Jacobian, and the Hessian when the
+objective needs it) serve the law and the next step's projection: one evaluation per
+iteration, no more.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._fast import error_floats
+from .correctors import MAX_ITERATIONS, TOLERANCE, project_coordinates, projected_velocity
+from .errors import DimensionError, DivergenceError, InvalidParameter, ProjectionError
+from .laws import (
+    DAMPING,
+    SINGULAR_THRESHOLD,
+    WeightedPseudoInverse,
+    acceleration_law,
+    velocity_law,
+)
+from .objectives import NoObjective, Objective, ObstacleDistance, ObstacleScene, Sphere
+from .robot import TASKS, KinematicState, Robot
+from .targets import Target
+
+LEVELS = ("velocity", "acceleration")
+WEIGHTS = ("identity", "mass")
+PROJECTIONS = ("both", "coordinate", "velocity", "none")
+#: Iterations the start projection may take (it may start far from the path).
+START_ITERATIONS = 100
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """How to track.
+
+    Attributes:
+        task: ``position`` (3 rows) or ``pose`` (6 rows: position and orientation).
+        level: ``velocity`` (law 6) or ``acceleration`` (law 8).
+        weight: ``identity`` (W = I) or ``mass`` (W = M(q)); also the projection metrics P, Q.
+        projection: ``both``, ``coordinate``, ``velocity`` or ``none``.
+        alpha: Gain of the objective gradient in :math:`z_0` (9) [rad/s or rad/s^2 per unit].
+        kd: Damping of the self-motion at the acceleration level, :math:`z_0 = \\alpha
+            \\nabla\\phi - k_d \\dot q` [1/s]; 0 is the paper's law literally.
+        dt: Time step of a full-path run [s].
+        tol: Coordinate-projection tolerance [m] / [rad].
+        max_iterations: Coordinate-projection iterations per step at most.
+        singular_threshold: Smallest singular value of J below which the laws damp.
+        damping: Damping of the damped-least-squares fallback.
+    """
+
+    task: str = "position"
+    level: str = "velocity"
+    weight: str = "identity"
+    projection: str = "both"
+    alpha: float = 1.0
+    kd: float = 10.0
+    dt: float = 1e-3
+    tol: float = TOLERANCE
+    max_iterations: int = MAX_ITERATIONS
+    singular_threshold: float = SINGULAR_THRESHOLD
+    damping: float = DAMPING
+
+    def __post_init__(self):
+        for name, choices in (("task", TASKS), ("level", LEVELS), ("weight", WEIGHTS),
+                              ("projection", PROJECTIONS)):
+            value = getattr(self, name)
+            if value not in choices:
+                raise InvalidParameter(f"unknown {name} {value!r}; choose one of "
+                                       f"{', '.join(choices)}")
+        for name in ("alpha", "kd", "dt", "tol", "singular_threshold", "damping"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise InvalidParameter(f"{name} must be a finite number, got {value!r}")
+        if self.dt <= 0:
+            raise InvalidParameter(f"dt must be positive [s], got {self.dt}")
+        if self.tol <= 0:
+            raise InvalidParameter(f"tol must be positive, got {self.tol}")
+        if self.kd < 0:
+            raise InvalidParameter(f"kd must be non-negative [1/s], got {self.kd}")
+        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 0):
+            raise InvalidParameter(f"max_iterations must be a non-negative integer, got "
+                                   f"{self.max_iterations!r}")
+
+    @property
+    def rows(self) -> int:
+        """Rows of the task: 3 (position) or 6 (pose)."""
+        return 3 if self.task == "position" else 6
+
+    @property
+    def coordinate(self) -> bool:
+        return self.projection in ("both", "coordinate")
+
+    @property
+    def velocity(self) -> bool:
+        return self.projection in ("both", "velocity")
+
+
+class StepResult:
+    """What one step (or the start) computed: the posture reached, the motion the law
+    commands from there, and how well the task holds.
+
+    Attributes:
+        t: Time [s] of the target the step reached.
+        q: Joint positions [rad] (prismatic joints: [m]), (n,).
+        qdot: Joint velocities [rad/s] the law commands from ``q``, (n,).
+        qddot: Joint accelerations [rad/s^2]: the law's at the acceleration level; at the
+            velocity level the change of ``qdot`` over the step divided by the step.
+        target: The target of this step.
+        state: The kinematics at ``q`` (placement, world-aligned Jacobian).
+        iterations: Coordinate-projection iterations this step took.
+        damped: Whether the laws had to damp (a near-singular Jacobian).
+        phi: Value of the objective at ``q``.
+        clearance: Distance to the nearest obstacle [m], or ``nan`` without obstacles.
+        error: :math:`x_d - f(q)` as an array: position [m] and, for the pose task, the
+            world rotation vector :math:`\\log(R_d R^T)` [rad].
+        position_error: :math:`\\lVert x_d - x\\rVert` [m].
+        orientation_error: Rotation angle between the desired and the reached
+            orientation [rad] (0 for the position task).
+        velocity_residual: :math:`\\lVert J \\dot q - \\dot x_d\\rVert` [m/s] (and [rad/s]).
+    """
+
+    __slots__ = ("t", "q", "qdot", "_qddot", "target", "state", "iterations", "damped",
+                 "phi", "clearance", "_error", "_rows", "_previous_qdot", "_h")
+
+    def __init__(self, t, q, qdot, qddot, target, state, iterations, damped, phi, clearance,
+                 error, rows, previous_qdot, h):
+        self.t = t
+        self.q = q
+        self.qdot = qdot
+        self._qddot = qddot
+        self.target = target
+        self.state = state
+        self.iterations = iterations
+        self.damped = damped
+        self.phi = phi
+        self.clearance = clearance
+        self._error = error
+        self._rows = rows
+        self._previous_qdot = previous_qdot
+        self._h = h
+
+    @property
+    def qddot(self) -> np.ndarray:
+        if self._qddot is None:  # velocity level: the change of the commanded velocity
+            if self._previous_qdot is None or not self._h > 0.0:
+                self._qddot = np.zeros_like(self.qdot)
+            else:
+                self._qddot = (self.qdot - self._previous_qdot) / self._h
+        return self._qddot
+
+    @property
+    def error(self) -> np.ndarray:
+        return np.array(self._error)
+
+    @property
+    def position_error(self) -> float:
+        x, y, z = self._error[:3]
+        return math.sqrt(x * x + y * y + z * z)
+
+    @property
+    def orientation_error(self) -> float:
+        if len(self._error) == 3:
+            return 0.0
+        x, y, z = self._error[3:]
+        return math.sqrt(x * x + y * y + z * z)
+
+    @property
+    def velocity_residual(self) -> float:
+        rows = self._rows
+        r = self.state.jacobian[:rows].dot(self.qdot) - self.target.task_velocity(rows)
+        return float(np.sqrt(r.dot(r)))
+
+    def __repr__(self) -> str:
+        return (f"StepResult(t={self.t:.6g}, position_error={self.position_error:.3g}, "
+                f"orientation_error={self.orientation_error:.3g}, "
+                f"iterations={self.iterations}, damped={self.damped})")
+
+
+class ProjectedIK:
+    """The paper's IK as a step: call :meth:`step` once per control cycle.
+
+    Args:
+        robot: The robot.
+        config: Law, weight, projections and tolerances (its ``dt`` is only the default of
+            a full-path run: every :meth:`step` takes its own).
+        objective: Null-space objective (default: none); bound to ``config.task``.
+        obstacles: Obstacle spheres; their clearance is recorded whatever the objective.
+
+    Example::
+
+        ik = ProjectedIK(robot, TrackingConfig(task="position"), Manipulability())
+        ik.reset(q0, target0)                  # project q0 onto the first target
+        for target in targets:                 # e.g. one per millisecond
+            result = ik.step(target, 1e-3)     # StepResult: q, qdot, errors, ...
+            send_to_robot(result.qdot)
+
+    A step that cannot be taken raises a :class:`~projik.errors.StepError`
+    (:class:`~projik.errors.ProjectionError` when the target is out of reach,
+    :class:`~projik.errors.DivergenceError` when, without projection, the integration
+    blew up) and leaves the tracker where it was, so that the caller can try another
+    target.
+    """
+
+    def __init__(self, robot: Robot, config: TrackingConfig | None = None,
+                 objective: Objective | None = None, obstacles: list[Sphere] | None = None):
+        self.robot = robot
+        self.config = config = config or TrackingConfig()
+        self.objective = (objective or NoObjective()).for_task(config.task)
+        self.obstacles = list(obstacles or [])
+        scene = getattr(self.objective, "scene", None)
+        self.scene = scene if scene is not None else (
+            ObstacleScene(robot, self.obstacles) if self.obstacles else None)
+        self.rows = config.rows
+        self._acceleration = config.level == "acceleration"
+        self._mass = config.weight == "mass"
+        self._hessian = self.objective.needs_hessian
+        # the clearance is read from the objective when it is the obstacle distance
+        self._clearance_is_phi = isinstance(self.objective, ObstacleDistance)
+        self._record_clearance = self.scene is not None and not self._clearance_is_phi
+        self.last: StepResult | None = None
+        self._W_inv = None
+        self._qddot = None
+
+    # ------------------------------------------------------------------ start
+    def reset(self, q0, target: Target | None = None, qdot0=None, t: float = 0.0,
+              max_iterations: int = START_ITERATIONS) -> StepResult:
+        """Put the arm at ``q0`` [rad] (moving at ``qdot0`` [rad/s], default at rest).
+
+        With a ``target``, ``q0`` is first projected onto it (the coordinate projection
+        (14), up to ``max_iterations`` Newton iterations) and the law is evaluated there:
+        the result is the start of a path. Without one, the arm is taken as it is and
+        the first :meth:`step` integrates ``qdot0``.
+
+        Raises:
+            DimensionError: for a posture or velocity of the wrong size.
+            ProjectionError: when ``target`` is out of reach from ``q0``.
+        """
+        robot, n = self.robot, self.robot.dof
+        q0 = np.array(q0, dtype=float).reshape(-1)
+        qdot0 = np.zeros(n) if qdot0 is None else np.array(qdot0, dtype=float).reshape(-1)
+        for name, v in (("q0", q0), ("qdot0", qdot0)):
+            if v.shape != (n,):
+                raise DimensionError(f"{name} has {v.size} values, robot '{robot.name}' has "
+                                     f"{n} joints")
+            if not np.all(np.isfinite(v)):
+                raise InvalidParameter(f"{name} must be finite, got {v.tolist()}")
+        self._W_inv = None
+        self._qddot = np.zeros(n)  # at rest: what the first step integrates
+        if target is None:
+            state = robot.kinematics(q0, self._hessian)
+            self.last = StepResult(t, q0, qdot0, self._qddot, None, state, 0, False,
+                                   math.nan, math.nan, [math.nan] * self.rows, self.rows,
+                                   None, 0.0)
+            return self.last
+        self._check_target(target)
+        start = robot.kinematics(q0)
+        proj = project_coordinates(robot, q0, target, None, self.config.tol,
+                                   max(max_iterations, self.config.max_iterations), start,
+                                   self._hessian, self.rows, self.config.singular_threshold,
+                                   self.config.damping)
+        if not proj.converged:
+            raise ProjectionError(
+                f"the start point {np.round(target.position, 4).tolist()} m is out of "
+                f"reach from the given posture (residual {proj.residual:.2e} after "
+                f"{proj.iterations} iterations)", t, proj)
+        self.last = self._evaluate(proj.q, proj.state, target, qdot0, proj.iterations,
+                                   proj.error, t, 0.0, True)
+        return self.last
+
+    def _check_target(self, target) -> None:
+        if not isinstance(target, Target):
+            raise InvalidParameter(f"a target must be a projik Target, got "
+                                   f"{type(target).__name__}")
+        if self.rows == 6 and target.rotation is None:
+            raise InvalidParameter("the pose task needs targets with a rotation")
+
+    # ------------------------------------------------------------------- step
+    def step(self, target: Target, dt: float) -> StepResult:
+        """Advance by ``dt`` [s] onto ``target`` (the target at the end of the step).
+
+        Returns:
+            The :class:`StepResult` at the new posture, with the motion the law commands
+            from there.
+
+        Raises:
+            StepError: when the step cannot be taken (the tracker stays where it was).
+        """
+        last = self.last
+        if last is None:
+            raise InvalidParameter("call reset(q0) before the first step")
+        if not dt > 0.0:
+            raise InvalidParameter(f"dt must be positive [s], got {dt!r}")
+        if target.__class__ is not Target or (self.rows == 6 and target.rotation is None):
+            self._check_target(target)
+        cfg = self.config
+        q, qdot = last.q, last.qdot
+        # -- integrate over dt
+        if self._acceleration:
+            qdot_star = qdot + dt * self._qddot
+            q_star = q + (0.5 * dt) * (qdot + qdot_star)
+        else:
+            qdot_star = None
+            q_star = q + dt * qdot
+        t = last.t + dt
+        # -- project onto the target
+        if cfg.coordinate:
+            proj = project_coordinates(self.robot, q_star, target, self._W_inv, cfg.tol,
+                                       cfg.max_iterations, None, self._hessian, self.rows,
+                                       cfg.singular_threshold, cfg.damping)
+            if not proj.converged:
+                raise ProjectionError(
+                    f"coordinate projection did not converge at t = {t:.4f} s (residual "
+                    f"{proj.residual:.2e} after {proj.iterations} iterations): the target "
+                    f"{np.round(target.position, 4).tolist()} m is out of reach", t, proj)
+            q, state, iterations, error = proj.q, proj.state, proj.iterations, proj.error
+        else:
+            if not np.isfinite(q_star).all():
+                raise DivergenceError(f"the integration diverged at t = {t:.4f} s", t)
+            q, iterations = q_star, 0
+            state = self.robot.kinematics(q_star, self._hessian)
+            floats = target._floats if self.rows == 6 else target._floats[:3]
+            error = error_floats(state, floats)[0]
+        self.last = self._evaluate(q, state, target, qdot_star, iterations, error, t, dt,
+                                   False)
+        return self.last
+
+    def _evaluate(self, q: np.ndarray, state: KinematicState, target: Target,
+                  qdot_star: np.ndarray | None, iterations: int, error: list, t: float,
+                  h: float, start: bool) -> StepResult:
+        """The law at ``state`` (velocity projection first at the acceleration level)."""
+        robot, cfg, objective = self.robot, self.config, self.objective
+        rows = self.rows
+        J = state.jacobian if rows == 6 else state.jacobian[:3]
+        clearance = math.nan
+        if self._mass:  # the objective and the clearance read Pinocchio's data before M^-1
+            phi, z0 = objective.evaluate(robot, state, cfg.alpha)
+            if self._record_clearance:
+                clearance = self.scene.closest(robot, state).distance
+            W_inv = robot.inverse_mass_matrix_at(state)
+            pinv = WeightedPseudoInverse(J, W_inv, cfg.singular_threshold, cfg.damping)
+        else:
+            W_inv = None
+            pinv = state.task_pinv = WeightedPseudoInverse(J, None, cfg.singular_threshold,
+                                                           cfg.damping)
+            phi, z0 = objective.evaluate(robot, state, cfg.alpha)
+            if self._record_clearance:
+                clearance = self.scene.closest(robot, state).distance
+        if self._clearance_is_phi:
+            clearance = phi
+        previous = self.last.qdot if (not start and self.last is not None) else None
+        if self._acceleration:
+            xdot = target._v3 if rows == 3 else target.velocity
+            # velocity projection (16); the start velocity is always projected
+            qdot = (projected_velocity(pinv, qdot_star, xdot) if cfg.velocity or start
+                    else qdot_star)
+            jdot_qdot = robot.jdot_qdot_at(state, qdot, rows)
+            z0 -= cfg.kd * qdot  # z0 = alpha dphi/dq - kd qdot, in place
+            qddot = acceleration_law(
+                pinv, target._a3 if rows == 3 else target.acceleration, jdot_qdot, z0)
+            self._qddot = qddot
+        else:
+            qdot = velocity_law(pinv, target._v3 if rows == 3 else target.velocity, z0)
+            qddot = None
+        self._W_inv = W_inv  # the metric of the next step's projection: W at its start
+        return StepResult(t, q, qdot, qddot, target, state, iterations, pinv.singular, phi,
+                          clearance, error, rows, previous, h)
+
+
+__all__ = ["LEVELS", "PROJECTIONS", "WEIGHTS", "ProjectedIK", "StepResult",
+           "TrackingConfig"]
