@@ -333,11 +333,11 @@ class Robot:
         if buffer is None:  # (n, 6) zeros; only the first ``rows`` columns are ever written
             full = np.zeros((self.model.nv, 6))
             buffer = self._contraction[rows] = (full[:, :rows], full.reshape(-1))
-        buffer[0][:] = G.T
-        gradient = state.hessian_matrix.dot(buffer[1])
-        if scale != 1.0:
-            gradient *= scale
-        return gradient
+        if scale == 1.0:
+            buffer[0][:] = G.T
+        else:  # the scale applied on the way into the buffer: no pass over the gradient
+            np.multiply(G.T, scale, buffer[0])
+        return state.hessian_matrix.dot(buffer[1])
 
     def ee_pose(self, q) -> pin.SE3:
         """End-effector placement in the world (eq. 2)."""

@@ -30,12 +30,26 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from operator import itemgetter as _itemgetter
+from operator import le as _le
 
 import numpy as np
 
 from ._fast import error_floats
-from .correctors import MAX_ITERATIONS, TOLERANCE, project_coordinates, projected_velocity
-from .errors import DimensionError, DivergenceError, InvalidParameter, ProjectionError
+from .correctors import (
+    MAX_ITERATIONS,
+    TOLERANCE,
+    CoordinateProjection,
+    project_coordinates,
+    projected_velocity,
+)
+from .errors import (
+    DimensionError,
+    DivergenceError,
+    InvalidParameter,
+    JointLimitError,
+    ProjectionError,
+)
 from .laws import (
     DAMPING,
     SINGULAR_THRESHOLD,
@@ -50,6 +64,7 @@ from .targets import Target
 LEVELS = ("velocity", "acceleration")
 WEIGHTS = ("identity", "mass")
 PROJECTIONS = ("both", "coordinate", "velocity", "none")
+LIMITS = ("hard", "soft")
 #: Iterations the start projection may take (it may start far from the path).
 START_ITERATIONS = 100
 
@@ -71,6 +86,9 @@ class TrackingConfig:
         max_iterations: Coordinate-projection iterations per step at most.
         singular_threshold: Smallest singular value of J below which the laws damp.
         damping: Damping of the damped-least-squares fallback.
+        limits: ``hard`` (joint ranges held: a joint is stopped at its limit and the
+            others do the task) or ``soft`` (the paper's law literally; crossings are
+            only reported).
     """
 
     task: str = "position"
@@ -84,10 +102,11 @@ class TrackingConfig:
     max_iterations: int = MAX_ITERATIONS
     singular_threshold: float = SINGULAR_THRESHOLD
     damping: float = DAMPING
+    limits: str = "hard"
 
     def __post_init__(self):
         for name, choices in (("task", TASKS), ("level", LEVELS), ("weight", WEIGHTS),
-                              ("projection", PROJECTIONS)):
+                              ("projection", PROJECTIONS), ("limits", LIMITS)):
             value = getattr(self, name)
             if value not in choices:
                 raise InvalidParameter(f"unknown {name} {value!r}; choose one of "
@@ -120,85 +139,94 @@ class TrackingConfig:
         return self.projection in ("both", "velocity")
 
 
-class StepResult:
+class StepResult(tuple):
     """What one step (or the start) computed: the posture reached, the motion the law
-    commands from there, and how well the task holds.
+    commands from there, and how well the task holds. A read-only record, cheap to make.
 
     Attributes:
         t: Time [s] of the target the step reached.
         q: Joint positions [rad] (prismatic joints: [m]), (n,).
         qdot: Joint velocities [rad/s] the law commands from ``q``, (n,).
         qddot: Joint accelerations [rad/s^2]: the law's at the acceleration level; at the
-            velocity level the change of ``qdot`` over the step divided by the step.
+            velocity level the change of ``qdot`` since the previous step divided by the
+            step (zero at the start).
         target: The target of this step.
         state: The kinematics at ``q`` (placement, world-aligned Jacobian).
         iterations: Coordinate-projection iterations this step took.
         damped: Whether the laws had to damp (a near-singular Jacobian).
         phi: Value of the objective at ``q``.
         clearance: Distance to the nearest obstacle [m], or ``nan`` without obstacles.
+        held: Indices of the joints held at a limit of their range during this step.
         error: :math:`x_d - f(q)` as an array: position [m] and, for the pose task, the
             world rotation vector :math:`\\log(R_d R^T)` [rad].
         position_error: :math:`\\lVert x_d - x\\rVert` [m].
         orientation_error: Rotation angle between the desired and the reached
             orientation [rad] (0 for the position task).
-        velocity_residual: :math:`\\lVert J \\dot q - \\dot x_d\\rVert` [m/s] (and [rad/s]).
+        velocity_residual: :math:`\\lVert J \\dot q - \\dot x_d\\rVert` [m/s] (and
+            [rad/s]).
     """
 
-    __slots__ = ("t", "q", "qdot", "_qddot", "target", "state", "iterations", "damped",
-                 "phi", "clearance", "_error", "_rows", "_previous_qdot", "_h")
+    __slots__ = ()
+    _FIELDS = ("t", "q", "qdot", "law_qddot", "target", "state", "iterations", "damped",
+               "phi", "clearance", "held", "error_floats", "previous_qdot", "h")
 
-    def __init__(self, t, q, qdot, qddot, target, state, iterations, damped, phi, clearance,
-                 error, rows, previous_qdot, h):
-        self.t = t
-        self.q = q
-        self.qdot = qdot
-        self._qddot = qddot
-        self.target = target
-        self.state = state
-        self.iterations = iterations
-        self.damped = damped
-        self.phi = phi
-        self.clearance = clearance
-        self._error = error
-        self._rows = rows
-        self._previous_qdot = previous_qdot
-        self._h = h
+    def __new__(cls, t, q, qdot, law_qddot, target, state, iterations, damped, phi,
+                clearance, held, error_floats, previous_qdot, h):
+        return tuple.__new__(cls, (t, q, qdot, law_qddot, target, state, iterations,
+                                   damped, phi, clearance, held, error_floats,
+                                   previous_qdot, h))
+
+    t = property(_itemgetter(0))
+    q = property(_itemgetter(1))
+    qdot = property(_itemgetter(2))
+    target = property(_itemgetter(4))
+    state = property(_itemgetter(5))
+    iterations = property(_itemgetter(6))
+    damped = property(_itemgetter(7))
+    phi = property(_itemgetter(8))
+    clearance = property(_itemgetter(9))
+    held = property(_itemgetter(10))
 
     @property
     def qddot(self) -> np.ndarray:
-        if self._qddot is None:  # velocity level: the change of the commanded velocity
-            if self._previous_qdot is None or not self._h > 0.0:
-                self._qddot = np.zeros_like(self.qdot)
-            else:
-                self._qddot = (self.qdot - self._previous_qdot) / self._h
-        return self._qddot
+        law = self[3]
+        if law is not None:
+            return law
+        previous, h = self[12], self[13]  # velocity level: the change of the command
+        if previous is None or not h > 0.0:
+            return np.zeros_like(self[2])
+        return (self[2] - previous) / h
 
     @property
     def error(self) -> np.ndarray:
-        return np.array(self._error)
+        return np.array(self[11])
 
     @property
     def position_error(self) -> float:
-        x, y, z = self._error[:3]
+        x, y, z = self[11][:3]
         return math.sqrt(x * x + y * y + z * z)
 
     @property
     def orientation_error(self) -> float:
-        if len(self._error) == 3:
+        e = self[11]
+        if len(e) == 3:
             return 0.0
-        x, y, z = self._error[3:]
+        x, y, z = e[3:]
         return math.sqrt(x * x + y * y + z * z)
 
     @property
     def velocity_residual(self) -> float:
-        rows = self._rows
-        r = self.state.jacobian[:rows].dot(self.qdot) - self.target.task_velocity(rows)
+        rows = len(self[11])
+        r = self[5].jacobian[:rows].dot(self[2]) - self[4].task_velocity(rows)
         return float(np.sqrt(r.dot(r)))
 
     def __repr__(self) -> str:
-        return (f"StepResult(t={self.t:.6g}, position_error={self.position_error:.3g}, "
+        return (f"StepResult(t={self[0]:.6g}, position_error={self.position_error:.3g}, "
                 f"orientation_error={self.orientation_error:.3g}, "
-                f"iterations={self.iterations}, damped={self.damped})")
+                f"iterations={self[6]}, damped={self[7]}, held={list(self[10])})")
+
+    def __reduce__(self):
+        return (StepResult, tuple(self))
 
 
 class ProjectedIK:
@@ -206,8 +234,8 @@ class ProjectedIK:
 
     Args:
         robot: The robot.
-        config: Law, weight, projections and tolerances (its ``dt`` is only the default of
-            a full-path run: every :meth:`step` takes its own).
+        config: Law, weight, projections, tolerances and joint-range handling (its ``dt``
+            is only the default of a full-path run: every :meth:`step` takes its own).
         objective: Null-space objective (default: none); bound to ``config.task``.
         obstacles: Obstacle spheres; their clearance is recorded whatever the objective.
 
@@ -219,11 +247,19 @@ class ProjectedIK:
             result = ik.step(target, 1e-3)     # StepResult: q, qdot, errors, ...
             send_to_robot(result.qdot)
 
-    A step that cannot be taken raises a :class:`~projik.errors.StepError`
-    (:class:`~projik.errors.ProjectionError` when the target is out of reach,
-    :class:`~projik.errors.DivergenceError` when, without projection, the integration
-    blew up) and leaves the tracker where it was, so that the caller can try another
-    target.
+    Joint ranges (``config.limits = "hard"``, the default): a joint that the step would
+    carry out of its range is held at the limit and the task is solved with the others
+    (the projection's and the law's metric restricted to the free joints, see
+    :func:`held_metric`); a held joint is released as soon as the law moves it back
+    inside. ``"soft"`` is the paper's law literally: the ranges are only the joint-limit
+    objective's business, and a run reports every crossing.
+
+    A step that cannot be taken raises a :class:`~projik.errors.StepError` and leaves the
+    tracker where it was, so that the caller can try another target:
+    :class:`~projik.errors.ProjectionError` when the target is out of reach,
+    :class:`~projik.errors.JointLimitError` when the joints left free by the ranges cannot
+    reach it, :class:`~projik.errors.DivergenceError` when, without projection, the
+    integration blew up.
     """
 
     def __init__(self, robot: Robot, config: TrackingConfig | None = None,
@@ -236,12 +272,20 @@ class ProjectedIK:
         self.scene = scene if scene is not None else (
             ObstacleScene(robot, self.obstacles) if self.obstacles else None)
         self.rows = config.rows
+        # the configuration, read once: the step reads plain attributes
         self._acceleration = config.level == "acceleration"
         self._mass = config.weight == "mass"
+        self._coordinate = config.coordinate
+        self._velocity = config.velocity
+        self._tol, self._max_iterations = config.tol, config.max_iterations
+        self._threshold, self._damping = config.singular_threshold, config.damping
+        self._alpha, self._kd = config.alpha, config.kd
         self._hessian = self.objective.needs_hessian
         # the clearance is read from the objective when it is the obstacle distance
         self._clearance_is_phi = isinstance(self.objective, ObstacleDistance)
         self._record_clearance = self.scene is not None and not self._clearance_is_phi
+        self._hold = config.limits == "hard"
+        self._lower, self._upper = robot.lower.tolist(), robot.upper.tolist()
         self.last: StepResult | None = None
         self._W_inv = None
         self._qddot = None
@@ -252,13 +296,15 @@ class ProjectedIK:
         """Put the arm at ``q0`` [rad] (moving at ``qdot0`` [rad/s], default at rest).
 
         With a ``target``, ``q0`` is first projected onto it (the coordinate projection
-        (14), up to ``max_iterations`` Newton iterations) and the law is evaluated there:
-        the result is the start of a path. Without one, the arm is taken as it is and
-        the first :meth:`step` integrates ``qdot0``.
+        (14), up to ``max_iterations`` Newton iterations; with held joint ranges, onto the
+        part of the task manifold inside the ranges) and the law is evaluated there: the
+        result is the start of a path. Without one, the arm is taken as it is and the
+        first :meth:`step` integrates ``qdot0``.
 
         Raises:
             DimensionError: for a posture or velocity of the wrong size.
             ProjectionError: when ``target`` is out of reach from ``q0``.
+            JointLimitError: when no start posture inside the joint ranges reaches it.
         """
         robot, n = self.robot, self.robot.dof
         q0 = np.array(q0, dtype=float).reshape(-1)
@@ -274,22 +320,24 @@ class ProjectedIK:
         if target is None:
             state = robot.kinematics(q0, self._hessian)
             self.last = StepResult(t, q0, qdot0, self._qddot, None, state, 0, False,
-                                   math.nan, math.nan, [math.nan] * self.rows, self.rows,
-                                   None, 0.0)
+                                   math.nan, math.nan, (), [math.nan] * self.rows, None,
+                                   0.0)
             return self.last
         self._check_target(target)
+        iterations = max(max_iterations, self._max_iterations)
         start = robot.kinematics(q0)
-        proj = project_coordinates(robot, q0, target, None, self.config.tol,
-                                   max(max_iterations, self.config.max_iterations), start,
-                                   self._hessian, self.rows, self.config.singular_threshold,
-                                   self.config.damping)
+        proj = project_coordinates(robot, q0, target, None, self._tol, iterations, start,
+                                   self._hessian, self.rows, self._threshold, self._damping)
         if not proj.converged:
             raise ProjectionError(
                 f"the start point {np.round(target.position, 4).tolist()} m is out of "
                 f"reach from the given posture (residual {proj.residual:.2e} after "
                 f"{proj.iterations} iterations)", t, proj)
+        held = ()
+        if self._hold and not self._inside(proj.q):
+            proj, held = self._hold_ranges(q0, proj, target, None, t, iterations, True)
         self.last = self._evaluate(proj.q, proj.state, target, qdot0, proj.iterations,
-                                   proj.error, t, 0.0, True)
+                                   proj.error, t, 0.0, True, held)
         return self.last
 
     def _check_target(self, target) -> None:
@@ -317,8 +365,7 @@ class ProjectedIK:
             raise InvalidParameter(f"dt must be positive [s], got {dt!r}")
         if target.__class__ is not Target or (self.rows == 6 and target.rotation is None):
             self._check_target(target)
-        cfg = self.config
-        q, qdot = last.q, last.qdot
+        q, qdot = last[1], last[2]
         # -- integrate over dt
         if self._acceleration:
             qdot_star = qdot + dt * self._qddot
@@ -326,70 +373,183 @@ class ProjectedIK:
         else:
             qdot_star = None
             q_star = q + dt * qdot
-        t = last.t + dt
+        t = last[0] + dt
         # -- project onto the target
-        if cfg.coordinate:
-            proj = project_coordinates(self.robot, q_star, target, self._W_inv, cfg.tol,
-                                       cfg.max_iterations, None, self._hessian, self.rows,
-                                       cfg.singular_threshold, cfg.damping)
+        if self._coordinate:
+            proj = project_coordinates(self.robot, q_star, target, self._W_inv, self._tol,
+                                       self._max_iterations, None, self._hessian, self.rows,
+                                       self._threshold, self._damping)
             if not proj.converged:
                 raise ProjectionError(
                     f"coordinate projection did not converge at t = {t:.4f} s (residual "
                     f"{proj.residual:.2e} after {proj.iterations} iterations): the target "
                     f"{np.round(target.position, 4).tolist()} m is out of reach", t, proj)
-            q, state, iterations, error = proj.q, proj.state, proj.iterations, proj.error
         else:
             if not np.isfinite(q_star).all():
                 raise DivergenceError(f"the integration diverged at t = {t:.4f} s", t)
-            q, iterations = q_star, 0
             state = self.robot.kinematics(q_star, self._hessian)
             floats = target._floats if self.rows == 6 else target._floats[:3]
-            error = error_floats(state, floats)[0]
-        self.last = self._evaluate(q, state, target, qdot_star, iterations, error, t, dt,
-                                   False)
+            proj = CoordinateProjection(q_star, 0, math.nan, True, state,
+                                        error_floats(state, floats)[0])
+        held = ()
+        if self._hold and not self._inside(proj.q):
+            proj, held = self._hold_ranges(q_star, proj, target, self._W_inv, t,
+                                           self._max_iterations, False)
+        self.last = self._evaluate(proj.q, proj.state, target, qdot_star, proj.iterations,
+                                   proj.error, t, dt, False, held)
         return self.last
 
+    # ----------------------------------------------------------- joint ranges
+    def _inside(self, q: np.ndarray) -> bool:
+        """Whether every joint of ``q`` is within its range (False for NaN): Python floats,
+        about ten times cheaper than the numpy comparisons."""
+        values = q.tolist()
+        return all(map(_le, self._lower, values)) and all(map(_le, values, self._upper))
+
+    def _outside(self, q: np.ndarray) -> list[int]:
+        return [i for i, (lo, x, hi) in enumerate(zip(self._lower, q.tolist(), self._upper,
+                                                      strict=True))
+                if not lo <= x <= hi]
+
+    def _hold_ranges(self, q_star: np.ndarray, proj: CoordinateProjection, target: Target,
+                     W_inv: np.ndarray | None, t: float, iterations: int,
+                     start: bool) -> tuple[CoordinateProjection, tuple[int, ...]]:
+        """Hold the joints that ``proj.q`` carries out of their ranges at the limit and
+        project again with the others (metric :func:`held_metric`), until every joint is
+        inside: the saturation of the joint-space motion, one joint set at a time."""
+        robot, n = self.robot, self.robot.dof
+        held: list[int] = []
+        q_fixed = q_star.copy()
+        for _ in range(n):
+            new = [i for i in self._outside(proj.q) if i not in held]
+            if not new:
+                break
+            held += new
+            for i in new:  # onto the limit it crossed
+                q_fixed[i] = min(max(proj.q[i], self._lower[i]), self._upper[i])
+            if len(held) == n:
+                break
+            if not self._coordinate:
+                q = np.clip(proj.q, self._lower, self._upper)
+                state = robot.kinematics(q, self._hessian)
+                floats = target._floats if self.rows == 6 else target._floats[:3]
+                proj = CoordinateProjection(q, proj.iterations, math.nan, True, state,
+                                            error_floats(state, floats)[0])
+                continue
+            metric = held_metric(W_inv, held, n)
+            proj = project_coordinates(robot, q_fixed, target, metric, self._tol,
+                                       iterations, None, self._hessian, self.rows,
+                                       self._threshold, self._damping)
+            if not proj.converged:
+                break
+        if not (proj.converged and self._inside(proj.q)):
+            names = robot.joint_names
+            joints = ", ".join(f"'{names[i]}'" for i in held)
+            where = ("no start posture inside the joint ranges reaches the first target"
+                     if start else f"at t = {t:.4f} s the joints left free cannot reach "
+                     "the target")
+            raise JointLimitError(
+                f"{where}: joint{'s' if len(held) > 1 else ''} {joints} held at "
+                f"{'their limits' if len(held) > 1 else 'its limit'} (residual "
+                f"{proj.residual:.2e})", t, proj, names[held[0]] if held else None)
+        return proj, tuple(held)
+
+    # -------------------------------------------------------------------- law
     def _evaluate(self, q: np.ndarray, state: KinematicState, target: Target,
                   qdot_star: np.ndarray | None, iterations: int, error: list, t: float,
-                  h: float, start: bool) -> StepResult:
+                  h: float, start: bool, held: tuple[int, ...]) -> StepResult:
         """The law at ``state`` (velocity projection first at the acceleration level)."""
-        robot, cfg, objective = self.robot, self.config, self.objective
+        robot, objective = self.robot, self.objective
         rows = self.rows
         J = state.jacobian if rows == 6 else state.jacobian[:3]
         clearance = math.nan
         if self._mass:  # the objective and the clearance read Pinocchio's data before M^-1
-            phi, z0 = objective.evaluate(robot, state, cfg.alpha)
+            phi, z0 = objective.evaluate(robot, state, self._alpha)
             if self._record_clearance:
                 clearance = self.scene.closest(robot, state).distance
             W_inv = robot.inverse_mass_matrix_at(state)
-            pinv = WeightedPseudoInverse(J, W_inv, cfg.singular_threshold, cfg.damping)
+            pinv = WeightedPseudoInverse(J, W_inv, self._threshold, self._damping)
         else:
             W_inv = None
-            pinv = state.task_pinv = WeightedPseudoInverse(J, None, cfg.singular_threshold,
-                                                           cfg.damping)
-            phi, z0 = objective.evaluate(robot, state, cfg.alpha)
+            pinv = state.task_pinv = WeightedPseudoInverse(J, None, self._threshold,
+                                                           self._damping)
+            phi, z0 = objective.evaluate(robot, state, self._alpha)
             if self._record_clearance:
                 clearance = self.scene.closest(robot, state).distance
         if self._clearance_is_phi:
             clearance = phi
-        previous = self.last.qdot if (not start and self.last is not None) else None
+        if start:
+            qdot_star = qdot_star.copy()
+        qdot, qddot = self._law(pinv, target, qdot_star, z0, state, start)
+        if held:  # keep at rest the held joints that the law moves further out
+            q_list, lower, upper = q.tolist(), self._lower, self._upper
+
+            def outward(i: int, rate: float) -> bool:
+                return ((rate > 0.0 and q_list[i] >= upper[i])
+                        or (rate < 0.0 and q_list[i] <= lower[i]))
+
+            v = qdot.tolist()
+            a = qddot.tolist() if qddot is not None else [0.0] * len(v)
+            pushing = [i for i in held
+                       if outward(i, v[i]) or (v[i] == 0.0 and outward(i, a[i]))]
+            if pushing:
+                pinv = WeightedPseudoInverse(J, held_metric(W_inv, pushing, robot.dof),
+                                             self._threshold, self._damping)
+                z0[pushing] = 0.0
+                if qdot_star is not None:
+                    qdot_star[pushing] = 0.0
+                qdot, qddot = self._law(pinv, target, qdot_star, z0, state, start)
+        self._W_inv = W_inv  # the metric of the next step's projection: W at its start
+        previous = None if start else self.last[2]
+        return tuple.__new__(StepResult, (t, q, qdot, qddot, target, state, iterations,
+                                          pinv.singular, phi, clearance, held, error,
+                                          previous, h))
+
+    def _law(self, pinv: WeightedPseudoInverse, target: Target,
+             qdot_star: np.ndarray | None, z0: np.ndarray, state: KinematicState,
+             start: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(qdot, qddot)``: law (6) (``qddot`` None), or the velocity projection (16) of
+        ``qdot_star`` and law (8)."""
         if self._acceleration:
+            rows = self.rows
             xdot = target._v3 if rows == 3 else target.velocity
             # velocity projection (16); the start velocity is always projected
-            qdot = (projected_velocity(pinv, qdot_star, xdot) if cfg.velocity or start
+            qdot = (projected_velocity(pinv, qdot_star, xdot) if self._velocity or start
                     else qdot_star)
-            jdot_qdot = robot.jdot_qdot_at(state, qdot, rows)
-            z0 -= cfg.kd * qdot  # z0 = alpha dphi/dq - kd qdot, in place
+            jdot_qdot = self.robot.jdot_qdot_at(state, qdot, rows)
+            z0 = z0 - self._kd * qdot  # z0 = alpha dphi/dq - kd qdot
             qddot = acceleration_law(
                 pinv, target._a3 if rows == 3 else target.acceleration, jdot_qdot, z0)
             self._qddot = qddot
-        else:
-            qdot = velocity_law(pinv, target._v3 if rows == 3 else target.velocity, z0)
-            qddot = None
-        self._W_inv = W_inv  # the metric of the next step's projection: W at its start
-        return StepResult(t, q, qdot, qddot, target, state, iterations, pinv.singular, phi,
-                          clearance, error, rows, previous, h)
+            return qdot, qddot
+        return velocity_law(pinv, target._v3 if self.rows == 3 else target.velocity, z0), None
 
 
-__all__ = ["LEVELS", "PROJECTIONS", "WEIGHTS", "ProjectedIK", "StepResult",
-           "TrackingConfig"]
+def held_metric(W_inv: np.ndarray | None, held, n: int) -> np.ndarray:
+    """:math:`W^{-1}` of the joints left free when the joints ``held`` are held: the
+    inverse of the free joints' block of :math:`W`, zero on the held rows and columns.
+
+    The weighted pseudo-inverse (13) with this metric moves only the free joints, and among
+    the motions that do the task it is the one that minimizes :math:`\\dot q^T W \\dot q`
+    with the held joints at rest (for :math:`W = M` the kinetic energy, not
+    :math:`(M^{-1})_{free}`, which would be another weighting).
+
+    Args:
+        W_inv: :math:`W^{-1}` (n, n), or ``None`` for W = I.
+        held: Indices of the held joints.
+        n: Number of joints.
+    """
+    free = np.ones(n, dtype=bool)
+    free[list(held)] = False
+    metric = np.zeros((n, n))
+    if W_inv is None:
+        metric[free, free] = 1.0
+    else:
+        W = np.linalg.inv(W_inv)
+        block = np.ix_(free, free)
+        metric[block] = np.linalg.inv(W[block])
+    return metric
+
+
+__all__ = ["LEVELS", "LIMITS", "PROJECTIONS", "WEIGHTS", "ProjectedIK", "StepResult",
+           "TrackingConfig", "held_metric"]
