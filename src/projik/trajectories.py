@@ -3,16 +3,27 @@
 Every trajectory answers :meth:`Trajectory.sample` with the desired position
 :math:`x_d(t)` [m], velocity :math:`\\dot x_d(t)` [m/s] and acceleration
 :math:`\\ddot x_d(t)` [m/s^2], exactly (analytic derivatives, no finite differences).
+
+Every trajectory is also a :class:`~projik.targets.Path`: :meth:`Trajectory.target` and
+:meth:`Trajectory.targets` give :class:`~projik.targets.Target` objects. The line and the
+circle can turn the tool (``rotate``, a rotation vector [rad] in world axes applied with
+the same law (17)); since the turn starts from the tool's orientation at the start posture,
+which only the tracker knows, such a path gives its rotations once anchored:
+``path.anchored(R_start)`` (see :class:`AnchoredPath`). Waypoint files are in
+:mod:`projik.waypoints`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import repeat
 
 import numpy as np
+import pinocchio as pin
 
 from .errors import InvalidParameter
+from .targets import Target, _rotation
 
 TRAJECTORIES = ("linear", "curve")
 
@@ -74,10 +85,73 @@ def _vector(value, name: str) -> np.ndarray:
     return v
 
 
+def _rotate(value) -> np.ndarray | None:
+    if value is None:
+        return None
+    r = np.array(value, dtype=float).reshape(-1)
+    if r.shape != (3,) or not np.all(np.isfinite(r)):
+        raise InvalidParameter(f"rotate must be a rotation vector of 3 finite numbers [rad], "
+                               f"got {value!r}")
+    r.flags.writeable = False
+    return r
+
+
 def _duration(value: float) -> float:
     if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
         raise InvalidParameter(f"duration must be a positive number of seconds, got {value!r}")
     return float(value)
+
+
+# ------------------------------------------------------------------ shared helpers
+_ZERO3 = np.zeros(3)
+_ZERO3.flags.writeable = False
+
+
+def _hat(v: np.ndarray) -> np.ndarray:
+    """The skew matrix of ``v``: ``_hat(v) @ w == cross(v, w)``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _turn_many(rotation: np.ndarray, rotate: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """``Exp(s_k rotate) @ rotation`` for every ``s_k`` of ``s`` (N,): (N, 3, 3), by
+    Rodrigues' formula about the fixed axis of ``rotate`` [rad]."""
+    theta = float(np.linalg.norm(rotate))
+    if theta == 0.0:
+        return np.repeat(rotation[None], len(s), axis=0)
+    K = _hat(rotate / theta)
+    KR = K @ rotation
+    K2R = K @ KR
+    angle = np.asarray(s, dtype=float) * theta
+    return (rotation + np.sin(angle)[:, None, None] * KR
+            + (1.0 - np.cos(angle))[:, None, None] * K2R)
+
+
+def _make_targets(x, rotations, v, w, a, alpha) -> list[Target]:
+    """Targets from (N, 3) positions, velocities, accelerations, optional (N, 3) angular
+    velocities and accelerations, and rotations: ``None``, one (3, 3) for every target, or
+    (N, 3, 3). The arrays are made read-only and every target holds views of them."""
+    n = len(x)
+    v6 = np.empty((n, 6))
+    a6 = np.empty((n, 6))
+    v6[:, :3] = v
+    a6[:, :3] = a
+    if w is None:
+        v6[:, 3:] = 0.0
+        a6[:, 3:] = 0.0
+    else:
+        v6[:, 3:] = w
+        a6[:, 3:] = alpha
+    x = np.array(x, dtype=float)
+    for arr in (x, v6, a6):
+        arr.flags.writeable = False
+    make = Target._from_arrays
+    if rotations is None:
+        return list(map(make, x, repeat(None), v6, a6))
+    rotations = np.array(rotations, dtype=float)
+    rotations.flags.writeable = False
+    if rotations.ndim == 2:
+        return list(map(make, x, repeat(rotations), v6, a6))
+    return list(map(make, x, rotations, v6, a6))
 
 
 class Trajectory:
@@ -99,20 +173,49 @@ class Trajectory:
         """``count`` positions along the whole path, shape (count, 3) [m] (for drawing)."""
         return np.array([self.sample(t)[0] for t in np.linspace(0.0, self.duration, count)])
 
+    #: Rotation vector [rad], world axes, that the path turns the tool by (``None``: the
+    #: path does not turn the tool).
+    rotate: np.ndarray | None = None
+
+    def target(self, t: float) -> Target:
+        """The position target at ``t`` [s]: ``rotation=None`` and no angular motion.
+
+        A path that turns the tool (``rotate``) gives its rotations only once anchored to
+        the start orientation (:meth:`anchored`)."""
+        x, v, a = self.sample(t)
+        return Target(x, None, np.concatenate((v, _ZERO3)), np.concatenate((a, _ZERO3)))
+
+    def targets(self, times) -> list[Target]:
+        """:meth:`target` at every time of ``times`` [s], vectorized (about 1 µs a target)."""
+        x, v, a = self.sample_many(np.asarray(times, dtype=float))
+        return _make_targets(x, None, v, None, a, None)
+
+    def anchored(self, rotation) -> AnchoredPath:
+        """This path with rotations, starting from ``rotation`` (3, 3), the tool's
+        orientation at the start posture: ``R_d(t) = Exp(s(t) r) rotation`` with ``r`` =
+        :attr:`rotate` and ``s(t)`` the law (17) from 0 to 1 over the duration; a path
+        without ``rotate`` holds ``rotation`` (zero angular velocity). See
+        :class:`AnchoredPath`."""
+        return AnchoredPath(self, rotation, self.rotate)
+
 
 class LinearTrajectory(Trajectory):
     """Straight line from ``start`` to ``end`` under the motion law (17).
 
     Args:
         start: Point A [m]. end: Point B [m]. duration: :math:`t_f` [s].
+        rotate: Optional rotation vector ``(rx, ry, rz)`` [rad], world axes: the tool turns
+            by ``Exp(s(t) rotate)`` from its start orientation, ``s(t)`` the same law (17)
+            as the position (see :meth:`Trajectory.anchored`).
     """
 
     name = "linear"
 
-    def __init__(self, start=POINT_A, end=POINT_B, duration: float = DURATION):
+    def __init__(self, start=POINT_A, end=POINT_B, duration: float = DURATION, rotate=None):
         self.start = _vector(start, "start")
         self.end = _vector(end, "end")
         self.duration = _duration(duration)
+        self.rotate = _rotate(rotate)
         self._law = MotionLaw(self.duration)
 
     def sample(self, t):
@@ -137,12 +240,15 @@ class CircleTrajectory(Trajectory):
         centre: Centre [m]. radius: [m]. duration: [s].
         phase: Angle of the start point [rad], measured from +y towards +z.
         normal: Unit normal of the circle's plane (default +x).
+        rotate: Optional rotation vector [rad], world axes, that the tool turns by over
+            the run, with the law (17) progress from 0 to 1 (see :meth:`Trajectory.anchored`).
     """
 
     name = "curve"
 
     def __init__(self, centre=None, radius: float = CURVE_RADIUS, duration: float = DURATION,
-                 phase: float = -math.pi / 2, normal=(1.0, 0.0, 0.0)):
+                 phase: float = -math.pi / 2, normal=(1.0, 0.0, 0.0), rotate=None):
+        self.rotate = _rotate(rotate)
         if centre is None:
             centre = 0.5 * (np.array(POINT_A) + np.array(POINT_B))
         self.centre = _vector(centre, "centre")
@@ -181,13 +287,79 @@ class CircleTrajectory(Trajectory):
                 r * (sddot[:, None] * tangent - (sdot * sdot)[:, None] * radial))
 
 
+class AnchoredPath(Trajectory):
+    """A path whose targets carry rotations: the positions of ``path``, and the tool turning
+    from ``rotation`` by ``rotate``.
+
+    ``R_d(t) = Exp(s(t) r) R_start``, with ``r`` = ``rotate`` [rad] (world axes),
+    ``R_start`` = ``rotation`` and ``s(t)`` the motion law (17) from 0 to 1 over the path's
+    duration (the law the line and the circle follow). The angular velocity is
+    ``omega = sdot r`` [rad/s] and the angular acceleration ``sddot r`` [rad/s^2], world
+    axes, both exact. Without ``rotate`` the targets hold ``rotation`` (zero angular
+    velocity). Made by :meth:`Trajectory.anchored`; its own :meth:`anchored` returns itself
+    (its rotations are absolute).
+
+    Args:
+        path: The path that gives the positions (any :class:`Trajectory`).
+        rotation: The start orientation ``R_start``, world, (3, 3).
+        rotate: Rotation vector [rad], world axes, or ``None``.
+    """
+
+    def __init__(self, path: Trajectory, rotation, rotate=None):
+        self.path = path
+        self.rotation = _rotation(rotation).copy()
+        self.rotation.flags.writeable = False
+        self.rotate = _rotate(rotate)
+        self.duration = path.duration
+        self.name = path.name
+        self._law = MotionLaw(self.duration)
+
+    def sample(self, t):
+        return self.path.sample(t)
+
+    def sample_many(self, t):
+        return self.path.sample_many(t)
+
+    def points(self, count: int = 200) -> np.ndarray:
+        return self.path.points(count)
+
+    def target(self, t: float) -> Target:
+        """The pose target at ``t`` [s] (rotation by Pinocchio's ``exp3``)."""
+        x, v, a = self.path.sample(t)
+        if self.rotate is None:
+            return Target(x, self.rotation, np.concatenate((v, _ZERO3)),
+                          np.concatenate((a, _ZERO3)))
+        s, sdot, sddot = self._law(t)
+        R = pin.exp3(s * self.rotate) @ self.rotation
+        return Target(x, R, np.concatenate((v, sdot * self.rotate)),
+                      np.concatenate((a, sddot * self.rotate)))
+
+    def targets(self, times) -> list[Target]:
+        """:meth:`target` at every time of ``times`` [s], vectorized (Rodrigues' formula
+        about the fixed axis of ``rotate``)."""
+        times = np.asarray(times, dtype=float)
+        x, v, a = self.path.sample_many(times)
+        if self.rotate is None:
+            return _make_targets(x, self.rotation, v, None, a, None)
+        s, sdot, sddot = self._law.many(times)
+        rotations = _turn_many(self.rotation, self.rotate, s)
+        return _make_targets(x, rotations, v, sdot[:, None] * self.rotate, a,
+                             sddot[:, None] * self.rotate)
+
+    def anchored(self, rotation) -> AnchoredPath:
+        """Itself: its rotations are already absolute."""
+        return self
+
+
 def make_trajectory(name: str, start=None, end=None, duration: float | None = None,
-                    centre=None, radius: float | None = None) -> Trajectory:
-    """Build a trajectory by name (``linear`` or ``curve``) with optional overrides."""
+                    centre=None, radius: float | None = None, rotate=None) -> Trajectory:
+    """Build a trajectory by name (``linear`` or ``curve``) with optional overrides
+    (``rotate``: rotation vector [rad], world axes, that the tool turns by)."""
     duration = DURATION if duration is None else duration
     if name == "linear":
         return LinearTrajectory(POINT_A if start is None else start,
-                                POINT_B if end is None else end, duration)
+                                POINT_B if end is None else end, duration, rotate)
     if name == "curve":
-        return CircleTrajectory(centre, CURVE_RADIUS if radius is None else radius, duration)
+        return CircleTrajectory(centre, CURVE_RADIUS if radius is None else radius, duration,
+                                rotate=rotate)
     raise InvalidParameter(f"unknown trajectory {name!r}; choose one of {', '.join(TRAJECTORIES)}")

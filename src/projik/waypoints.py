@@ -1,0 +1,648 @@
+"""Waypoint paths: poses to pass through, from Python or from a CSV file.
+
+A :class:`WaypointPath` goes through positions :math:`x_i` [m] and, optionally,
+orientations :math:`R_i`, in one of two ways:
+
+- **stops** (the default): one motion law (17) per segment, rest to rest, so the tool
+  stops at every waypoint. Between :math:`x_i` and :math:`x_{i+1}` the position is
+  :math:`x_i + s (x_{i+1} - x_i)` and the orientation
+  :math:`R_i \\operatorname{Exp}(s \\log(R_i^T R_{i+1}))` (the shortest way, whatever the
+  sign of the quaternions), :math:`s \\in [0, 1]` the law's progress.
+- **blend** (``blend=True``): one twice-differentiable curve through all the waypoints, so
+  the tool does not stop: a natural C2 cubic spline :math:`x(u)` through the waypoints in a
+  parameter :math:`u \\in [0, 1]`, and :math:`u(t)` one motion law (17) over the whole
+  duration, so that :math:`\\dot x_d = x'(u) \\dot u` and
+  :math:`\\ddot x_d = x''(u) \\dot u^2 + x'(u) \\ddot u` are continuous, and zero at both ends
+  (the acceleration law starts and ends smoothly). The orientation is
+  :math:`R(u) = \\operatorname{Exp}(\\psi(u)) R_0` with :math:`\\psi(u)` a natural C2 cubic
+  spline of rotation vectors (world axes) through :math:`\\psi_i`,
+  :math:`\\operatorname{Exp}(\\psi_i) = R_i R_0^T`, each :math:`\\psi_i` chosen among its
+  equivalents :math:`(\\theta + 2 \\pi k) n` as the nearest to :math:`\\psi_{i-1}` (no jump
+  of a whole turn). Its angular velocity is :math:`\\omega = J_l(\\psi) \\dot\\psi` (world
+  axes, :math:`J_l` the left Jacobian of SO(3)) and its angular acceleration the exact
+  time derivative of that.
+
+Timing (``times``, or the ``t`` column of a file):
+
+- ``times`` given: absolute times [s], strictly increasing; the path is at waypoint *i* at
+  ``times[i]``. When ``times[0] > 0`` the path holds the first waypoint from 0 to
+  ``times[0]``. With ``blend`` the times are honoured exactly: the knot of waypoint *i* is
+  :math:`u_i = s((t_i - t_0)/(t_n - t_0))`, the progress of the one law at that time, so the
+  curve passes waypoint *i* at :math:`t_i` (without stopping there).
+- no ``times``: durations from the speed limits. The law's peak speed is
+  :math:`2 L / T` for a segment of length :math:`L` and duration :math:`T`, so
+  :math:`T_i = \\max(2 L_i / v_{max}, 2 \\theta_i / \\omega_{max})`, :math:`\\theta_i` the
+  angle [rad] between the two orientations. ``speed_limit`` is required (unless no waypoint
+  moves); ``angular_speed_limit`` defaults to :data:`DEFAULT_ANGULAR_SPEED_LIMIT`. With
+  ``blend`` the knots are spaced in proportion to the same :math:`T_i`, and the total
+  duration is the shortest for which the curve's peak speed and angular speed are within
+  the limits (computed on a grid of :data:`BLEND_GRID` instants).
+  ``duration`` [s], if given, stretches these times by one factor so that the whole path
+  takes ``duration``; it cannot be shorter than what the limits allow.
+
+A waypoint path is a :class:`~projik.targets.Path` and a
+:class:`~projik.trajectories.Trajectory` (``sample``, ``sample_many``, ``points``).
+
+The file format (:func:`load_waypoints`)::
+
+    # a comment line; blank lines are skipped too
+    x, y, z, qw, qx, qy, qz, t
+    0.52, -0.26, 0.28, 0, 0.17, 0, 0.985, 0
+    ...
+
+``x,y,z`` [m] are required; ``qw,qx,qy,qz`` (a unit quaternion, all four or none) and
+``t`` [s] are optional; any column order, spaces around cells allowed, no other column.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from pathlib import Path as _FilePath
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InvalidParameter, PathFileError
+from .targets import Target
+from .trajectories import AnchoredPath, MotionLaw, Trajectory, _hat, _make_targets
+
+#: Angular speed limit [rad/s] of a waypoint path without ``t`` when none is given.
+DEFAULT_ANGULAR_SPEED_LIMIT = 0.5
+#: Instants on which a blended path's peak speeds are evaluated to set its duration.
+BLEND_GRID = 20001
+#: The columns of a waypoint file.
+COLUMNS = ("x", "y", "z", "qw", "qx", "qy", "qz", "t")
+_QUATERNION = ("qw", "qx", "qy", "qz")
+#: A quaternion whose norm is further than this from 1 is refused (not normalized).
+QUATERNION_NORM_TOLERANCE = 1e-2
+
+
+class _RowError(InvalidParameter):
+    """A problem at one waypoint (``row``, 0-based) and column, for the file's message."""
+
+    def __init__(self, row: int, column: str | None, problem: str):
+        self.row = row
+        self.column = column
+        self.problem = problem
+        where = f"waypoint {row}" + (f", {column}" if column else "")
+        super().__init__(f"{where}: {problem}")
+
+
+# ------------------------------------------------------------------------ SO(3) helpers
+def _quaternion_rotations(quaternions: np.ndarray) -> np.ndarray:
+    """Rotation matrices (N, 3, 3) from unit quaternions (N, 4) ``(w, x, y, z)``."""
+    out = np.empty((len(quaternions), 3, 3))
+    for k, (w, x, y, z) in enumerate(quaternions.tolist()):
+        out[k] = pin.Quaternion(w, x, y, z).toRotationMatrix()
+    return out
+
+
+def _series_or(theta: np.ndarray, closed, coefficients) -> np.ndarray:
+    """``closed(theta)`` where ``theta >= 0.25``, else the even power series of the same
+    function (``coefficients`` of theta^0, theta^2, ...): no cancellation near 0."""
+    small = theta < 0.25
+    t2 = theta * theta
+    series = np.zeros_like(theta)
+    for c in reversed(coefficients):
+        series = series * t2 + c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        big = closed(np.where(small, 1.0, theta))
+    return np.where(small, series, big)
+
+
+def _left_jacobian_terms(theta: np.ndarray):
+    """``a, b, a'/theta, b'/theta`` of the left Jacobian ``J_l = I + a K + b K^2`` of
+    SO(3), ``a = (1 - cos)/theta^2``, ``b = (theta - sin)/theta^3``."""
+    f = math.factorial
+    a = _series_or(theta, lambda t: (1.0 - np.cos(t)) / t**2,
+                   [(-1) ** k / f(2 * k + 2) for k in range(6)])
+    b = _series_or(theta, lambda t: (t - np.sin(t)) / t**3,
+                   [(-1) ** k / f(2 * k + 3) for k in range(6)])
+    da = _series_or(theta, lambda t: (t * np.sin(t) - 2.0 * (1.0 - np.cos(t))) / t**4,
+                    [(-1) ** k * 2 * k / f(2 * k + 2) for k in range(1, 7)])
+    db = _series_or(theta, lambda t: (t * (1.0 - np.cos(t)) - 3.0 * (t - np.sin(t))) / t**5,
+                    [(-1) ** k * 2 * k / f(2 * k + 3) for k in range(1, 7)])
+    return a, b, da, db
+
+
+def _exp_many(psi: np.ndarray) -> np.ndarray:
+    """``Exp(psi_k)`` for rotation vectors (N, 3) [rad]: (N, 3, 3)."""
+    theta = np.linalg.norm(psi, axis=1)
+    a, b, _, _ = _left_jacobian_terms(theta)
+    s_coef = _series_or(theta, lambda t: np.sin(t) / t,
+                        [(-1) ** k / math.factorial(2 * k + 1) for k in range(7)])
+    K = np.zeros((len(psi), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -psi[:, 2], psi[:, 1], -psi[:, 0]
+    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = psi[:, 2], -psi[:, 1], psi[:, 0]
+    return np.eye(3) + s_coef[:, None, None] * K + a[:, None, None] * (K @ K)
+
+
+def _angular_motion(psi, psi_dot, psi_ddot):
+    """World angular velocity and acceleration (N, 3) of ``R = Exp(psi(t)) R_0``:
+    ``omega = J_l(psi) psi_dot`` and its exact time derivative
+    ``J_l psi_ddot + a_dot (psi x psi_dot) + b_dot psi x (psi x psi_dot)
+    + b psi_dot x (psi x psi_dot)``."""
+    theta = np.linalg.norm(psi, axis=1)
+    a, b, da, db = _left_jacobian_terms(theta)
+    c = np.cross(psi, psi_dot)
+    omega = psi_dot + a[:, None] * c + b[:, None] * np.cross(psi, c)
+    c2 = np.cross(psi, psi_ddot)
+    rate = np.einsum("ij,ij->i", psi, psi_dot)  # theta * theta_dot
+    alpha = (psi_ddot + a[:, None] * c2 + b[:, None] * np.cross(psi, c2)
+             + (da * rate)[:, None] * c + (db * rate)[:, None] * np.cross(psi, c)
+             + b[:, None] * np.cross(psi_dot, c))
+    return omega, alpha
+
+
+def _nearest_rotation_vector(R: np.ndarray, previous: np.ndarray) -> np.ndarray:
+    """The rotation vector ``psi`` with ``Exp(psi) = R`` nearest to ``previous``."""
+    psi = pin.log3(R)
+    theta = float(np.linalg.norm(psi))
+    if theta < 1e-12:
+        norm_prev = float(np.linalg.norm(previous))
+        if norm_prev < math.pi:
+            return np.zeros(3)
+        n = previous / norm_prev
+        theta = 0.0
+    else:
+        n = psi / theta
+    k = round((float(n @ previous) - theta) / (2.0 * math.pi))
+    return (theta + 2.0 * math.pi * k) * n
+
+
+# ----------------------------------------------------------------------- cubic spline
+class _NaturalSpline:
+    """Natural C2 cubic spline through ``values`` (n+1, d) at knots ``u`` (n+1,)."""
+
+    def __init__(self, u: np.ndarray, values: np.ndarray):
+        self.u = u
+        self.y = values
+        h = np.diff(u)
+        self.h = h
+        n = len(h)
+        M = np.zeros_like(values)
+        if n >= 2:  # tridiagonal system for the inner second derivatives (Thomas)
+            slope = np.diff(values, axis=0) / h[:, None]
+            rhs = 6.0 * np.diff(slope, axis=0)  # (n-1, d)
+            diag = 2.0 * (h[:-1] + h[1:])
+            upper = h[1:-1].copy()
+            lower = h[1:-1].copy()
+            m = n - 1
+            c = np.zeros(m)
+            d = np.zeros_like(rhs)
+            c[0] = upper[0] / diag[0] if m > 1 else 0.0
+            d[0] = rhs[0] / diag[0]
+            for i in range(1, m):
+                denom = diag[i] - lower[i - 1] * c[i - 1]
+                if i < m - 1:
+                    c[i] = upper[i] / denom
+                d[i] = (rhs[i] - lower[i - 1] * d[i - 1]) / denom
+            for i in range(m - 2, -1, -1):
+                d[i] -= c[i] * d[i + 1]
+            M[1:-1] = d
+        self.M = M
+
+    def __call__(self, u: np.ndarray):
+        """Value, first and second derivative in ``u`` at every ``u``: three (N, d)."""
+        i = np.clip(np.searchsorted(self.u, u, side="right") - 1, 0, len(self.h) - 1)
+        h = self.h[i][:, None]
+        a = ((self.u[i + 1] - u) / self.h[i])[:, None]
+        b = 1.0 - a
+        y0, y1, M0, M1 = self.y[i], self.y[i + 1], self.M[i], self.M[i + 1]
+        value = a * y0 + b * y1 + ((a**3 - a) * M0 + (b**3 - b) * M1) * h * h / 6.0
+        first = (y1 - y0) / h + ((1.0 - 3.0 * a * a) * M0 + (3.0 * b * b - 1.0) * M1) * h / 6.0
+        second = a * M0 + b * M1
+        return value, first, second
+
+
+# ------------------------------------------------------------------------ the path
+def _positive_or_none(value, name: str, unit: str):
+    if value is None:
+        return None
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+        raise InvalidParameter(f"{name} must be a positive number {unit}, got {value!r}")
+    return float(value)
+
+
+class WaypointPath(Trajectory):
+    """A path through waypoints, stopping at each (default) or blended (``blend=True``).
+
+    See the module docstring for the curves and the timing rules.
+
+    Args:
+        positions: Waypoint positions, world [m], (N, 3), N >= 2.
+        orientations: ``None`` (a position path), unit quaternions ``(w, x, y, z)`` (N, 4)
+            or rotation matrices (N, 3, 3), world.
+        times: Absolute times [s] at the waypoints (N,), strictly increasing, the first
+            >= 0; or ``None`` (durations from the speed limits).
+        speed_limit: Peak linear speed [m/s] without ``times``.
+        angular_speed_limit: Peak angular speed [rad/s] without ``times`` (default
+            :data:`DEFAULT_ANGULAR_SPEED_LIMIT`).
+        blend: One C2 curve through the waypoints instead of stops.
+        duration: Total duration [s] without ``times`` (at least what the limits allow).
+        name: The path's name in summaries.
+
+    Raises:
+        InvalidParameter: Bad values; the message names the waypoint (0-based) and what
+            to give.
+
+    Attributes:
+        positions (N, 3), rotations (N, 3, 3) or ``None``, times (N,) [s] (the waypoints'
+        times, computed when not given), duration [s], blend.
+    """
+
+    def __init__(self, positions, orientations=None, times=None, *, speed_limit=None,
+                 angular_speed_limit=None, blend: bool = False, duration=None,
+                 name: str = "waypoints"):
+        self.name = name
+        self.blend = bool(blend)
+        x = np.array(positions, dtype=float)
+        if x.ndim != 2 or x.shape[1] != 3:
+            raise InvalidParameter(f"positions must be an (N, 3) array [m], got shape "
+                                   f"{x.shape}")
+        n = len(x)
+        if n < 2:
+            raise InvalidParameter(f"a waypoint path needs at least two waypoints, got {n}")
+        for i in range(n):
+            if not np.all(np.isfinite(x[i])):
+                raise _RowError(i, "x,y,z", f"position must be finite, got {x[i].tolist()}")
+        self.positions = x
+        self.rotations = None if orientations is None else self._rotations(orientations, n)
+        speed_limit = _positive_or_none(speed_limit, "speed_limit", "[m/s]")
+        angular_speed_limit = _positive_or_none(angular_speed_limit, "angular_speed_limit",
+                                                "[rad/s]")
+        duration = _positive_or_none(duration, "duration", "[s]")
+        lengths = np.linalg.norm(np.diff(x, axis=0), axis=1)  # [m]
+        if self.rotations is not None:
+            R = self.rotations
+            # local rotation vectors of each segment, shortest way (log3 angle <= pi)
+            local = np.array([pin.log3(R[i].T @ R[i + 1]) for i in range(n - 1)])
+            angles = np.linalg.norm(local, axis=1)
+        else:
+            local = np.zeros((n - 1, 3))
+            angles = np.zeros(n - 1)
+        self._lengths, self._angles = lengths, angles
+        if times is not None:
+            if speed_limit is not None or angular_speed_limit is not None \
+                    or duration is not None:
+                raise InvalidParameter(
+                    "the waypoints have their times (a t column); speed limits and a "
+                    "duration apply only without them: drop one or the other")
+            times = self._times(times, n)
+        else:
+            if speed_limit is None and np.any(lengths > 0.0):
+                raise InvalidParameter(
+                    "the waypoints have no times (no t column), so the segment durations "
+                    "come from a speed limit: give --speed-limit M_PER_S (speed_limit= in "
+                    "Python) or a t column")
+            weights = self._weights(lengths, angles, speed_limit, angular_speed_limit)
+        if not self.blend:
+            if times is None:
+                times = np.concatenate(([0.0], np.cumsum(weights)))
+                if duration is not None:
+                    times = self._stretch(times, duration)
+            self._setup_stops(times, local)
+        else:
+            if times is None:
+                u = np.concatenate(([0.0], np.cumsum(weights)))
+                u /= u[-1]
+                self._setup_blend(0.0, 1.0, u)
+                shortest = self._blend_duration(speed_limit, angular_speed_limit
+                                                or DEFAULT_ANGULAR_SPEED_LIMIT)
+                total = shortest
+                if duration is not None:
+                    if duration < shortest * (1.0 - 1e-12):
+                        raise InvalidParameter(
+                            f"duration {duration:g} s is shorter than the {shortest:.6g} s "
+                            "the speed limits allow")
+                    total = duration
+                self._law = MotionLaw(total)
+                times = self._knot_times(total)
+            else:
+                span = times[-1] - times[0]
+                u, _, _ = MotionLaw(span).many(times - times[0])
+                u[0], u[-1] = 0.0, 1.0
+                if np.any(np.diff(u) <= 0.0):
+                    raise InvalidParameter("waypoint times too close together for the blend "
+                                           "(two knots coincide)")
+                self._setup_blend(times[0], span, u)
+                self._law = MotionLaw(span)
+        self.times = np.asarray(times, dtype=float)
+        self.duration = float(self.times[-1])
+        for arr in (self.positions, self.times) + (() if self.rotations is None
+                                                   else (self.rotations,)):
+            arr.flags.writeable = False
+
+    # ------------------------------------------------------------- construction
+    @staticmethod
+    def _rotations(orientations, n: int) -> np.ndarray:
+        q = np.array(orientations, dtype=float)
+        if q.shape == (n, 4):
+            for i in range(n):
+                if not np.all(np.isfinite(q[i])):
+                    raise _RowError(i, "qw,qx,qy,qz", f"quaternion must be finite, got "
+                                                      f"{q[i].tolist()}")
+                norm = float(np.linalg.norm(q[i]))
+                if norm < 1e-9:
+                    raise _RowError(i, "qw,qx,qy,qz", "quaternion has zero norm")
+                if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+                    raise _RowError(i, "qw,qx,qy,qz",
+                                    f"not a unit quaternion (norm {norm:.6g}); give w, x, y, z "
+                                    "of a unit quaternion")
+                q[i] /= norm
+            return _quaternion_rotations(q)
+        if q.shape == (n, 3, 3):
+            for i in range(n):
+                R = q[i]
+                if not (np.all(np.isfinite(R)) and np.allclose(R.T @ R, np.eye(3), atol=1e-9)
+                        and np.linalg.det(R) > 0.0):
+                    raise _RowError(i, "rotation", "not a rotation matrix")
+            return q.copy()
+        raise InvalidParameter(f"orientations must be N = {n} quaternions (w, x, y, z), "
+                               f"shape ({n}, 4), or rotation matrices ({n}, 3, 3); got shape "
+                               f"{q.shape}")
+
+    @staticmethod
+    def _times(times, n: int) -> np.ndarray:
+        t = np.array(times, dtype=float).reshape(-1)
+        if t.shape != (n,):
+            raise InvalidParameter(f"times must be {n} numbers [s], one per waypoint, got "
+                                   f"shape {t.shape}")
+        for i in range(n):
+            if not math.isfinite(t[i]):
+                raise _RowError(i, "t", f"time must be finite, got {t[i]}")
+            if i == 0 and t[0] < 0.0:
+                raise _RowError(0, "t", f"the first time must be >= 0 s, got {t[0]:g}")
+            if i > 0 and not t[i] > t[i - 1]:
+                raise _RowError(i, "t", f"times must increase strictly: {t[i]:g} s after "
+                                        f"{t[i - 1]:g} s")
+        return t
+
+    @staticmethod
+    def _weights(lengths, angles, speed_limit, angular_speed_limit) -> np.ndarray:
+        """Segment durations [s] at the limits: ``max(2 L / v, 2 theta / omega)``."""
+        omega = angular_speed_limit or DEFAULT_ANGULAR_SPEED_LIMIT
+        T = 2.0 * angles / omega
+        if speed_limit is not None:
+            T = np.maximum(T, 2.0 * lengths / speed_limit)
+        for i, Ti in enumerate(T):
+            if not Ti > 0.0:
+                raise _RowError(i + 1, None,
+                                f"same pose as waypoint {i}: without a t column a segment "
+                                "needs a length or a turn (give times to hold a pose)")
+        return T
+
+    @staticmethod
+    def _stretch(times: np.ndarray, duration: float) -> np.ndarray:
+        shortest = float(times[-1])
+        if duration < shortest * (1.0 - 1e-12):
+            raise InvalidParameter(f"duration {duration:g} s is shorter than the "
+                                   f"{shortest:.6g} s the speed limits allow")
+        return times * (duration / shortest)
+
+    def _setup_stops(self, times: np.ndarray, local: np.ndarray) -> None:
+        x = self.positions
+        self._delta = np.diff(x, axis=0)
+        self._seg_T = np.diff(times)
+        self._knots = times
+        if self.rotations is not None:
+            R = self.rotations[:-1]
+            world = np.einsum("nij,nj->ni", R, local)  # the turn's axis * angle, world
+            theta = np.linalg.norm(world, axis=1)
+            axis = np.divide(world, theta[:, None], out=np.zeros_like(world),
+                             where=theta[:, None] > 0.0)
+            K = np.array([_hat(a) for a in axis])
+            self._turn = world
+            self._turn_angle = theta
+            self._KR = K @ R
+            self._K2R = K @ self._KR
+
+    def _setup_blend(self, t_start: float, span: float, u: np.ndarray) -> None:
+        self._t_start = t_start
+        self._u = u
+        self._xs = _NaturalSpline(u, self.positions)
+        if self.rotations is not None:
+            R0 = self.rotations[0]
+            psi = [np.zeros(3)]
+            for R in self.rotations[1:]:
+                psi.append(_nearest_rotation_vector(R @ R0.T, psi[-1]))
+            self._psi = np.array(psi)
+            self._rs = _NaturalSpline(u, self._psi)
+
+    def _blend_duration(self, speed_limit, angular_limit: float) -> float:
+        """Shortest duration [s] that keeps the blended curve's peak speeds within the
+        limits: with ``tau = t / T`` the speed is ``|x'(u(tau))| (1 - cos 2 pi tau) / T``."""
+        tau = np.linspace(0.0, 1.0, BLEND_GRID)
+        u, du, _ = MotionLaw(1.0).many(tau)  # du = 1 - cos(2 pi tau)
+        shortest = 0.0
+        _, xu, _ = self._xs(u)
+        if speed_limit is not None:
+            shortest = float(np.max(np.linalg.norm(xu, axis=1) * du)) / speed_limit
+        if self.rotations is not None:
+            psi, psi_u, _ = self._rs(u)
+            omega, _ = _angular_motion(psi, psi_u * du[:, None], np.zeros_like(psi))
+            shortest = max(shortest, float(np.max(np.linalg.norm(omega, axis=1)))
+                           / angular_limit)
+        if not shortest > 0.0:
+            raise InvalidParameter("the waypoints do not move: nothing to blend")
+        return shortest
+
+    def _knot_times(self, total: float) -> np.ndarray:
+        """The time [s] at which the one law reaches each knot ``u_i`` (bisection)."""
+        law = MotionLaw(total)
+        lo = np.zeros_like(self._u)
+        hi = np.full_like(self._u, total)
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            below = law.many(mid)[0] < self._u
+            lo = np.where(below, mid, lo)
+            hi = np.where(below, hi, mid)
+        t = 0.5 * (lo + hi)
+        t[0], t[-1] = 0.0, total
+        return t
+
+    # ------------------------------------------------------------------ sampling
+    def _evaluate(self, t: np.ndarray):
+        """Positions, velocities, accelerations (N, 3), and rotations (N, 3, 3), angular
+        velocities and accelerations (N, 3) (``None`` without orientations)."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        return self._evaluate_blend(t) if self.blend else self._evaluate_stops(t)
+
+    def _evaluate_stops(self, t):
+        knots, T = self._knots, self._seg_T
+        i = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, len(T) - 1)
+        Ti = T[i]
+        local = t - knots[i]
+        inside = (local > 0.0) & (local < Ti)
+        tau = np.clip(local, 0.0, Ti)
+        w = 2.0 * math.pi / Ti
+        s = np.where(local >= Ti, 1.0, tau / Ti - np.sin(w * tau) / (2.0 * math.pi))
+        sdot = np.where(inside, (1.0 - np.cos(w * tau)) / Ti, 0.0)
+        sddot = np.where(inside, w * np.sin(w * tau) / Ti, 0.0)
+        d = self._delta[i]
+        x = self.positions[i] + s[:, None] * d
+        v = sdot[:, None] * d
+        a = sddot[:, None] * d
+        if self.rotations is None:
+            return x, v, a, None, None, None
+        ang = s * self._turn_angle[i]
+        R = (self.rotations[i] + np.sin(ang)[:, None, None] * self._KR[i]
+             + (1.0 - np.cos(ang))[:, None, None] * self._K2R[i])
+        # at the end of a segment, its end waypoint exactly (not Exp(log) of it)
+        R = np.where((local >= Ti)[:, None, None], self.rotations[i + 1], R)
+        turn = self._turn[i]
+        return x, v, a, R, sdot[:, None] * turn, sddot[:, None] * turn
+
+    def _evaluate_blend(self, t):
+        u, udot, uddot = self._law.many(t - self._t_start)
+        p, p1, p2 = self._xs(u)
+        ud, udd = udot[:, None], uddot[:, None]
+        x, v, a = p, p1 * ud, p2 * ud * ud + p1 * udd
+        if self.rotations is None:
+            return x, v, a, None, None, None
+        psi, psi1, psi2 = self._rs(u)
+        psi_dot = psi1 * ud
+        psi_ddot = psi2 * ud * ud + psi1 * udd
+        omega, alpha = _angular_motion(psi, psi_dot, psi_ddot)
+        R = _exp_many(psi) @ self.rotations[0]
+        return x, v, a, R, omega, alpha
+
+    def sample(self, t):
+        x, v, a, *_ = self._evaluate(np.array([float(t)]))
+        return x[0], v[0], a[0]
+
+    def sample_many(self, t):
+        x, v, a, *_ = self._evaluate(t)
+        return x, v, a
+
+    def target(self, t: float) -> Target:
+        """The target at ``t`` [s]: a pose target when the waypoints have orientations,
+        else a position target (``rotation=None``, no angular motion)."""
+        return self.targets(np.array([float(t)]))[0]
+
+    def targets(self, times) -> list[Target]:
+        """:meth:`target` at every time of ``times`` [s], vectorized."""
+        x, v, a, R, w, alpha = self._evaluate(times)
+        return _make_targets(x, R, v, w, a, alpha)
+
+    def anchored(self, rotation):
+        """Itself when the waypoints have orientations (absolute); else the same path
+        holding ``rotation`` (3, 3) (zero angular velocity)."""
+        if self.rotations is not None:
+            return self
+        return AnchoredPath(self, rotation, None)
+
+
+# ---------------------------------------------------------------------------- files
+def load_waypoints(path, *, speed_limit=None, angular_speed_limit=None, blend: bool = False,
+                   duration=None) -> WaypointPath:
+    """Read a waypoint file (CSV) into a :class:`WaypointPath`.
+
+    The header names the columns: ``x,y,z`` [m] and optionally ``qw,qx,qy,qz`` (a unit
+    quaternion, all four) and ``t`` [s], in any order, with spaces around the names and
+    cells allowed (names are case-insensitive). Blank lines and lines that start with ``#``
+    are skipped. See :mod:`projik.waypoints` for the curves and the timing.
+
+    Args:
+        path: The CSV file.
+        speed_limit: Peak linear speed [m/s], required without a ``t`` column.
+        angular_speed_limit: Peak angular speed [rad/s] without a ``t`` column (default
+            :data:`DEFAULT_ANGULAR_SPEED_LIMIT`).
+        blend: Join the waypoints with one C2 curve instead of stopping at each.
+        duration: Total duration [s] without a ``t`` column (stretches the limits' timing).
+
+    Raises:
+        PathFileError: The file cannot be read or is malformed (missing or unknown column,
+            a cell that is not a finite number, non-increasing ``t``, a quaternion of zero
+            norm, fewer than two waypoints, not UTF-8, empty), or the timing options do
+            not fit it; the message gives the file, the line and the column.
+    """
+    file = _FilePath(path)
+    try:
+        data = file.read_bytes()
+    except FileNotFoundError:
+        raise PathFileError(file, "no such file") from None
+    except OSError as exc:
+        raise PathFileError(file, f"cannot read: {exc.strerror or exc}") from None
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise PathFileError(file, f"not UTF-8 text (byte 0x{data[exc.start]:02x})",
+                            line=line) from None
+    header = None
+    header_line = 1
+    cells_by_line: list[tuple[int, list[str]]] = []
+    lines = text.splitlines()
+    for number, cells in enumerate(csv.reader(lines), start=1):
+        cells = [c.strip() for c in cells]
+        if not any(cells) or cells[0].startswith("#"):
+            continue
+        if header is None:
+            header, header_line = [c.lower() for c in cells], number
+        else:
+            cells_by_line.append((number, cells))
+    if header is None:
+        raise PathFileError(file, "the file is empty: expected a header such as "
+                                  "x,y,z,qw,qx,qy,qz,t", line=1)
+    columns = _header_columns(file, header, header_line)
+    if len(cells_by_line) < 2:
+        last = cells_by_line[-1][0] if cells_by_line else header_line
+        raise PathFileError(file, f"a waypoint file needs at least two waypoints, found "
+                                  f"{len(cells_by_line)}", line=last)
+    values = np.empty((len(cells_by_line), len(header)))
+    for row, (number, cells) in enumerate(cells_by_line):
+        if len(cells) != len(header):
+            raise PathFileError(file, f"expected {len(header)} cells ({','.join(header)}), "
+                                      f"got {len(cells)}", line=number)
+        for col, (name, cell) in enumerate(zip(header, cells, strict=True)):
+            if not cell:
+                raise PathFileError(file, "empty cell", line=number, column=name)
+            try:
+                value = float(cell)
+            except ValueError:
+                raise PathFileError(file, f"not a number: {cell!r}", line=number,
+                                    column=name) from None
+            if not math.isfinite(value):
+                raise PathFileError(file, f"must be a finite number, got {cell!r}",
+                                    line=number, column=name)
+            values[row, col] = value
+    line_of = [number for number, _ in cells_by_line]
+    positions = values[:, [columns[c] for c in "xyz"]]
+    quaternions = (values[:, [columns[c] for c in _QUATERNION]]
+                   if "qw" in columns else None)
+    times = values[:, columns["t"]] if "t" in columns else None
+    try:
+        return WaypointPath(positions, quaternions, times, speed_limit=speed_limit,
+                            angular_speed_limit=angular_speed_limit, blend=blend,
+                            duration=duration, name=file.name)
+    except _RowError as exc:
+        raise PathFileError(file, exc.problem, line=line_of[exc.row],
+                            column=exc.column) from None
+    except InvalidParameter as exc:
+        raise PathFileError(file, str(exc)) from None
+
+
+def _header_columns(file, header: list[str], line: int) -> dict[str, int]:
+    columns: dict[str, int] = {}
+    for index, name in enumerate(header):
+        if name not in COLUMNS:
+            raise PathFileError(file, "unknown column; the columns are x,y,z and optionally "
+                                      "qw,qx,qy,qz and t", line=line, column=name)
+        if name in columns:
+            raise PathFileError(file, "column given twice", line=line, column=name)
+        columns[name] = index
+    missing = [c for c in "xyz" if c not in columns]
+    if missing:
+        raise PathFileError(file, "missing: a waypoint file needs x,y,z (and optionally "
+                                  "qw,qx,qy,qz and t)", line=line, column=",".join(missing))
+    present = [c for c in _QUATERNION if c in columns]
+    if present and len(present) < 4:
+        missing = [c for c in _QUATERNION if c not in columns]
+        raise PathFileError(file, "missing: an orientation needs all four of qw,qx,qy,qz",
+                            line=line, column=",".join(missing))
+    return columns
+
+
+__all__ = ["DEFAULT_ANGULAR_SPEED_LIMIT", "WaypointPath", "load_waypoints"]
