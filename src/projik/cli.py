@@ -21,6 +21,7 @@ from .results import write_results
 from .robot import load_robot
 from .tracking import LEVELS, PROJECTIONS, Tracker, TrackingConfig, TrackingResult
 from .trajectories import TRAJECTORIES, Trajectory, make_trajectory
+from .waypoints import load_waypoints
 
 #: Default obstacle scene of ``--objective obstacle`` on the linear path (documented in the
 #: README): a sphere of radius 5 cm beside the elbow's sweep along the straight line A->B.
@@ -50,6 +51,21 @@ def _vector(text: str, size: int, name: str) -> tuple[float, ...]:
 
 def _point(text):
     return _vector(text, 3, "a point x,y,z [m]")
+
+
+def _rotation_vector(text):
+    return _vector(text, 3, "a rotation vector rx,ry,rz [rad]")
+
+
+def _is_waypoint_file(traj: str) -> bool:
+    return traj.lower().endswith(".csv")
+
+
+def _traj(text):
+    if text in TRAJECTORIES or _is_waypoint_file(text):
+        return text
+    raise argparse.ArgumentTypeError(f"unknown path {text!r}; choose {', '.join(TRAJECTORIES)} "
+                                     "or a waypoint file FILE.csv")
 
 
 def _sphere(text):
@@ -93,9 +109,25 @@ def build_parser() -> argparse.ArgumentParser:
                     "acceleration law, null-space objective, coordinate and velocity "
                     "projection) and write trajectory.csv, summary.json, figures and an "
                     "offline Meshcat animation.")
-    p.add_argument("--traj", choices=TRAJECTORIES, default="linear",
-                   help="desired path: the paper's straight line A->B, or the circle of "
-                        "NOTES.md (default: linear)")
+    p.add_argument("--traj", type=_traj, default="linear",
+                   metavar="{" + ",".join(TRAJECTORIES) + ",FILE.csv}",
+                   help="desired path: the paper's straight line A->B, the circle, or a "
+                        "waypoint file (CSV with a header x,y,z and optionally qw,qx,qy,qz "
+                        "and t; see examples/README.md) (default: linear)")
+    p.add_argument("--rotate", type=_rotation_vector, default=None, metavar="RX,RY,RZ",
+                   help="turn the tool along the line or the circle by this rotation vector "
+                        "[rad], world axes, with the same motion law as the position "
+                        "(tracked with --task pose)")
+    p.add_argument("--speed-limit", type=_positive, default=None, metavar="M_PER_S",
+                   help="peak speed [m/s] of a waypoint file without a t column: sets the "
+                        "segment durations")
+    p.add_argument("--angular-speed-limit", type=_positive, default=None,
+                   metavar="RAD_PER_S",
+                   help="peak angular speed [rad/s] of a waypoint file without a t column "
+                        "(default: 0.5)")
+    p.add_argument("--blend", action="store_true",
+                   help="join the waypoints with one twice-differentiable curve instead of "
+                        "stopping at each")
     p.add_argument("--robot", default="cobot7",
                    help="cobot7, panda, or a robot file (.toml) or URDF (.urdf) "
                         "(default: cobot7)")
@@ -120,7 +152,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="which projections to apply after each step (default: both)")
     p.add_argument("--dt", type=_positive, default=1e-3, help="time step [s] (default: 0.001)")
     p.add_argument("--duration", type=_positive, default=None,
-                   help="duration of the path [s] (default: 5)")
+                   help="duration of the path [s] (default: 5; a waypoint file without a t "
+                        "column: at least what the speed limits allow)")
     p.add_argument("--start", type=_point, default=None,
                    help="start point x,y,z of the line [m] (default: A = 0.52,-0.26,0.28)")
     p.add_argument("--end", type=_point, default=None,
@@ -136,7 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tol", type=_positive, default=1e-13,
                    help="coordinate-projection tolerance [m] (default: 1e-13)")
     p.add_argument("--out", type=Path, default=None,
-                   help="output folder (default: results/<traj>/)")
+                   help="output folder (default: results/<traj>/, for a waypoint file "
+                        "results/<file name without .csv>/)")
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
     p.add_argument("--no-html", action="store_true",
                    help="do not write the offline animation.html")
@@ -179,13 +213,48 @@ def _table(summary: dict) -> str:
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
 
 
+def make_path(args: argparse.Namespace) -> Trajectory:
+    """The desired path of a run: the line or the circle (turning the tool with
+    ``--rotate``), or a waypoint file (``--speed-limit``, ``--angular-speed-limit``,
+    ``--blend``, ``--duration``).
+
+    Raises:
+        ProjikError: Options that do not apply to the path; a malformed waypoint file
+            (:class:`~projik.errors.PathFileError`).
+    """
+    if _is_waypoint_file(args.traj):
+        shape_flags = [flag for flag, value in (
+            ("--start", args.start), ("--end", args.end), ("--centre", args.centre),
+            ("--radius", args.radius), ("--rotate", args.rotate)) if value is not None]
+        if shape_flags:
+            raise ProjikError(f"{'/'.join(shape_flags)} apply to --traj linear or curve; a "
+                              "waypoint file gives its own positions and orientations")
+        return load_waypoints(args.traj, speed_limit=args.speed_limit,
+                              angular_speed_limit=args.angular_speed_limit, blend=args.blend,
+                              duration=args.duration)
+    file_flags = [flag for flag, value in (
+        ("--speed-limit", args.speed_limit), ("--angular-speed-limit", args.angular_speed_limit),
+        ("--blend", args.blend or None)) if value is not None]
+    if file_flags:
+        raise ProjikError(f"{'/'.join(file_flags)} apply to a waypoint file (--traj FILE.csv), "
+                          f"not to --traj {args.traj}")
+    if args.traj == "curve" and (args.start or args.end):
+        raise ProjikError("--start/--end apply to --traj linear; use --centre/--radius")
+    return make_trajectory(args.traj, args.start, args.end, args.duration, args.centre,
+                           args.radius, rotate=args.rotate)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run one tracking job from parsed arguments; returns the exit code."""
     robot = load_robot(args.robot, args.ee)
-    if args.traj == "curve" and (args.start or args.end):
-        raise ProjikError("--start/--end apply to --traj linear; use --centre/--radius")
-    trajectory: Trajectory = make_trajectory(args.traj, args.start, args.end, args.duration,
-                                             args.centre, args.radius)
+    trajectory: Trajectory = make_path(args)
+    if args.task == "pose" and (getattr(trajectory, "rotate", None) is not None
+                                or getattr(trajectory, "rotations", None) is not None):
+        # this tracker holds the start orientation; refuse a turning path rather than
+        # silently dropping its rotations
+        raise ProjikError("this version's pose task holds the start orientation and cannot "
+                          "track a path that turns the tool (--rotate or a file with "
+                          "qw,qx,qy,qz); use --task position")
     obstacles = list(args.obstacle or [])
     if args.objective == "obstacle" and not obstacles:
         if args.traj not in DEFAULT_OBSTACLES:
@@ -195,7 +264,7 @@ def run(args: argparse.Namespace) -> int:
                             projection=args.projection, alpha=args.alpha, kd=args.kd,
                             dt=args.dt, tol=args.tol)
     objective = make_objective(args.objective, robot, args.task, obstacles)
-    out = args.out if args.out is not None else Path("results") / args.traj
+    out = args.out if args.out is not None else Path("results") / Path(args.traj).stem
     out.mkdir(parents=True, exist_ok=True)
 
     result = Tracker(robot, trajectory, config, objective, obstacles).run()

@@ -6,9 +6,9 @@ angular velocity [rad/s], both in world axes) and its time derivative (linear
 acceleration [m/s^2], angular acceleration [rad/s^2]). Missing derivatives are zero.
 
 A *path* is any object with a ``duration`` [s] and a ``target(t)`` method that returns
-the :class:`Target` at time ``t`` [s] (see :class:`Path`); the line, the circle and the
-waypoint paths of :mod:`projik.trajectories` are paths, and so is any user class with
-those two members.
+the :class:`Target` at time ``t`` [s] (see :class:`Path`); the line and the circle of
+:mod:`projik.trajectories` and the waypoint paths of :mod:`projik.waypoints` are paths, and
+so is any user class with those two members.
 """
 
 from __future__ import annotations
@@ -203,6 +203,24 @@ class Path(Protocol):
     ``target(t)`` must give consistent derivatives (``velocity`` the time derivative of
     the pose, ``acceleration`` that of ``velocity``): the laws feed them forward, and the
     projections hold the pose and the velocity they are given.
+
+    Optional members, used when present:
+
+    - ``targets(times)``: the targets at every time of an array [s], vectorized (the
+      full-path runner samples the whole path at once; the paths of projik do it in a few
+      µs a target). :func:`sample_targets` calls it, or ``target`` in a loop.
+    - ``anchored(R_start)``: the path with its rotations, given the tool's orientation
+      ``R_start`` (3, 3) at the start posture, which only the tracker knows. A line or a
+      circle built with ``rotate=r`` (a rotation vector [rad], world axes) returns a path
+      whose targets hold ``R_d(t) = Exp(s(t) r) R_start``, ``omega = sdot r`` and
+      ``alpha = sddot r``, ``s`` its motion law (17) from 0 to 1; without ``rotate`` a path
+      whose targets hold ``R_start`` (zero angular velocity); a path whose rotations are
+      absolute (waypoints with quaternions, an anchored path) returns itself.
+      :func:`anchor` calls it when it exists. Before anchoring, the line and the circle
+      give position targets (``rotation=None``, no angular motion).
+
+    Position-only targets (``rotation=None``) suit the 3-row task; for the 6-row task the
+    tracker anchors the path first.
     """
 
     duration: float
@@ -221,4 +239,15 @@ def sample_targets(path: Path, times: np.ndarray) -> list[Target]:
     return [path.target(float(t)) for t in times]
 
 
-__all__ = ["Path", "Target", "sample_targets"]
+def anchor(path: Path, rotation) -> Path:
+    """``path.anchored(rotation)`` when the path has that method, else ``path`` itself.
+
+    Args:
+        path: Any path.
+        rotation: The tool's orientation at the start posture, world, (3, 3).
+    """
+    anchored = getattr(path, "anchored", None)
+    return path if anchored is None else anchored(rotation)
+
+
+__all__ = ["Path", "Target", "anchor", "sample_targets"]

@@ -88,7 +88,10 @@ def _vector(value, name: str) -> np.ndarray:
 def _rotate(value) -> np.ndarray | None:
     if value is None:
         return None
-    r = np.array(value, dtype=float).reshape(-1)
+    try:
+        r = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        r = np.empty(0)
     if r.shape != (3,) or not np.all(np.isfinite(r)):
         raise InvalidParameter(f"rotate must be a rotation vector of 3 finite numbers [rad], "
                                f"got {value!r}")

@@ -9,11 +9,16 @@ orientations :math:`R_i`, in one of two ways:
   :math:`R_i \\operatorname{Exp}(s \\log(R_i^T R_{i+1}))` (the shortest way, whatever the
   sign of the quaternions), :math:`s \\in [0, 1]` the law's progress.
 - **blend** (``blend=True``): one twice-differentiable curve through all the waypoints, so
-  the tool does not stop: a natural C2 cubic spline :math:`x(u)` through the waypoints in a
-  parameter :math:`u \\in [0, 1]`, and :math:`u(t)` one motion law (17) over the whole
-  duration, so that :math:`\\dot x_d = x'(u) \\dot u` and
-  :math:`\\ddot x_d = x''(u) \\dot u^2 + x'(u) \\ddot u` are continuous, and zero at both ends
-  (the acceleration law starts and ends smoothly). The orientation is
+  the tool does not stop, with zero velocity and zero acceleration at both ends (the
+  acceleration law starts and ends smoothly). Without times it is a natural C2 cubic
+  spline :math:`x(u)` through the waypoints in a parameter :math:`u \\in [0, 1]` (knots
+  spaced like the segment durations the limits give), and :math:`u(t)` one motion law (17)
+  over the whole duration, so that :math:`\\dot x_d = x'(u) \\dot u` and
+  :math:`\\ddot x_d = x''(u) \\dot u^2 + x'(u) \\ddot u` are continuous. With times the
+  parameter is the time itself: a C2 cubic spline :math:`x(t)` through :math:`x_i` at
+  :math:`t_i`, with :math:`\\dot x = \\ddot x = 0` at both ends (one extra knot, of free
+  value, in the middle of the first and of the last interval gives the two extra
+  conditions). The orientation is
   :math:`R(u) = \\operatorname{Exp}(\\psi(u)) R_0` with :math:`\\psi(u)` a natural C2 cubic
   spline of rotation vectors (world axes) through :math:`\\psi_i`,
   :math:`\\operatorname{Exp}(\\psi_i) = R_i R_0^T`, each :math:`\\psi_i` chosen among its
@@ -26,9 +31,8 @@ Timing (``times``, or the ``t`` column of a file):
 
 - ``times`` given: absolute times [s], strictly increasing; the path is at waypoint *i* at
   ``times[i]``. When ``times[0] > 0`` the path holds the first waypoint from 0 to
-  ``times[0]``. With ``blend`` the times are honoured exactly: the knot of waypoint *i* is
-  :math:`u_i = s((t_i - t_0)/(t_n - t_0))`, the progress of the one law at that time, so the
-  curve passes waypoint *i* at :math:`t_i` (without stopping there).
+  ``times[0]``. With ``blend`` the times are honoured exactly too: the spline in time
+  passes waypoint *i* at :math:`t_i` (without stopping there).
 - no ``times``: durations from the speed limits. The law's peak speed is
   :math:`2 L / T` for a segment of length :math:`L` and duration :math:`T`, so
   :math:`T_i = \\max(2 L_i / v_{max}, 2 \\theta_i / \\omega_{max})`, :math:`\\theta_i` the
@@ -172,36 +176,80 @@ def _nearest_rotation_vector(R: np.ndarray, previous: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------- cubic spline
-class _NaturalSpline:
-    """Natural C2 cubic spline through ``values`` (n+1, d) at knots ``u`` (n+1,)."""
+def _tridiagonal(lower, diag, upper, rhs):
+    """Solve a tridiagonal system (Thomas): row ``i`` is ``lower[i] x[i-1] + diag[i] x[i]
+    + upper[i] x[i+1] = rhs[i]`` (``rhs`` (m, d); ``lower[0]`` and ``upper[-1]`` unused)."""
+    m = len(diag)
+    c = np.zeros(m)
+    d = np.array(rhs, dtype=float)
+    denom = diag[0]
+    c[0] = upper[0] / denom if m > 1 else 0.0
+    d[0] = d[0] / denom
+    for i in range(1, m):
+        denom = diag[i] - lower[i] * c[i - 1]
+        if i < m - 1:
+            c[i] = upper[i] / denom
+        d[i] = (d[i] - lower[i] * d[i - 1]) / denom
+    for i in range(m - 2, -1, -1):
+        d[i] -= c[i] * d[i + 1]
+    return d
 
-    def __init__(self, u: np.ndarray, values: np.ndarray):
-        self.u = u
-        self.y = values
-        h = np.diff(u)
-        self.h = h
-        n = len(h)
+
+def _inner_rows(h: np.ndarray, y: np.ndarray):
+    """The C2 conditions at the inner knots of a cubic spline with knot spacings ``h``
+    (K-1,) and knot values ``y`` (K, d), in its second derivatives ``M_1 .. M_{K-2}``:
+    ``h_{j-1} M_{j-1} + 2 (h_{j-1} + h_j) M_j + h_j M_{j+1} = 6 (slope_j - slope_{j-1})``."""
+    slope = np.diff(y, axis=0) / h[:, None]
+    lower = np.concatenate(([0.0], h[1:-1]))
+    upper = np.concatenate((h[1:-1], [0.0]))
+    return lower, 2.0 * (h[:-1] + h[1:]), upper, 6.0 * np.diff(slope, axis=0)
+
+
+class _Spline:
+    """A C2 cubic spline by its knots (K,), values (K, d) and second derivatives (K, d)."""
+
+    def __init__(self, knots: np.ndarray, values: np.ndarray, second: np.ndarray):
+        self.u, self.y, self.M = knots, values, second
+        self.h = np.diff(knots)
+
+    @classmethod
+    def natural(cls, u: np.ndarray, values: np.ndarray) -> _Spline:
+        """Through ``values`` at ``u``, zero second derivative at both ends."""
         M = np.zeros_like(values)
-        if n >= 2:  # tridiagonal system for the inner second derivatives (Thomas)
-            slope = np.diff(values, axis=0) / h[:, None]
-            rhs = 6.0 * np.diff(slope, axis=0)  # (n-1, d)
-            diag = 2.0 * (h[:-1] + h[1:])
-            upper = h[1:-1].copy()
-            lower = h[1:-1].copy()
-            m = n - 1
-            c = np.zeros(m)
-            d = np.zeros_like(rhs)
-            c[0] = upper[0] / diag[0] if m > 1 else 0.0
-            d[0] = rhs[0] / diag[0]
-            for i in range(1, m):
-                denom = diag[i] - lower[i - 1] * c[i - 1]
-                if i < m - 1:
-                    c[i] = upper[i] / denom
-                d[i] = (rhs[i] - lower[i - 1] * d[i - 1]) / denom
-            for i in range(m - 2, -1, -1):
-                d[i] -= c[i] * d[i + 1]
-            M[1:-1] = d
-        self.M = M
+        if len(u) > 2:
+            M[1:-1] = _tridiagonal(*_inner_rows(np.diff(u), values))
+        return cls(u, values, M)
+
+    @classmethod
+    def resting(cls, times: np.ndarray, values: np.ndarray) -> _Spline:
+        """Through ``values`` at ``times`` with zero first and second derivatives at both
+        ends: one extra knot, of free value, in the middle of the first and of the last
+        interval (thirds when there is one interval) gives the two extra conditions."""
+        if len(times) == 2:
+            t0, t1 = times
+            knots = np.array([t0, t0 + (t1 - t0) / 3.0, t0 + 2.0 * (t1 - t0) / 3.0, t1])
+        else:
+            knots = np.concatenate(([times[0], 0.5 * (times[0] + times[1])], times[1:-1],
+                                    [0.5 * (times[-2] + times[-1]), times[-1]]))
+        K = len(knots)
+        y = np.concatenate((values[:1], values[:1], values[1:-1], values[-1:], values[-1:]))
+        h = np.diff(knots)
+        lower, diag, upper, rhs = _inner_rows(h, y)
+        # y_1 = y_0 + c0 M_1 (zero slope at the start, M_0 = 0) and
+        # y_{K-2} = y_{K-1} + c1 M_{K-2} (zero slope at the end, M_{K-1} = 0): the
+        # unknown values move into the (still tridiagonal) matrix
+        c0, c1 = h[0] ** 2 / 6.0, h[-1] ** 2 / 6.0
+        diag = diag.copy()
+        diag[0] += 6.0 * c0 * (1.0 / h[1] + 1.0 / h[0])
+        diag[-1] += 6.0 * c1 * (1.0 / h[-1] + 1.0 / h[-2])
+        if K > 3:
+            lower[1] -= 6.0 * c0 / h[1]
+            upper[-2] -= 6.0 * c1 / h[-2]
+        M = np.zeros_like(y)
+        M[1:-1] = _tridiagonal(lower, diag, upper, rhs)
+        y[1] = y[0] + c0 * M[1]
+        y[-2] = y[-1] + c1 * M[-2]
+        return cls(knots, y, M)
 
     def __call__(self, u: np.ndarray):
         """Value, first and second derivative in ``u`` at every ``u``: three (N, d)."""
@@ -291,6 +339,11 @@ class WaypointPath(Trajectory):
                     "duration apply only without them: drop one or the other")
             times = self._times(times, n)
         else:
+            for i in range(n - 1):
+                if lengths[i] == 0.0 and angles[i] == 0.0:
+                    raise _RowError(i + 1, None,
+                                    f"same pose as waypoint {i}: without a t column a segment "
+                                    "needs a length or a turn (give times to hold a pose)")
             if speed_limit is None and np.any(lengths > 0.0):
                 raise InvalidParameter(
                     "the waypoints have no times (no t column), so the segment durations "
@@ -307,7 +360,7 @@ class WaypointPath(Trajectory):
             if times is None:
                 u = np.concatenate(([0.0], np.cumsum(weights)))
                 u /= u[-1]
-                self._setup_blend(0.0, 1.0, u)
+                self._setup_blend(u, _Spline.natural)
                 shortest = self._blend_duration(speed_limit, angular_speed_limit
                                                 or DEFAULT_ANGULAR_SPEED_LIMIT)
                 total = shortest
@@ -319,15 +372,9 @@ class WaypointPath(Trajectory):
                     total = duration
                 self._law = MotionLaw(total)
                 times = self._knot_times(total)
-            else:
-                span = times[-1] - times[0]
-                u, _, _ = MotionLaw(span).many(times - times[0])
-                u[0], u[-1] = 0.0, 1.0
-                if np.any(np.diff(u) <= 0.0):
-                    raise InvalidParameter("waypoint times too close together for the blend "
-                                           "(two knots coincide)")
-                self._setup_blend(times[0], span, u)
-                self._law = MotionLaw(span)
+            else:  # the spline's parameter is the time itself
+                self._setup_blend(times, _Spline.resting)
+                self._law = None
         self.times = np.asarray(times, dtype=float)
         self.duration = float(self.times[-1])
         for arr in (self.positions, self.times) + (() if self.rotations is None
@@ -418,17 +465,16 @@ class WaypointPath(Trajectory):
             self._KR = K @ R
             self._K2R = K @ self._KR
 
-    def _setup_blend(self, t_start: float, span: float, u: np.ndarray) -> None:
-        self._t_start = t_start
+    def _setup_blend(self, u: np.ndarray, spline) -> None:
         self._u = u
-        self._xs = _NaturalSpline(u, self.positions)
+        self._xs = spline(u, self.positions)
         if self.rotations is not None:
             R0 = self.rotations[0]
             psi = [np.zeros(3)]
             for R in self.rotations[1:]:
                 psi.append(_nearest_rotation_vector(R @ R0.T, psi[-1]))
             self._psi = np.array(psi)
-            self._rs = _NaturalSpline(u, self._psi)
+            self._rs = spline(u, self._psi)
 
     def _blend_duration(self, speed_limit, angular_limit: float) -> float:
         """Shortest duration [s] that keeps the blended curve's peak speeds within the
@@ -495,7 +541,13 @@ class WaypointPath(Trajectory):
         return x, v, a, R, sdot[:, None] * turn, sddot[:, None] * turn
 
     def _evaluate_blend(self, t):
-        u, udot, uddot = self._law.many(t - self._t_start)
+        if self._law is not None:  # u in [0, 1] by the one law (17) over the duration
+            u, udot, uddot = self._law.many(t)
+        else:  # u = t inside [t_0, t_n], held outside
+            t0, tn = self._u[0], self._u[-1]
+            u = np.clip(t, t0, tn)
+            udot = ((t > t0) & (t < tn)).astype(float)
+            uddot = np.zeros_like(u)
         p, p1, p2 = self._xs(u)
         ud, udd = udot[:, None], uddot[:, None]
         x, v, a = p, p1 * ud, p2 * ud * ud + p1 * udd
