@@ -456,7 +456,7 @@ def test_cli_malformed_file_is_one_error_line_and_writes_nothing(tmp_path, capsy
     (["--traj", str(SEAM), "--task", "pose"], "holds the start orientation"),
     (["--traj", "linear", "--rotate", "0,0,1", "--task", "pose"],
      "holds the start orientation"),
-    (["--traj", "spiral"], "choose linear, curve or a waypoint file"),
+    (["--traj", "spiral"], "invalid choice: 'spiral' (choose linear, curve or a waypoint"),
     (["--traj", "linear", "--rotate", "0,1"], "rotation vector"),
     (["--traj", str(SEAM), "--speed-limit", "0.1"], "drop one or the other"),
 ])

@@ -64,8 +64,8 @@ def _is_waypoint_file(traj: str) -> bool:
 def _traj(text):
     if text in TRAJECTORIES or _is_waypoint_file(text):
         return text
-    raise argparse.ArgumentTypeError(f"unknown path {text!r}; choose {', '.join(TRAJECTORIES)} "
-                                     "or a waypoint file FILE.csv")
+    raise argparse.ArgumentTypeError(f"invalid choice: {text!r} (choose "
+                                     f"{', '.join(TRAJECTORIES)} or a waypoint file FILE.csv)")
 
 
 def _sphere(text):
@@ -117,7 +117,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rotate", type=_rotation_vector, default=None, metavar="RX,RY,RZ",
                    help="turn the tool along the line or the circle by this rotation vector "
                         "[rad], world axes, with the same motion law as the position "
-                        "(tracked with --task pose)")
+                        "(the rotation is for the pose task; the position task follows "
+                        "the positions)")
     p.add_argument("--speed-limit", type=_positive, default=None, metavar="M_PER_S",
                    help="peak speed [m/s] of a waypoint file without a t column: sets the "
                         "segment durations")

@@ -433,11 +433,6 @@ class WaypointPath(Trajectory):
         T = 2.0 * angles / omega
         if speed_limit is not None:
             T = np.maximum(T, 2.0 * lengths / speed_limit)
-        for i, Ti in enumerate(T):
-            if not Ti > 0.0:
-                raise _RowError(i + 1, None,
-                                f"same pose as waypoint {i}: without a t column a segment "
-                                "needs a length or a turn (give times to hold a pose)")
         return T
 
     @staticmethod
