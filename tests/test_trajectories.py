@@ -1,4 +1,4 @@
-"""Desired paths: the motion law (17), the straight line A->B and the circle of NOTES.md.
+"""Desired paths: the motion law (17), the straight line A->B and the project's circle.
 
 Positions against their definitions, analytic derivatives against central finite
 differences, and typed errors for bad input."""

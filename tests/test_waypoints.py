@@ -503,3 +503,23 @@ def test_cli_waypoint_file_without_t_and_its_default_output_folder(tmp_path):
     expected = WaypointPath([[0.52, -0.26, 0.28], [0.54, -0.1, 0.33], [0.52, 0.1, 0.4]],
                             speed_limit=0.2, blend=True)
     assert summary["steps"] == math.ceil(expected.duration / 0.01 - 1e-9)
+
+
+@pytest.mark.parametrize("count", [2, 3])
+@pytest.mark.parametrize("timed", [False, True])
+def test_short_blends(count, timed):
+    """Two and three waypoints: the end conditions of the spline on few knots."""
+    times = T[:count] if timed else None
+    limits = {} if timed else {"speed_limit": 0.2, "angular_speed_limit": 0.8}
+    path = WaypointPath(X[:count], Q[:count], times, blend=True, **limits)
+    for i, target in enumerate(path.targets(path.times)):
+        np.testing.assert_allclose(target.position, X[i], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(target.rotation, R[i], rtol=0, atol=1e-14)
+    for t in (0.0, path.duration):
+        np.testing.assert_array_equal(path.target(t).velocity, np.zeros(6))
+        np.testing.assert_array_equal(path.target(t).acceleration, np.zeros(6))
+    for t in np.linspace(2 * H, path.duration - 2 * H, 15):
+        target = path.target(float(t))
+        fd_v, fd_a = _twist_fd(path, float(t))
+        np.testing.assert_allclose(target.velocity, fd_v, rtol=0, atol=1e-7)
+        np.testing.assert_allclose(target.acceleration, fd_a, rtol=0, atol=1e-6)

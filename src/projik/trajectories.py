@@ -31,7 +31,8 @@ TRAJECTORIES = ("linear", "curve")
 POINT_A = (0.52, -0.26, 0.28)
 POINT_B = (0.52, 0.26, 0.478)
 DURATION = 5.0
-#: The project's circle (NOTES.md): radius [m], in the plane x = 0.52 m, centred between A and B.
+#: The project's circle (docs/paper-notes.md): radius [m], in the plane x = 0.52 m, centred
+#: between A and B.
 CURVE_RADIUS = 0.15
 
 
@@ -236,7 +237,7 @@ class LinearTrajectory(Trajectory):
 class CircleTrajectory(Trajectory):
     """Circle in the plane ``x = centre_x``, run once, the angle following the law (17).
 
-    The project's reading of the paper's "curvilinear trajectory" (NOTES.md): radius
+    The project's reading of the paper's "curvilinear trajectory" (docs/paper-notes.md): radius
     0.15 m, centred at the midpoint of A and B, starting at angle ``phase``.
 
     Args:

@@ -102,61 +102,72 @@ def _quaternion_rotations(quaternions: np.ndarray) -> np.ndarray:
     return out
 
 
-def _series_or(theta: np.ndarray, closed, coefficients) -> np.ndarray:
-    """``closed(theta)`` where ``theta >= 0.25``, else the even power series of the same
-    function (``coefficients`` of theta^0, theta^2, ...): no cancellation near 0."""
-    small = theta < 0.25
-    t2 = theta * theta
-    series = np.zeros_like(theta)
-    for c in reversed(coefficients):
-        series = series * t2 + c
-    with np.errstate(divide="ignore", invalid="ignore"):
-        big = closed(np.where(small, 1.0, theta))
-    return np.where(small, series, big)
+_F = math.factorial
+# even power series (coefficients of theta^0, theta^2, ...) of the functions of theta below,
+# used under _SMALL_ANGLE where the closed forms lose digits to cancellation; six terms
+# leave an error below 1e-16 there
+_SERIES_SIN = tuple((-1) ** k / _F(2 * k + 1) for k in range(7))  # sin / theta
+_SERIES_A = tuple((-1) ** k / _F(2 * k + 2) for k in range(6))  # (1 - cos) / theta^2
+_SERIES_B = tuple((-1) ** k / _F(2 * k + 3) for k in range(6))  # (theta - sin) / theta^3
+_SERIES_DA = tuple((-1) ** k * 2 * k / _F(2 * k + 2) for k in range(1, 7))  # a' / theta
+_SERIES_DB = tuple((-1) ** k * 2 * k / _F(2 * k + 3) for k in range(1, 7))  # b' / theta
+_SMALL_ANGLE = 0.25  # [rad]
 
 
-def _left_jacobian_terms(theta: np.ndarray):
-    """``a, b, a'/theta, b'/theta`` of the left Jacobian ``J_l = I + a K + b K^2`` of
-    SO(3), ``a = (1 - cos)/theta^2``, ``b = (theta - sin)/theta^3``."""
-    f = math.factorial
-    a = _series_or(theta, lambda t: (1.0 - np.cos(t)) / t**2,
-                   [(-1) ** k / f(2 * k + 2) for k in range(6)])
-    b = _series_or(theta, lambda t: (t - np.sin(t)) / t**3,
-                   [(-1) ** k / f(2 * k + 3) for k in range(6)])
-    da = _series_or(theta, lambda t: (t * np.sin(t) - 2.0 * (1.0 - np.cos(t))) / t**4,
-                    [(-1) ** k * 2 * k / f(2 * k + 2) for k in range(1, 7)])
-    db = _series_or(theta, lambda t: (t * (1.0 - np.cos(t)) - 3.0 * (t - np.sin(t))) / t**5,
-                    [(-1) ** k * 2 * k / f(2 * k + 3) for k in range(1, 7)])
-    return a, b, da, db
+def _series(t2: np.ndarray, coefficients) -> np.ndarray:
+    out = np.full_like(t2, coefficients[-1])
+    for c in coefficients[-2::-1]:
+        out = out * t2 + c
+    return out
 
 
-def _exp_many(psi: np.ndarray) -> np.ndarray:
-    """``Exp(psi_k)`` for rotation vectors (N, 3) [rad]: (N, 3, 3)."""
-    theta = np.linalg.norm(psi, axis=1)
-    a, b, _, _ = _left_jacobian_terms(theta)
-    s_coef = _series_or(theta, lambda t: np.sin(t) / t,
-                        [(-1) ** k / math.factorial(2 * k + 1) for k in range(7)])
-    K = np.zeros((len(psi), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -psi[:, 2], psi[:, 1], -psi[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = psi[:, 2], -psi[:, 1], psi[:, 0]
-    return np.eye(3) + s_coef[:, None, None] * K + a[:, None, None] * (K @ K)
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of two (N, 3) arrays (np.cross costs more on small N)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.column_stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
 
 
-def _angular_motion(psi, psi_dot, psi_ddot):
-    """World angular velocity and acceleration (N, 3) of ``R = Exp(psi(t)) R_0``:
-    ``omega = J_l(psi) psi_dot`` and its exact time derivative
+def _rotation_motion(psi: np.ndarray, psi_dot: np.ndarray, psi_ddot: np.ndarray):
+    """``Exp(psi)`` (N, 3, 3) and the world angular velocity and acceleration (N, 3) of
+    ``R(t) = Exp(psi(t)) R_0``, for rotation vectors ``psi`` (N, 3) [rad] and their first
+    and second time derivatives.
+
+    ``omega = J_l(psi) psi_dot``, ``J_l = I + a K + b K^2`` the left Jacobian of SO(3)
+    (``K`` the skew matrix of ``psi``, ``a = (1 - cos theta)/theta^2``,
+    ``b = (theta - sin theta)/theta^3``), and its exact time derivative
     ``J_l psi_ddot + a_dot (psi x psi_dot) + b_dot psi x (psi x psi_dot)
-    + b psi_dot x (psi x psi_dot)``."""
-    theta = np.linalg.norm(psi, axis=1)
-    a, b, da, db = _left_jacobian_terms(theta)
-    c = np.cross(psi, psi_dot)
-    omega = psi_dot + a[:, None] * c + b[:, None] * np.cross(psi, c)
-    c2 = np.cross(psi, psi_ddot)
-    rate = np.einsum("ij,ij->i", psi, psi_dot)  # theta * theta_dot
-    alpha = (psi_ddot + a[:, None] * c2 + b[:, None] * np.cross(psi, c2)
-             + (da * rate)[:, None] * c + (db * rate)[:, None] * np.cross(psi, c)
-             + b[:, None] * np.cross(psi_dot, c))
-    return omega, alpha
+    + b psi_dot x (psi x psi_dot)`` (the terms in ``K_dot psi_dot`` vanish).
+    """
+    t2 = np.einsum("ij,ij->i", psi, psi)
+    theta = np.sqrt(t2)
+    small = theta < _SMALL_ANGLE
+    t = np.where(small, 1.0, theta)  # the closed forms, where they are used, see no zero
+    sin, cos = np.sin(t), np.cos(t)
+    sinc = np.where(small, _series(t2, _SERIES_SIN), sin / t)
+    a = np.where(small, _series(t2, _SERIES_A), (1.0 - cos) / (t * t))
+    b = np.where(small, _series(t2, _SERIES_B), (t - sin) / t**3)
+    da = np.where(small, _series(t2, _SERIES_DA), (t * sin - 2.0 * (1.0 - cos)) / t**4)
+    db = np.where(small, _series(t2, _SERIES_DB),
+                  (t * (1.0 - cos) - 3.0 * (t - sin)) / t**5)
+    # Exp(psi) = I + sinc K + a K^2, with K^2 = psi psi^T - theta^2 I
+    R = (a[:, None, None] * psi[:, :, None] * psi[:, None, :]
+         + (1.0 - a * t2)[:, None, None] * np.eye(3))
+    R[:, 0, 1] -= sinc * psi[:, 2]
+    R[:, 1, 0] += sinc * psi[:, 2]
+    R[:, 0, 2] += sinc * psi[:, 1]
+    R[:, 2, 0] -= sinc * psi[:, 1]
+    R[:, 1, 2] -= sinc * psi[:, 0]
+    R[:, 2, 1] += sinc * psi[:, 0]
+    a, b = a[:, None], b[:, None]
+    c = _cross(psi, psi_dot)
+    pc = _cross(psi, c)
+    omega = psi_dot + a * c + b * pc
+    c2 = _cross(psi, psi_ddot)
+    rate = np.einsum("ij,ij->i", psi, psi_dot)[:, None]  # theta * theta_dot
+    alpha = (psi_ddot + a * c2 + b * _cross(psi, c2) + (da[:, None] * rate) * c
+             + (db[:, None] * rate) * pc + b * _cross(psi_dot, c))
+    return R, omega, alpha
 
 
 def _nearest_rotation_vector(R: np.ndarray, previous: np.ndarray) -> np.ndarray:
@@ -482,7 +493,7 @@ class WaypointPath(Trajectory):
             shortest = float(np.max(np.linalg.norm(xu, axis=1) * du)) / speed_limit
         if self.rotations is not None:
             psi, psi_u, _ = self._rs(u)
-            omega, _ = _angular_motion(psi, psi_u * du[:, None], np.zeros_like(psi))
+            _, omega, _ = _rotation_motion(psi, psi_u * du[:, None], np.zeros_like(psi))
             shortest = max(shortest, float(np.max(np.linalg.norm(omega, axis=1)))
                            / angular_limit)
         if not shortest > 0.0:
@@ -551,9 +562,8 @@ class WaypointPath(Trajectory):
         psi, psi1, psi2 = self._rs(u)
         psi_dot = psi1 * ud
         psi_ddot = psi2 * ud * ud + psi1 * udd
-        omega, alpha = _angular_motion(psi, psi_dot, psi_ddot)
-        R = _exp_many(psi) @ self.rotations[0]
-        return x, v, a, R, omega, alpha
+        E, omega, alpha = _rotation_motion(psi, psi_dot, psi_ddot)
+        return x, v, a, E @ self.rotations[0], omega, alpha
 
     def sample(self, t):
         x, v, a, *_ = self._evaluate(np.array([float(t)]))
