@@ -449,10 +449,12 @@ def test_cli_malformed_file_is_one_error_line_and_writes_nothing(tmp_path, capsy
 
 
 @pytest.mark.parametrize(("argv", "fragment"), [
-    (["--traj", str(SEAM), "--rotate", "0,0,1"], "--rotate apply to --traj linear"),
-    (["--traj", str(SEAM), "--start", "0.5,0,0.3"], "--start apply to --traj linear"),
-    (["--traj", "linear", "--blend"], "--blend apply to a waypoint file"),
-    (["--traj", "curve", "--speed-limit", "0.1"], "--speed-limit apply to a waypoint file"),
+    (["--traj", str(SEAM), "--rotate", "0,0,1"], "--rotate is for --traj linear or curve"),
+    (["--traj", str(SEAM), "--start", "0.5,0,0.3"], "--start is for --traj linear"),
+    (["--traj", str(SEAM), "--centre", "0.5,0,0.3", "--rotate", "0,0,1"],
+     "--centre and --rotate are for"),
+    (["--traj", "linear", "--blend"], "--blend is for a waypoint file"),
+    (["--traj", "curve", "--speed-limit", "0.1"], "--speed-limit is for a waypoint file"),
     (["--traj", str(SEAM), "--task", "pose"], "holds the start orientation"),
     (["--traj", "linear", "--rotate", "0,0,1", "--task", "pose"],
      "holds the start orientation"),

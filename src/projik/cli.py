@@ -228,8 +228,10 @@ def make_path(args: argparse.Namespace) -> Trajectory:
             ("--start", args.start), ("--end", args.end), ("--centre", args.centre),
             ("--radius", args.radius), ("--rotate", args.rotate)) if value is not None]
         if shape_flags:
-            raise ProjikError(f"{'/'.join(shape_flags)} apply to --traj linear or curve; a "
-                              "waypoint file gives its own positions and orientations")
+            raise ProjikError(f"{' and '.join(shape_flags)} "
+                              f"{'is' if len(shape_flags) == 1 else 'are'} for --traj linear "
+                              "or curve; a waypoint file gives its own positions and "
+                              "orientations")
         return load_waypoints(args.traj, speed_limit=args.speed_limit,
                               angular_speed_limit=args.angular_speed_limit, blend=args.blend,
                               duration=args.duration)
@@ -237,8 +239,9 @@ def make_path(args: argparse.Namespace) -> Trajectory:
         ("--speed-limit", args.speed_limit), ("--angular-speed-limit", args.angular_speed_limit),
         ("--blend", args.blend or None)) if value is not None]
     if file_flags:
-        raise ProjikError(f"{'/'.join(file_flags)} apply to a waypoint file (--traj FILE.csv), "
-                          f"not to --traj {args.traj}")
+        raise ProjikError(f"{' and '.join(file_flags)} "
+                          f"{'is' if len(file_flags) == 1 else 'are'} for a waypoint file "
+                          f"(--traj FILE.csv), not for --traj {args.traj}")
     if args.traj == "curve" and (args.start or args.end):
         raise ProjikError("--start/--end apply to --traj linear; use --centre/--radius")
     return make_trajectory(args.traj, args.start, args.end, args.duration, args.centre,
