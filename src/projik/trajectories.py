@@ -130,6 +130,18 @@ def _turn_many(rotation: np.ndarray, rotate: np.ndarray, s: np.ndarray) -> np.nd
             + (1.0 - np.cos(angle))[:, None, None] * K2R)
 
 
+def _one_target(x, rotation, v6, a6) -> Target:
+    """A target from arrays this module made (finite, a proper rotation or ``None``):
+    read-only copies through the trusted constructor, without the checks of ``Target``."""
+    arrays = [np.array(x, dtype=float), v6, a6]
+    if rotation is not None:
+        rotation = np.array(rotation, dtype=float)
+        arrays.append(rotation)
+    for arr in arrays:
+        arr.flags.writeable = False
+    return Target._from_arrays(arrays[0], rotation, v6, a6)
+
+
 def _make_targets(x, rotations, v, w, a, alpha) -> list[Target]:
     """Targets from (N, 3) positions, velocities, accelerations, optional (N, 3) angular
     velocities and accelerations, and rotations: ``None``, one (3, 3) for every target, or
@@ -187,7 +199,7 @@ class Trajectory:
         A path that turns the tool (``rotate``) gives its rotations only once anchored to
         the start orientation (:meth:`anchored`)."""
         x, v, a = self.sample(t)
-        return Target(x, None, np.concatenate((v, _ZERO3)), np.concatenate((a, _ZERO3)))
+        return _one_target(x, None, np.concatenate((v, _ZERO3)), np.concatenate((a, _ZERO3)))
 
     def targets(self, times) -> list[Target]:
         """:meth:`target` at every time of ``times`` [s], vectorized (about 1 µs a target)."""
@@ -331,12 +343,12 @@ class AnchoredPath(Trajectory):
         """The pose target at ``t`` [s] (rotation by Pinocchio's ``exp3``)."""
         x, v, a = self.path.sample(t)
         if self.rotate is None:
-            return Target(x, self.rotation, np.concatenate((v, _ZERO3)),
-                          np.concatenate((a, _ZERO3)))
+            return _one_target(x, self.rotation, np.concatenate((v, _ZERO3)),
+                               np.concatenate((a, _ZERO3)))
         s, sdot, sddot = self._law(t)
         R = pin.exp3(s * self.rotate) @ self.rotation
-        return Target(x, R, np.concatenate((v, sdot * self.rotate)),
-                      np.concatenate((a, sddot * self.rotate)))
+        return _one_target(x, R, np.concatenate((v, sdot * self.rotate)),
+                           np.concatenate((a, sddot * self.rotate)))
 
     def targets(self, times) -> list[Target]:
         """:meth:`target` at every time of ``times`` [s], vectorized (Rodrigues' formula

@@ -128,6 +128,27 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.column_stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
 
 
+def _jacobian_terms(t2: np.ndarray):
+    """``sin/theta, a, b, a'/theta, b'/theta`` at ``theta^2 = t2`` (N,): closed forms at
+    and above ``_SMALL_ANGLE``, power series below."""
+    small = t2 < _SMALL_ANGLE**2
+    any_small = bool(small.any())
+    if any_small:
+        series = [_series(t2, c) for c in (_SERIES_SIN, _SERIES_A, _SERIES_B, _SERIES_DA,
+                                           _SERIES_DB)]
+        if bool(small.all()):
+            return series
+    t = np.sqrt(np.where(small, 1.0, t2))  # the closed forms, where used, see no zero
+    sin, cos = np.sin(t), np.cos(t)
+    tt = t * t
+    closed = [sin / t, (1.0 - cos) / tt, (t - sin) / (tt * t),
+              (t * sin - 2.0 * (1.0 - cos)) / (tt * tt),
+              (t * (1.0 - cos) - 3.0 * (t - sin)) / (tt * tt * t)]
+    if not any_small:
+        return closed
+    return [np.where(small, s_, c_) for s_, c_ in zip(series, closed, strict=True)]
+
+
 def _rotation_motion(psi: np.ndarray, psi_dot: np.ndarray, psi_ddot: np.ndarray):
     """``Exp(psi)`` (N, 3, 3) and the world angular velocity and acceleration (N, 3) of
     ``R(t) = Exp(psi(t)) R_0``, for rotation vectors ``psi`` (N, 3) [rad] and their first
@@ -140,16 +161,7 @@ def _rotation_motion(psi: np.ndarray, psi_dot: np.ndarray, psi_ddot: np.ndarray)
     + b psi_dot x (psi x psi_dot)`` (the terms in ``K_dot psi_dot`` vanish).
     """
     t2 = np.einsum("ij,ij->i", psi, psi)
-    theta = np.sqrt(t2)
-    small = theta < _SMALL_ANGLE
-    t = np.where(small, 1.0, theta)  # the closed forms, where they are used, see no zero
-    sin, cos = np.sin(t), np.cos(t)
-    sinc = np.where(small, _series(t2, _SERIES_SIN), sin / t)
-    a = np.where(small, _series(t2, _SERIES_A), (1.0 - cos) / (t * t))
-    b = np.where(small, _series(t2, _SERIES_B), (t - sin) / t**3)
-    da = np.where(small, _series(t2, _SERIES_DA), (t * sin - 2.0 * (1.0 - cos)) / t**4)
-    db = np.where(small, _series(t2, _SERIES_DB),
-                  (t * (1.0 - cos) - 3.0 * (t - sin)) / t**5)
+    sinc, a, b, da, db = _jacobian_terms(t2)
     # Exp(psi) = I + sinc K + a K^2, with K^2 = psi psi^T - theta^2 I
     R = (a[:, None, None] * psi[:, :, None] * psi[:, None, :]
          + (1.0 - a * t2)[:, None, None] * np.eye(3))
