@@ -202,7 +202,7 @@ class Trajectory:
         return _one_target(x, None, np.concatenate((v, _ZERO3)), np.concatenate((a, _ZERO3)))
 
     def targets(self, times) -> list[Target]:
-        """:meth:`target` at every time of ``times`` [s], vectorized (about 1 µs a target)."""
+        """:meth:`target` at every time of ``times`` [s], vectorized (a few µs a target)."""
         x, v, a = self.sample_many(np.asarray(times, dtype=float))
         return _make_targets(x, None, v, None, a, None)
 
