@@ -252,13 +252,6 @@ def run(args: argparse.Namespace) -> int:
     """Run one tracking job from parsed arguments; returns the exit code."""
     robot = load_robot(args.robot, args.ee)
     trajectory: Trajectory = make_path(args)
-    if args.task == "pose" and (getattr(trajectory, "rotate", None) is not None
-                                or getattr(trajectory, "rotations", None) is not None):
-        # this tracker holds the start orientation; refuse a turning path rather than
-        # silently dropping its rotations
-        raise ProjikError("this version's pose task holds the start orientation and cannot "
-                          "track a path that turns the tool (--rotate or a file with "
-                          "qw,qx,qy,qz); use --task position")
     obstacles = list(args.obstacle or [])
     if args.objective == "obstacle" and not obstacles:
         if args.traj not in DEFAULT_OBSTACLES:

@@ -27,6 +27,30 @@ class RobotFileError(ProjikError):
         super().__init__(f"{self.path}: {where}field '{field}': {problem}")
 
 
+class PathFileError(ProjikError):
+    """A path file (a CSV of waypoints) is malformed or cannot be read.
+
+    The message reads ``FILE:LINE: column 'NAME': problem`` (the line and the column when
+    the problem has one), so that a script can print it as its single ``error:`` line.
+
+    Attributes:
+        path: The file. line: 1-based line number, or ``None``. column: Column name(s),
+            or ``None``. problem: What is wrong, without the location.
+    """
+
+    def __init__(self, path, problem: str, line: int | None = None,
+                 column: str | None = None):
+        self.path = str(path)
+        self.problem = problem
+        self.line = line
+        self.column = column
+        where = self.path + (f":{line}" if line is not None else "")
+        if column is not None:
+            label = "columns" if "," in column else "column"
+            where += f": {label} '{column}'"
+        super().__init__(f"{where}: {problem}")
+
+
 class FrameNotFound(ProjikError):
     """A frame name does not exist in the model; the message lists the frames that do."""
 
@@ -56,26 +80,3 @@ class ProjectionError(ProjikError):
         self.result = result
         super().__init__(message)
 
-
-class PathFileError(ProjikError):
-    """A path file (a CSV of waypoints) is malformed or cannot be read.
-
-    The message reads ``FILE:LINE: column 'NAME': problem`` (the line and the column when
-    the problem has one), so that a script can print it as its single ``error:`` line.
-
-    Attributes:
-        path: The file. line: 1-based line number, or ``None``. column: Column name(s),
-            or ``None``. problem: What is wrong, without the location.
-    """
-
-    def __init__(self, path, problem: str, line: int | None = None,
-                 column: str | None = None):
-        self.path = str(path)
-        self.problem = problem
-        self.line = line
-        self.column = column
-        where = self.path + (f":{line}" if line is not None else "")
-        if column is not None:
-            label = "columns" if "," in column else "column"
-            where += f": {label} '{column}'"
-        super().__init__(f"{where}: {problem}")
