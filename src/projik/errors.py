@@ -79,4 +79,3 @@ class ProjectionError(ProjikError):
     def __init__(self, message: str, result=None):
         self.result = result
         super().__init__(message)
-
