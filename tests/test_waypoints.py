@@ -522,3 +522,19 @@ def test_short_blends(count, timed):
         fd_v, fd_a = _twist_fd(path, float(t))
         np.testing.assert_allclose(target.velocity, fd_v, rtol=0, atol=1e-7)
         np.testing.assert_allclose(target.acceleration, fd_a, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("extra", [[], ["--blend", "--level", "acceleration", "--weight",
+                                        "mass"]])
+def test_cli_pose_task_on_the_example_seam(tmp_path, capsys, extra):
+    """The 6-row task on the tilting seam: position and orientation held to machine
+    precision against the file's poses."""
+    out = tmp_path / "seam"
+    code, err, _ = _cli(capsys, "--traj", str(SEAM), "--task", "pose", *extra, "--dt", "0.01",
+                        "--out", str(out), "--no-plots", "--no-html")
+    assert code == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "ok"
+    assert summary["max_position_error_m"] <= 1e-12
+    assert summary["max_orientation_error_rad"] <= 1e-12
+    assert summary["max_velocity_residual"] <= 1e-12
