@@ -296,6 +296,17 @@ def _positive_or_none(value, name: str, unit: str):
     return float(value)
 
 
+def _total(duration: float | None, shortest: float) -> float:
+    """The path's duration [s]: ``duration`` if given (not shorter than ``shortest``, what
+    the speed limits allow), else ``shortest``."""
+    if duration is None:
+        return shortest
+    if duration < shortest * (1.0 - 1e-12):
+        raise InvalidParameter(f"duration {duration:g} s is shorter than the {shortest:.6g} s "
+                               "the speed limits allow")
+    return duration
+
+
 class WaypointPath(Trajectory):
     """A path through waypoints, stopping at each (default) or blended (``blend=True``).
 
@@ -353,7 +364,6 @@ class WaypointPath(Trajectory):
         else:
             local = np.zeros((n - 1, 3))
             angles = np.zeros(n - 1)
-        self._lengths, self._angles = lengths, angles
         if times is not None:
             if speed_limit is not None or angular_speed_limit is not None \
                     or duration is not None:
@@ -376,8 +386,7 @@ class WaypointPath(Trajectory):
         if not self.blend:
             if times is None:
                 times = np.concatenate(([0.0], np.cumsum(weights)))
-                if duration is not None:
-                    times = self._stretch(times, duration)
+                times = times * (_total(duration, float(times[-1])) / times[-1])
             self._setup_stops(times, local)
         else:
             if times is None:
@@ -386,13 +395,7 @@ class WaypointPath(Trajectory):
                 self._setup_blend(u, _Spline.natural)
                 shortest = self._blend_duration(speed_limit, angular_speed_limit
                                                 or DEFAULT_ANGULAR_SPEED_LIMIT)
-                total = shortest
-                if duration is not None:
-                    if duration < shortest * (1.0 - 1e-12):
-                        raise InvalidParameter(
-                            f"duration {duration:g} s is shorter than the {shortest:.6g} s "
-                            "the speed limits allow")
-                    total = duration
+                total = _total(duration, shortest)
                 self._law = MotionLaw(total)
                 times = self._knot_times(total)
             else:  # the spline's parameter is the time itself
@@ -457,14 +460,6 @@ class WaypointPath(Trajectory):
         if speed_limit is not None:
             T = np.maximum(T, 2.0 * lengths / speed_limit)
         return T
-
-    @staticmethod
-    def _stretch(times: np.ndarray, duration: float) -> np.ndarray:
-        shortest = float(times[-1])
-        if duration < shortest * (1.0 - 1e-12):
-            raise InvalidParameter(f"duration {duration:g} s is shorter than the "
-                                   f"{shortest:.6g} s the speed limits allow")
-        return times * (duration / shortest)
 
     def _setup_stops(self, times: np.ndarray, local: np.ndarray) -> None:
         x = self.positions
