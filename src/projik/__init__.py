@@ -2,36 +2,96 @@
 
 Velocity (6) and acceleration (8) laws with null-space objectives (10-12) and the weighted
 pseudo-inverse (13), pulled back onto the task manifold by coordinate (14) and velocity
-(15-16) projection, after the seed paper *Inverse Kinematics Analysis of 7 DOF
-Collaborative Robot by Using Coordinate and Velocity Projection Methods*.
+(15-16) projection, after *Inverse Kinematics Analysis of 7 DOF Collaborative Robot by
+Using Coordinate and Velocity Projection Methods* (the project's reading of it is in
+``docs/paper-notes.md``).
+
+What a user needs::
+
+    import projik
+
+    robot = projik.load_robot("cobot7")
+    path = projik.LinearTrajectory(start=(0.52, -0.26, 0.28), end=(0.52, 0.26, 0.478))
+    result = projik.track(robot, path, projik.TrackingConfig(), projik.Manipulability())
+    ik = projik.ProjectedIK(robot, projik.TrackingConfig())   # one step per control cycle
 """
 
 from .description import DHJoint, RobotDescription, load_description
 from .errors import (
     DimensionError,
+    DivergenceError,
     FrameNotFound,
     InvalidParameter,
+    JointLimitError,
+    PathFileError,
     ProjectionError,
     ProjikError,
     RobotFileError,
+    StateError,
+    StepError,
     UnknownRobot,
 )
+from .laws import WeightedPseudoInverse, acceleration_law, velocity_law
+from .objectives import (
+    JointLimitDistance,
+    Manipulability,
+    NoObjective,
+    Objective,
+    ObstacleDistance,
+    Sphere,
+    make_objective,
+)
 from .robot import KinematicState, Robot, load_robot
+from .step import ProjectedIK, StepResult, TrackingConfig
+from .targets import Path, Target
+from .tracking import Tracker, TrackingHistory, TrackingResult, track
+from .trajectories import CircleTrajectory, LinearTrajectory, MotionLaw, make_trajectory
+from .waypoints import WaypointPath, load_waypoints
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
+    "CircleTrajectory",
     "DHJoint",
     "DimensionError",
+    "DivergenceError",
     "FrameNotFound",
     "InvalidParameter",
+    "JointLimitDistance",
+    "JointLimitError",
     "KinematicState",
+    "LinearTrajectory",
+    "Manipulability",
+    "MotionLaw",
+    "NoObjective",
+    "Objective",
+    "ObstacleDistance",
+    "Path",
+    "PathFileError",
+    "ProjectedIK",
     "ProjectionError",
     "ProjikError",
     "Robot",
     "RobotDescription",
     "RobotFileError",
+    "Sphere",
+    "StateError",
+    "StepError",
+    "StepResult",
+    "Target",
+    "Tracker",
+    "TrackingConfig",
+    "TrackingHistory",
+    "TrackingResult",
     "UnknownRobot",
+    "WaypointPath",
+    "WeightedPseudoInverse",
+    "acceleration_law",
     "load_description",
     "load_robot",
+    "load_waypoints",
+    "make_objective",
+    "make_trajectory",
+    "track",
+    "velocity_law",
 ]

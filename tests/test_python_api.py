@@ -1,0 +1,130 @@
+"""The README's Python example runs as printed, the step API in a closed loop
+(examples/closed_loop.py) tracks a target that is only known as the loop runs, and the
+step API gives what the full-path runner gives."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import projik
+from projik.errors import InvalidParameter, JointLimitError, ProjectionError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _readme_example() -> str:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Use it from Python", 1)[1]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def test_readme_python_example_runs(capsys):
+    code = _readme_example()
+    assert len(code.strip().splitlines()) <= 12
+    namespace: dict = {}
+    exec(compile(code, "README.md", "exec"), namespace)
+    out = capsys.readouterr().out.split()
+    assert out[0] == "ok" and float(out[1]) <= 1e-12
+    step = namespace["step"]
+    assert isinstance(step, projik.StepResult)
+    assert step.position_error <= 1e-12 and step.t == pytest.approx(0.001)
+
+
+def test_closed_loop_example():
+    out = subprocess.run([sys.executable, str(ROOT / "examples" / "closed_loop.py"),
+                          "--duration", "0.4", "--dt", "0.002"], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    worst = float(re.search(r"max \|x_part - x_tool\| = (\S+) m", out.stdout).group(1))
+    assert worst <= 1e-12
+    assert "200 cycles" in out.stdout
+
+
+@pytest.mark.parametrize("level", ["velocity", "acceleration"])
+def test_step_api_is_the_full_path_runner(cobot7, level):
+    """Handing the targets over one at a time gives the runner's history bit for bit."""
+    path = projik.LinearTrajectory(duration=0.3)
+    config = projik.TrackingConfig(level=level, weight="mass", dt=0.01)
+    history = projik.track(cobot7, path, config, projik.Manipulability()).history
+    ik = projik.ProjectedIK(cobot7, config, projik.Manipulability())
+    results = [ik.reset(cobot7.nominal, path.target(0.0))]
+    for t, h in zip(history.t[1:], np.diff(history.t), strict=True):  # the runner's steps
+        results.append(ik.step(path.target(float(t)), float(h)))
+    np.testing.assert_array_equal(np.array([r.q for r in results]), history.q)
+    np.testing.assert_array_equal(np.array([r.qdot for r in results]), history.qdot)
+    np.testing.assert_allclose(np.array([r.qddot for r in results]), history.qddot,
+                               rtol=0, atol=1e-9)
+    assert max(r.velocity_residual for r in results) <= 1e-12
+    assert max(r.position_error for r in results) <= 1e-12
+
+
+def test_velocity_law_returns_rad_per_s(cobot7):
+    """qdot is a velocity: without projection the next posture is q + dt qdot exactly, and
+    qddot is the change of qdot over the step."""
+    path = projik.LinearTrajectory(duration=0.5)
+    config = projik.TrackingConfig(projection="none")
+    ik = projik.ProjectedIK(cobot7, config, projik.Manipulability())
+    first = ik.reset(cobot7.nominal, path.target(0.0))
+    second = ik.step(path.target(0.002), 0.002)
+    third = ik.step(path.target(0.004), 0.002)
+    assert np.linalg.norm(second.qdot) > 1e-3
+    np.testing.assert_array_equal(third.q, second.q + 0.002 * second.qdot)
+    np.testing.assert_allclose(second.qddot, (second.qdot - first.qdot) / 0.002)
+    np.testing.assert_array_equal(first.qddot, np.zeros(cobot7.dof))
+
+
+def test_step_errors_leave_the_tracker_in_place(cobot7):
+    ik = projik.ProjectedIK(cobot7, projik.TrackingConfig(), projik.Manipulability())
+    with pytest.raises(InvalidParameter, match="reset"):
+        ik.step(projik.Target([0.5, 0.0, 0.4]), 0.001)
+    path = projik.LinearTrajectory(duration=1.0)
+    start = ik.reset(cobot7.nominal, path.target(0.0))
+    with pytest.raises(ProjectionError, match="out of reach") as info:
+        ik.step(projik.Target([3.0, 0.0, 0.0]), 0.001)
+    assert info.value.status == "unreachable" and info.value.time == pytest.approx(0.001)
+    assert ik.last is start  # nothing moved: the next target is taken from the same place
+    nxt = ik.step(path.target(0.001), 0.001)
+    assert nxt.position_error <= 1e-12
+    with pytest.raises(InvalidParameter, match="positive"):
+        ik.step(path.target(0.002), 0.0)
+    with pytest.raises(InvalidParameter, match="rotation"):
+        projik.ProjectedIK(cobot7, projik.TrackingConfig(task="pose")).reset(
+            cobot7.nominal, projik.Target([0.5, 0.0, 0.4]))
+
+
+def test_the_task_is_given_once(cobot7):
+    config = projik.TrackingConfig(task="position")
+    with pytest.raises(InvalidParameter, match="made for the pose task"):
+        projik.ProjectedIK(cobot7, config, projik.Manipulability("pose"))
+    bound = projik.ProjectedIK(cobot7, config, projik.Manipulability()).objective
+    assert bound.rows == 3
+    pose = projik.ProjectedIK(cobot7, projik.TrackingConfig(task="pose"),
+                              projik.Manipulability()).objective
+    assert pose.rows == 6
+
+
+def test_joint_ranges_are_held(cobot7):
+    """A line that drives joint 2 past its range: held at the limit, the run stops with
+    joint_limit (not unreachable), no recorded posture outside the ranges; soft limits
+    cross them."""
+    path = projik.LinearTrajectory((0.0, 0.0, 0.9), (0.0, 0.0, 1.2), 5.0)
+    hard = projik.track(cobot7, path, projik.TrackingConfig(dt=0.01),
+                        projik.Manipulability())
+    assert hard.status == "joint_limit", hard.message
+    assert "joint2" in hard.message
+    q = hard.history.q
+    assert np.all(q >= cobot7.lower) and np.all(q <= cobot7.upper)
+    soft = projik.track(cobot7, path, projik.TrackingConfig(dt=0.01, limits="soft"),
+                        projik.Manipulability())
+    assert soft.status == "unreachable"
+    assert np.any(soft.history.q > cobot7.upper)
+    with pytest.raises(JointLimitError) as info:
+        projik.ProjectedIK(cobot7, projik.TrackingConfig(), projik.Manipulability()).reset(
+            cobot7.nominal, path.target(0.0))
+    assert info.value.joint == "joint2" and info.value.status == "joint_limit"
