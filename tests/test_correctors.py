@@ -11,6 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from projik._fast import error_floats
 from projik.correctors import (
     MAX_ITERATIONS,
     TOLERANCE,
@@ -21,7 +22,6 @@ from projik.correctors import (
     project_velocity,
     task_error,
 )
-from projik._fast import error_floats
 from projik.laws import WeightedPseudoInverse
 from projik.robot import Robot
 from projik.targets import Target

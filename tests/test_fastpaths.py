@@ -20,8 +20,8 @@ from projik.correctors import project_coordinates
 from projik.laws import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse
 from projik.objectives import Manipulability
 from projik.robot import Robot
-from projik.tracking import Tracker, TrackingConfig
 from projik.targets import Target
+from projik.tracking import Tracker, TrackingConfig
 from projik.trajectories import POINT_A, LinearTrajectory
 
 
