@@ -5,6 +5,10 @@ committed cobot7.urdf is up to date, and its inertials and collision shapes are 
 from __future__ import annotations
 
 import math
+import shutil
+import subprocess
+import sys
+from dataclasses import replace
 
 import coal
 import numpy as np
@@ -27,7 +31,14 @@ from dh_models import (
 
 from projik.description import dh_transform, load_description, parse_text
 from projik.robot import Robot
-from projik.urdf import link_name, urdf_string, write_urdf
+from projik.urdf import (
+    compiled_urdf,
+    description_digest,
+    link_name,
+    stamped_digest,
+    urdf_string,
+    write_urdf,
+)
 
 N_CONFIGS = 100
 FK_TOL = 1e-12
@@ -190,6 +201,49 @@ def test_committed_urdf_is_up_to_date():
     committed = COBOT7_URDF.read_text()
     assert committed == fresh, (
         "robots/cobot7.urdf is stale: rerun `python scripts/build_urdf.py robots/cobot7.toml`")
+
+
+def test_bundled_cobot7_loads_from_its_urdf_without_compiling():
+    """The committed URDF is up to date, so loading cobot7 reads it and never imports
+    yourdfpy (nor trimesh, about 1.5 s)."""
+    code = ("import sys; from projik.robot import load_robot; r = load_robot('cobot7'); "
+            "print(r.dof, 'yourdfpy' in sys.modules, 'trimesh' in sys.modules, "
+            "r.urdf == open(sys.argv[1]).read())")
+    proc = subprocess.run([sys.executable, "-c", code, str(COBOT7_URDF)], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["7", "False", "False", "True"]
+
+
+def test_compiled_urdf_reads_a_file_only_when_it_holds_that_table(tmp_path):
+    description = load_description(COBOT7_TOML)
+    fresh = urdf_string(description)
+    digest = description_digest(description)
+    assert stamped_digest(fresh) == digest and len(digest) == 64
+    marked = fresh.replace("<robot ", "<!-- read back -->\n<robot ", 1)  # tells a read file
+    urdf = tmp_path / "cobot7.urdf"
+    urdf.write_text(marked)
+    assert compiled_urdf(description, urdf) == marked
+    # another table (one DH length changed), the same file: compiled afresh
+    row = replace(description.joints[3], d=description.joints[3].d + 1e-9)
+    other = replace(description, joints=(*description.joints[:3], row,
+                                         *description.joints[4:]))
+    assert description_digest(other) != digest
+    assert compiled_urdf(other, urdf) == urdf_string(other)
+    # a file without the stamp, with a wrong digest, or no file at all: compiled afresh
+    for text in (marked.replace(digest, "0" * 64), marked.split("\n", 2)[2]):
+        urdf.write_text(text)
+        assert compiled_urdf(description, urdf) == fresh
+    assert compiled_urdf(description, tmp_path / "missing.urdf") == fresh
+    # the source path is not part of the digest; by default the file beside it is read
+    toml = tmp_path / "copy.toml"
+    shutil.copyfile(COBOT7_TOML, toml)
+    copy = load_description(toml)
+    assert description_digest(copy) == digest
+    assert compiled_urdf(copy) == fresh  # no copy.urdf yet
+    (tmp_path / "copy.urdf").write_text(marked)
+    assert compiled_urdf(copy) == marked
+    assert Robot.from_toml(toml).urdf == marked
 
 
 # -------------------------------------------------------------------------- (e) inertials

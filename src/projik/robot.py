@@ -29,7 +29,7 @@ import pinocchio as pin
 
 from .description import RobotDescription, load_description
 from .errors import DimensionError, FrameNotFound, ProjikError, UnknownRobot
-from .urdf import urdf_string
+from .urdf import compiled_urdf
 
 TASKS = ("position", "pose")
 BUNDLED = ("cobot7", "panda")
@@ -134,8 +134,12 @@ class Robot:
     # ------------------------------------------------------------------ loaders
     @classmethod
     def from_description(cls, description: RobotDescription) -> Robot:
-        """Compile a DH description to URDF (in memory) and load it."""
-        xml = urdf_string(description)
+        """Compile a DH description to URDF and load it.
+
+        The URDF beside the robot file is read instead when it was compiled from this very
+        table (:func:`~projik.urdf.compiled_urdf`); otherwise it is compiled in memory.
+        """
+        xml = compiled_urdf(description)
         model = pin.buildModelFromXML(xml)
         collision = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.COLLISION)
         visual = pin.buildGeomFromUrdfString(model, xml, pin.GeometryType.VISUAL)

@@ -11,17 +11,27 @@ Bodies. Each link is a uniform solid cylinder along the segment between its join
 next joint (or the end effector), with the row's mass and radius (a solid sphere when that
 segment has zero length); visual and collision geometry are that cylinder plus a sphere
 at the joint, so Meshcat can draw the arm and coal can compute distances.
+
+Compiled files. Every URDF this module writes starts with a comment that holds the digest
+of what it was compiled from (:func:`description_digest`: the DH table and this module's own
+source). :func:`compiled_urdf` reads a URDF file beside the robot file instead of compiling
+again when that digest matches, so loading the bundled ``cobot7`` does not import yourdfpy
+(and trimesh, about 1.5 s) at all; yourdfpy is imported only when a model must be compiled.
 """
 
 from __future__ import annotations
 
+import hashlib
+import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import yourdfpy
-from lxml import etree
 
 from .description import RobotDescription, dh_transform
+
+if TYPE_CHECKING:  # yourdfpy pulls in trimesh (about 1.5 s): imported only to compile
+    import yourdfpy
 
 BASE_LINK = "base_link"
 _COLORS = {
@@ -30,6 +40,10 @@ _COLORS = {
     "projik_dark": (0.25, 0.27, 0.30, 1.0),
 }
 _MIN_LENGTH = 1e-9  # [m] below this a segment counts as zero-length
+#: First comment of every compiled URDF; ``{digest}`` is :func:`description_digest`.
+STAMP = "<!-- compiled by projik.urdf from the DH table of '{name}'; digest {digest} -->"
+_STAMP = re.compile(r"<!-- compiled by projik\.urdf from the DH table of '[^']*'; "
+                    r"digest (?P<digest>[0-9a-f]{64}) -->")
 
 
 def link_name(index: int, description: RobotDescription) -> str:
@@ -78,6 +92,8 @@ def cylinder_inertia(mass: float, radius: float, length: float) -> np.ndarray:
 
 def _link(name: str, segment: np.ndarray, radius: float, mass: float | None,
           material: yourdfpy.Material, joint_material: yourdfpy.Material) -> yourdfpy.Link:
+    import yourdfpy
+
     length = float(np.linalg.norm(segment))
     visuals, collisions = [], []
     sphere = yourdfpy.Geometry(sphere=yourdfpy.Sphere(radius=1.15 * radius))
@@ -105,6 +121,8 @@ def _link(name: str, segment: np.ndarray, radius: float, mass: float | None,
 
 def build_urdf_model(description: RobotDescription) -> yourdfpy.Robot:
     """Compile a robot description into yourdfpy's URDF model (not yet written)."""
+    import yourdfpy
+
     materials = {name: yourdfpy.Material(name=name, color=yourdfpy.Color(rgba=np.array(rgba)))
                  for name, rgba in _COLORS.items()}
     origins = joint_origins(description)
@@ -140,13 +158,63 @@ def build_urdf_model(description: RobotDescription) -> yourdfpy.Robot:
                           materials=list(materials.values()))
 
 
+def description_digest(description: RobotDescription) -> str:
+    """SHA-256 (hex) of what a compiled URDF depends on: the DH table and this compiler.
+
+    Covers every field of the description but its ``source`` path (a copy of a robot file
+    compiles to the same URDF), and the source code of this module, so that a change of
+    the compiler makes every file it wrote before out of date.
+    """
+    fields = (description.name, description.convention, description.ee_frame,
+              description.nominal, description.joints)
+    digest = hashlib.sha256(repr(fields).encode())
+    digest.update(Path(__file__).read_bytes())
+    return digest.hexdigest()
+
+
 def urdf_string(description: RobotDescription) -> str:
-    """The URDF XML of a robot description, as written by yourdfpy."""
+    """The URDF XML of a robot description, as written by yourdfpy, with its digest stamp."""
+    import yourdfpy
+    from lxml import etree
+
     urdf = yourdfpy.URDF(robot=build_urdf_model(description), build_scene_graph=False,
                          load_meshes=False)
     tree = urdf.write_xml()  # yourdfpy's writer; pretty-printed so the committed file diffs well
+    stamp = STAMP.format(name=description.name, digest=description_digest(description))
+    tree.getroot().addprevious(etree.Comment(stamp[4:-3]))
     return etree.tostring(tree, xml_declaration=True, pretty_print=True,
                           encoding="utf-8").decode()
+
+
+def stamped_digest(text: str) -> str | None:
+    """The digest in the stamp of a URDF written by this module (``None`` without one)."""
+    match = _STAMP.search(text, 0, 1000)
+    return match["digest"] if match else None
+
+
+def compiled_urdf(description: RobotDescription, urdf_file: str | Path | None = None) -> str:
+    """The URDF of ``description``: read from a file compiled from it, or compiled now.
+
+    Args:
+        description: The DH table.
+        urdf_file: A URDF that may hold the compiled table; by default the ``.urdf`` beside
+            the robot file the description was read from. It is used only when its stamp
+            holds :func:`description_digest` of ``description``; otherwise (no file, another
+            or an older table, an older compiler) the table is compiled in memory.
+
+    Returns:
+        The URDF XML, the same text :func:`urdf_string` returns.
+    """
+    if urdf_file is None and description.source != "<string>":
+        urdf_file = Path(description.source).with_suffix(".urdf")
+    if urdf_file is not None:
+        try:
+            text = Path(urdf_file).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError):
+            text = ""
+        if text and stamped_digest(text) == description_digest(description):
+            return text
+    return urdf_string(description)
 
 
 def write_urdf(description: RobotDescription, path: str | Path) -> Path:
@@ -155,7 +223,7 @@ def write_urdf(description: RobotDescription, path: str | Path) -> Path:
     text = urdf_string(description)
     tmp = path.with_name(path.name + ".tmp")
     try:
-        tmp.write_text(text)
+        tmp.write_text(text, encoding="utf-8")
         tmp.replace(path)
     except BaseException:
         tmp.unlink(missing_ok=True)  # a failed write leaves nothing behind
