@@ -13,6 +13,12 @@
 
 Each figure is also available as a function returning a :class:`~matplotlib.figure.Figure`;
 none touches pyplot or the global backend, so the module is safe in any program.
+
+Writing the four files is part of every run, so they are drawn cheaply: fixed margins
+(:data:`MARGINS`) instead of matplotlib's constrained layout (which measured every text and
+tick label twice per save, about half of the time), labels in plain Unicode text (``q₁``,
+``‖e‖``, decades as ``10⁻¹⁴``) instead of mathtext (a parser that costs more than drawing
+the curves), and a faster PNG compression level.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, NullFormatter
 
 from .objectives import Sphere
 from .robot import Robot
@@ -42,10 +49,42 @@ INSTANTS = 7
 FIGURES = ("configuration", "error", "joints", "objective")
 #: Limits beyond this size [rad] are "unlimited" (URDF continuous joints) and not drawn.
 _UNLIMITED = 1e3
+#: Fixed margins of each figure, as fractions of its width and height (room for the
+#: suptitle, the axes titles and the tick and axis labels at :data:`DPI`).
+MARGINS = {
+    "configuration": {"left": 0.0, "right": 1.0, "bottom": 0.03, "top": 0.9},
+    "error": {"left": 0.095, "right": 0.98, "bottom": 0.1, "top": 0.865},
+    "joints": {"left": 0.085, "right": 0.985, "bottom": 0.085, "top": 0.885,
+               "wspace": 0.2, "hspace": 0.16},
+    "objective": {"left": 0.125, "right": 0.98, "bottom": 0.1, "top": 0.865,
+                  "hspace": 0.12},
+}
 
 
-def _new_figure(size=FIGSIZE) -> Figure:
-    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
+#: zlib level of the PNG files (matplotlib's default 6 costs a third more for 10 % smaller).
+PNG_COMPRESSION = 3
+_SUBSCRIPTS = str.maketrans("0123456789", "₀₁₂₃₄₅₆₇₈₉")
+_SUPERSCRIPTS = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
+
+
+def subscript(number: int) -> str:
+    """``number`` in Unicode subscript digits (``12`` -> ``₁₂``)."""
+    return str(number).translate(_SUBSCRIPTS)
+
+
+def decade_label(value: float, _pos=None) -> str:
+    """Tick label of a log axis: ``10⁻¹⁴`` for a power of ten, nothing otherwise."""
+    if not (value > 0 and math.isfinite(value)):
+        return ""
+    exponent = round(math.log10(value))
+    if abs(value / 10.0**exponent - 1.0) > 1e-9:
+        return ""
+    return "10" + str(exponent).translate(_SUPERSCRIPTS)
+
+
+def _new_figure(name: str, size=FIGSIZE) -> Figure:
+    fig = Figure(figsize=size, dpi=DPI)
+    fig.subplots_adjust(**MARGINS[name])
     FigureCanvasAgg(fig)
     return fig
 
@@ -114,7 +153,7 @@ def configuration_figure(robot: Robot, result: TrackingResult, *, title: str = "
                          trajectory_points=None, obstacles=(), instants: int = INSTANTS
                          ) -> Figure:
     """The arm at ``instants`` instants along the path, in 3-D (paper Fig. 3a/4a)."""
-    fig = _new_figure(FIGSIZE_TALL)
+    fig = _new_figure("configuration", FIGSIZE_TALL)
     ax = fig.add_subplot(projection="3d")
     h = result.history
     seen = [np.zeros((1, 3))]
@@ -176,26 +215,28 @@ def error_figure(result: TrackingResult, baseline: TrackingResult | None = None,
                  title: str = "") -> Figure:
     """Position errors against time, log scale (paper Fig. 3b/4b)."""
     data = error_plot_data(result, baseline)
-    fig = _new_figure()
+    fig = _new_figure("error")
     ax = fig.add_subplot()
     marker = "o" if len(data["t"]) == 1 else None
-    for key, colour, label in (("e1", "tab:blue", "$|e_1|$ (x)"),
-                               ("e2", "tab:orange", "$|e_2|$ (y)"),
-                               ("e3", "tab:green", "$|e_3|$ (z)")):
+    for key, colour, label in (("e1", "tab:blue", "|e₁| (x)"),
+                               ("e2", "tab:orange", "|e₂| (y)"),
+                               ("e3", "tab:green", "|e₃| (z)")):
         ax.plot(data["t"], data[key], color=colour, lw=0.8, marker=marker, label=label)
     ax.plot(data["t"], data["norm"], color="black", lw=1.4, marker=marker,
-            label=r"$\Vert e \Vert$")
+            label="‖e‖")
     if "baseline_norm" in data:
         ax.plot(data["baseline_t"], data["baseline_norm"], "--", color="tab:red", lw=1.4,
                 marker="o" if len(data["baseline_t"]) == 1 else None,
-                label=r"$\Vert e \Vert$ without projection")
+                label="‖e‖ without projection")
     ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(FuncFormatter(decade_label))
+    ax.yaxis.set_minor_formatter(NullFormatter())
     if len(data["t"]) == 0:
         ax.set_ylim(ERROR_FLOOR, 1.0)
         _no_samples(ax)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("position error [m]")
-    ax.set_title(r"End-effector position error $e = x_d - x$"
+    ax.set_title("End-effector position error e = x_desired − x"
                  f" (zeros drawn at {ERROR_FLOOR:.0e} m)")
     ax.grid(True, which="major", alpha=0.3)
     ax.legend(fontsize="small", ncols=2)
@@ -211,7 +252,7 @@ def joints_figure(robot: Robot, result: TrackingResult, *, title: str = "") -> F
     n = robot.dof
     cols = 2 if n > 1 else 1
     rows = math.ceil(n / cols)
-    fig = _new_figure(FIGSIZE_TALL)
+    fig = _new_figure("joints", FIGSIZE_TALL)
     axes = np.atleast_1d(fig.subplots(rows, cols, sharex=True, squeeze=False)).ravel()
     lower, upper = robot.lower, robot.upper
     marker = "o" if len(h) == 1 else None
@@ -219,7 +260,7 @@ def joints_figure(robot: Robot, result: TrackingResult, *, title: str = "") -> F
         if i >= n:
             ax.set_axis_off()
             continue
-        ax.plot(h.t, h.q[:, i], color="tab:blue", lw=1.2, marker=marker, label="$q_i$")
+        ax.plot(h.t, h.q[:, i], color="tab:blue", lw=1.2, marker=marker, label="qᵢ")
         values = [v for v in h.q[:, i] if np.isfinite(v)]
         for limit in (lower[i], upper[i]):
             if np.isfinite(limit) and abs(limit) < _UNLIMITED:
@@ -229,7 +270,7 @@ def joints_figure(robot: Robot, result: TrackingResult, *, title: str = "") -> F
             lo, hi = min(values), max(values)
             pad = 0.08 * max(hi - lo, 0.1)
             ax.set_ylim(lo - pad, hi + pad)
-        ax.set_ylabel(f"$q_{{{i + 1}}}$ [rad]")
+        ax.set_ylabel(f"q{subscript(i + 1)} [rad]")
         ax.grid(True, alpha=0.3)
         if i == 0:
             handles, labels = ax.get_legend_handles_labels()
@@ -248,15 +289,15 @@ def objective_label(result: TrackingResult) -> str:
     """Axis label of :math:`\\phi` for the run's objective, with its unit."""
     name = result.objective
     if name == "manipulability":
-        unit = "[m$^3$]" if result.config.task == "position" else "[-] (mixed units)"
-        return r"manipulability $\sqrt{\det(JJ^T)}$ " + unit
+        unit = "[m³]" if result.config.task == "position" else "[-] (mixed units)"
+        return "manipulability √det(J Jᵀ) " + unit
     if name == "joint-limits":
-        return r"joint-limit distance $\phi$ (11) [-]"
+        return "joint-limit distance φ (11) [-]"
     if name == "obstacle":
-        return r"obstacle clearance $\phi$ [m]"
+        return "obstacle clearance φ [m]"
     if name == "none":
-        return r"$\phi = 0$ (no objective)"
-    return rf"$\phi$ ({name})"
+        return "φ = 0 (no objective)"
+    return f"φ ({name})"
 
 
 def objective_figure(result: TrackingResult, *, title: str = "") -> Figure:
@@ -264,11 +305,11 @@ def objective_figure(result: TrackingResult, *, title: str = "") -> Figure:
     h = result.history
     clearance = np.isfinite(h.clearance).any() if len(h) else False
     separate = clearance and result.objective != "obstacle"
-    fig = _new_figure()
+    fig = _new_figure("objective")
     axes = fig.subplots(2 if separate else 1, 1, sharex=True, squeeze=False).ravel()
     marker = "o" if len(h) == 1 else None
     ax = axes[0]
-    ax.plot(h.t, h.phi, color="tab:blue", lw=1.4, marker=marker, label=r"$\phi(q)$")
+    ax.plot(h.t, h.phi, color="tab:blue", lw=1.4, marker=marker, label="φ(q)")
     ax.set_ylabel(objective_label(result))
     ax.set_title(f"Null-space objective: {result.objective}")
     if clearance:
@@ -293,7 +334,7 @@ def objective_figure(result: TrackingResult, *, title: str = "") -> Figure:
 def _save(fig: Figure, path: Path) -> Path:
     """Write ``fig`` as PNG through a temporary file, so a crash leaves no half image."""
     tmp = path.with_name(path.name + ".tmp")
-    fig.savefig(tmp, format="png", dpi=DPI)
+    fig.savefig(tmp, format="png", dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
     os.replace(tmp, path)
     return path
 
