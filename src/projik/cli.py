@@ -3,14 +3,22 @@
 Bad input never ends in a traceback: argument errors exit with code 2 and one message;
 a :class:`~projik.errors.ProjikError` prints one ``error: ...`` line on stderr (exit 2, or 1
 when the run itself stopped, e.g. an unreachable target, after writing what it computed).
+
+Vector values may start with a minus sign (``--end -0.1,0,0.9``):
+:func:`split_negative_values` joins them to their flag before argparse sees them. When a
+part of the run takes longer than :data:`PROGRESS_AFTER_S` and stderr is a terminal, one
+line says what it is doing (``projik: writing figures ...``); fast parts stay silent.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
+import threading
 import warnings
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +35,107 @@ from .trajectories import TRAJECTORIES, Trajectory, make_trajectory
 #: Under the manipulability objective the arm passes within 1 mm of it (measured: 0.0005 m
 #: at dt = 2 ms); with ``--objective obstacle`` (alpha = 1) the clearance stays above 7 cm.
 DEFAULT_OBSTACLES = {"linear": [Sphere((0.25, 0.25, 0.20), 0.05)]}
+
+
+#: A part of the run that lasts longer than this [s] is announced on a terminal's stderr.
+PROGRESS_AFTER_S = 1.0
+# A value that starts with a minus sign but is no flag: -1, -.5, -1e-3, -0.1,0,0.9, -inf
+_NEGATIVE_VALUE = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
+def split_negative_values(argv: Sequence[str], flags: Iterable[str]) -> list[str]:
+    """Join ``--flag -1,2,3`` into ``--flag=-1,2,3`` for the given value-taking flags.
+
+    argparse reads a token that starts with ``-`` as a flag unless it is a plain negative
+    number, so ``--end -0.1,0,0.9`` fails with "expected one argument". This pre-pass
+    rewrites such pairs (only when the value looks like a number: a digit, ``.digit``,
+    ``inf`` or ``nan`` after the minus sign) and leaves everything after ``--`` alone.
+
+    Args:
+        argv: The arguments, without the program name.
+        flags: Option strings that take one value (e.g. :func:`value_flags` of a parser).
+
+    Returns:
+        A new argument list.
+    """
+    flags = set(flags)
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        token = argv[i]
+        if token == "--":
+            out.extend(argv[i:])
+            break
+        if (token in flags and i + 1 < len(argv)
+                and _NEGATIVE_VALUE.match(argv[i + 1]) is not None):
+            out.append(f"{token}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(token)
+        i += 1
+    return out
+
+
+def value_flags(parser: argparse.ArgumentParser) -> list[str]:
+    """The option strings of ``parser`` that take exactly one value."""
+    return [flag for action in parser._actions if action.nargs is None
+            for flag in action.option_strings]
+
+
+def _stderr_is_terminal() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+class Progress:
+    """Announces a part of the run once it has lasted longer than ``after`` seconds.
+
+    :meth:`stage` names the part that starts now (and ends the previous one); when it is
+    still running ``after`` seconds later, one line ``projik: <what> ...`` goes to stderr.
+    Parts that finish sooner print nothing. A disabled reporter never prints.
+
+    Args:
+        enabled: Whether to print at all (the command line enables it on a terminal).
+        after: Delay before a part is announced [s] (default :data:`PROGRESS_AFTER_S`).
+    """
+
+    def __init__(self, enabled: bool = False, after: float | None = None):
+        self.enabled = enabled
+        self.after = PROGRESS_AFTER_S if after is None else after
+        self._timer: threading.Timer | None = None
+        self._lock = threading.Lock()
+
+    def stage(self, what: str) -> None:
+        """Start the part ``what`` (ends the one before)."""
+        self.done()
+        if not self.enabled:
+            return
+        timer = threading.Timer(self.after, self._announce, args=(what,))
+        timer.daemon = True
+        with self._lock:
+            self._timer = timer
+        timer.start()
+
+    def _announce(self, what: str) -> None:
+        with self._lock:
+            if self._timer is None or threading.current_thread() is not self._timer:
+                return  # that part ended meanwhile
+            self._timer = None
+        sys.stderr.write(f"projik: {what} ...\n")
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        """End the current part, if any."""
+        with self._lock:
+            timer, self._timer = self._timer, None
+        if timer is not None:
+            timer.cancel()
+
+
+#: The command line's reporter (disabled until :func:`main` enables it on a terminal).
+PROGRESS = Progress()
 
 
 class _Parser(argparse.ArgumentParser):
@@ -94,8 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "projection) and write trajectory.csv, summary.json, figures and an "
                     "offline Meshcat animation.")
     p.add_argument("--traj", choices=TRAJECTORIES, default="linear",
-                   help="desired path: the paper's straight line A->B, or the circle of "
-                        "NOTES.md (default: linear)")
+                   help="desired path: the paper's straight line A->B, or projik's circle "
+                        "(docs/paper-notes.md) (default: linear)")
     p.add_argument("--robot", default="cobot7",
                    help="cobot7, panda, or a robot file (.toml) or URDF (.urdf) "
                         "(default: cobot7)")
@@ -206,10 +315,12 @@ def run(args: argparse.Namespace) -> int:
         base_cfg = TrackingConfig(**{**config.__dict__, "projection": "none"})
         base_obj = make_objective(args.objective, robot, args.task, obstacles)
         baseline = Tracker(robot, trajectory, base_cfg, base_obj, obstacles).run()
+    PROGRESS.stage("writing trajectory.csv and summary.json")
     summary = write_results(out, result, meta, robot.joint_names, baseline)
+    PROGRESS.done()
     print(f"projik: {robot.name}, {trajectory.name} path, {len(result.history)} samples "
-          f"-> {out}/")
-    print(_table(summary))
+          f"-> {out}/", flush=True)
+    print(_table(summary), flush=True)
     _write_visuals(args, robot, trajectory, result, baseline, obstacles, out, summary)
     if result.status == "unreachable":
         sys.stderr.write(f"error: {result.message} (history so far in {out}/trajectory.csv)\n")
@@ -225,16 +336,21 @@ def _write_visuals(args, robot, trajectory, result, baseline, obstacles, out, su
     title = (f"{summary['robot']}, {summary['traj']} path, {summary['level']} level, "
              f"W = {'M(q)' if summary['weight'] == 'mass' else 'I'}")
     if not args.no_plots:
+        PROGRESS.stage("writing figures")
         from .plots import write_figures
         write_figures(robot, result, out, title=title, trajectory_points=points,
                       baseline=baseline, obstacles=obstacles)
     if not args.no_html:
+        PROGRESS.stage("writing animation.html")
         from .viewer import write_animation_html
         write_animation_html(robot, result, out / "animation.html", trajectory_points=points,
                              obstacles=obstacles)
+    PROGRESS.done()
     if args.viz:
+        PROGRESS.stage("starting the Meshcat server")
         from .viewer import LiveViewer
         viewer = LiveViewer(robot)
+        PROGRESS.done()
         print(f"meshcat: {viewer.url}", flush=True)
         interactive = sys.stdin is not None and sys.stdin.isatty()
         try:
@@ -253,12 +369,20 @@ def main(argv=None) -> int:
     """Entry point of ``scripts/run_trajectory.py``."""
     warnings.filterwarnings("ignore", category=UserWarning, module="pinocchio")
     np.seterr(all="ignore")  # a diverging run is reported by status, not by warnings
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser.parse_args(split_negative_values(argv, value_flags(parser)))
+    PROGRESS.enabled = _stderr_is_terminal()
+    PROGRESS.stage("tracking the path")
     try:
         return run(args)
     except ProjikError as exc:
+        PROGRESS.done()
         sys.stderr.write(f"error: {exc}\n")
         return 2
     except KeyboardInterrupt:
+        PROGRESS.done()
         sys.stderr.write("error: interrupted\n")
         return 130
+    finally:
+        PROGRESS.done()

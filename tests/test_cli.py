@@ -1,0 +1,173 @@
+"""The command line's own helpers: negative vector values (split_negative_values) and the
+progress line on a terminal (silent on fast parts, one line for a slow one)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import pty
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from projik import cli
+from projik.cli import Progress, build_parser, split_negative_values, value_flags
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPT = REPO / "scripts" / "run_trajectory.py"
+SHORT = ["--duration", "0.3", "--dt", "0.01"]
+
+
+# ------------------------------------------------------------------- negative values
+def test_split_negative_values_joins_only_number_like_values():
+    flags = ["--end", "--obstacle", "--alpha", "--out"]
+    argv = ["--end", "-0.1,0,0.9", "--obstacle", "-.2,-1e-3,0.3,0.05", "--alpha", "-0.5",
+            "--out", "-results", "--no-plots", "--end=-1,2,3", "--", "--end", "-1,0,0"]
+    assert split_negative_values(argv, flags) == [
+        "--end=-0.1,0,0.9", "--obstacle=-.2,-1e-3,0.3,0.05", "--alpha=-0.5",
+        "--out", "-results", "--no-plots", "--end=-1,2,3", "--", "--end", "-1,0,0"]
+    # an unknown flag, a flag with no value left, a value that is a flag: untouched
+    assert split_negative_values(["--radius", "-1", "--end"], ["--end"]) == [
+        "--radius", "-1", "--end"]
+    assert split_negative_values(["--end", "--start", "1,2,3"], ["--end", "--start"]) == [
+        "--end", "--start", "1,2,3"]
+    assert split_negative_values(["--alpha", "-inf"], ["--alpha"]) == ["--alpha=-inf"]
+
+
+def test_value_flags_are_the_options_that_take_one_value():
+    flags = set(value_flags(build_parser()))
+    assert {"--start", "--end", "--centre", "--obstacle", "--alpha", "--dt", "--out"} <= flags
+    assert not flags & {"--no-plots", "--no-html", "--viz", "--help", "-h"}
+
+
+def _run(*args: str, cwd: Path, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(SCRIPT), *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=300, **kwargs)
+
+
+def test_negative_point_obstacle_and_scalar_reach_the_run(tmp_path):
+    out = tmp_path / "out"
+    end, sphere = (0.52, -0.1, 0.4), (0.3, -0.25, 0.25, 0.05)
+    proc = _run("--start", "0.52,-0.26,0.28", "--end", "0.52,-0.1,0.4",
+                "--obstacle", "0.3,-0.25,0.25,0.05", "--alpha", "-0.5", *SHORT,
+                "--no-plots", "--no-html", "--out", str(out), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["alpha"] == -0.5 and s["status"] == "ok"
+    with (out / "trajectory.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    last = rows[-1]
+    np.testing.assert_allclose([float(last[k]) for k in ("xd", "yd", "zd")], end, atol=1e-12)
+    # the clearance is measured to the sphere with the negative coordinate: at the start the
+    # end effector sits at A, so the first row's clearance bounds the distance to it
+    ee = np.array([float(rows[0][k]) for k in ("x", "y", "z")])
+    distance = np.linalg.norm(ee - np.array(sphere[:3])) - sphere[3]
+    assert s["min_obstacle_clearance_m"] <= distance + 1e-9
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--end", "-0.1,a,0.9"], "3 comma-separated numbers, got '-0.1,a,0.9'"),
+    (["--obstacle", "-0.1,0,0.9,-0.05"], "obstacle radius must be positive"),
+    (["--end", "-0.1,0"], "3 finite comma-separated numbers, got '-0.1,0'"),
+    (["--centre", "-inf,0,0"], "3 finite comma-separated numbers, got '-inf,0,0'"),
+])
+def test_bad_negative_values_are_one_error_line(tmp_path, args, message):
+    proc = _run(*args, "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert proc.returncode == 2
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+    assert message in lines[0]
+    assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------------------- progress
+class _Terminal:
+    """A stderr that says it is a terminal and keeps what was written."""
+
+    def __init__(self):
+        self.text = ""
+
+    def write(self, text):
+        self.text += text
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return True
+
+
+def test_progress_announces_only_the_parts_that_last(monkeypatch):
+    stream = _Terminal()
+    monkeypatch.setattr(sys, "stderr", stream)
+    progress = Progress(enabled=True, after=0.1)
+    progress.stage("fast part")
+    progress.stage("slow part")  # ends the fast one before its delay
+    time.sleep(0.4)
+    progress.stage("another fast part")
+    progress.done()
+    time.sleep(0.2)
+    assert stream.text == "projik: slow part ...\n"
+    Progress(enabled=False, after=0.0).stage("never")
+    time.sleep(0.1)
+    assert stream.text == "projik: slow part ...\n"
+
+
+def test_a_slow_stage_of_the_run_prints_one_line(monkeypatch, tmp_path):
+    """In-process run on a (fake) terminal: figures made slow on purpose are announced,
+    the fast tracking, results and animation are not."""
+    import projik.plots
+
+    write_figures = projik.plots.write_figures
+
+    def slow_figures(*args, **kwargs):
+        time.sleep(1.0)
+        return write_figures(*args, **kwargs)
+
+    monkeypatch.setattr(projik.plots, "write_figures", slow_figures)
+    monkeypatch.setattr(cli.PROGRESS, "after", 0.5)
+    monkeypatch.setattr(cli, "_stderr_is_terminal", lambda: True)
+    stream = _Terminal()
+    monkeypatch.setattr(sys, "stderr", stream)
+    numpy_errors = np.geterr()
+    try:
+        with warnings.catch_warnings():  # main() sets process-wide filters
+            assert cli.main([*SHORT, "--out", str(tmp_path)]) == 0
+    finally:
+        np.seterr(**numpy_errors)
+    time.sleep(0.6)  # a stray announcement would have fired by now
+    assert stream.text == "projik: writing figures ...\n"
+    assert (tmp_path / "error.png").is_file() and (tmp_path / "animation.html").is_file()
+
+
+def test_a_fast_run_on_a_terminal_is_silent(tmp_path):
+    """stderr on a pseudo-terminal: a short run (tracking and results only, milliseconds)
+    says nothing there, and exits 0."""
+    master, slave = pty.openpty()
+    try:
+        proc = subprocess.run([sys.executable, str(SCRIPT), *SHORT, "--no-plots", "--no-html",
+                               "--out", str(tmp_path)], cwd=tmp_path, stdout=subprocess.DEVNULL,
+                              stderr=slave, timeout=300)
+        os.close(slave)
+        slave = -1
+        chunks = []
+        while True:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:  # EIO: the terminal has no writer left
+                break
+            if not chunk:
+                break
+            chunks.append(chunk)
+    finally:
+        os.close(master)
+        if slave >= 0:
+            os.close(slave)
+    assert proc.returncode == 0
+    assert b"".join(chunks).decode() == ""
