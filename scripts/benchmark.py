@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Benchmark projik's tracking loop against two reference loops and pink (issue 5).
+"""Benchmark projik's tracking loop against two reference loops and pink.
 
 Usage::
 
