@@ -119,9 +119,19 @@ def test_progress_announces_only_the_parts_that_last(monkeypatch):
     assert stream.text == "projik: slow part ...\n"
 
 
-def test_a_slow_stage_of_the_run_prints_one_line(monkeypatch, tmp_path):
+def _main_in_process(argv) -> int:
+    numpy_errors = np.geterr()
+    try:
+        with warnings.catch_warnings():  # main() sets process-wide filters
+            return cli.main(argv)
+    finally:
+        np.seterr(**numpy_errors)
+
+
+@pytest.mark.parametrize("parallel", [True, False])
+def test_a_slow_stage_of_the_run_prints_one_line(monkeypatch, tmp_path, parallel):
     """In-process run on a (fake) terminal: figures made slow on purpose are announced,
-    the fast tracking, results and animation are not."""
+    the fast tracking and results are not; with two processes or one."""
     import projik.plots
 
     write_figures = projik.plots.write_figures
@@ -133,17 +143,62 @@ def test_a_slow_stage_of_the_run_prints_one_line(monkeypatch, tmp_path):
     monkeypatch.setattr(projik.plots, "write_figures", slow_figures)
     monkeypatch.setattr(cli.PROGRESS, "after", 0.5)
     monkeypatch.setattr(cli, "_stderr_is_terminal", lambda: True)
+    if not parallel:
+        monkeypatch.setattr(cli, "_can_fork", lambda: False)
     stream = _Terminal()
     monkeypatch.setattr(sys, "stderr", stream)
-    numpy_errors = np.geterr()
-    try:
-        with warnings.catch_warnings():  # main() sets process-wide filters
-            assert cli.main([*SHORT, "--out", str(tmp_path)]) == 0
-    finally:
-        np.seterr(**numpy_errors)
+    assert _main_in_process([*SHORT, "--out", str(tmp_path)]) == 0
     time.sleep(0.6)  # a stray announcement would have fired by now
-    assert stream.text == "projik: writing figures ...\n"
-    assert (tmp_path / "error.png").is_file() and (tmp_path / "animation.html").is_file()
+    what = "writing figures and animation.html" if parallel else "writing figures"
+    assert stream.text == f"projik: {what} ...\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "animation.html", "configuration.png", "error.png", "joints.png", "objective.png",
+        "summary.json", "trajectory.csv"]
+
+
+def _no_child_left() -> bool:
+    """Whether this process has no child left (running or not yet reaped)."""
+    try:
+        os.waitpid(-1, os.WNOHANG)
+    except ChildProcessError:
+        return True
+    return False
+
+
+def test_an_error_in_the_figure_process_is_one_line(monkeypatch, tmp_path, capsys):
+    """The second process fails (a ProjikError while drawing its figures): one error line,
+    exit 2, and what the first process wrote is there."""
+    import projik.plots
+
+    write_figures = projik.plots.write_figures
+
+    def failing_in_the_worker(*args, only=None, **kwargs):
+        if only == cli.WORKER_FIGURES:
+            raise cli.ProjikError("cannot draw the arm")
+        return write_figures(*args, only=only, **kwargs)
+
+    monkeypatch.setattr(projik.plots, "write_figures", failing_in_the_worker)
+    monkeypatch.setattr(cli, "_can_fork", lambda: True)
+    assert _main_in_process([*SHORT, "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err == "error: cannot draw the arm\n"
+    assert {"trajectory.csv", "summary.json", "error.png", "objective.png",
+            "animation.html"} <= {p.name for p in tmp_path.iterdir()}
+    assert not list(tmp_path.glob("*.tmp"))
+    assert _no_child_left()
+
+
+def test_an_error_in_the_first_process_ends_the_second(monkeypatch, tmp_path, capsys):
+    import projik.viewer
+
+    def failing_page(*args, **kwargs):
+        raise cli.ProjikError("cannot write the page")
+
+    monkeypatch.setattr(projik.viewer, "write_animation_html", failing_page)
+    monkeypatch.setattr(cli, "_can_fork", lambda: True)
+    assert _main_in_process([*SHORT, "--out", str(tmp_path)]) == 2
+    assert capsys.readouterr().err == "error: cannot write the page\n"
+    assert _no_child_left()
 
 
 def test_a_fast_run_on_a_terminal_is_silent(tmp_path):

@@ -13,10 +13,13 @@ line says what it is doing (``projik: writing figures ...``); fast parts stay si
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
 import re
 import sys
 import threading
+import traceback
 import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -126,12 +129,14 @@ class Progress:
         sys.stderr.write(f"projik: {what} ...\n")
         sys.stderr.flush()
 
-    def done(self) -> None:
-        """End the current part, if any."""
+    def done(self, wait: bool = False) -> None:
+        """End the current part, if any (``wait``: until its timer thread has ended)."""
         with self._lock:
             timer, self._timer = self._timer, None
         if timer is not None:
             timer.cancel()
+            if wait:
+                timer.join()
 
 
 #: The command line's reporter (disabled until :func:`main` enables it on a terminal).
@@ -328,23 +333,125 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+#: The figures the second process draws when the outputs are written in parallel (the
+#: parent draws the others and writes animation.html): about half of the work each.
+WORKER_FIGURES = ("configuration", "joints")
+
+
+def _can_fork() -> bool:
+    """Whether a second process can share the work: POSIX fork and two CPUs for us."""
+    if not hasattr(os, "fork"):
+        return False
+    try:
+        return len(os.sched_getaffinity(0)) >= 2
+    except (AttributeError, OSError):
+        return (os.cpu_count() or 1) >= 2
+
+
+class _Worker:
+    """A forked child that runs one task and reports how it ended through a pipe.
+
+    The child never returns into the caller's code: it runs ``task``, then leaves with
+    ``os._exit`` (no atexit handlers, no second flush of inherited buffers). A
+    :class:`~projik.errors.ProjikError` comes back as its message, anything else as its
+    traceback; :meth:`join` raises them in the parent. :meth:`wait` only reaps it.
+    """
+
+    def __init__(self, task):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        read, write = os.pipe()
+        self.pid = os.fork()
+        if self.pid == 0:  # the child
+            os.close(read)
+            code, report = 0, b""
+            try:
+                task()
+            except ProjikError as exc:
+                code, report = 2, b"P" + str(exc).encode()
+            except KeyboardInterrupt:
+                code, report = 130, b"I"
+            except BaseException:  # a bug: the parent shows its traceback
+                code, report = 1, b"T" + traceback.format_exc().encode()
+            finally:
+                try:
+                    os.write(write, report)
+                    os.close(write)
+                finally:
+                    os._exit(code)
+        os.close(write)
+        self._read = read
+
+    def join(self) -> None:
+        """Wait for the child; raise what it raised (ProjikError as such)."""
+        chunks = []
+        while chunk := os.read(self._read, 65536):
+            chunks.append(chunk)
+        os.close(self._read)
+        _, status = os.waitpid(self.pid, 0)
+        self.pid = 0
+        report = b"".join(chunks).decode(errors="replace")
+        if report.startswith("P"):
+            raise ProjikError(report[1:])
+        if report.startswith("I"):
+            raise KeyboardInterrupt
+        if report.startswith("T"):
+            raise RuntimeError("the process writing the figures failed:\n" + report[1:])
+        if os.waitstatus_to_exitcode(status) != 0:
+            raise ProjikError(f"the process writing the figures ended with status "
+                              f"{os.waitstatus_to_exitcode(status)}")
+
+    def wait(self) -> None:
+        """Let the child finish (it writes whole files only) and reap it, ignoring how it
+        ended: the caller is already failing with an error of its own."""
+        if self.pid:
+            with contextlib.suppress(OSError):
+                os.close(self._read)  # a child still writing its report gets EPIPE
+            with contextlib.suppress(OSError):
+                os.waitpid(self.pid, 0)
+            self.pid = 0
+
+
 def _write_visuals(args, robot, trajectory, result, baseline, obstacles, out, summary):
-    """Figures, offline animation and live viewer, when those modules are available."""
+    """Figures, offline animation and live viewer, when those modules are available.
+
+    With both the figures and the page to write and two CPUs, a forked second process
+    draws :data:`WORKER_FIGURES` while this one draws the others and writes the page.
+    """
     if len(result.history) == 0:
         return
     points = trajectory.points(200)
     title = (f"{summary['robot']}, {summary['traj']} path, {summary['level']} level, "
              f"W = {'M(q)' if summary['weight'] == 'mass' else 'I'}")
+    figures = dict(title=title, trajectory_points=points, baseline=baseline,
+                   obstacles=obstacles)
     if not args.no_plots:
-        PROGRESS.stage("writing figures")
-        from .plots import write_figures
-        write_figures(robot, result, out, title=title, trajectory_points=points,
-                      baseline=baseline, obstacles=obstacles)
-    if not args.no_html:
-        PROGRESS.stage("writing animation.html")
-        from .viewer import write_animation_html
-        write_animation_html(robot, result, out / "animation.html", trajectory_points=points,
-                             obstacles=obstacles)
+        from .plots import FIGURES, write_figures  # matplotlib: before the fork, once
+    worker = None
+    if not args.no_plots and not args.no_html and _can_fork():
+        PROGRESS.done(wait=True)  # no thread of ours runs while we fork
+        worker = _Worker(lambda: write_figures(robot, result, out, only=WORKER_FIGURES,
+                                               **figures))
+        PROGRESS.stage("writing figures and animation.html")
+    try:
+        if not args.no_plots:
+            if worker is None:
+                PROGRESS.stage("writing figures")
+            write_figures(robot, result, out, **figures,
+                          only=None if worker is None else
+                          [name for name in FIGURES if name not in WORKER_FIGURES])
+        if not args.no_html:
+            if worker is None:
+                PROGRESS.stage("writing animation.html")
+            from .viewer import write_animation_html
+            write_animation_html(robot, result, out / "animation.html",
+                                 trajectory_points=points, obstacles=obstacles)
+        if worker is not None:
+            worker, running = None, worker
+            running.join()
+    finally:
+        if worker is not None:  # this process failed: do not leave the child behind
+            worker.wait()
     PROGRESS.done()
     if args.viz:
         PROGRESS.stage("starting the Meshcat server")

@@ -35,6 +35,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, NullFormatter
 
+from .errors import InvalidParameter
 from .objectives import Sphere
 from .robot import Robot
 from .tracking import TrackingResult
@@ -334,14 +335,18 @@ def objective_figure(result: TrackingResult, *, title: str = "") -> Figure:
 def _save(fig: Figure, path: Path) -> Path:
     """Write ``fig`` as PNG through a temporary file, so a crash leaves no half image."""
     tmp = path.with_name(path.name + ".tmp")
-    fig.savefig(tmp, format="png", dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
-    os.replace(tmp, path)
+    try:
+        fig.savefig(tmp, format="png", dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path
 
 
 def write_figures(robot: Robot, result: TrackingResult, out_dir: str | Path, *,
                   title: str, trajectory_points, baseline: TrackingResult | None = None,
-                  obstacles=()) -> dict[str, Path]:
+                  obstacles=(), only=None) -> dict[str, Path]:
     """Write ``configuration.png``, ``error.png``, ``joints.png`` and ``objective.png``.
 
     Args:
@@ -352,21 +357,32 @@ def write_figures(robot: Robot, result: TrackingResult, out_dir: str | Path, *,
         trajectory_points: Desired path [m], (K, 3).
         baseline: The same run without projection, drawn in ``error.png``.
         obstacles: Obstacle spheres to draw in ``configuration.png``.
+        only: Names of the figures to write (default: all of :data:`FIGURES`); two
+            processes can share the work this way.
 
     Returns:
         Figure name (``configuration``, ``error``, ``joints``, ``objective``) -> file.
+
+    Raises:
+        InvalidParameter: for a name in ``only`` that is not one of :data:`FIGURES`.
     """
+    names = FIGURES if only is None else tuple(only)
+    unknown = [name for name in names if name not in FIGURES]
+    if unknown:
+        raise InvalidParameter(f"unknown figure(s) {', '.join(map(repr, unknown))}; choose "
+                               f"from {', '.join(FIGURES)}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    figures = {
-        "configuration": configuration_figure(robot, result, title=title,
-                                              trajectory_points=trajectory_points,
-                                              obstacles=obstacles),
-        "error": error_figure(result, baseline, title=title),
-        "joints": joints_figure(robot, result, title=title),
-        "objective": objective_figure(result, title=title),
+    draw = {
+        "configuration": lambda: configuration_figure(robot, result, title=title,
+                                                      trajectory_points=trajectory_points,
+                                                      obstacles=obstacles),
+        "error": lambda: error_figure(result, baseline, title=title),
+        "joints": lambda: joints_figure(robot, result, title=title),
+        "objective": lambda: objective_figure(result, title=title),
     }
-    return {name: _save(fig, out / f"{name}.png") for name, fig in figures.items()}
+    return {name: _save(draw[name](), out / f"{name}.png")
+            for name in FIGURES if name in names}
 
 
 __all__ = ["write_figures", "error_plot_data", "configuration_figure", "error_figure",
