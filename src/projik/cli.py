@@ -320,13 +320,20 @@ def run(args: argparse.Namespace) -> int:
         base_cfg = TrackingConfig(**{**config.__dict__, "projection": "none"})
         base_obj = make_objective(args.objective, robot, args.task, obstacles)
         baseline = Tracker(robot, trajectory, base_cfg, base_obj, obstacles).run()
-    PROGRESS.stage("writing trajectory.csv and summary.json")
-    summary = write_results(out, result, meta, robot.joint_names, baseline)
-    PROGRESS.done()
-    print(f"projik: {robot.name}, {trajectory.name} path, {len(result.history)} samples "
-          f"-> {out}/", flush=True)
-    print(_table(summary), flush=True)
-    _write_visuals(args, robot, trajectory, result, baseline, obstacles, out, summary)
+    visuals = _Visuals(args, robot, trajectory, result, baseline, obstacles, out)
+    try:
+        visuals.start()  # with two CPUs, a second process starts drawing now
+        PROGRESS.stage("writing trajectory.csv and summary.json")
+        summary = write_results(out, result, meta, robot.joint_names, baseline)
+        PROGRESS.done()
+        print(f"projik: {robot.name}, {trajectory.name} path, {len(result.history)} samples "
+              f"-> {out}/", flush=True)
+        print(_table(summary), flush=True)
+        visuals.finish()
+    finally:
+        visuals.abandon()
+    if args.viz and len(result.history):
+        _live_view(args, robot, trajectory, result, obstacles)
     if result.status == "unreachable":
         sys.stderr.write(f"error: {result.message} (history so far in {out}/trajectory.csv)\n")
         return 1
@@ -412,64 +419,83 @@ class _Worker:
             self.pid = 0
 
 
-def _write_visuals(args, robot, trajectory, result, baseline, obstacles, out, summary):
-    """Figures, offline animation and live viewer, when those modules are available.
+class _Visuals:
+    """The figures and animation.html of a run, written by this process, or shared with a
+    forked second process when both are wanted and two CPUs are there.
 
-    With both the figures and the page to write and two CPUs, a forked second process
-    draws :data:`WORKER_FIGURES` while this one draws the others and writes the page.
+    :meth:`start` forks the second process (it draws :data:`WORKER_FIGURES`), before this
+    process writes the CSV and JSON files; :meth:`finish` draws the other figures, writes
+    the page and collects the second process (raising what it raised); :meth:`abandon`,
+    called after a failure here, lets it end and reaps it.
     """
-    if len(result.history) == 0:
-        return
-    points = trajectory.points(200)
-    title = (f"{summary['robot']}, {summary['traj']} path, {summary['level']} level, "
-             f"W = {'M(q)' if summary['weight'] == 'mass' else 'I'}")
-    figures = dict(title=title, trajectory_points=points, baseline=baseline,
-                   obstacles=obstacles)
-    if not args.no_plots:
-        from .plots import FIGURES, write_figures  # matplotlib: before the fork, once
-    worker = None
-    if not args.no_plots and not args.no_html and _can_fork():
-        PROGRESS.done(wait=True)  # no thread of ours runs while we fork
-        worker = _Worker(lambda: write_figures(robot, result, out, only=WORKER_FIGURES,
-                                               **figures))
-        PROGRESS.stage("writing figures and animation.html")
-    try:
-        if not args.no_plots:
-            if worker is None:
+
+    def __init__(self, args, robot, trajectory, result, baseline, obstacles, out):
+        self.robot, self.result, self.out = robot, result, out
+        self.plots = not args.no_plots and len(result.history) > 0
+        self.html = not args.no_html and len(result.history) > 0
+        self.points = trajectory.points(200)
+        self.obstacles = obstacles
+        c = result.config
+        self.figure_args = dict(
+            title=(f"{robot.name}, {trajectory.name} path, {c.level} level, "
+                   f"W = {'M(q)' if c.weight == 'mass' else 'I'}"),
+            trajectory_points=self.points, baseline=baseline, obstacles=obstacles)
+        self.worker: _Worker | None = None
+
+    def _figures(self, only=None) -> None:
+        from .plots import write_figures
+        write_figures(self.robot, self.result, self.out, only=only, **self.figure_args)
+
+    def start(self) -> None:
+        if self.plots and self.html and _can_fork():
+            PROGRESS.done(wait=True)  # no thread of ours runs while we fork
+            self.worker = _Worker(lambda: self._figures(WORKER_FIGURES))
+
+    def finish(self) -> None:
+        if self.worker is not None:
+            PROGRESS.stage("writing figures and animation.html")
+        if self.plots:
+            if self.worker is None:
                 PROGRESS.stage("writing figures")
-            write_figures(robot, result, out, **figures,
-                          only=None if worker is None else
+            from .plots import FIGURES
+            self._figures(None if self.worker is None else
                           [name for name in FIGURES if name not in WORKER_FIGURES])
-        if not args.no_html:
-            if worker is None:
+        if self.html:
+            if self.worker is None:
                 PROGRESS.stage("writing animation.html")
             from .viewer import write_animation_html
-            write_animation_html(robot, result, out / "animation.html",
-                                 trajectory_points=points, obstacles=obstacles)
-        if worker is not None:
-            worker, running = None, worker
-            running.join()
-    finally:
-        if worker is not None:  # this process failed: do not leave the child behind
-            worker.wait()
-    PROGRESS.done()
-    if args.viz:
-        PROGRESS.stage("starting the Meshcat server")
-        from .viewer import LiveViewer
-        viewer = LiveViewer(robot)
+            write_animation_html(self.robot, self.result, self.out / "animation.html",
+                                 trajectory_points=self.points, obstacles=self.obstacles)
+        if self.worker is not None:
+            worker, self.worker = self.worker, None
+            worker.join()
         PROGRESS.done()
-        print(f"meshcat: {viewer.url}", flush=True)
-        interactive = sys.stdin is not None and sys.stdin.isatty()
-        try:
-            if interactive:  # give the user time to open the page before it plays
-                input("open the URL in a browser, then press Enter to play ")
-            viewer.play(result, speed=args.speed, trajectory_points=points, obstacles=obstacles)
-            if interactive:
-                input("press Enter to close the viewer ")
-        except EOFError:
-            pass
-        finally:
-            viewer.close()
+
+    def abandon(self) -> None:
+        if self.worker is not None:
+            self.worker.wait()
+            self.worker = None
+
+
+def _live_view(args, robot, trajectory, result, obstacles):
+    """``--viz``: play the run in a live Meshcat viewer."""
+    points = trajectory.points(200)
+    PROGRESS.stage("starting the Meshcat server")
+    from .viewer import LiveViewer
+    viewer = LiveViewer(robot)
+    PROGRESS.done()
+    print(f"meshcat: {viewer.url}", flush=True)
+    interactive = sys.stdin is not None and sys.stdin.isatty()
+    try:
+        if interactive:  # give the user time to open the page before it plays
+            input("open the URL in a browser, then press Enter to play ")
+        viewer.play(result, speed=args.speed, trajectory_points=points, obstacles=obstacles)
+        if interactive:
+            input("press Enter to close the viewer ")
+    except EOFError:
+        pass
+    finally:
+        viewer.close()
 
 
 def main(argv=None) -> int:

@@ -28,7 +28,6 @@ import os
 from pathlib import Path
 
 import matplotlib
-import mpl_toolkits.mplot3d  # noqa: F401  (registers the "3d" projection)
 import numpy as np
 import pinocchio as pin
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -154,6 +153,8 @@ def configuration_figure(robot: Robot, result: TrackingResult, *, title: str = "
                          trajectory_points=None, obstacles=(), instants: int = INSTANTS
                          ) -> Figure:
     """The arm at ``instants`` instants along the path, in 3-D (paper Fig. 3a/4a)."""
+    import mpl_toolkits.mplot3d  # noqa: F401  (registers the "3d" projection; 0.1 s, so here)
+
     fig = _new_figure("configuration", FIGSIZE_TALL)
     ax = fig.add_subplot(projection="3d")
     h = result.history
