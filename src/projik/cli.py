@@ -448,6 +448,9 @@ class _Visuals:
 
     def start(self) -> None:
         if self.plots and self.html and _can_fork():
+            # matplotlib is imported once, here, and shared with the child by the fork:
+            # importing it in both would cost 0.3 to 0.4 s of CPU twice
+            from . import plots  # noqa: F401
             PROGRESS.done(wait=True)  # no thread of ours runs while we fork
             self.worker = _Worker(lambda: self._figures(WORKER_FIGURES))
 
