@@ -263,11 +263,13 @@ def joints_figure(robot: Robot, result: TrackingResult, *, title: str = "") -> F
             ax.set_axis_off()
             continue
         ax.plot(h.t, h.q[:, i], color="tab:blue", lw=1.2, marker=marker, label="qᵢ")
-        values = [v for v in h.q[:, i] if np.isfinite(v)]
+        column = h.q[:, i]
+        column = column[np.isfinite(column)]
+        values = [float(column.min()), float(column.max())] if len(column) else []
         for limit in (lower[i], upper[i]):
             if np.isfinite(limit) and abs(limit) < _UNLIMITED:
                 ax.axhline(limit, color="tab:red", ls="--", lw=1.0, label="joint limits")
-                values.append(limit)
+                values.append(float(limit))
         if values:
             lo, hi = min(values), max(values)
             pad = 0.08 * max(hi - lo, 0.1)
