@@ -149,8 +149,7 @@ def test_a_slow_stage_of_the_run_prints_one_line(monkeypatch, tmp_path, parallel
     monkeypatch.setattr(sys, "stderr", stream)
     assert _main_in_process([*SHORT, "--out", str(tmp_path)]) == 0
     time.sleep(0.6)  # a stray announcement would have fired by now
-    what = "writing figures and animation.html" if parallel else "writing figures"
-    assert stream.text == f"projik: {what} ...\n"
+    assert stream.text == "projik: writing figures ...\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         "animation.html", "configuration.png", "error.png", "joints.png", "objective.png",
         "summary.json", "trajectory.csv"]
@@ -166,24 +165,26 @@ def _no_child_left() -> bool:
 
 
 def test_an_error_in_the_figure_process_is_one_line(monkeypatch, tmp_path, capsys):
-    """The second process fails (a ProjikError while drawing its figures): one error line,
-    exit 2, and what the first process wrote is there."""
+    """The figure process fails (a ProjikError while drawing): one error line, exit 2, and
+    what this process wrote is there."""
     import projik.plots
 
     write_figures = projik.plots.write_figures
+    here = os.getpid()
 
-    def failing_in_the_worker(*args, only=None, **kwargs):
-        if only == cli.WORKER_FIGURES:
+    def failing_in_the_worker(*args, **kwargs):
+        if os.getpid() != here:
             raise cli.ProjikError("cannot draw the arm")
-        return write_figures(*args, only=only, **kwargs)
+        return write_figures(*args, **kwargs)
 
     monkeypatch.setattr(projik.plots, "write_figures", failing_in_the_worker)
     monkeypatch.setattr(cli, "_can_fork", lambda: True)
     assert _main_in_process([*SHORT, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err == "error: cannot draw the arm\n"
-    assert {"trajectory.csv", "summary.json", "error.png", "objective.png",
-            "animation.html"} <= {p.name for p in tmp_path.iterdir()}
+    assert {"trajectory.csv", "summary.json", "animation.html"} <= {
+        p.name for p in tmp_path.iterdir()}
+    assert not list(tmp_path.glob("*.png"))  # drawn by the failing process only
     assert not list(tmp_path.glob("*.tmp"))
     assert _no_child_left()
 
@@ -199,6 +200,30 @@ def test_an_error_in_the_first_process_ends_the_second(monkeypatch, tmp_path, ca
     assert _main_in_process([*SHORT, "--out", str(tmp_path)]) == 2
     assert capsys.readouterr().err == "error: cannot write the page\n"
     assert _no_child_left()
+    # the figure process had its job and finished it: whole files, no temporary ones
+    assert len(list(tmp_path.glob("*.png"))) == 4 and not list(tmp_path.glob("*.tmp"))
+
+
+def test_a_failure_before_the_figures_ends_the_figure_process(tmp_path, capsys, monkeypatch):
+    """The figure process is forked before the robot is loaded: a bad robot file is still
+    one error line, exit 2, and no process is left behind."""
+    monkeypatch.setattr(cli, "_can_fork", lambda: True)
+    assert _main_in_process(["--robot", str(tmp_path / "none.toml"), "--out",
+                             str(tmp_path / "out")]) == 2
+    assert capsys.readouterr().err == f"error: robot file not found: {tmp_path / 'none.toml'}\n"
+    assert _no_child_left()
+
+
+def test_the_job_file_is_removed(tmp_path, monkeypatch):
+    """The run goes to the figure process through a temporary pickle; none is left."""
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    monkeypatch.setattr(cli, "_can_fork", lambda: True)
+    assert _main_in_process([*SHORT, "--out", str(tmp_path / "out")]) == 0
+    assert len(list((tmp_path / "out").glob("*.png"))) == 4
+    assert not list((tmp_path / "tmp").iterdir())
 
 
 def test_a_fast_run_on_a_terminal_is_silent(tmp_path):

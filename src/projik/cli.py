@@ -16,8 +16,11 @@ import argparse
 import contextlib
 import math
 import os
+import pickle
 import re
+import signal
 import sys
+import tempfile
 import threading
 import traceback
 import warnings
@@ -322,7 +325,7 @@ def run(args: argparse.Namespace) -> int:
         baseline = Tracker(robot, trajectory, base_cfg, base_obj, obstacles).run()
     visuals = _Visuals(args, robot, trajectory, result, baseline, obstacles, out)
     try:
-        visuals.start()  # with two CPUs, a second process starts drawing now
+        visuals.start()  # hands the run to the figure process, if there is one
         PROGRESS.stage("writing trajectory.csv and summary.json")
         summary = write_results(out, result, meta, robot.joint_names, baseline)
         PROGRESS.done()
@@ -340,11 +343,6 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-#: The figures the second process draws when the outputs are written in parallel (the
-#: parent draws the others and writes animation.html): about half of the work each.
-WORKER_FIGURES = ("configuration", "joints")
-
-
 def _can_fork() -> bool:
     """Whether a second process can share the work: POSIX fork and two CPUs for us."""
     if not hasattr(os, "fork"):
@@ -356,24 +354,30 @@ def _can_fork() -> bool:
 
 
 class _Worker:
-    """A forked child that runs one task and reports how it ended through a pipe.
+    """A forked child that runs one task, takes one job from the parent, and reports how
+    it ended.
 
-    The child never returns into the caller's code: it runs ``task``, then leaves with
-    ``os._exit`` (no atexit handlers, no second flush of inherited buffers). A
-    :class:`~projik.errors.ProjikError` comes back as its message, anything else as its
-    traceback; :meth:`join` raises them in the parent. :meth:`wait` only reaps it.
+    ``task(receive)`` runs in the child; ``receive()`` blocks until the parent calls
+    :meth:`send` (and returns the job) or :meth:`cancel` (and returns ``None``). The job
+    travels as a pickle in a temporary file, so :meth:`send` never waits for the child.
+    The child never returns into the caller's code: it leaves with ``os._exit`` (no atexit
+    handlers, no second flush of inherited buffers). A
+    :class:`~projik.errors.ProjikError` comes back as its message, an interrupt as such,
+    anything else as its traceback: :meth:`join` raises them in the parent.
     """
 
     def __init__(self, task):
         sys.stdout.flush()
         sys.stderr.flush()
-        read, write = os.pipe()
+        job_read, job_write = os.pipe()
+        report_read, report_write = os.pipe()
         self.pid = os.fork()
         if self.pid == 0:  # the child
-            os.close(read)
+            os.close(job_write)
+            os.close(report_read)
             code, report = 0, b""
             try:
-                task()
+                task(lambda: self._receive(job_read))
             except ProjikError as exc:
                 code, report = 2, b"P" + str(exc).encode()
             except KeyboardInterrupt:
@@ -382,21 +386,57 @@ class _Worker:
                 code, report = 1, b"T" + traceback.format_exc().encode()
             finally:
                 try:
-                    os.write(write, report)
-                    os.close(write)
+                    os.write(report_write, report)
+                    os.close(report_write)
                 finally:
                     os._exit(code)
-        os.close(write)
-        self._read = read
+        os.close(job_read)
+        os.close(report_write)
+        self._job: int | None = job_write
+        self._report = report_read
+        self._file: str | None = None
+
+    @staticmethod
+    def _receive(fd: int):
+        name = b""
+        while chunk := os.read(fd, 4096):
+            name += chunk
+        os.close(fd)
+        if not name:
+            return None
+        path = Path(name.decode())
+        try:
+            return pickle.loads(path.read_bytes())
+        finally:
+            path.unlink(missing_ok=True)
+
+    def send(self, job) -> None:
+        """Hand ``job`` to the child (raises if it cannot be pickled; then :meth:`cancel`)."""
+        data = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
+        fd, name = tempfile.mkstemp(prefix="projik-job-", suffix=".pickle")
+        self._file = name
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.write(self._job, name.encode())
+        os.close(self._job)
+        self._job = None
+
+    def cancel(self) -> None:
+        """Tell the child there is no job (it ends without doing anything)."""
+        if self._job is not None:
+            os.close(self._job)
+            self._job = None
 
     def join(self) -> None:
         """Wait for the child; raise what it raised (ProjikError as such)."""
+        self.cancel()
         chunks = []
-        while chunk := os.read(self._read, 65536):
+        while chunk := os.read(self._report, 65536):
             chunks.append(chunk)
-        os.close(self._read)
+        os.close(self._report)
         _, status = os.waitpid(self.pid, 0)
         self.pid = 0
+        self._cleanup()
         report = b"".join(chunks).decode(errors="replace")
         if report.startswith("P"):
             raise ProjikError(report[1:])
@@ -409,24 +449,66 @@ class _Worker:
                               f"{os.waitstatus_to_exitcode(status)}")
 
     def wait(self) -> None:
-        """Let the child finish (it writes whole files only) and reap it, ignoring how it
-        ended: the caller is already failing with an error of its own."""
-        if self.pid:
+        """Reap the child, ignoring how it ended: the caller is failing already. A child
+        that has no job yet is killed (it has written nothing); one with a job finishes
+        (it writes whole files only)."""
+        if not self.pid:
+            return
+        if self._job is not None:
             with contextlib.suppress(OSError):
-                os.close(self._read)  # a child still writing its report gets EPIPE
-            with contextlib.suppress(OSError):
-                os.waitpid(self.pid, 0)
-            self.pid = 0
+                os.kill(self.pid, signal.SIGKILL)
+            self.cancel()
+        with contextlib.suppress(OSError):
+            os.close(self._report)
+        with contextlib.suppress(OSError):
+            os.waitpid(self.pid, 0)
+        self.pid = 0
+        self._cleanup()
+
+    def _cleanup(self) -> None:
+        if self._file is not None:
+            Path(self._file).unlink(missing_ok=True)
+            self._file = None
+
+
+#: The figure process of the current command (see :func:`_start_figure_worker`).
+_FIGURE_WORKER: _Worker | None = None
+
+
+def _start_figure_worker(args) -> _Worker | None:
+    """Fork the process that will draw the figures, before the tracking starts.
+
+    It imports matplotlib and loads the robot while this process tracks the path, then
+    waits for the run and draws the four figures while this one writes trajectory.csv,
+    summary.json and animation.html. ``None`` without figures to draw or a second CPU.
+    """
+    if args.no_plots or not _can_fork():
+        return None
+
+    def task(receive):
+        from . import plots  # matplotlib: 0.3 to 0.4 s, while the parent tracks
+
+        try:
+            robot, failure = load_robot(args.robot, args.ee), None
+        except BaseException as exc:  # the parent meets the same error and reports it
+            robot, failure = None, exc
+        job = receive()
+        if job is None:
+            return
+        if failure is not None:
+            raise failure
+        plots.write_figures(robot, job["result"], job["out"], **job["figures"])
+
+    return _Worker(task)
 
 
 class _Visuals:
-    """The figures and animation.html of a run, written by this process, or shared with a
-    forked second process when both are wanted and two CPUs are there.
+    """The figures and animation.html of a run.
 
-    :meth:`start` forks the second process (it draws :data:`WORKER_FIGURES`), before this
-    process writes the CSV and JSON files; :meth:`finish` draws the other figures, writes
-    the page and collects the second process (raising what it raised); :meth:`abandon`,
-    called after a failure here, lets it end and reaps it.
+    The figures are drawn by the process that :func:`_start_figure_worker` forked, when
+    there is one (:meth:`start` hands it the run), else here; :meth:`finish` writes the
+    page and collects the figure process (raising what it raised); :meth:`abandon`, called
+    after a failure here, reaps it.
     """
 
     def __init__(self, args, robot, trajectory, result, baseline, obstacles, out):
@@ -442,34 +524,34 @@ class _Visuals:
             trajectory_points=self.points, baseline=baseline, obstacles=obstacles)
         self.worker: _Worker | None = None
 
-    def _figures(self, only=None) -> None:
-        from .plots import write_figures
-        write_figures(self.robot, self.result, self.out, only=only, **self.figure_args)
-
     def start(self) -> None:
-        if self.plots and self.html and _can_fork():
-            # matplotlib is imported once, here, and shared with the child by the fork:
-            # importing it in both would cost 0.3 to 0.4 s of CPU twice
-            from . import plots  # noqa: F401
-            PROGRESS.done(wait=True)  # no thread of ours runs while we fork
-            self.worker = _Worker(lambda: self._figures(WORKER_FIGURES))
+        global _FIGURE_WORKER
+        self.worker, _FIGURE_WORKER = _FIGURE_WORKER, None
+        if self.worker is None:
+            return
+        if not self.plots:
+            self.worker.cancel()
+            return
+        try:
+            self.worker.send({"result": self.result, "out": self.out,
+                              "figures": self.figure_args})
+        except Exception:  # cannot be pickled: draw them here instead
+            self.worker.cancel()
+            self.worker.join()
+            self.worker = None
 
     def finish(self) -> None:
-        if self.worker is not None:
-            PROGRESS.stage("writing figures and animation.html")
-        if self.plots:
-            if self.worker is None:
-                PROGRESS.stage("writing figures")
-            from .plots import FIGURES
-            self._figures(None if self.worker is None else
-                          [name for name in FIGURES if name not in WORKER_FIGURES])
+        if self.plots and self.worker is None:
+            PROGRESS.stage("writing figures")
+            from .plots import write_figures
+            write_figures(self.robot, self.result, self.out, **self.figure_args)
         if self.html:
-            if self.worker is None:
-                PROGRESS.stage("writing animation.html")
+            PROGRESS.stage("writing animation.html")
             from .viewer import write_animation_html
             write_animation_html(self.robot, self.result, self.out / "animation.html",
                                  trajectory_points=self.points, obstacles=self.obstacles)
         if self.worker is not None:
+            PROGRESS.stage("writing figures")
             worker, self.worker = self.worker, None
             worker.join()
         PROGRESS.done()
@@ -508,6 +590,8 @@ def main(argv=None) -> int:
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(split_negative_values(argv, value_flags(parser)))
+    global _FIGURE_WORKER
+    _FIGURE_WORKER = _start_figure_worker(args)  # before any thread of ours starts
     PROGRESS.enabled = _stderr_is_terminal()
     PROGRESS.stage("tracking the path")
     try:
@@ -522,3 +606,6 @@ def main(argv=None) -> int:
         return 130
     finally:
         PROGRESS.done()
+        if _FIGURE_WORKER is not None:  # run() failed before it handed over the figures
+            _FIGURE_WORKER.wait()
+            _FIGURE_WORKER = None
