@@ -8,6 +8,8 @@ Vector values may start with a minus sign (``--end -0.1,0,0.9``):
 :func:`split_negative_values` joins them to their flag before argparse sees them. When a
 part of the run takes longer than :data:`PROGRESS_AFTER_S` and stderr is a terminal, one
 line says what it is doing (``projik: writing figures ...``); fast parts stay silent.
+With two CPUs the four figures are drawn by a second process, forked before the tracking
+(:func:`_start_figure_worker`), while this one writes the other outputs.
 """
 
 from __future__ import annotations
@@ -132,14 +134,12 @@ class Progress:
         sys.stderr.write(f"projik: {what} ...\n")
         sys.stderr.flush()
 
-    def done(self, wait: bool = False) -> None:
-        """End the current part, if any (``wait``: until its timer thread has ended)."""
+    def done(self) -> None:
+        """End the current part, if any."""
         with self._lock:
             timer, self._timer = self._timer, None
         if timer is not None:
             timer.cancel()
-            if wait:
-                timer.join()
 
 
 #: The command line's reporter (disabled until :func:`main` enables it on a terminal).
