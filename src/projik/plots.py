@@ -153,7 +153,7 @@ def configuration_figure(robot: Robot, result: TrackingResult, *, title: str = "
                          trajectory_points=None, obstacles=(), instants: int = INSTANTS
                          ) -> Figure:
     """The arm at ``instants`` instants along the path, in 3-D (paper Fig. 3a/4a)."""
-    import mpl_toolkits.mplot3d  # noqa: F401  (registers the "3d" projection; 0.1 s, so here)
+    import mpl_toolkits.mplot3d  # noqa: F401  (registers the "3d" projection)
 
     fig = _new_figure("configuration", FIGSIZE_TALL)
     ax = fig.add_subplot(projection="3d")
