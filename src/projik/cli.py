@@ -3,14 +3,30 @@
 Bad input never ends in a traceback: argument errors exit with code 2 and one message;
 a :class:`~projik.errors.ProjikError` prints one ``error: ...`` line on stderr (exit 2, or 1
 when the run itself stopped, e.g. an unreachable target, after writing what it computed).
+
+Vector values may start with a minus sign (``--end -0.1,0,0.9``):
+:func:`split_negative_values` joins them to their flag before argparse sees them. When a
+part of the run takes longer than :data:`PROGRESS_AFTER_S` and stderr is a terminal, one
+line says what it is doing (``projik: writing figures ...``); fast parts stay silent.
+With two CPUs the four figures are drawn by a second process, forked before the tracking
+(:func:`_start_figure_worker`), while this one writes the other outputs.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
+import pickle
+import re
+import signal
 import sys
+import tempfile
+import threading
+import traceback
 import warnings
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +44,107 @@ from .waypoints import load_waypoints
 #: Under the manipulability objective the arm passes within 1 mm of it (measured: 0.0005 m
 #: at dt = 2 ms); with ``--objective obstacle`` (alpha = 1) the clearance stays above 7 cm.
 DEFAULT_OBSTACLES = {"linear": [Sphere((0.25, 0.25, 0.20), 0.05)]}
+
+
+#: A part of the run that lasts longer than this [s] is announced on a terminal's stderr.
+PROGRESS_AFTER_S = 1.0
+# A value that starts with a minus sign but is no flag: -1, -.5, -1e-3, -0.1,0,0.9, -inf
+_NEGATIVE_VALUE = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
+def split_negative_values(argv: Sequence[str], flags: Iterable[str]) -> list[str]:
+    """Join ``--flag -1,2,3`` into ``--flag=-1,2,3`` for the given value-taking flags.
+
+    argparse reads a token that starts with ``-`` as a flag unless it is a plain negative
+    number, so ``--end -0.1,0,0.9`` fails with "expected one argument". This pre-pass
+    rewrites such pairs (only when the value looks like a number: a digit, ``.digit``,
+    ``inf`` or ``nan`` after the minus sign) and leaves everything after ``--`` alone.
+
+    Args:
+        argv: The arguments, without the program name.
+        flags: Option strings that take one value (e.g. :func:`value_flags` of a parser).
+
+    Returns:
+        A new argument list.
+    """
+    flags = set(flags)
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        token = argv[i]
+        if token == "--":
+            out.extend(argv[i:])
+            break
+        if (token in flags and i + 1 < len(argv)
+                and _NEGATIVE_VALUE.match(argv[i + 1]) is not None):
+            out.append(f"{token}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(token)
+        i += 1
+    return out
+
+
+def value_flags(parser: argparse.ArgumentParser) -> list[str]:
+    """The option strings of ``parser`` that take exactly one value."""
+    return [flag for action in parser._actions if action.nargs is None
+            for flag in action.option_strings]
+
+
+def _stderr_is_terminal() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+class Progress:
+    """Announces a part of the run once it has lasted longer than ``after`` seconds.
+
+    :meth:`stage` names the part that starts now (and ends the previous one); when it is
+    still running ``after`` seconds later, one line ``projik: <what> ...`` goes to stderr.
+    Parts that finish sooner print nothing. A disabled reporter never prints.
+
+    Args:
+        enabled: Whether to print at all (the command line enables it on a terminal).
+        after: Delay before a part is announced [s] (default :data:`PROGRESS_AFTER_S`).
+    """
+
+    def __init__(self, enabled: bool = False, after: float | None = None):
+        self.enabled = enabled
+        self.after = PROGRESS_AFTER_S if after is None else after
+        self._timer: threading.Timer | None = None
+        self._lock = threading.Lock()
+
+    def stage(self, what: str) -> None:
+        """Start the part ``what`` (ends the one before)."""
+        self.done()
+        if not self.enabled:
+            return
+        timer = threading.Timer(self.after, self._announce, args=(what,))
+        timer.daemon = True
+        with self._lock:
+            self._timer = timer
+        timer.start()
+
+    def _announce(self, what: str) -> None:
+        with self._lock:
+            if self._timer is None or threading.current_thread() is not self._timer:
+                return  # that part ended meanwhile
+            self._timer = None
+        sys.stderr.write(f"projik: {what} ...\n")
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        """End the current part, if any."""
+        with self._lock:
+            timer, self._timer = self._timer, None
+        if timer is not None:
+            timer.cancel()
+
+
+#: The command line's reporter (disabled until :func:`main` enables it on a terminal).
+PROGRESS = Progress()
 
 
 class _Parser(argparse.ArgumentParser):
@@ -272,59 +389,289 @@ def run(args: argparse.Namespace) -> int:
         base_cfg = TrackingConfig(**{**config.__dict__, "projection": "none"})
         base_obj = make_objective(args.objective, robot, args.task, obstacles)
         baseline = Tracker(robot, trajectory, base_cfg, base_obj, obstacles).run()
-    summary = write_results(out, result, meta, robot.joint_names, baseline)
-    print(f"projik: {robot.name}, {trajectory.name} path, {len(result.history)} samples "
-          f"-> {out}/")
-    print(_table(summary))
-    _write_visuals(args, robot, trajectory, result, baseline, obstacles, out, summary)
+    visuals = _Visuals(args, robot, trajectory, result, baseline, obstacles, out)
+    try:
+        visuals.start()  # hands the run to the figure process, if there is one
+        PROGRESS.stage("writing trajectory.csv and summary.json")
+        summary = write_results(out, result, meta, robot.joint_names, baseline)
+        PROGRESS.done()
+        print(f"projik: {robot.name}, {trajectory.name} path, {len(result.history)} samples "
+              f"-> {out}/", flush=True)
+        print(_table(summary), flush=True)
+        visuals.finish()
+    finally:
+        visuals.abandon()
+    if args.viz and len(result.history):
+        _live_view(args, robot, trajectory, result, obstacles)
     if result.status == "unreachable":
         sys.stderr.write(f"error: {result.message} (history so far in {out}/trajectory.csv)\n")
         return 1
     return 0
 
 
-def _write_visuals(args, robot, trajectory, result, baseline, obstacles, out, summary):
-    """Figures, offline animation and live viewer, when those modules are available."""
-    if len(result.history) == 0:
-        return
-    points = trajectory.points(200)
-    title = (f"{summary['robot']}, {summary['traj']} path, {summary['level']} level, "
-             f"W = {'M(q)' if summary['weight'] == 'mass' else 'I'}")
-    if not args.no_plots:
-        from .plots import write_figures
-        write_figures(robot, result, out, title=title, trajectory_points=points,
-                      baseline=baseline, obstacles=obstacles)
-    if not args.no_html:
-        from .viewer import write_animation_html
-        write_animation_html(robot, result, out / "animation.html", trajectory_points=points,
-                             obstacles=obstacles)
-    if args.viz:
-        from .viewer import LiveViewer
-        viewer = LiveViewer(robot)
-        print(f"meshcat: {viewer.url}", flush=True)
-        interactive = sys.stdin is not None and sys.stdin.isatty()
+def _can_fork() -> bool:
+    """Whether a second process can share the work: POSIX fork and two CPUs for us."""
+    if not hasattr(os, "fork"):
+        return False
+    try:
+        return len(os.sched_getaffinity(0)) >= 2
+    except (AttributeError, OSError):
+        return (os.cpu_count() or 1) >= 2
+
+
+class _Worker:
+    """A forked child that runs one task, takes one job from the parent, and reports how
+    it ended.
+
+    ``task(receive)`` runs in the child; ``receive()`` blocks until the parent calls
+    :meth:`send` (and returns the job) or :meth:`cancel` (and returns ``None``). The job
+    travels as a pickle in a temporary file, so :meth:`send` never waits for the child.
+    The child never returns into the caller's code: it leaves with ``os._exit`` (no atexit
+    handlers, no second flush of inherited buffers). A
+    :class:`~projik.errors.ProjikError` comes back as its message, an interrupt as such,
+    anything else as its traceback: :meth:`join` raises them in the parent.
+    """
+
+    def __init__(self, task):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        job_read, job_write = os.pipe()
+        report_read, report_write = os.pipe()
+        self.pid = os.fork()
+        if self.pid == 0:  # the child
+            os.close(job_write)
+            os.close(report_read)
+            code, report = 0, b""
+            try:
+                task(lambda: self._receive(job_read))
+            except ProjikError as exc:
+                code, report = 2, b"P" + str(exc).encode()
+            except KeyboardInterrupt:
+                code, report = 130, b"I"
+            except BaseException:  # a bug: the parent shows its traceback
+                code, report = 1, b"T" + traceback.format_exc().encode()
+            finally:
+                try:
+                    os.write(report_write, report)
+                    os.close(report_write)
+                finally:
+                    os._exit(code)
+        os.close(job_read)
+        os.close(report_write)
+        self._job: int | None = job_write
+        self._report = report_read
+        self._file: str | None = None
+
+    @staticmethod
+    def _receive(fd: int):
+        name = b""
+        while chunk := os.read(fd, 4096):
+            name += chunk
+        os.close(fd)
+        if not name:
+            return None
+        path = Path(name.decode())
         try:
-            if interactive:  # give the user time to open the page before it plays
-                input("open the URL in a browser, then press Enter to play ")
-            viewer.play(result, speed=args.speed, trajectory_points=points, obstacles=obstacles)
-            if interactive:
-                input("press Enter to close the viewer ")
-        except EOFError:
-            pass
+            return pickle.loads(path.read_bytes())
         finally:
-            viewer.close()
+            path.unlink(missing_ok=True)
+
+    def send(self, job) -> None:
+        """Hand ``job`` to the child (raises if it cannot be pickled; then :meth:`cancel`)."""
+        data = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
+        fd, name = tempfile.mkstemp(prefix="projik-job-", suffix=".pickle")
+        self._file = name
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.write(self._job, name.encode())
+        os.close(self._job)
+        self._job = None
+
+    def cancel(self) -> None:
+        """Tell the child there is no job (it ends without doing anything)."""
+        if self._job is not None:
+            os.close(self._job)
+            self._job = None
+
+    def join(self) -> None:
+        """Wait for the child; raise what it raised (ProjikError as such)."""
+        self.cancel()
+        chunks = []
+        while chunk := os.read(self._report, 65536):
+            chunks.append(chunk)
+        os.close(self._report)
+        _, status = os.waitpid(self.pid, 0)
+        self.pid = 0
+        self._cleanup()
+        report = b"".join(chunks).decode(errors="replace")
+        if report.startswith("P"):
+            raise ProjikError(report[1:])
+        if report.startswith("I"):
+            raise KeyboardInterrupt
+        if report.startswith("T"):
+            raise RuntimeError("the process writing the figures failed:\n" + report[1:])
+        if os.waitstatus_to_exitcode(status) != 0:
+            raise ProjikError(f"the process writing the figures ended with status "
+                              f"{os.waitstatus_to_exitcode(status)}")
+
+    def wait(self) -> None:
+        """Reap the child, ignoring how it ended: the caller is failing already. A child
+        that has no job yet is killed (it has written nothing); one with a job finishes
+        (it writes whole files only)."""
+        if not self.pid:
+            return
+        if self._job is not None:
+            with contextlib.suppress(OSError):
+                os.kill(self.pid, signal.SIGKILL)
+            self.cancel()
+        with contextlib.suppress(OSError):
+            os.close(self._report)
+        with contextlib.suppress(OSError):
+            os.waitpid(self.pid, 0)
+        self.pid = 0
+        self._cleanup()
+
+    def _cleanup(self) -> None:
+        if self._file is not None:
+            Path(self._file).unlink(missing_ok=True)
+            self._file = None
+
+
+#: The figure process of the current command (see :func:`_start_figure_worker`).
+_FIGURE_WORKER: _Worker | None = None
+
+
+def _start_figure_worker(args) -> _Worker | None:
+    """Fork the process that will draw the figures, before the tracking starts.
+
+    It imports matplotlib and loads the robot while this process tracks the path, then
+    waits for the run and draws the four figures while this one writes trajectory.csv,
+    summary.json and animation.html. ``None`` without figures to draw or a second CPU.
+    """
+    if args.no_plots or not _can_fork():
+        return None
+
+    def task(receive):
+        from . import plots  # matplotlib: 0.3 to 0.4 s, while the parent tracks
+
+        try:
+            robot, failure = load_robot(args.robot, args.ee), None
+        except BaseException as exc:  # the parent meets the same error and reports it
+            robot, failure = None, exc
+        job = receive()
+        if job is None:
+            return
+        if failure is not None:
+            raise failure
+        plots.write_figures(robot, job["result"], job["out"], **job["figures"])
+
+    return _Worker(task)
+
+
+class _Visuals:
+    """The figures and animation.html of a run.
+
+    The figures are drawn by the process that :func:`_start_figure_worker` forked, when
+    there is one (:meth:`start` hands it the run), else here; :meth:`finish` writes the
+    page and collects the figure process (raising what it raised); :meth:`abandon`, called
+    after a failure here, reaps it.
+    """
+
+    def __init__(self, args, robot, trajectory, result, baseline, obstacles, out):
+        self.robot, self.result, self.out = robot, result, out
+        self.plots = not args.no_plots and len(result.history) > 0
+        self.html = not args.no_html and len(result.history) > 0
+        self.points = trajectory.points(200)
+        self.obstacles = obstacles
+        c = result.config
+        self.figure_args = dict(
+            title=(f"{robot.name}, {trajectory.name} path, {c.level} level, "
+                   f"W = {'M(q)' if c.weight == 'mass' else 'I'}"),
+            trajectory_points=self.points, baseline=baseline, obstacles=obstacles)
+        self.worker: _Worker | None = None
+
+    def start(self) -> None:
+        global _FIGURE_WORKER
+        self.worker, _FIGURE_WORKER = _FIGURE_WORKER, None
+        if self.worker is None:
+            return
+        if not self.plots:
+            self.worker.cancel()
+            return
+        try:
+            self.worker.send({"result": self.result, "out": self.out,
+                              "figures": self.figure_args})
+        except Exception:  # cannot be pickled: draw them here instead
+            self.worker.cancel()
+            self.worker.join()
+            self.worker = None
+
+    def finish(self) -> None:
+        if self.plots and self.worker is None:
+            PROGRESS.stage("writing figures")
+            from .plots import write_figures
+            write_figures(self.robot, self.result, self.out, **self.figure_args)
+        if self.html:
+            PROGRESS.stage("writing animation.html")
+            from .viewer import write_animation_html
+            write_animation_html(self.robot, self.result, self.out / "animation.html",
+                                 trajectory_points=self.points, obstacles=self.obstacles)
+        if self.worker is not None:
+            PROGRESS.stage("writing figures")
+            worker, self.worker = self.worker, None
+            worker.join()
+        PROGRESS.done()
+
+    def abandon(self) -> None:
+        if self.worker is not None:
+            self.worker.wait()
+            self.worker = None
+
+
+def _live_view(args, robot, trajectory, result, obstacles):
+    """``--viz``: play the run in a live Meshcat viewer."""
+    points = trajectory.points(200)
+    PROGRESS.stage("starting the Meshcat server")
+    from .viewer import LiveViewer
+    viewer = LiveViewer(robot)
+    PROGRESS.done()
+    print(f"meshcat: {viewer.url}", flush=True)
+    interactive = sys.stdin is not None and sys.stdin.isatty()
+    try:
+        if interactive:  # give the user time to open the page before it plays
+            input("open the URL in a browser, then press Enter to play ")
+        viewer.play(result, speed=args.speed, trajectory_points=points, obstacles=obstacles)
+        if interactive:
+            input("press Enter to close the viewer ")
+    except EOFError:
+        pass
+    finally:
+        viewer.close()
 
 
 def main(argv=None) -> int:
     """Entry point of ``scripts/run_trajectory.py``."""
     warnings.filterwarnings("ignore", category=UserWarning, module="pinocchio")
     np.seterr(all="ignore")  # a diverging run is reported by status, not by warnings
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parser.parse_args(split_negative_values(argv, value_flags(parser)))
+    global _FIGURE_WORKER
+    _FIGURE_WORKER = _start_figure_worker(args)  # before any thread of ours starts
+    PROGRESS.enabled = _stderr_is_terminal()
+    PROGRESS.stage("tracking the path")
     try:
         return run(args)
     except ProjikError as exc:
+        PROGRESS.done()
         sys.stderr.write(f"error: {exc}\n")
         return 2
     except KeyboardInterrupt:
+        PROGRESS.done()
         sys.stderr.write("error: interrupted\n")
         return 130
+    finally:
+        PROGRESS.done()
+        if _FIGURE_WORKER is not None:  # run() failed before it handed over the figures
+            _FIGURE_WORKER.wait()
+            _FIGURE_WORKER = None
