@@ -16,7 +16,8 @@ from .errors import (
     RobotFileError,
     UnknownRobot,
 )
-from .robot import KinematicState, Robot, load_robot
+from .loading import list_robots, load_robot
+from .robot import KinematicState, Robot
 
 __version__ = "0.1.0"
 
@@ -32,6 +33,7 @@ __all__ = [
     "RobotDescription",
     "RobotFileError",
     "UnknownRobot",
+    "list_robots",
     "load_description",
     "load_robot",
 ]

@@ -9,18 +9,19 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ProjikError
+from .errors import ProjikError, ProjikWarning
+from .loading import list_robots, load_robot
 from .objectives import OBJECTIVES, Sphere, make_objective
 from .results import write_results
-from .robot import load_robot
 from .tracking import LEVELS, PROJECTIONS, Tracker, TrackingConfig, TrackingResult
-from .trajectories import TRAJECTORIES, Trajectory, make_trajectory
+from .trajectories import TRAJECTORIES, Trajectory, make_trajectory, relative_trajectory
 
 #: Default obstacle scene of ``--objective obstacle`` on the linear path (documented in the
 #: README): a sphere of radius 5 cm beside the elbow's sweep along the straight line A->B.
@@ -29,7 +30,18 @@ from .trajectories import TRAJECTORIES, Trajectory, make_trajectory
 DEFAULT_OBSTACLES = {"linear": [Sphere((0.25, 0.25, 0.20), 0.05)]}
 
 
+#: A comma-separated list of numbers that starts with a minus sign (``--q0 -0.5,1,0``) is a
+#: value, not an option.
+_NEGATIVE_NUMBERS = re.compile(r"^-\d*\.?\d+(e[-+]?\d+)?(,\s*[-+]?\d*\.?\d+(e[-+]?\d+)?)*$",
+                               re.IGNORECASE)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # argparse reads "-0.5,1,0" as an unknown option; only a lone number is a value
+        self._negative_number_matcher = _NEGATIVE_NUMBERS
+
     def error(self, message):  # one line, exit 2, no usage dump
         sys.stderr.write(f"error: {message}\n")
         raise SystemExit(2)
@@ -57,6 +69,31 @@ def _sphere(text):
     if r <= 0:
         raise argparse.ArgumentTypeError(f"obstacle radius must be positive, got {r}")
     return Sphere((x, y, z), r)
+
+
+def _numbers(text):
+    """``q1,...,qN``: any number of finite comma-separated values."""
+    try:
+        values = tuple(float(p) for p in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") \
+            from None
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected finite numbers, got {text!r}")
+    return values
+
+
+def _lock(text):
+    """``NAME=VALUE``: a joint and the value it is locked at [rad or m]."""
+    name, sep, value = text.partition("=")
+    try:
+        number = float(value)
+    except ValueError:
+        number = math.nan
+    if not sep or not name or not math.isfinite(number):
+        raise argparse.ArgumentTypeError(f"--lock expects NAME=VALUE (a joint name and a "
+                                         f"finite number), got {text!r}")
+    return name, number
 
 
 def _positive(text):
@@ -97,9 +134,26 @@ def build_parser() -> argparse.ArgumentParser:
                    help="desired path: the paper's straight line A->B, or the circle of "
                         "NOTES.md (default: linear)")
     p.add_argument("--robot", default="cobot7",
-                   help="cobot7, panda, or a robot file (.toml) or URDF (.urdf) "
+                   help="cobot7, a bundled arm (panda, ur5, ...), a robot file (.toml) or "
+                        "URDF (.urdf); 'list' prints the bundled names and exits "
                         "(default: cobot7)")
-    p.add_argument("--ee", default=None, help="end-effector frame of a .urdf robot")
+    p.add_argument("--ee", default=None,
+                   help="end-effector frame: required for a .urdf robot, replaces a bundled "
+                        "arm's tool frame")
+    p.add_argument("--base", default=None,
+                   help="base frame of the arm: only the joints between --base and --ee "
+                        "move, the others are locked; the task's world is this frame "
+                        "(default: the URDF's root, or the bundled arm's base)")
+    p.add_argument("--lock", type=_lock, action="append", default=None, metavar="NAME=VALUE",
+                   help="lock a joint at VALUE [rad, or m for a prismatic joint], "
+                        "repeatable; joints off the --base/--ee chain are locked at neutral")
+    p.add_argument("--package-dir", action="append", default=None, metavar="DIR",
+                   help="folder searched first for package:// meshes, repeatable (then "
+                        "ROS_PACKAGE_PATH, the URDF's folders, example-robot-data)")
+    p.add_argument("--q0", type=_numbers, default=None, metavar="Q1,...,QN",
+                   help="starting posture [rad, m for prismatic joints] (default: the robot "
+                        "file's nominal, the bundled arm's posture, or the middle of the "
+                        "joint ranges)")
     p.add_argument("--task", choices=("position", "pose"), default="position",
                    help="track the position (3 rows) or the pose, holding the initial "
                         "orientation (6 rows) (default: position)")
@@ -125,6 +179,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start point x,y,z of the line [m] (default: A = 0.52,-0.26,0.28)")
     p.add_argument("--end", type=_point, default=None,
                    help="end point x,y,z of the line [m] (default: B = 0.52,0.26,0.478)")
+    p.add_argument("--relative", action="store_true",
+                   help="place the path where the tool is at the starting posture: the line "
+                        "keeps A->B's displacement, the circle its radius and plane, and "
+                        "both start at the end-effector position")
     p.add_argument("--centre", type=_point, default=None,
                    help="centre x,y,z of the circle [m] (default: midpoint of A and B)")
     p.add_argument("--radius", type=_positive, default=None,
@@ -179,15 +237,59 @@ def _table(summary: dict) -> str:
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
 
 
+def print_robot_list(out=sys.stdout) -> None:
+    """The table of ``--robot list``: name, dof, base -> tool frames, source."""
+    infos = list_robots()
+    width = max(len(i.name) for i in infos)
+    frames = [f"{i.base} -> {i.tool}" for i in infos]
+    fw = max(len(f) for f in frames)
+    out.write(f"{'robot':<{width}}  dof  {'base -> tool':<{fw}}  source\n")
+    for info, f in zip(infos, frames, strict=True):
+        out.write(f"{info.name:<{width}}  {info.dof:>3}  {f:<{fw}}  {info.source}\n")
+
+
+def _load(args: argparse.Namespace):
+    """The robot of ``args``; each projik warning of the loading is one ``warning:`` line."""
+    needs_geometry = (not args.no_html or args.viz or args.objective == "obstacle"
+                      or bool(args.obstacle))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ProjikWarning)
+        robot = load_robot(args.robot, args.ee, base=args.base, package_dirs=args.package_dir,
+                           locked=args.lock, q0=args.q0, geometry=needs_geometry)
+    for w in caught:
+        if issubclass(w.category, ProjikWarning):
+            sys.stderr.write(f"warning: {w.message}\n")
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+    return robot
+
+
 def run(args: argparse.Namespace) -> int:
     """Run one tracking job from parsed arguments; returns the exit code."""
-    robot = load_robot(args.robot, args.ee)
+    if args.robot == "list":
+        print_robot_list()
+        return 0
+    robot = _load(args)
+    rows = 3 if args.task == "position" else 6
+    if robot.dof < rows:
+        raise ProjikError(f"robot '{robot.name}' has {robot.dof} joints; the {args.task} task "
+                          f"has {rows} rows and needs at least {rows} joints")
     if args.traj == "curve" and (args.start or args.end):
         raise ProjikError("--start/--end apply to --traj linear; use --centre/--radius")
-    trajectory: Trajectory = make_trajectory(args.traj, args.start, args.end, args.duration,
-                                             args.centre, args.radius)
+    if args.relative:
+        if args.start or args.end or args.centre:
+            raise ProjikError("--relative places the path at the tool; --start/--end/--centre "
+                              "give absolute points: use one or the other")
+        trajectory: Trajectory = relative_trajectory(
+            args.traj, robot.ee_position(robot.nominal), args.duration, args.radius)
+    else:
+        trajectory = make_trajectory(args.traj, args.start, args.end, args.duration,
+                                     args.centre, args.radius)
     obstacles = list(args.obstacle or [])
     if args.objective == "obstacle" and not obstacles:
+        if args.relative:
+            raise ProjikError("--objective obstacle with --relative needs --obstacle X,Y,Z,R "
+                              "(the default scene is placed for the paper's line)")
         if args.traj not in DEFAULT_OBSTACLES:
             raise ProjikError("--objective obstacle on this path needs --obstacle X,Y,Z,R")
         obstacles = list(DEFAULT_OBSTACLES[args.traj])
@@ -199,7 +301,10 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     result = Tracker(robot, trajectory, config, objective, obstacles).run()
-    meta = {"robot": robot.name, "traj": trajectory.name}
+    meta = {"robot": robot.name, "traj": trajectory.name, "ee_frame": robot.ee_frame,
+            "base_frame": robot.base_frame, "relative": bool(args.relative),
+            "q0": robot.nominal.tolist(), "joint_units": robot.joint_units,
+            "locked_joints": robot.locked_joints}
     baseline: TrackingResult | None = None
     if config.projection != "none" and not args.no_plots:
         # the same run without projection, for the error figure and the summary

@@ -55,3 +55,13 @@ class ProjectionError(ProjikError):
     def __init__(self, message: str, result=None):
         self.result = result
         super().__init__(message)
+
+
+class ProjikWarning(UserWarning):
+    """Root of the warnings projik issues (the command line prints each as one
+    ``warning: ...`` line)."""
+
+
+class MissingMeshWarning(ProjikWarning):
+    """A mesh of a robot description cannot be found: the kinematic and dynamic model loads
+    without it, and the viewer draws simple shapes instead."""

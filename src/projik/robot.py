@@ -12,27 +12,29 @@ returns a :class:`KinematicState`; the objectives, laws and correctors read that
 instead of calling Pinocchio again.
 
 Loaders: :meth:`Robot.from_description` (a DH table, compiled to URDF in memory),
-:meth:`Robot.from_toml`, :meth:`Robot.from_urdf`, and :func:`load_robot` which also takes the
-names of the bundled robots (``cobot7``, ``panda``).
+:meth:`Robot.from_toml` and :meth:`Robot.from_urdf`. :func:`projik.loading.load_robot` also
+takes the names of the bundled robots and arms inside bigger models; ``load_robot``,
+``load_panda``, ``example_robot_data_dir`` and ``bundled_robot_file`` are still importable
+from this module (they live in :mod:`projik.loading`).
 """
 
 from __future__ import annotations
 
 import functools
-import importlib.metadata
-import importlib.resources
-import math
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from .description import RobotDescription, load_description
-from .errors import DimensionError, FrameNotFound, ProjikError, UnknownRobot
+from .errors import DimensionError, FrameNotFound, ProjikError
 from .urdf import urdf_string
 
 TASKS = ("position", "pose")
 BUNDLED = ("cobot7", "panda")
+#: Names that moved to :mod:`projik.loading`, still importable from here (lazily: loading
+#: imports this module).
+_MOVED = ("load_robot", "load_panda", "example_robot_data_dir", "bundled_robot_file")
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _WORLD = pin.ReferenceFrame.WORLD
 
@@ -94,8 +96,16 @@ class Robot:
         urdf: The URDF text or path the model was built from.
         package_dirs: Where ``package://`` meshes are found (for the viewer).
 
+    Attributes:
+        base_frame: The frame the model's world is (the arm's base), when known.
+        locked_joints: Joints of the original model locked out of this one, with their
+            values [rad or m] (:mod:`projik.loading`).
+
     Raises:
         FrameNotFound: when ``ee_frame`` is not a frame of ``model``.
+        ProjikError: when a joint has more coordinates than velocities (Pinocchio's
+            continuous or floating joints; :func:`projik.loading.load_robot` converts or
+            locks them).
     """
 
     def __init__(self, model: pin.Model, collision_model: pin.GeometryModel,
@@ -105,8 +115,13 @@ class Robot:
         if not model.existFrame(ee_frame):
             raise FrameNotFound(ee_frame, [f.name for f in model.frames], f"robot '{name}'")
         if model.nq != model.nv:
-            raise ProjikError(f"robot '{name}' has nq={model.nq} != nv={model.nv}; only "
-                              "revolute/prismatic chains are supported")
+            odd = [f"{model.names[j]} ({model.joints[j].shortname()})"
+                   for j in range(1, model.njoints) if model.joints[j].nq != model.joints[j].nv]
+            raise ProjikError(f"robot '{name}' has nq={model.nq} != nv={model.nv} (joints "
+                              f"{', '.join(odd)}); only revolute/prismatic chains are "
+                              "supported: load URDFs with projik.loading.load_robot, which "
+                              "makes continuous joints unbounded revolute ones and locks "
+                              "floating bases")
         self.model = model
         self.data = model.createData()
         self.collision_model = collision_model
@@ -119,6 +134,8 @@ class Robot:
         self.description = description
         self.urdf = urdf
         self.package_dirs = list(package_dirs or [])
+        self.base_frame: str | None = None
+        self.locked_joints: dict[str, float] = {}
         self._zero_v = np.zeros(model.nv)
         self._upper = np.triu(np.ones((model.nv, model.nv), dtype=bool))
         self._contraction: dict[int, tuple[np.ndarray, np.ndarray]] = {}
@@ -152,42 +169,26 @@ class Robot:
     def from_urdf(cls, path: str | Path, ee_frame: str, nominal=None,
                   package_dirs: list[str] | None = None,
                   locked_joints: dict[str, float] | None = None,
-                  name: str | None = None) -> Robot:
-        """Load a URDF file.
+                  name: str | None = None, base_frame: str | None = None) -> Robot:
+        """Load a URDF file (see :func:`projik.loading.load_urdf`).
 
         Args:
             path: The ``.urdf`` file.
             ee_frame: Name of the end-effector frame (a link or joint of the URDF).
-            nominal: Starting posture of the unlocked joints [rad]; neutral if omitted.
-            package_dirs: Folders that hold the ``package://`` packages of the meshes.
-            locked_joints: Joints to remove from the model, with the value they are locked at.
+            nominal: Starting posture of the unlocked joints [rad or m]; default: the
+                middle of the joint ranges (0 for unbounded joints).
+            package_dirs: Folders searched first for the ``package://`` packages of the
+                meshes (then ``ROS_PACKAGE_PATH``, the URDF's ancestor folders and
+                example-robot-data).
+            locked_joints: Joints to remove from the model, with the value they are locked
+                at [rad or m]; joints off the chain to ``ee_frame`` are locked at neutral.
             name: Robot name (defaults to the URDF's).
+            base_frame: Base frame of the arm (default: the URDF's root).
         """
-        path = Path(path)
-        if not path.is_file():
-            raise UnknownRobot(f"URDF file not found: {path}")
-        dirs = [str(d) for d in (package_dirs or [path.parent])]
-        try:
-            model = pin.buildModelFromUrdf(str(path))
-            collision = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION,
-                                             package_dirs=dirs)
-            visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL,
-                                          package_dirs=dirs)
-        except (RuntimeError, ValueError) as exc:
-            raise ProjikError(f"{path}: Pinocchio cannot load this URDF: {exc}") from None
-        if locked_joints:
-            q_ref = pin.neutral(model)
-            ids = []
-            for joint, value in locked_joints.items():
-                if not model.existJointName(joint):
-                    raise ProjikError(f"{path}: joint '{joint}' to lock does not exist")
-                jid = model.getJointId(joint)
-                q_ref[model.joints[jid].idx_q] = value
-                ids.append(jid)
-            model, (collision, visual) = pin.buildReducedModel(model, [collision, visual], ids,
-                                                               q_ref)
-        return cls(model, collision, visual, ee_frame, nominal, name or model.name,
-                   urdf=str(path), package_dirs=dirs)
+        from .loading import load_urdf  # loading imports this module
+
+        return load_urdf(path, ee_frame, base=base_frame, package_dirs=package_dirs,
+                         locked=locked_joints, q0=nominal, name=name)
 
     # --------------------------------------------------------------- properties
     @property
@@ -197,13 +198,21 @@ class Robot:
 
     @property
     def lower(self) -> np.ndarray:
-        """Lower joint limits [rad]."""
+        """Lower joint limits [rad, m for prismatic joints]; -inf for an unbounded joint."""
         return self.model.lowerPositionLimit.copy()
 
     @property
     def upper(self) -> np.ndarray:
-        """Upper joint limits [rad]."""
+        """Upper joint limits [rad, m for prismatic joints]; +inf for an unbounded joint."""
         return self.model.upperPositionLimit.copy()
+
+    @property
+    def joint_units(self) -> list[str]:
+        """Unit of each joint coordinate: ``m`` for a prismatic joint, ``rad`` otherwise."""
+        prismatic = ("JointModelPX", "JointModelPY", "JointModelPZ",
+                     "JointModelPrismaticUnaligned")
+        return ["m" if self.model.joints[j].shortname() in prismatic else "rad"
+                for j in range(1, self.model.njoints)]
 
     @property
     def velocity_limit(self) -> np.ndarray:
@@ -428,66 +437,10 @@ def _check_task(task: str) -> None:
         raise ProjikError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
 
 
-def bundled_robot_file(name: str = "cobot7") -> Path:
-    """Path of a robot file bundled with projik (``robots/<name>.toml``)."""
-    path = importlib.resources.files("projik.robots") / f"{name}.toml"
-    return Path(str(path))
+def __getattr__(name: str):
+    """The loaders that moved to :mod:`projik.loading`, imported on first use."""
+    if name in _MOVED:
+        from . import loading
 
-
-def example_robot_data_dir() -> Path:
-    """The folder that holds example-robot-data's robots (its ``robots/`` directory)."""
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        raise UnknownRobot("example-robot-data is not installed") from None
-    for file in dist.files or []:
-        parts = Path(str(file)).parts
-        if "example-robot-data" in parts and parts[-1] == "panda.urdf":
-            root = Path(str(dist.locate_file(file)))
-            while root.name != "robots":
-                root = root.parent
-            return root
-    raise UnknownRobot("example-robot-data has no robots folder")
-
-
-def load_panda() -> Robot:
-    """Franka Panda from example-robot-data, fingers locked, end effector ``panda_hand_tcp``."""
-    robots = example_robot_data_dir()
-    urdf = robots / "panda_description" / "urdf" / "panda.urdf"
-    nominal = [0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4]
-    # The folder above example-robot-data/ resolves package://example-robot-data/... meshes.
-    package_dir = robots.parent.parent
-    return Robot.from_urdf(urdf, "panda_hand_tcp", nominal=nominal,
-                           package_dirs=[str(package_dir)],
-                           locked_joints={"panda_finger_joint1": 0.0,
-                                          "panda_finger_joint2": 0.0},
-                           name="panda")
-
-
-def load_robot(spec: str, ee_frame: str | None = None) -> Robot:
-    """Load a robot by name (``cobot7``, ``panda``) or from a ``.toml`` or ``.urdf`` file.
-
-    Args:
-        spec: A bundled robot name or a file path.
-        ee_frame: End-effector frame, required for a ``.urdf`` file.
-
-    Raises:
-        UnknownRobot: for an unknown name or a missing file.
-        RobotFileError: for a malformed robot file.
-        FrameNotFound: for an end-effector frame that is not in the model.
-    """
-    if spec == "cobot7":
-        return Robot.from_toml(bundled_robot_file("cobot7"))
-    if spec == "panda":
-        return load_panda()
-    path = Path(spec)
-    if path.suffix == ".toml":
-        if not path.is_file():
-            raise UnknownRobot(f"robot file not found: {path}")
-        return Robot.from_toml(path)
-    if path.suffix == ".urdf":
-        if ee_frame is None:
-            raise UnknownRobot(f"{path}: a URDF needs the end-effector frame name (--ee FRAME)")
-        return Robot.from_urdf(path, ee_frame)
-    raise UnknownRobot(f"unknown robot {spec!r}; choose one of {', '.join(BUNDLED)}, "
-                       "or give a .toml or .urdf file")
+        return getattr(loading, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
