@@ -100,8 +100,9 @@ import pinocchio as pin  # noqa: E402
 import projik  # noqa: E402
 from projik.description import RobotDescription, load_description  # noqa: E402
 from projik.errors import ProjikError  # noqa: E402
+from projik.loading import bundled_robot_file, load_robot  # noqa: E402
 from projik.objectives import Manipulability, Sphere  # noqa: E402
-from projik.robot import Robot, bundled_robot_file, load_robot  # noqa: E402
+from projik.robot import Robot  # noqa: E402
 from projik.tracking import Tracker, TrackingConfig  # noqa: E402
 from projik.trajectories import POINT_A, POINT_B, Trajectory, make_trajectory  # noqa: E402
 

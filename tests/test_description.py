@@ -13,7 +13,8 @@ from dh_models import COBOT7_TOML, COBOT7_URDF, joint_row, robot_header, robot_t
 
 from projik.description import load_description, parse_text
 from projik.errors import FrameNotFound, RobotFileError, UnknownRobot
-from projik.robot import Robot, load_robot
+from projik.loading import load_robot
+from projik.robot import Robot
 
 
 # ------------------------------------------------------------------------- valid files

@@ -9,7 +9,8 @@ import pytest
 from dh_models import COBOT7_TOML, COBOT7_URDF
 
 from projik.errors import DimensionError, ProjikError
-from projik.robot import KinematicState, Robot, load_robot
+from projik.loading import load_robot
+from projik.robot import KinematicState, Robot
 
 H = 1e-6  # central-difference step [rad]
 FD_TOL = 1e-6

@@ -22,8 +22,8 @@ import umsgpack
 from matplotlib.image import imread
 
 from projik.errors import ProjikError
+from projik.loading import load_robot
 from projik.objectives import Sphere, make_objective
-from projik.robot import load_robot
 from projik.tracking import TrackingConfig, track
 from projik.trajectories import make_trajectory
 from projik.viewer import (

@@ -311,7 +311,8 @@ def run(args: argparse.Namespace) -> int:
         base_cfg = TrackingConfig(**{**config.__dict__, "projection": "none"})
         base_obj = make_objective(args.objective, robot, args.task, obstacles)
         baseline = Tracker(robot, trajectory, base_cfg, base_obj, obstacles).run()
-    summary = write_results(out, result, meta, robot.joint_names, baseline)
+    summary = write_results(out, result, meta, robot.joint_names, baseline,
+                            joint_units=robot.joint_units)
     print(f"projik: {robot.name}, {trajectory.name} path, {len(result.history)} samples "
           f"-> {out}/")
     print(_table(summary))

@@ -162,6 +162,10 @@ class ObstacleScene:
         self.spheres = list(spheres)
         gm = robot.collision_model.copy()
         robot_ids = [i for i, g in enumerate(gm.geometryObjects) if g.parentJoint != 0]
+        if not robot_ids and self.spheres:
+            raise InvalidParameter(f"robot '{robot.name}' has no collision geometry on its "
+                                   "moving links (missing meshes, or loaded without "
+                                   "geometry): the obstacle distance (12) cannot be computed")
         self.obstacle_ids = []
         for k, s in enumerate(self.spheres):
             obj = pin.GeometryObject(f"obstacle_{k}", 0, 0,

@@ -229,7 +229,7 @@ def joints_figure(robot: Robot, result: TrackingResult, *, title: str = "") -> F
             lo, hi = min(values), max(values)
             pad = 0.08 * max(hi - lo, 0.1)
             ax.set_ylim(lo - pad, hi + pad)
-        ax.set_ylabel(f"$q_{{{i + 1}}}$ [rad]")
+        ax.set_ylabel(f"$q_{{{i + 1}}}$ [{robot.joint_units[i]}]")
         ax.grid(True, alpha=0.3)
         if i == 0:
             handles, labels = ax.get_legend_handles_labels()

@@ -15,11 +15,16 @@ import numpy as np
 from .tracking import TrackingResult
 
 
-def csv_header(dof: int) -> list[str]:
-    """``t, q1..qN, qd1..qdN, x, y, z, xd, yd, zd, err, phi, proj_iters``."""
-    return (["t"] + [f"q{i}" for i in range(1, dof + 1)]
-            + [f"qd{i}" for i in range(1, dof + 1)]
-            + ["x", "y", "z", "xd", "yd", "zd", "err", "phi", "proj_iters"])
+def csv_header(dof: int, joint_units: list[str] | None = None) -> list[str]:
+    """``t, q1..qN, qd1..qdN, x, y, z, xd, yd, zd, err, phi, proj_iters``.
+
+    The joint columns are in rad and rad/s; those of a prismatic joint (``joint_units[i]``
+    is ``m``) are named ``qI[m]`` and ``qdI[m/s]``.
+    """
+    units = list(joint_units or ["rad"] * dof)
+    q = [f"q{i}" + ("[m]" if units[i - 1] == "m" else "") for i in range(1, dof + 1)]
+    qd = [f"qd{i}" + ("[m/s]" if units[i - 1] == "m" else "") for i in range(1, dof + 1)]
+    return ["t"] + q + qd + ["x", "y", "z", "xd", "yd", "zd", "err", "phi", "proj_iters"]
 
 
 def _atomic_write(path: Path, text: str) -> None:
@@ -28,13 +33,15 @@ def _atomic_write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def write_trajectory_csv(path: Path, result: TrackingResult) -> None:
-    """The history as CSV with a header row (units: s, rad, rad/s, m)."""
+def write_trajectory_csv(path: Path, result: TrackingResult,
+                         joint_units: list[str] | None = None) -> None:
+    """The history as CSV with a header row (units: s, rad, rad/s, m; m and m/s for the
+    prismatic joints of ``joint_units``)."""
     h = result.history
     dof = h.q.shape[1]
     table = np.column_stack([h.t, h.q, h.qdot, h.x, h.x_desired, h.position_error_norm,
                              h.phi, h.projection_iterations]) if len(h) else np.empty((0, 0))
-    lines = [",".join(csv_header(dof))]
+    lines = [",".join(csv_header(dof, joint_units))]
     for row in table:
         *values, iters = row
         lines.append(",".join(repr(float(v)) for v in values) + f",{int(iters)}")
@@ -54,7 +61,8 @@ def _json_ready(value):
 
 
 def write_results(out: Path, result: TrackingResult, meta: dict, joint_names: list[str],
-                  baseline: TrackingResult | None = None) -> dict:
+                  baseline: TrackingResult | None = None,
+                  joint_units: list[str] | None = None) -> dict:
     """Write ``trajectory.csv`` and ``summary.json`` into ``out``; return the summary.
 
     Args:
@@ -63,6 +71,7 @@ def write_results(out: Path, result: TrackingResult, meta: dict, joint_names: li
         meta: ``robot`` and ``traj`` names (and anything else to record).
         joint_names: Names of the joints, in order.
         baseline: The same run without projection; its max error joins the summary.
+        joint_units: ``rad`` or ``m`` per joint (``Robot.joint_units``), for the CSV header.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -71,6 +80,6 @@ def write_results(out: Path, result: TrackingResult, meta: dict, joint_names: li
         b = baseline.summary()
         summary["unprojected_max_position_error_m"] = b["max_position_error_m"]
         summary["unprojected_max_velocity_residual"] = b["max_velocity_residual"]
-    write_trajectory_csv(out / "trajectory.csv", result)
+    write_trajectory_csv(out / "trajectory.csv", result, joint_units)
     _atomic_write(out / "summary.json", json.dumps(_json_ready(summary), indent=2) + "\n")
     return summary
