@@ -51,6 +51,12 @@ _JOINT_KEYS = ("name", "d", "a", "alpha", "theta_offset", "lower", "upper", "vel
 # Optional keys and their defaults. ``effort`` [N m] only fills the URDF's <limit effort>;
 # ``armature`` [kg m^2] (reflected rotor inertia) is added to M(q) by Pinocchio, URDF has no tag.
 _JOINT_OPTIONAL = {"theta_offset": 0.0, "effort": 100.0, "armature": 0.0}
+#: Largest magnitude accepted for each joint field (a huge number is a typo, and it would
+#: overflow the inertia or the URDF): lengths [m], angles [rad], speed [rad/s], mass [kg],
+#: effort [N m], armature [kg m^2].
+MAX_MAGNITUDE = {"d": 100.0, "a": 100.0, "alpha": 100.0, "theta_offset": 100.0,
+                 "lower": 100.0, "upper": 100.0, "velocity": 1e4, "mass": 1e5, "radius": 10.0,
+                 "effort": 1e7, "armature": 1e4}
 
 
 @dataclass(frozen=True)
@@ -234,6 +240,9 @@ def parse_description(data: dict, source: str = "<string>") -> RobotDescription:
                     continue
                 raise RobotFileError(path, key, "missing", name)
             values[key] = _number(row[key], path, key, name)
+            if abs(values[key]) > MAX_MAGNITUDE[key]:
+                raise RobotFileError(path, key, f"{values[key]:g} is beyond the largest "
+                                     f"accepted magnitude {MAX_MAGNITUDE[key]:g}", name)
         if values["lower"] > values["upper"]:
             raise RobotFileError(path, "lower", f"lower limit {values['lower']} is above the "
                                  f"upper limit {values['upper']}", name)
@@ -271,9 +280,14 @@ def load_description(path: str | Path) -> RobotDescription:
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
     except OSError as exc:
         raise RobotFileError(str(path), "<file>", f"cannot read: {exc.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RobotFileError(str(path), "<file>", f"not UTF-8 text: byte "
+                             f"0x{raw[exc.start]:02x} at offset {exc.start}") from None
     return parse_text(text, str(path))
 
 
