@@ -237,8 +237,9 @@ def _table(summary: dict) -> str:
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
 
 
-def print_robot_list(out=sys.stdout) -> None:
+def print_robot_list(out=None) -> None:
     """The table of ``--robot list``: name, dof, base -> tool frames, source."""
+    out = sys.stdout if out is None else out
     infos = list_robots()
     width = max(len(i.name) for i in infos)
     frames = [f"{i.base} -> {i.tool}" for i in infos]

@@ -33,7 +33,7 @@ class FrameNotFound(ProjikError):
     def __init__(self, frame: str, available: list[str], source: str = "model"):
         self.frame = frame
         self.available = list(available)
-        shown = ", ".join(self.available[:40]) + (" ..." if len(self.available) > 40 else "")
+        shown = ", ".join(self.available[:120]) + (" ..." if len(self.available) > 120 else "")
         super().__init__(f"frame '{frame}' not found in {source}; available frames: {shown}")
 
 

@@ -378,8 +378,10 @@ def _rename_duplicate_frames(model: pin.Model) -> None:
 
 
 def _frame_id(model: pin.Model, frame: str, source: str) -> int:
-    if not model.existFrame(frame):
-        raise FrameNotFound(frame, [f.name for f in model.frames[1:]], source)
+    if not model.existFrame(frame):  # links first: what --ee and --base usually name
+        links = [f.name for f in model.frames[1:] if f.type == pin.FrameType.BODY]
+        raise FrameNotFound(frame, links + [f.name for f in model.frames[1:]
+                                            if f.type != pin.FrameType.BODY], source)
     return model.getFrameId(frame)
 
 
@@ -499,7 +501,8 @@ def default_posture(model: pin.Model) -> np.ndarray:
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
     bounded = np.isfinite(lo) & np.isfinite(hi) & (np.abs(lo) < _UNBOUNDED) \
         & (np.abs(hi) < _UNBOUNDED) & (hi >= lo)
-    return np.where(bounded, 0.5 * (lo + hi), 0.0)
+    with np.errstate(invalid="ignore"):  # -inf + inf where unbounded
+        return np.where(bounded, 0.5 * (lo + hi), 0.0)
 
 
 def check_posture(model: pin.Model, q0, source: str) -> np.ndarray:

@@ -98,7 +98,8 @@ class JointLimitDistance(Objective):
     def __init__(self, lower, upper, weights=None):
         lower, upper = np.asarray(lower, float), np.asarray(upper, float)
         finite = np.isfinite(lower) & np.isfinite(upper) & (upper > lower)
-        self.mean = np.where(finite, 0.5 * (lower + upper), 0.0)
+        with np.errstate(invalid="ignore"):  # -inf + inf for an unbounded joint
+            self.mean = np.where(finite, 0.5 * (lower + upper), 0.0)
         span = np.where(finite, upper - lower, 1.0)
         c = np.ones_like(lower) if weights is None else np.asarray(weights, float)
         if c.shape != lower.shape or np.any(c < 0) or not np.all(np.isfinite(c)):
