@@ -104,7 +104,7 @@ ARMS: dict[str, ArmEntry] = {e.name: e for e in (
              q0=(1.06, 1.73, 0.89, -0.66, 0.38, 0.32),
              notes="Universal Robots UR3, 6 DOF"),
     ArmEntry("ur5", "ur_description/urdf/ur5_robot.urdf", "base_link", "tool0",
-             q0=(-0.04, 0.86, -0.65, -2.28, 2.33, 0.11),
+             q0=(-0.54, 1.17, -1.07, 0.67, 1.44, -2.32),
              notes="Universal Robots UR5, 6 DOF"),
     ArmEntry("ur10", "ur_description/urdf/ur10_robot.urdf", "base_link", "tool0",
              q0=(0.26, -2.37, -1.47, -0.26, 0.12, -1.88),

@@ -1,0 +1,189 @@
+"""Every bundled arm of example-robot-data runs the paper's line and circle where its tool is
+(``--relative``), with both projections, at the velocity and the acceleration level.
+
+The runs are short (1 s at dt = 0.01 s) and go through the Python API; two runs go through
+``scripts/run_trajectory.py`` as a user runs it (an arm out of a humanoid, a URDF whose meshes
+are missing).
+"""
+
+from __future__ import annotations
+
+import base64
+import functools
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import umsgpack
+
+from projik.loading import ARMS, example_robot_data_dir, load_robot
+from projik.objectives import make_objective
+from projik.tracking import TrackingConfig, track
+from projik.trajectories import POINT_A, POINT_B, relative_trajectory
+
+REPO = Path(__file__).resolve().parents[1]
+RUN = REPO / "scripts" / "run_trajectory.py"
+EXACT = 1e-12  # [m], [m/s]
+DURATION, DT = 1.0, 0.01
+#: (arm, path) pairs whose path leaves the arm's workspace: the line A->B is 0.556 m long,
+#: longer than these small arms can reach across (README, "Robots").
+OUT_OF_REACH = {("so100", "linear"), ("finger_edu", "linear")}
+#: Arms with fewer joints than the position task's 3 rows (the CLI refuses them).
+TOO_FEW_JOINTS = {"twodof"}
+ARM_NAMES = [name for name in ARMS if name not in TOO_FEW_JOINTS]
+
+
+@functools.cache
+def _robot(name: str):
+    return load_robot(name, geometry=False)
+
+
+def _run(robot, path: str, level: str, task: str = "position", objective="manipulability"):
+    trajectory = relative_trajectory(path, robot.ee_position(robot.nominal), DURATION)
+    config = TrackingConfig(task=task, level=level, dt=DT)
+    return track(robot, trajectory, config, make_objective(objective, robot, task))
+
+
+@pytest.mark.parametrize("level", ["velocity", "acceleration"])
+@pytest.mark.parametrize("path", ["linear", "curve"])
+@pytest.mark.parametrize("name", ARM_NAMES)
+def test_every_arm_tracks_the_paths_where_its_tool_is(name, path, level):
+    robot = _robot(name)
+    result = _run(robot, path, level)
+    s = result.summary()
+    h = result.history
+    # the path starts where the tool is, so the start needs no projection
+    np.testing.assert_allclose(h.x_desired[0], robot.ee_position(robot.nominal), atol=1e-15)
+    if (name, path) in OUT_OF_REACH:
+        assert s["status"] == "unreachable"
+        assert "out of reach" in s["message"]
+        assert 0 < len(h) < round(DURATION / DT) + 1
+        assert s["max_position_error_m"] <= EXACT  # exact as long as it ran
+        return
+    assert s["status"] == "ok", s["message"]
+    assert s["steps"] == round(DURATION / DT)
+    assert s["max_position_error_m"] <= EXACT
+    assert s["max_velocity_residual"] <= EXACT
+    if path == "linear":  # A->B's displacement, from the tool
+        np.testing.assert_allclose(h.x_desired[-1] - h.x_desired[0],
+                                   np.subtract(POINT_B, POINT_A), atol=1e-12)
+    if path == "curve":
+        # at t_f / 2 the motion law (17) is half-way: the point opposite the start
+        centre = 0.5 * (h.x_desired[0] + h.x_desired[len(h) // 2])
+        radius = np.linalg.norm(h.x_desired - centre, axis=1)
+        np.testing.assert_allclose(radius, 0.15, rtol=0, atol=1e-12)
+        assert np.ptp(h.x_desired[:, 0]) < 1e-12  # in a plane x = const through the tool
+
+
+def test_the_catalogue_is_every_serial_arm_with_a_tool_frame():
+    # each entry's URDF exists and its tool frame is in it; the parametrized list above is
+    # the catalogue minus the arms with too few joints
+    for entry in ARMS.values():
+        assert (example_robot_data_dir() / entry.urdf).is_file()
+    assert set(ARM_NAMES) | TOO_FEW_JOINTS == set(ARMS)
+    assert {"panda", "ur3", "ur5", "ur10"} <= set(ARM_NAMES)
+
+
+def test_ur5_pose_task_has_no_null_space():
+    """6 joints, 6 rows: N = I - J^+ J = 0, so the manipulability term changes nothing."""
+    robot = _robot("ur5")
+    with_objective = _run(robot, "linear", "velocity", task="pose")
+    without = _run(robot, "linear", "velocity", task="pose", objective="none")
+    for result in (with_objective, without):
+        s = result.summary()
+        assert s["status"] == "ok", s["message"]
+        assert s["max_position_error_m"] <= EXACT
+        assert s["max_orientation_error_rad"] <= EXACT
+    np.testing.assert_allclose(with_objective.history.q, without.history.q, rtol=0, atol=1e-10)
+    # while the gradient of the manipulability |det J| itself is not zero (central
+    # differences), its null-space projection is
+    q0 = robot.nominal
+
+    def phi(q):
+        return abs(np.linalg.det(robot.jacobian(q, "pose")))
+
+    h = 1e-6
+    grad = np.array([(phi(q0 + h * e) - phi(q0 - h * e)) / (2 * h) for e in np.eye(6)])
+    assert np.linalg.norm(grad) > 1e-3
+    J = robot.jacobian(q0, "pose")
+    null = np.eye(6) - np.linalg.pinv(J) @ J
+    assert np.linalg.norm(null @ grad) < 1e-12
+
+
+# ------------------------------------------------------------ through the command line
+def _cli(*args, cwd):
+    return subprocess.run([sys.executable, str(RUN), *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+def test_cli_humanoid_arm_tracks_the_line_with_its_locked_joints(tmp_path):
+    urdf = example_robot_data_dir() / "talos_data" / "robots" / "talos_reduced.urdf"
+    q0 = ",".join(map(str, ARMS["talos_left"].q0))
+    out = tmp_path / "talos"
+    proc = _cli("--robot", urdf, "--base", "torso_2_link", "--ee", "wrist_left_ft_tool_link",
+                "--lock", "arm_right_4_joint=-1.2", "--lock", "torso_1_joint=0.3",
+                "--q0", q0, "--relative", "--duration", DURATION, "--dt", DT,
+                "--no-html", "--no-plots", "--out", out, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok" and s["max_position_error_m"] <= EXACT
+    assert s["joints"] == [f"arm_left_{i}_joint" for i in range(1, 8)]
+    assert s["base_frame"] == "torso_2_link" and s["relative"] is True
+    assert s["locked_joints"]["arm_right_4_joint"] == -1.2
+    assert s["locked_joints"]["torso_1_joint"] == 0.3
+    # the recorded arm motion, put back into the full humanoid with the locked joints where
+    # they were put, moves the tool along the recorded positions (in the torso's frame)
+    rows = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
+    model = pin.buildModelFromUrdf(str(urdf))
+    data = model.createData()
+    for row in rows[::25]:
+        q = pin.neutral(model)
+        for name, value in s["locked_joints"].items():
+            q[model.joints[model.getJointId(name)].idx_q] = value
+        for k, name in enumerate(s["joints"]):
+            q[model.joints[model.getJointId(name)].idx_q] = row[1 + k]
+        pin.framesForwardKinematics(model, data, q)
+        torso = data.oMf[model.getFrameId("torso_2_link")]
+        tool = data.oMf[model.getFrameId("wrist_left_ft_tool_link")]
+        np.testing.assert_allclose((torso.inverse() * tool).translation, row[15:18],
+                                   atol=1e-12)
+    x0 = rows[0, 15:18]
+    np.testing.assert_allclose(rows[-1, 18:21] - x0, np.subtract(POINT_B, POINT_A), atol=1e-12)
+
+
+def _scene_commands(html: str) -> list[dict]:
+    blobs = re.findall(r'projikCommand\("([A-Za-z0-9+/=]*)"\)', html)
+    blobs += re.findall(r'data:application/octet-binary;base64,([A-Za-z0-9+/=]*)"', html)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+def test_cli_runs_a_urdf_whose_meshes_are_missing(tmp_path):
+    source = example_robot_data_dir() / "ur_description" / "urdf" / "ur5_robot.urdf"
+    urdf = tmp_path / "ur5_without_meshes.urdf"
+    urdf.write_text(source.read_text().replace("package://example-robot-data/",
+                                               "package://missing_pkg/"))
+    q0 = ",".join(map(str, ARMS["ur5"].q0))
+    out = tmp_path / "run"
+    proc = _cli("--robot", urdf, "--ee", "tool0", "--q0", q0, "--relative", "--traj", "curve",
+                "--duration", DURATION, "--dt", DT, "--no-plots", "--out", out, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("warning: "), proc.stderr
+    assert "package://missing_pkg/robots/ur_description/meshes/ur5/visual/base.dae" in lines[0]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "ok" and s["max_position_error_m"] <= EXACT
+    # the page draws the arm as capsules and spheres, one set per joint, and animates them
+    commands = _scene_commands((out / "animation.html").read_text())
+    drawn = {c["path"] for c in commands if c.get("type") == "set_object"
+             and "projik_stick" in c.get("path", "")}
+    joints = {re.search(r"projik_stick_(.*)_\d+$", p)[1] for p in drawn}
+    assert joints == {"shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint",
+                      "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"}
+    animated = [c for c in commands if c.get("type") == "set_animation"]
+    assert animated and any("projik_stick" in json.dumps(c, default=str) for c in animated)
