@@ -648,11 +648,13 @@ def load_robot(spec: str, ee: str | None = None, *, base: str | None = None,
         lock = {**dict(entry.locked), **locked}
         tool = ee if ee is not None else entry.tool
         start = base if base is not None else entry.base
+        robot = load_urdf(path, tool, base=start, package_dirs=package_dirs, locked=lock,
+                          q0=q0, name=entry.name, geometry=geometry)
+        # the entry's posture, unless the chain changed (other frames, a chain joint locked)
         if q0 is None and entry.q0 is not None and ee is None and base is None \
-                and not locked:
-            q0 = entry.q0
-        return load_urdf(path, tool, base=start, package_dirs=package_dirs, locked=lock,
-                         q0=q0, name=entry.name, geometry=geometry)
+                and len(entry.q0) == robot.dof:
+            robot.nominal = check_posture(robot.model, entry.q0, f"robot '{entry.name}'")
+        return robot
     path = Path(spec)
     if path.suffix == ".urdf":
         if ee is None:
