@@ -21,6 +21,7 @@ import pinocchio as pin
 import pytest
 import umsgpack
 
+from projik.errors import ProjikError
 from projik.loading import ARMS, example_robot_data_dir, load_robot
 from projik.objectives import make_objective
 from projik.tracking import TrackingConfig, track
@@ -187,3 +188,25 @@ def test_cli_runs_a_urdf_whose_meshes_are_missing(tmp_path):
                       "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"}
     animated = [c for c in commands if c.get("type") == "set_animation"]
     assert animated and any("projik_stick" in json.dumps(c, default=str) for c in animated)
+
+
+def test_relative_paths_start_at_the_given_point():
+    origin = np.array([0.1, -0.4, 0.7])
+    line = relative_trajectory("linear", origin, 2.0)
+    np.testing.assert_allclose(line.sample(0.0)[0], origin, atol=1e-15)
+    np.testing.assert_allclose(line.sample(2.0)[0], origin + np.subtract(POINT_B, POINT_A),
+                               atol=1e-15)
+    circle = relative_trajectory("curve", origin, 2.0, radius=0.1)
+    t = np.linspace(0.0, 2.0, 41)
+    x, xdot, _ = circle.sample_many(t)
+    np.testing.assert_allclose(x[0], origin, atol=1e-15)
+    np.testing.assert_allclose(x[-1], origin, atol=1e-15)  # once around
+    # the plane x = origin_x, radius 0.1 m around a centre 0.1 m above the start (+z)
+    np.testing.assert_allclose(x[:, 0], origin[0], atol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(x - (origin + [0.0, 0.0, 0.1]), axis=1), 0.1,
+                               atol=1e-15)
+    h = 1e-6  # the velocity is the derivative of the position
+    fd = (circle.sample(0.7 + h)[0] - circle.sample(0.7 - h)[0]) / (2 * h)
+    np.testing.assert_allclose(circle.sample(0.7)[1], fd, atol=1e-8)
+    with pytest.raises(ProjikError, match="linear and curve"):
+        relative_trajectory("spiral", origin)
