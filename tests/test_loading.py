@@ -378,3 +378,30 @@ def test_cli_input_errors_are_one_line(argv, fragment, capsys, tmp_path):
     err = capsys.readouterr().err
     assert code == 2
     assert len(err.splitlines()) == 1 and err.startswith("error: ") and fragment in err, err
+
+
+def test_package_dir_flag_finds_the_meshes(tmp_path, capsys):
+    meshless_urdf = tmp_path / "ur5.urdf"
+    meshless_urdf.write_text(UR5.read_text().replace("package://example-robot-data/",
+                                                     "package://missing_pkg/"))
+    # a folder holding a package named like the URDF's (a link to example-robot-data's)
+    folder = tmp_path / "ws"
+    folder.mkdir()
+    (folder / "missing_pkg").symlink_to(ROBOTS.parent, target_is_directory=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MissingMeshWarning)  # no warning at all
+        robot = load_robot(str(meshless_urdf), "tool0", package_dirs=[folder])
+    assert robot.visual_model.ngeoms == load_robot("ur5").visual_model.ngeoms
+    assert not [g for g in robot.visual_model.geometryObjects
+                if g.name.startswith("projik_stick")]
+    # the same through the command line: --package-dir silences the warning
+    argv = ["--robot", str(meshless_urdf), "--ee", "tool0", "--q0",
+            ",".join(map(str, ARMS["ur5"].q0)), "--relative", "--duration", "0.2",
+            "--dt", "0.01", "--obstacle", "0,0,3,0.1", "--no-html", "--no-plots",
+            "--out", str(tmp_path / "out")]
+    assert cli.main(argv) == 0
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1
+    assert err.startswith("warning: ") and "package://missing_pkg/" in err
+    assert cli.main([*argv, "--package-dir", str(folder)]) == 0
+    assert capsys.readouterr().err == ""

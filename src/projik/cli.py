@@ -131,8 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "projection) and write trajectory.csv, summary.json, figures and an "
                     "offline Meshcat animation.")
     p.add_argument("--traj", choices=TRAJECTORIES, default="linear",
-                   help="desired path: the paper's straight line A->B, or the circle of "
-                        "NOTES.md (default: linear)")
+                   help="desired path: the paper's straight line A->B, or a circle of radius "
+                        "0.15 m in the plane x = 0.52 m (default: linear)")
     p.add_argument("--robot", default="cobot7",
                    help="cobot7, a bundled arm (panda, ur5, ...), a robot file (.toml) or "
                         "URDF (.urdf); 'list' prints the bundled names and exits "
