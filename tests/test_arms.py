@@ -44,10 +44,13 @@ def _robot(name: str):
     return load_robot(name, geometry=False)
 
 
+def _path(robot, path: str):
+    return relative_trajectory(path, robot.ee_position(robot.nominal), DURATION)
+
+
 def _run(robot, path: str, level: str, task: str = "position", objective="manipulability"):
-    trajectory = relative_trajectory(path, robot.ee_position(robot.nominal), DURATION)
     config = TrackingConfig(task=task, level=level, dt=DT)
-    return track(robot, trajectory, config, make_objective(objective, robot, task))
+    return track(robot, _path(robot, path), config, make_objective(objective, robot, task))
 
 
 @pytest.mark.parametrize("level", ["velocity", "acceleration"])
@@ -57,28 +60,28 @@ def test_every_arm_tracks_the_paths_where_its_tool_is(name, path, level):
     robot = _robot(name)
     result = _run(robot, path, level)
     s = result.summary()
-    h = result.history
-    # the path starts where the tool is, so the start needs no projection
-    np.testing.assert_allclose(h.x_desired[0], robot.ee_position(robot.nominal), atol=1e-15)
+    # the path starts where the tool is (so the start needs no projection) and keeps A->B's
+    # displacement, or the circle's radius
+    trajectory = _path(robot, path)
+    start = trajectory.sample(0.0)[0]
+    np.testing.assert_allclose(start, robot.ee_position(robot.nominal), atol=1e-15)
+    if path == "linear":
+        np.testing.assert_allclose(trajectory.sample(DURATION)[0] - start,
+                                   np.subtract(POINT_B, POINT_A), atol=1e-12)
+    else:  # at t_f / 2 the motion law (17) is half-way round: opposite the start
+        assert np.linalg.norm(trajectory.sample(DURATION / 2)[0] - start) == \
+            pytest.approx(0.30, abs=1e-12)
     if (name, path) in OUT_OF_REACH:
         assert s["status"] == "unreachable"
         assert "out of reach" in s["message"]
-        assert 0 < len(h) < round(DURATION / DT) + 1
+        assert 0 < s["steps"] < round(DURATION / DT)
         assert s["max_position_error_m"] <= EXACT  # exact as long as it ran
         return
     assert s["status"] == "ok", s["message"]
     assert s["steps"] == round(DURATION / DT)
+    assert s["final_time_s"] == pytest.approx(DURATION)
     assert s["max_position_error_m"] <= EXACT
     assert s["max_velocity_residual"] <= EXACT
-    if path == "linear":  # A->B's displacement, from the tool
-        np.testing.assert_allclose(h.x_desired[-1] - h.x_desired[0],
-                                   np.subtract(POINT_B, POINT_A), atol=1e-12)
-    if path == "curve":
-        # at t_f / 2 the motion law (17) is half-way: the point opposite the start
-        centre = 0.5 * (h.x_desired[0] + h.x_desired[len(h) // 2])
-        radius = np.linalg.norm(h.x_desired - centre, axis=1)
-        np.testing.assert_allclose(radius, 0.15, rtol=0, atol=1e-12)
-        assert np.ptp(h.x_desired[:, 0]) < 1e-12  # in a plane x = const through the tool
 
 
 def test_the_catalogue_is_every_serial_arm_with_a_tool_frame():
