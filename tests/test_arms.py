@@ -32,8 +32,13 @@ RUN = REPO / "scripts" / "run_trajectory.py"
 EXACT = 1e-12  # [m], [m/s]
 DURATION, DT = 1.0, 0.01
 #: (arm, path) pairs whose path leaves the arm's workspace: the line A->B is 0.556 m long,
-#: longer than these small arms can reach across (README, "Robots").
+#: longer than these small arms can reach across (README, "Robots"). The run stops where it
+#: leaves: ``unreachable``, or ``joint_limit`` when the tracker holds the joint ranges and a
+#: joint meets its limit first.
 OUT_OF_REACH = {("so100", "linear"), ("finger_edu", "linear")}
+#: (arm, path) pairs on which a joint has to go beyond its range: the manipulability
+#: objective takes it there (a tracker that holds the ranges stops with ``joint_limit``).
+LEAVES_RANGE = {("finger_edu", "curve"), ("talos_arm", "curve")}
 #: Arms with fewer joints than the position task's 3 rows (the CLI refuses them).
 TOO_FEW_JOINTS = {"twodof"}
 ARM_NAMES = [name for name in ARMS if name not in TOO_FEW_JOINTS]
@@ -72,10 +77,18 @@ def test_every_arm_tracks_the_paths_where_its_tool_is(name, path, level):
         assert np.linalg.norm(trajectory.sample(DURATION / 2)[0] - start) == \
             pytest.approx(0.30, abs=1e-12)
     if (name, path) in OUT_OF_REACH:
-        assert s["status"] == "unreachable"
-        assert "out of reach" in s["message"]
+        assert s["status"] in ("unreachable", "joint_limit")
+        assert ("out of reach" if s["status"] == "unreachable" else "limit") in s["message"]
         assert 0 < s["steps"] < round(DURATION / DT)
         assert s["max_position_error_m"] <= EXACT  # exact as long as it ran
+        return
+    if (name, path) in LEAVES_RANGE:
+        if s["status"] == "joint_limit":
+            assert "limit" in s["message"] and s["steps"] < round(DURATION / DT)
+        else:  # the joint passes its limit
+            assert s["status"] == "ok", s["message"]
+            assert s["min_joint_limit_margin_rad"] < 0.0
+        assert s["max_position_error_m"] <= EXACT
         return
     assert s["status"] == "ok", s["message"]
     assert s["steps"] == round(DURATION / DT)

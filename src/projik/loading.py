@@ -118,7 +118,7 @@ ARMS: dict[str, ArmEntry] = {e.name: e for e in (
              q0=(-0.7, 2.21, -1.19, -0.69, -0.17, 1.37),
              notes="Unitree Z1, 6 DOF; the gripper joint is locked"),
     ArmEntry("so100", "so_arm_description/urdf/so100.urdf", "base", "gripper",
-             q0=(-1.12, 2.78, -1.15, -0.24, -2.26),
+             q0=(1.03, 2.68, -1.3, -0.59, -1.32),
              notes="SO-ARM100, 5 DOF; the jaw is locked"),
     ArmEntry("so101", "so_arm_description/urdf/so101.urdf", "base_link", "gripper_frame_link",
              q0=(0.95, -0.95, 1.23, 0.48, -0.61),
