@@ -194,13 +194,14 @@ def make_trajectory(name: str, start=None, end=None, duration: float | None = No
 
 
 def relative_trajectory(name: str, origin, duration: float | None = None,
-                        radius: float | None = None) -> Trajectory:
+                        radius: float | None = None, **options) -> Trajectory:
     """The path ``name`` placed where the tool is: it starts at ``origin`` [m].
 
     ``linear``: the line keeps the paper's displacement :math:`B - A` [m] and runs from
     ``origin`` to ``origin + (B - A)``. ``curve``: the circle keeps its radius (default
     :data:`CURVE_RADIUS`) and its plane's orientation (normal +x), and is moved so that its
     start point is ``origin``. Both follow the motion law (17) over ``duration`` [s].
+    ``options`` go to the path's constructor as they are.
 
     Raises:
         InvalidParameter: for another path name or a bad origin, duration or radius.
@@ -209,11 +210,12 @@ def relative_trajectory(name: str, origin, duration: float | None = None,
     duration = DURATION if duration is None else duration
     if name == "linear":
         return LinearTrajectory(origin, origin + (np.array(POINT_B) - np.array(POINT_A)),
-                                duration)
+                                duration, **options)
     if name == "curve":
         circle = CircleTrajectory(np.zeros(3), CURVE_RADIUS if radius is None else radius,
                                   duration)
         start = circle.sample(0.0)[0]  # the start point of a circle centred at the origin
-        return CircleTrajectory(origin - start, circle.radius, duration, circle.phase)
+        return CircleTrajectory(origin - start, circle.radius, duration, circle.phase,
+                                **options)
     raise InvalidParameter(f"a path where the tool is (relative) is defined for linear and "
                            f"curve, not {name!r}")
