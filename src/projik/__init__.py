@@ -41,7 +41,8 @@ from .objectives import (
     Sphere,
     make_objective,
 )
-from .robot import KinematicState, Robot, load_robot
+from .loading import list_robots, load_robot
+from .robot import KinematicState, Robot
 from .step import ProjectedIK, StepResult, TrackingConfig
 from .targets import Path, Target
 from .tracking import Tracker, TrackingHistory, TrackingResult, track
@@ -87,6 +88,7 @@ __all__ = [
     "WaypointPath",
     "WeightedPseudoInverse",
     "acceleration_law",
+    "list_robots",
     "load_description",
     "load_robot",
     "load_waypoints",

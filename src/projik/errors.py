@@ -57,7 +57,7 @@ class FrameNotFound(ProjikError):
     def __init__(self, frame: str, available: list[str], source: str = "model"):
         self.frame = frame
         self.available = list(available)
-        shown = ", ".join(self.available[:40]) + (" ..." if len(self.available) > 40 else "")
+        shown = ", ".join(self.available[:120]) + (" ..." if len(self.available) > 120 else "")
         super().__init__(f"frame '{frame}' not found in {source}; available frames: {shown}")
 
 
@@ -121,3 +121,13 @@ class JointLimitError(StepError):
                  joint: str | None = None):
         self.joint = joint
         super().__init__(message, time, result)
+
+
+class ProjikWarning(UserWarning):
+    """Root of the warnings projik issues (the command line prints each as one
+    ``warning: ...`` line)."""
+
+
+class MissingMeshWarning(ProjikWarning):
+    """A mesh of a robot description cannot be found: the kinematic and dynamic model loads
+    without it, and the viewer draws simple shapes instead."""

@@ -122,7 +122,8 @@ class JointLimitDistance(Objective):
     def __init__(self, lower, upper, weights=None):
         lower, upper = np.asarray(lower, float), np.asarray(upper, float)
         finite = np.isfinite(lower) & np.isfinite(upper) & (upper > lower)
-        self.mean = np.where(finite, 0.5 * (lower + upper), 0.0)
+        with np.errstate(invalid="ignore"):  # -inf + inf for an unbounded joint
+            self.mean = np.where(finite, 0.5 * (lower + upper), 0.0)
         span = np.where(finite, upper - lower, 1.0)
         c = np.ones_like(lower) if weights is None else np.asarray(weights, float)
         if c.shape != lower.shape or np.any(c < 0) or not np.all(np.isfinite(c)):
@@ -186,6 +187,10 @@ class ObstacleScene:
         self.spheres = list(spheres)
         gm = robot.collision_model.copy()
         robot_ids = [i for i, g in enumerate(gm.geometryObjects) if g.parentJoint != 0]
+        if not robot_ids and self.spheres:
+            raise InvalidParameter(f"robot '{robot.name}' has no collision geometry on its "
+                                   "moving links (missing meshes, or loaded without "
+                                   "geometry): the obstacle distance (12) cannot be computed")
         self.obstacle_ids = []
         for k, s in enumerate(self.spheres):
             obj = pin.GeometryObject(f"obstacle_{k}", 0, 0,
