@@ -136,13 +136,24 @@ def test_joints_figure_marks_the_limits(cobot7, runs):
     result = runs[0]
     fig = joints_figure(cobot7, result, title=TITLE)
     axes = [ax for ax in fig.axes if ax.axison]
-    assert len(axes) == cobot7.dof
-    for i, ax in enumerate(axes):
+    assert len(axes) == cobot7.dof + 1  # the joints, then their velocities
+    for i, ax in enumerate(axes[:-1]):
         q_line, *limits = ax.get_lines()
         np.testing.assert_array_equal(q_line.get_ydata(), result.history.q[:, i])
         levels = sorted(line.get_ydata()[0] for line in limits)
         np.testing.assert_allclose(levels, [cobot7.lower[i], cobot7.upper[i]])
         assert "[rad]" in ax.get_ylabel()
+    # the velocity panel: one curve per joint, then its +-limit lines in the same colour
+    lines = axes[-1].get_lines()
+    curves = [line for line in lines if len(line.get_xdata()) == len(result.history.t)
+              and line.get_linestyle() == "-"]
+    assert len(curves) == cobot7.dof
+    for i, curve in enumerate(curves):
+        np.testing.assert_array_equal(curve.get_ydata(), result.history.qdot[:, i])
+        levels = sorted(line.get_ydata()[0] for line in lines
+                        if line.get_linestyle() == "--" and line.get_color() == curve.get_color())
+        np.testing.assert_allclose(levels, [-cobot7.velocity_limit[i], cobot7.velocity_limit[i]])
+    assert "[rad/s]" in axes[-1].get_ylabel()
 
 
 def test_objective_figure_labels_and_clearance(runs):

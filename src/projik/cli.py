@@ -16,7 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ProjikError
+from .limits import limit_warnings
 from .objectives import OBJECTIVES, Sphere, make_objective
+from .preflight import check_steps, preflight
 from .results import write_results
 from .robot import load_robot
 from .tracking import LEVELS, PROJECTIONS, Tracker, TrackingConfig, TrackingResult
@@ -135,6 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "uses the default scene of the linear path")
     p.add_argument("--tol", type=_positive, default=1e-13,
                    help="coordinate-projection tolerance [m] (default: 1e-13)")
+    p.add_argument("--retime", action="store_true",
+                   help="track the path once, give it the fastest timing that keeps every "
+                        "joint within its velocity limits (toppra), and track that")
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default: results/<traj>/)")
     p.add_argument("--no-plots", action="store_true", help="do not write the PNG figures")
@@ -157,6 +162,14 @@ def _table(summary: dict) -> str:
         ("objective / projection", f"{summary['objective']} / {summary['projection']}"),
         ("steps (dt)", f"{summary['steps']} ({summary['dt']:g} s)"),
         ("status", summary["status"]),
+    ]
+    if summary.get("stop_reason"):
+        rows.append(("stopped", f"{summary['stop_reason']} at t = "
+                                f"{fmt(summary.get('stop_time_s'), '.4f')} s"))
+    if summary.get("retimed_duration_s") is not None:
+        rows.append(("duration [s], retimed", f"{summary['retimed_duration_s']:.4f} (path: "
+                                              f"{summary['original_duration_s']:g})"))
+    rows += [
         ("max |e| [m]", fmt(summary["max_position_error_m"], ".3e")),
         ("rms |e| [m]", fmt(summary["rms_position_error_m"], ".3e")),
     ]
@@ -166,8 +179,13 @@ def _table(summary: dict) -> str:
     rows += [
         ("max |J qdot - xdot_d| [m/s]", fmt(summary["max_velocity_residual"], ".3e")),
         ("min manipulability", fmt(summary["min_manipulability"], ".4f")),
-        ("min joint-limit margin [rad]", fmt(summary["min_joint_limit_margin_rad"], ".4f")),
-        ("min obstacle clearance [m]", fmt(summary["min_obstacle_clearance_m"], ".4f")),
+        ("min joint-limit margin [rad]", _flag(fmt(summary["min_joint_limit_margin_rad"], ".4f"),
+                                               _below(summary["min_joint_limit_margin_rad"]),
+                                               "outside the range")),
+        ("max |qdot| / velocity limit", _velocity_cell(summary)),
+        ("min obstacle clearance [m]", _flag(fmt(summary["min_obstacle_clearance_m"], ".4f"),
+                                             _below(summary["min_obstacle_clearance_m"]),
+                                             "inside an obstacle")),
         ("max projection iterations", summary["max_projection_iterations"]),
     ]
     if "unprojected_max_position_error_m" in summary:
@@ -177,6 +195,24 @@ def _table(summary: dict) -> str:
              ("cost per step [us]", fmt(summary["us_per_step"], ".1f"))]
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
+
+
+def _below(value, level=0.0) -> bool:
+    return value is not None and value < level
+
+
+def _flag(text: str, flagged: bool, what: str) -> str:
+    """A table cell with a trailing ``<-- what`` marker when ``flagged``."""
+    return f"{text}  <-- {what}" if flagged else text
+
+
+def _velocity_cell(summary: dict) -> str:
+    ratio = summary.get("max_joint_velocity_ratio")
+    if ratio is None:
+        return "- (no velocity limits)" if "max_joint_velocity_ratio" in summary else "-"
+    where = (f"{ratio:.3f} ({summary['velocity_limit_joint']}, t = "
+             f"{summary['velocity_limit_time_s']:.3f} s)")
+    return _flag(where, ratio > 1.0, "above the limit")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -196,25 +232,53 @@ def run(args: argparse.Namespace) -> int:
                             dt=args.dt, tol=args.tol)
     objective = make_objective(args.objective, robot, args.task, obstacles)
     out = args.out if args.out is not None else Path("results") / args.traj
-    out.mkdir(parents=True, exist_ok=True)
+    with_baseline = config.projection != "none" and not args.no_plots
+    # refuse what cannot succeed before anything is computed or written
+    checked = preflight(robot, trajectory, dt=args.dt, tol=args.tol, task=args.task,
+                        obstacles=obstacles, out=out, runs=2 if with_baseline else 1)
+    for line in checked.warnings:
+        sys.stderr.write(line + "\n")
 
-    result = Tracker(robot, trajectory, config, objective, obstacles).run()
     meta = {"robot": robot.name, "traj": trajectory.name}
+    if args.retime:
+        trajectory, result = _retimed(args, robot, trajectory, config, obstacles, with_baseline)
+        meta.update(original_duration_s=trajectory.original_duration,
+                    retimed_duration_s=trajectory.duration)
+    else:
+        result = Tracker(robot, trajectory, config, objective, obstacles).run()
     baseline: TrackingResult | None = None
-    if config.projection != "none" and not args.no_plots:
+    if with_baseline:
         # the same run without projection, for the error figure and the summary
         base_cfg = TrackingConfig(**{**config.__dict__, "projection": "none"})
         base_obj = make_objective(args.objective, robot, args.task, obstacles)
         baseline = Tracker(robot, trajectory, base_cfg, base_obj, obstacles).run()
-    summary = write_results(out, result, meta, robot.joint_names, baseline)
+    summary = write_results(out, result, meta, robot.joint_names, baseline, robot=robot,
+                            obstacles=obstacles, duration=trajectory.duration)
     print(f"projik: {robot.name}, {trajectory.name} path, {len(result.history)} samples "
           f"-> {out}/")
     print(_table(summary))
+    for line in limit_warnings(summary):
+        sys.stderr.write(line + "\n")
     _write_visuals(args, robot, trajectory, result, baseline, obstacles, out, summary)
-    if result.status == "unreachable":
+    if summary.get("stop_reason") is not None:
         sys.stderr.write(f"error: {result.message} (history so far in {out}/trajectory.csv)\n")
         return 1
     return 0
+
+
+def _retimed(args, robot, trajectory, config, obstacles, with_baseline):
+    """``--retime``: the geometric pass, toppra's timing, and the tracked retimed run."""
+    from .retiming import retime_and_track
+
+    rows = 3 if args.task == "position" else 6
+
+    def track_path(path):
+        check_steps(path.duration, args.dt, robot.dof, rows, 3 if with_baseline else 2)
+        objective = make_objective(args.objective, robot, args.task, obstacles)
+        return Tracker(robot, path, config, objective, obstacles).run()
+
+    run = retime_and_track(robot, trajectory, track_path)
+    return run.path, run.result
 
 
 def _write_visuals(args, robot, trajectory, result, baseline, obstacles, out, summary):
@@ -258,6 +322,9 @@ def main(argv=None) -> int:
         return run(args)
     except ProjikError as exc:
         sys.stderr.write(f"error: {exc}\n")
+        return 2
+    except OSError as exc:  # e.g. the disk filled up while writing the results
+        sys.stderr.write(f"error: cannot write the results: {exc}\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write("error: interrupted\n")

@@ -55,3 +55,13 @@ class ProjectionError(ProjikError):
     def __init__(self, message: str, result=None):
         self.result = result
         super().__init__(message)
+
+
+class PreflightError(ProjikError):
+    """A run refused before it starts: a tolerance float64 cannot reach, more steps than
+    memory can record, an output folder that cannot be created."""
+
+
+class RetimingError(ProjikError):
+    """A path cannot be retimed: no velocity limits, a geometric pass that stopped early,
+    or no feasible time-optimal parameterization."""

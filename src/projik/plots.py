@@ -7,7 +7,8 @@
   end-effector trace and the obstacle spheres (Fig. 3a/4a);
 - ``error.png``: :math:`|e_1|, |e_2|, |e_3|` and :math:`\\lVert e\\rVert` [m] against time on a
   log scale, and the same run without projection when given (Fig. 3b/4b);
-- ``joints.png``: :math:`q_1 \\dots q_n` [rad] against time with the joint limits (Fig. 3c/4c);
+- ``joints.png``: :math:`q_1 \\dots q_n` [rad] against time with the joint limits (Fig. 3c/4c),
+  and a last panel of the joint velocities [rad/s] with their limits :math:`\\pm\\dot q_{i,\\max}`;
 - ``objective.png``: the null-space objective :math:`\\phi(q)` against time, and the obstacle
   clearance [m] when there are obstacles.
 
@@ -206,17 +207,21 @@ def error_figure(result: TrackingResult, baseline: TrackingResult | None = None,
 
 # --------------------------------------------------------------------------- joints
 def joints_figure(robot: Robot, result: TrackingResult, *, title: str = "") -> Figure:
-    """Joint positions against time with the joint limits (paper Fig. 3c/4c)."""
+    """Joint positions against time with the joint limits (paper Fig. 3c/4c), and the
+    joint velocities with their velocity limits in the panel after the last joint."""
     h = result.history
     n = robot.dof
     cols = 2 if n > 1 else 1
-    rows = math.ceil(n / cols)
+    rows = math.ceil((n + 1) / cols)
     fig = _new_figure(FIGSIZE_TALL)
     axes = np.atleast_1d(fig.subplots(rows, cols, sharex=True, squeeze=False)).ravel()
     lower, upper = robot.lower, robot.upper
     marker = "o" if len(h) == 1 else None
     for i, ax in enumerate(axes):
-        if i >= n:
+        if i == n:
+            velocity_panel(ax, robot, result)
+            continue
+        if i > n:
             ax.set_axis_off()
             continue
         ax.plot(h.t, h.q[:, i], color="tab:blue", lw=1.2, marker=marker, label="$q_i$")
@@ -241,6 +246,31 @@ def joints_figure(robot: Robot, result: TrackingResult, *, title: str = "") -> F
         ax.set_xlabel("time [s]")
     fig.suptitle((title + "\n" if title else "") + "Joint positions and limits")
     return fig
+
+
+def velocity_panel(ax, robot: Robot, result: TrackingResult) -> None:
+    """Joint velocities [rad/s] against time, one colour per joint, each with its velocity
+    limits :math:`\\pm\\dot q_{i,\\max}` dashed in the same colour (joints without a limit
+    draw none)."""
+    from .limits import velocity_limits
+
+    h = result.history
+    limits = velocity_limits(robot)
+    colours = matplotlib.colormaps["tab10"]
+    marker = "o" if len(h) == 1 else None
+    for i, name in enumerate(robot.joint_names):
+        colour = colours(i % 10)
+        label = f"{name}" + (f" (±{limits[i]:.2f})" if np.isfinite(limits[i]) else "")
+        ax.plot(h.t, h.qdot[:, i], color=colour, lw=1.0, marker=marker, label=label)
+        if np.isfinite(limits[i]):
+            for sign in (1.0, -1.0):
+                ax.axhline(sign * limits[i], color=colour, ls="--", lw=0.8)
+    ax.set_ylabel(r"$\dot q_i$ [rad/s]")
+    ax.set_title("joint velocities and limits", fontsize="small")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="xx-small", ncols=2, loc="best")
+    if len(h) == 0:
+        _no_samples(ax)
 
 
 # ------------------------------------------------------------------------ objective
@@ -329,5 +359,5 @@ def write_figures(robot: Robot, result: TrackingResult, out_dir: str | Path, *,
 
 
 __all__ = ["write_figures", "error_plot_data", "configuration_figure", "error_figure",
-           "joints_figure", "objective_figure", "arm_points", "instant_indices",
+           "joints_figure", "velocity_panel", "objective_figure", "arm_points", "instant_indices",
            "objective_label", "ERROR_FLOOR", "FIGURES"]

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .limits import limit_summary
 from .tracking import TrackingResult
 
 
@@ -54,7 +55,8 @@ def _json_ready(value):
 
 
 def write_results(out: Path, result: TrackingResult, meta: dict, joint_names: list[str],
-                  baseline: TrackingResult | None = None) -> dict:
+                  baseline: TrackingResult | None = None, *, robot=None, obstacles=None,
+                  duration: float | None = None) -> dict:
     """Write ``trajectory.csv`` and ``summary.json`` into ``out``; return the summary.
 
     Args:
@@ -63,10 +65,16 @@ def write_results(out: Path, result: TrackingResult, meta: dict, joint_names: li
         meta: ``robot`` and ``traj`` names (and anything else to record).
         joint_names: Names of the joints, in order.
         baseline: The same run without projection; its max error joins the summary.
+        robot: The robot of the run: its limits give the fields of
+            :func:`~projik.limits.limit_summary` (velocity ratio, range crossings,
+            collision, ``stop_reason``). obstacles: The obstacle spheres, for the
+            collision. duration: The path's duration [s], to tell a finished run.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary = {**meta, **result.summary(), "joints": list(joint_names)}
+    if robot is not None:
+        summary.update(limit_summary(result, robot, obstacles, duration))
     if baseline is not None:
         b = baseline.summary()
         summary["unprojected_max_position_error_m"] = b["max_position_error_m"]

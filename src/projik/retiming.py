@@ -1,0 +1,347 @@
+"""Retiming: the same geometric path, with the fastest timing that keeps the joint speeds
+within their limits (time-optimal path parameterization by toppra).
+
+A path :math:`x(\\tau)` is given with its own time :math:`\\tau \\in [0, T]` (e.g. the motion
+law (17) on a line). A tracked run of it (the *geometric pass*) gives the joint path
+:math:`q(\\tau)`. toppra (reachability analysis, Pham and Pham 2018) then finds the fastest
+:math:`\\tau(t)` with
+
+.. math:: |q_i'(\\tau)\\,\\dot\\tau| \\le m\\,\\dot q_{i,\\max}, \\qquad
+          |q_i''(\\tau)\\,\\dot\\tau^2 + q_i'(\\tau)\\,\\ddot\\tau| \\le m\\,\\ddot q_{i,\\max}
+
+(the second only where the robot gives acceleration limits; the bundled robot files give
+none), where :math:`m < 1` is a safety margin (:data:`VELOCITY_MARGIN`): toppra checks the
+constraints at its grid points only, and the tracked run of the retimed path adds the
+null-space motion of the objective, which the geometric pass ran at the old timing.
+
+:class:`RetimedPath` wraps the original path as a time warp:
+:math:`x(\\tau(t))`, velocity :math:`\\dot x(\\tau)\\dot\\tau`, acceleration
+:math:`\\ddot x(\\tau)\\dot\\tau^2 + \\dot x(\\tau)\\ddot\\tau`, and the same for the angular
+parts (:math:`\\omega\\dot\\tau`, :math:`\\alpha\\dot\\tau^2 + \\omega\\ddot\\tau`). It answers
+both the :class:`~projik.trajectories.Trajectory` interface (``sample``, ``sample_many``,
+``points``, ``duration``) and the :class:`~projik.targets.Path` protocol (``target``,
+``targets``).
+
+The rest-to-rest ends. Law (17) starts and stops at rest, so :math:`q'(\\tau) = 0` at both
+ends and the velocity bound :math:`m\\dot q_{\\max}/|q'(\\tau)|` on :math:`\\dot\\tau` grows
+without limit there: with velocity limits alone the "time-optimal" warp would cross the
+slow ends of the law in no time and with unbounded :math:`\\ddot\\tau`. projik caps the
+path speed at :math:`\\dot\\tau \\le` ``max_path_speed`` (default :data:`MAX_PATH_SPEED`,
+ten times the original), as a velocity limit of a virtual joint :math:`q_{n+1} = \\tau`
+handed to toppra with the others, and starts and ends the warp at that cap. Because
+:math:`q'` vanishes at the ends, the retimed motion still starts and ends at rest
+(:math:`\\dot x = \\dot x(\\tau)\\dot\\tau = 0`), and :math:`\\dot\\tau` stays continuous.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import RetimingError
+from .limits import velocity_limits, velocity_report
+from .targets import Target, sample_targets
+from .trajectories import Trajectory
+
+#: Fraction of each limit toppra is given (toppra checks the constraints at its grid
+#: points; the tracked run adds the objective's null-space motion).
+VELOCITY_MARGIN = 0.97
+#: The margins tried in turn by :func:`retime_and_track` until the tracked run keeps
+#: every joint within its velocity limit.
+MARGINS = (0.97, 0.9, 0.8, 0.65, 0.5)
+#: Largest path speed :math:`\\dot\\tau` of the warp (the original timing is 1).
+MAX_PATH_SPEED = 10.0
+#: Grid points of the parameterization at most.
+GRID_POINTS = 2001
+#: Slack on the velocity ratio of the verified run (float noise of the ratio itself).
+RATIO_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class TimeWarp:
+    """:math:`\\tau(t)`: piecewise quadratic in ``t`` (toppra's constant path acceleration
+    on each grid interval), so :math:`\\dot\\tau` is continuous and :math:`\\ddot\\tau`
+    piecewise constant.
+
+    Attributes:
+        t: Knot times [s], (K,). tau: Path times at the knots [s]. tau_dot: Path speed
+            :math:`\\dot\\tau` at the knots [-].
+    """
+
+    t: np.ndarray
+    tau: np.ndarray
+    tau_dot: np.ndarray
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    def __call__(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(tau, tau_dot, tau_ddot)`` at the times ``t`` [s] (clamped to the warp)."""
+        t = np.clip(np.asarray(t, dtype=float), 0.0, self.duration)
+        k = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 2)
+        h = np.diff(self.t)[k]
+        r = t - self.t[k]
+        v0, v1 = self.tau_dot[k], self.tau_dot[k + 1]
+        a = np.where(h > 0.0, (v1 - v0) / np.where(h > 0.0, h, 1.0), 0.0)
+        tau = self.tau[k] + v0 * r + 0.5 * a * r * r
+        return np.minimum(tau, self.tau[-1]), v0 + a * r, a
+
+
+def warp_from_parameterization(ss: np.ndarray, sd: np.ndarray) -> TimeWarp:
+    """The warp of a parameterization ``sd`` = :math:`\\dot s` at the grid ``ss``, with
+    :math:`\\dot s^2` linear in ``s`` on each interval (TOPP-RA's model): interval ``i``
+    takes :math:`2\\Delta s/(\\dot s_i + \\dot s_{i+1})`."""
+    ss = np.asarray(ss, float)
+    sd = np.maximum(np.asarray(sd, float), 0.0)
+    pair = sd[1:] + sd[:-1]
+    if np.any(pair <= 0.0):
+        raise RetimingError("the parameterization stops inside the path (zero path speed "
+                            "on a grid interval)")
+    t = np.concatenate(([0.0], np.cumsum(2.0 * np.diff(ss) / pair)))
+    return TimeWarp(t, ss, sd)
+
+
+class RetimedPath(Trajectory):
+    """A path run along a time warp :math:`\\tau(t)`: the same geometry, a new timing.
+
+    Args:
+        path: The original path (a :class:`~projik.trajectories.Trajectory`, or any
+            :class:`~projik.targets.Path` with ``target``).
+        warp: The :class:`TimeWarp` from the new time ``t`` [s] to the path's own time.
+
+    Attributes:
+        name: The original path's name. duration: The new duration [s].
+        original_duration: The original path's duration [s].
+    """
+
+    def __init__(self, path, warp: TimeWarp):
+        self.path = path
+        self.warp = warp
+        self.name = getattr(path, "name", "path")
+        self.duration = warp.duration
+        self.original_duration = float(path.duration)
+
+    def sample(self, t):
+        x, v, a = self.sample_many(np.array([float(t)]))
+        return x[0], v[0], a[0]
+
+    def sample_many(self, t):
+        """``(x_d, xdot_d, xddot_d)`` at the times ``t`` [s]: [m], [m/s], [m/s^2], (N, 3)."""
+        tau, td, tdd = self.warp(np.asarray(t, float).reshape(-1))
+        if hasattr(self.path, "sample_many"):
+            x, v, a = self.path.sample_many(tau)
+        else:
+            targets = sample_targets(self.path, tau)
+            x = np.array([g.position for g in targets]).reshape(-1, 3)
+            v = np.array([g.linear_velocity for g in targets]).reshape(-1, 3)
+            a = np.array([g.linear_acceleration for g in targets]).reshape(-1, 3)
+        x, v, a = np.asarray(x, float), np.asarray(v, float), np.asarray(a, float)
+        return x, v * td[:, None], a * (td * td)[:, None] + v * tdd[:, None]
+
+    def points(self, count: int = 200) -> np.ndarray:
+        return self.sample_many(np.linspace(0.0, self.duration, count))[0]
+
+    def targets(self, times) -> list[Target]:
+        """:meth:`target` at every time of ``times`` [s]."""
+        times = np.asarray(times, float).reshape(-1)
+        tau, td, tdd = self.warp(times)
+        if hasattr(self.path, "target"):
+            out = []
+            for g, d1, d2 in zip(sample_targets(self.path, tau), td, tdd, strict=True):
+                out.append(Target(g.position, g.rotation, g.velocity * d1,
+                                  g.acceleration * (d1 * d1) + g.velocity * d2))
+            return out
+        x, v, a = self.sample_many(times)
+        return [Target(xi, None, vi, ai) for xi, vi, ai in zip(x, v, a, strict=True)]
+
+    def target(self, t: float) -> Target:
+        """The :class:`~projik.targets.Target` at ``t`` [s]: position (and rotation) at
+        :math:`\\tau(t)`, twist times :math:`\\dot\\tau`, acceleration
+        :math:`a\\dot\\tau^2 + v\\ddot\\tau`."""
+        return self.targets([t])[0]
+
+
+def _acceleration_limits(robot, given):
+    if given is not None:
+        a = np.asarray(given, float).reshape(-1)
+    else:
+        a = getattr(robot, "acceleration_limit", None)
+        if a is None:
+            return None
+        a = np.asarray(a, float).reshape(-1)
+    if a.size != np.asarray(robot.lower).size:
+        raise RetimingError(f"acceleration limits must be {np.asarray(robot.lower).size} "
+                            f"numbers [rad/s^2], got {a.size}")
+    ok = np.isfinite(a) & (a > 0.0)
+    return np.where(ok, a, np.inf) if ok.any() else None
+
+
+def retime(robot, path, tau, q, *, margin: float = VELOCITY_MARGIN,
+           max_path_speed: float = MAX_PATH_SPEED, acceleration_limit=None,
+           grid_points: int = GRID_POINTS) -> RetimedPath:
+    """The time-optimal timing of a joint path :math:`q(\\tau)` under the velocity limits.
+
+    Args:
+        robot: Has ``velocity_limit`` [rad/s] (and optionally ``acceleration_limit``
+            [rad/s^2]) and ``lower``.
+        path: The original path, sampled by the geometric pass at its own times ``tau``.
+        tau: Path times of the samples [s], (N,), increasing, from 0 to the path's duration.
+        q: Joint positions at those times [rad], (N, n) (a tracked run's history).
+        margin: Fraction of every limit given to toppra, ``0 < margin <= 1``.
+        max_path_speed: Cap on :math:`\\dot\\tau` (see the module's note on the ends).
+        acceleration_limit: Joint acceleration limits [rad/s^2] (n,); default the robot's
+            ``acceleration_limit`` if it has one, else none.
+        grid_points: Grid points of the parameterization at most.
+
+    Returns:
+        The :class:`RetimedPath`.
+
+    Raises:
+        RetimingError: without velocity limits, for a bad joint path, or when toppra finds
+            no parameterization.
+    """
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint
+
+    if not (0.0 < margin <= 1.0):
+        raise RetimingError(f"margin must be in (0, 1], got {margin}")
+    if not (math.isfinite(max_path_speed) and max_path_speed > 0.0):
+        raise RetimingError(f"max_path_speed must be positive, got {max_path_speed}")
+    tau = np.asarray(tau, float).reshape(-1)
+    q = np.asarray(q, float)
+    vmax = velocity_limits(robot)
+    if not np.isfinite(vmax).any():
+        raise RetimingError("the robot gives no velocity limits: there is nothing to retime "
+                            "against")
+    if q.ndim != 2 or q.shape != (tau.size, vmax.size) or tau.size < 2:
+        raise RetimingError(f"the joint path must be ({tau.size}, {vmax.size}) with at least "
+                            f"2 samples, got {q.shape}")
+    if not (np.all(np.isfinite(q)) and np.all(np.diff(tau) > 0.0)):
+        raise RetimingError("the joint path has non-finite postures or non-increasing times")
+    span = float(tau[-1] - tau[0])
+    # the joint path, and the virtual joint q_{n+1} = tau that carries the path-speed cap
+    ends = _rest_ends(path, tau)
+    qa = np.column_stack((q, tau))
+    d_end = np.zeros(vmax.size + 1)
+    d_end[-1] = 1.0
+    bc = ((1, d_end), (1, d_end)) if ends else "not-a-knot"
+    spline = toppra.SplineInterpolator(tau, qa, bc_type=bc)
+    vlim = np.append(np.where(np.isfinite(vmax), margin * vmax, 1e12), max_path_speed)
+    constraints = [toppra.constraint.JointVelocityConstraint(vlim)]
+    amax = _acceleration_limits(robot, acceleration_limit)
+    if amax is not None:
+        alim = np.append(np.where(np.isfinite(amax), margin * amax, 1e12), 1e12)
+        constraints.append(toppra.constraint.JointAccelerationConstraint(alim))
+    count = int(min(max(grid_points, 2), tau.size if tau.size >= 50 else 50))
+    grid = np.linspace(tau[0], tau[-1], count)
+    grid[-1] = tau[-1]
+    logging.getLogger("toppra").setLevel(logging.ERROR)
+    sd = None
+    # start and end at the speed cap when the path rests there (q' = 0: the arm still
+    # starts at rest), else at rest; fall back to rest when the cap is not feasible
+    boundaries = (max_path_speed, 0.0) if ends else (0.0,)
+    for boundary in boundaries:
+        instance = toppra.algorithm.TOPPRA(constraints, spline, gridpoints=grid,
+                                           parametrizer="ParametrizeConstAccel")
+        try:
+            sd = instance.compute_parameterization(boundary, boundary)[1]
+        except Exception:  # noqa: BLE001  (toppra raises bare exceptions on infeasibility)
+            sd = None
+        if sd is not None and np.all(np.isfinite(sd)):
+            break
+        sd = None
+    if sd is None:
+        raise RetimingError(f"toppra found no feasible timing of the {span:.3g} s path "
+                            "under the joint limits")
+    return RetimedPath(path, warp_from_parameterization(grid, sd))
+
+
+def _rest_ends(path, tau) -> bool:
+    """Whether the path starts and ends at rest (zero velocity)."""
+    try:
+        if hasattr(path, "sample_many"):
+            v = np.asarray(path.sample_many(np.array([tau[0], tau[-1]]))[1], float)
+        else:
+            v = np.array([g.velocity for g in sample_targets(path, [tau[0], tau[-1]])])
+    except Exception:  # noqa: BLE001  (a path that cannot say is treated as moving)
+        return False
+    return bool(np.all(np.abs(v) < 1e-12))
+
+
+@dataclass
+class RetimedRun:
+    """The outcome of :func:`retime_and_track`.
+
+    Attributes:
+        geometric: The run of the original path (the joint path that was retimed).
+        path: The :class:`RetimedPath`. result: The tracked run of the retimed path.
+        margin: The margin that was kept. attempts: Margins tried, in order.
+        max_joint_velocity_ratio: Of ``result`` (``None`` without limits).
+    """
+
+    geometric: object
+    path: RetimedPath
+    result: object
+    margin: float
+    attempts: tuple[float, ...]
+    max_joint_velocity_ratio: float | None
+
+
+def retime_and_track(robot, path, track_path, *, margins=MARGINS,
+                     max_path_speed: float = MAX_PATH_SPEED, acceleration_limit=None,
+                     geometric=None) -> RetimedRun:
+    """Track once, retime the joint path, track the retimed path, and check it.
+
+    The tracked run of the retimed path is not exactly the retimed joint path: the null
+    space moves with the objective at the new timing. So the run is checked, and the path
+    is retimed again with the next, smaller margin of ``margins`` until every joint stays
+    within :math:`(1 + ` :data:`RATIO_TOLERANCE` :math:`)` times its velocity limit.
+
+    Args:
+        robot: The robot.
+        path: The original path (its own time is the parameter).
+        track_path: ``track_path(path) -> TrackingResult``: one tracked run (same
+            configuration, objective and obstacles each time).
+        margins: Margins to try, in order.
+        max_path_speed: See :func:`retime`.
+        acceleration_limit: See :func:`retime`.
+        geometric: The geometric pass if already run.
+
+    Raises:
+        RetimingError: when the geometric pass stopped early or no margin keeps the run
+            within its limits.
+    """
+    geometric = geometric if geometric is not None else track_path(path)
+    h = geometric.history
+    duration = float(path.duration)
+    if len(h) < 2 or float(h.t[-1]) < duration - 1e-9 * max(1.0, duration):
+        reached = float(h.t[-1]) if len(h) else 0.0
+        raise RetimingError(f"the geometric pass stopped at t = {reached:.4f} s of "
+                            f"{duration:g} s ({geometric.status}): only a path the arm can "
+                            "follow can be retimed")
+    tried = []
+    ratio = None
+    for m in margins:
+        tried.append(float(m))
+        retimed = retime(robot, path, h.t, h.q, margin=m, max_path_speed=max_path_speed,
+                         acceleration_limit=acceleration_limit)
+        result = track_path(retimed)
+        ratio = velocity_report(result.history.t, result.history.qdot,
+                                robot).max_joint_velocity_ratio
+        finished = len(result.history) and float(result.history.t[-1]) >= (
+            retimed.duration - 1e-9 * max(1.0, retimed.duration))
+        if finished and (ratio is None or ratio <= 1.0 + RATIO_TOLERANCE):
+            return RetimedRun(geometric, retimed, result, float(m), tuple(tried), ratio)
+    shown = "-" if ratio is None else f"{ratio:.3g}"
+    raise RetimingError(f"no retimed run stayed within the velocity limits (margins "
+                        f"{', '.join(f'{m:g}' for m in tried)}; last ratio {shown})")
+
+
+__all__ = ["GRID_POINTS", "MARGINS", "MAX_PATH_SPEED", "RATIO_TOLERANCE", "VELOCITY_MARGIN",
+           "RetimedPath", "RetimedRun", "RetimingError", "TimeWarp", "retime",
+           "retime_and_track", "warp_from_parameterization"]
