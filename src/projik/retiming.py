@@ -316,6 +316,9 @@ def retime_and_track(robot, path, track_path, *, margins=MARGINS,
         RetimingError: when the geometric pass stopped early or no margin keeps the run
             within its limits.
     """
+    if not np.isfinite(velocity_limits(robot)).any():
+        raise RetimingError("the robot gives no velocity limits: there is nothing to retime "
+                            "against")
     geometric = geometric if geometric is not None else track_path(path)
     h = geometric.history
     duration = float(path.duration)
