@@ -19,6 +19,7 @@ A robot file has one ``[robot]`` table and one ``[[joints]]`` table per DH row::
     velocity = 1.71         # rad/s
     mass = 3.0              # kg
     radius = 0.05           # m
+    acceleration = 10.0     # rad/s^2, optional: bounds --retime (default: no limit)
 
 In the ``standard`` convention row *i* gives
 :math:`A_i = R_z(\\theta_i + \\theta^0_i) T_z(d_i) T_x(a_i) R_x(\\alpha_i)` (the paper's eq. 1);
@@ -47,10 +48,12 @@ CONVENTIONS = ("standard", "modified")
 _ROBOT_KEYS = {"name": str, "convention": str, "ee_frame": str, "nominal": list}
 _ROBOT_REQUIRED = ("name", "convention", "ee_frame", "nominal")
 _JOINT_KEYS = ("name", "d", "a", "alpha", "theta_offset", "lower", "upper", "velocity",
-               "mass", "radius", "effort", "armature")
+               "mass", "radius", "effort", "armature", "acceleration")
 # Optional keys and their defaults. ``effort`` [N m] only fills the URDF's <limit effort>;
 # ``armature`` [kg m^2] (reflected rotor inertia) is added to M(q) by Pinocchio, URDF has no tag.
-_JOINT_OPTIONAL = {"theta_offset": 0.0, "effort": 100.0, "armature": 0.0}
+# ``acceleration`` [rad/s^2] bounds the retimed paths only (URDF has no tag; inf: no limit).
+_JOINT_OPTIONAL = {"theta_offset": 0.0, "effort": 100.0, "armature": 0.0,
+                   "acceleration": math.inf}
 
 
 @dataclass(frozen=True)
@@ -71,6 +74,8 @@ class DHJoint:
         effort: Joint torque limit, written to the URDF only [N m].
         armature: Reflected rotor inertia of the joint's drive, added to the diagonal of
             :math:`M(q)` [kg m^2]; URDF has no tag for it, so it lives in the robot file only.
+        acceleration: Joint acceleration limit [rad/s^2], for the retiming of a path
+            (``--retime``); ``inf`` (the default) when the file gives none. Robot file only.
     """
 
     name: str
@@ -85,6 +90,7 @@ class DHJoint:
     radius: float
     effort: float = 100.0
     armature: float = 0.0
+    acceleration: float = math.inf
 
     def transform(self, q: float, convention: str = "standard") -> np.ndarray:
         """Homogeneous transform :math:`A_i(q)` of this row (eq. 1), a 4x4 array [m]."""
@@ -237,7 +243,7 @@ def parse_description(data: dict, source: str = "<string>") -> RobotDescription:
         if values["lower"] > values["upper"]:
             raise RobotFileError(path, "lower", f"lower limit {values['lower']} is above the "
                                  f"upper limit {values['upper']}", name)
-        for key in ("velocity", "mass", "radius", "effort"):
+        for key in ("velocity", "mass", "radius", "effort", "acceleration"):
             if values[key] <= 0.0:
                 raise RobotFileError(path, key, f"must be positive, got {values[key]}", name)
         if values["armature"] < 0.0:

@@ -237,19 +237,19 @@ def retime(robot, path, tau, q, *, margin: float = VELOCITY_MARGIN,
     if amax is not None:
         alim = np.append(np.where(np.isfinite(amax), margin * amax, 1e12), 1e12)
         constraints.append(toppra.constraint.JointAccelerationConstraint(alim))
-    count = int(min(max(grid_points, 2), tau.size if tau.size >= 50 else 50))
-    grid = np.linspace(tau[0], tau[-1], count)
+    grid = np.linspace(tau[0], tau[-1], int(max(grid_points, 2)))
     grid[-1] = tau[-1]
     logging.getLogger("toppra").setLevel(logging.ERROR)
     sd = None
-    # start and end at the speed cap when the path rests there (q' = 0: the arm still
-    # starts at rest), else at rest; fall back to rest when the cap is not feasible
-    boundaries = (max_path_speed, 0.0) if ends else (0.0,)
-    for boundary in boundaries:
+    # where the path rests (q' = 0) the warp starts and ends at the largest feasible path
+    # speed (the arm still starts at rest); else at rest
+    boundaries = ((_boundary_speed(spline, tau[0], vlim, amax, margin),
+                   _boundary_speed(spline, tau[-1], vlim, amax, margin)), (0.0, 0.0))
+    for start, end in boundaries if ends else boundaries[1:]:
         instance = toppra.algorithm.TOPPRA(constraints, spline, gridpoints=grid,
                                            parametrizer="ParametrizeConstAccel")
         try:
-            sd = instance.compute_parameterization(boundary, boundary)[1]
+            sd = instance.compute_parameterization(start, end)[1]
         except Exception:  # noqa: BLE001  (toppra raises bare exceptions on infeasibility)
             sd = None
         if sd is not None and np.all(np.isfinite(sd)):
@@ -259,6 +259,20 @@ def retime(robot, path, tau, q, *, margin: float = VELOCITY_MARGIN,
         raise RetimingError(f"toppra found no feasible timing of the {span:.3g} s path "
                             "under the joint limits")
     return RetimedPath(path, warp_from_parameterization(grid, sd))
+
+
+def _boundary_speed(spline, s, vlim, amax, margin) -> float:
+    """The largest path speed at an end ``s`` of the path that keeps the velocity limits
+    ``vlim`` (the last is the path-speed cap) and, with :math:`\\ddot\\tau` free there
+    (:math:`q' = 0`), the acceleration limits: :math:`|q''|\\dot\\tau^2 \\le m\\,\\ddot q_{\\max}`;
+    one per mille below it, so that toppra's controllable set holds it."""
+    d1 = np.abs(spline(np.array([s]), 1)[0])
+    speed = float(np.min(np.where(d1 > 0.0, vlim / np.where(d1 > 0.0, d1, 1.0), np.inf)))
+    if amax is not None:
+        d2 = np.abs(spline(np.array([s]), 2)[0][:-1])
+        bound = np.where(d2 > 0.0, margin * amax / np.where(d2 > 0.0, d2, 1.0), np.inf)
+        speed = min(speed, float(np.sqrt(np.min(bound))))
+    return 0.999 * speed
 
 
 def _rest_ends(path, tau) -> bool:

@@ -211,6 +211,14 @@ class Robot:
         return self.model.velocityLimit.copy()
 
     @property
+    def acceleration_limit(self) -> np.ndarray:
+        """Joint acceleration limits [rad/s^2] from the robot file (``acceleration``);
+        ``inf`` where none is given (URDF has no tag for them)."""
+        if self.description is None:
+            return np.full(self.model.nv, np.inf)
+        return np.array([j.acceleration for j in self.description.joints], dtype=float)
+
+    @property
     def joint_names(self) -> list[str]:
         return list(self.model.names[1:])
 
