@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 from dataclasses import replace
@@ -266,3 +267,31 @@ def test_cli_warns_on_the_fast_line_and_retime_fixes_it(tmp_path):
     assert summary["max_position_error_m"] <= EXACT
     assert summary["stop_reason"] is None and summary["velocity_crossings"] == []
     assert f"{summary['retimed_duration_s']:.4f} (path: 0.4)" in slow.stdout
+
+
+def test_cli_retime_without_velocity_limits_is_refused(tmp_path):
+    urdf = tmp_path / "no_limits.urdf"
+    text = (REPO / "robots" / "cobot7.urdf").read_text()
+    urdf.write_text(re.sub(r'velocity="[^"]*"', 'velocity="0"', text))
+    out = tmp_path / "out"
+    proc = _script("--robot", str(urdf), "--ee", "ee", "--retime", "--out", str(out),
+                   cwd=tmp_path)
+    assert proc.returncode == 2
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+    assert "no velocity limits" in lines[0]
+    assert not out.exists() and proc.stdout == ""
+
+
+def test_cli_retime_of_a_path_the_arm_cannot_follow(tmp_path):
+    """The geometric pass stops: that run is written and reported (exit 1), not retimed."""
+    out = tmp_path / "out"
+    proc = _script("--end", "3,0,0", "--retime", "--dt", "0.01", "--no-plots", "--no-html",
+                   "--out", str(out), cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert lines[-1].startswith("error: ") and "out of reach" in lines[-1]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["retimed_duration_s"] is None and summary["original_duration_s"] == 5.0
+    assert summary["stop_reason"] == "unreachable"
+    assert 0.0 < summary["stop_time_s"] < 5.0

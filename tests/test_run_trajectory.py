@@ -163,11 +163,15 @@ def test_unreachable_end_stops_with_the_history_so_far(tmp_path):
     proc = _run("--traj", "linear", "--end", "3,0,0", "--out", str(out),
                 cwd=tmp_path)
     assert proc.returncode == 1, proc.stderr
-    line = _assert_one_error_line(proc)
+    # the arm speeds up before it stops: its limit warnings come first, then one error
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert all(x.startswith("warning: ") for x in lines[:-1]), proc.stderr
+    line = lines[-1]
+    assert line.startswith("error: ") and "Traceback" not in proc.stderr
     assert "out of reach" in line
     assert "trajectory.csv" in line  # says where the history went
     s = json.loads((out / "summary.json").read_text())
-    assert s["status"] == "unreachable"
+    assert s["status"] == "unreachable" and s["stop_reason"] == "unreachable"
     assert "did not converge" in s["message"]
     assert s["max_position_error_m"] <= EXACT  # exact up to where it stopped
     header, rows = _read_csv(out / "trajectory.csv")
@@ -204,7 +208,7 @@ def test_help_lists_the_flags(tmp_path):
     for flag in ("--traj", "--robot", "--task", "--level", "--weight", "--objective",
                  "--alpha", "--kd", "--projection", "--dt", "--duration", "--start", "--end",
                  "--centre", "--radius", "--obstacle", "--tol", "--out", "--no-plots",
-                 "--no-html", "--viz"):
+                 "--no-html", "--viz", "--retime"):
         assert flag in proc.stdout, flag
     assert "linear" in proc.stdout and "curve" in proc.stdout
 

@@ -233,6 +233,9 @@ def run(args: argparse.Namespace) -> int:
     objective = make_objective(args.objective, robot, args.task, obstacles)
     out = args.out if args.out is not None else Path("results") / args.traj
     with_baseline = config.projection != "none" and not args.no_plots
+    if args.retime:
+        from .retiming import require_velocity_limits
+        require_velocity_limits(robot)
     # refuse what cannot succeed before anything is computed or written
     checked = preflight(robot, trajectory, dt=args.dt, tol=args.tol, task=args.task,
                         obstacles=obstacles, out=out, runs=2 if with_baseline else 1)
@@ -241,9 +244,11 @@ def run(args: argparse.Namespace) -> int:
 
     meta = {"robot": robot.name, "traj": trajectory.name}
     if args.retime:
-        trajectory, result = _retimed(args, robot, trajectory, config, obstacles, with_baseline)
-        meta.update(original_duration_s=trajectory.original_duration,
-                    retimed_duration_s=trajectory.duration)
+        meta["original_duration_s"] = trajectory.duration
+        trajectory, result, retimed = _retimed(args, robot, trajectory, config, obstacles,
+                                               with_baseline)
+        # None when the geometric pass stopped: that run is then the one reported
+        meta["retimed_duration_s"] = trajectory.duration if retimed else None
     else:
         result = Tracker(robot, trajectory, config, objective, obstacles).run()
     baseline: TrackingResult | None = None
@@ -267,7 +272,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _retimed(args, robot, trajectory, config, obstacles, with_baseline):
-    """``--retime``: the geometric pass, toppra's timing, and the tracked retimed run."""
+    """``--retime``: the geometric pass, toppra's timing, and the tracked retimed run.
+
+    Returns ``(path, result, retimed)``; when the geometric pass stopped early, that pass
+    and ``retimed = False`` (there is no path the arm can follow to retime)."""
     from .retiming import retime_and_track
 
     rows = 3 if args.task == "position" else 6
@@ -277,8 +285,12 @@ def _retimed(args, robot, trajectory, config, obstacles, with_baseline):
         objective = make_objective(args.objective, robot, args.task, obstacles)
         return Tracker(robot, path, config, objective, obstacles).run()
 
-    run = retime_and_track(robot, trajectory, track_path)
-    return run.path, run.result
+    geometric = track_path(trajectory)
+    h = geometric.history
+    if not len(h) or h.t[-1] < trajectory.duration - 1e-9 * max(1.0, trajectory.duration):
+        return trajectory, geometric, False  # it stopped: nothing to retime, report where
+    run = retime_and_track(robot, trajectory, track_path, geometric=geometric)
+    return run.path, run.result, True
 
 
 def _write_visuals(args, robot, trajectory, result, baseline, obstacles, out, summary):

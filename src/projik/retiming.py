@@ -165,6 +165,20 @@ class RetimedPath(Trajectory):
         return self.targets([t])[0]
 
 
+def require_velocity_limits(robot) -> np.ndarray:
+    """The robot's velocity limits [rad/s] (NaN where a joint has none).
+
+    Raises:
+        RetimingError: when no joint has one.
+    """
+    vmax = velocity_limits(robot)
+    if not np.isfinite(vmax).any():
+        raise RetimingError(f"robot '{getattr(robot, 'name', '?')}' gives no velocity limits "
+                            "(URDF <limit velocity> is 0 on every joint): there is nothing "
+                            "to retime against")
+    return vmax
+
+
 def _acceleration_limits(robot, given):
     if given is not None:
         a = np.asarray(given, float).reshape(-1)
@@ -214,10 +228,7 @@ def retime(robot, path, tau, q, *, margin: float = VELOCITY_MARGIN,
         raise RetimingError(f"max_path_speed must be positive, got {max_path_speed}")
     tau = np.asarray(tau, float).reshape(-1)
     q = np.asarray(q, float)
-    vmax = velocity_limits(robot)
-    if not np.isfinite(vmax).any():
-        raise RetimingError("the robot gives no velocity limits: there is nothing to retime "
-                            "against")
+    vmax = require_velocity_limits(robot)
     if q.ndim != 2 or q.shape != (tau.size, vmax.size) or tau.size < 2:
         raise RetimingError(f"the joint path must be ({tau.size}, {vmax.size}) with at least "
                             f"2 samples, got {q.shape}")
@@ -330,9 +341,7 @@ def retime_and_track(robot, path, track_path, *, margins=MARGINS,
         RetimingError: when the geometric pass stopped early or no margin keeps the run
             within its limits.
     """
-    if not np.isfinite(velocity_limits(robot)).any():
-        raise RetimingError("the robot gives no velocity limits: there is nothing to retime "
-                            "against")
+    require_velocity_limits(robot)
     geometric = geometric if geometric is not None else track_path(path)
     h = geometric.history
     duration = float(path.duration)
@@ -360,5 +369,5 @@ def retime_and_track(robot, path, track_path, *, margins=MARGINS,
 
 
 __all__ = ["GRID_POINTS", "MARGINS", "MAX_PATH_SPEED", "RATIO_TOLERANCE", "VELOCITY_MARGIN",
-           "RetimedPath", "RetimedRun", "RetimingError", "TimeWarp", "retime",
-           "retime_and_track", "warp_from_parameterization"]
+           "RetimedPath", "RetimedRun", "RetimingError", "TimeWarp", "require_velocity_limits",
+           "retime", "retime_and_track", "warp_from_parameterization"]
