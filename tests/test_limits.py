@@ -147,6 +147,7 @@ def test_a_urdf_without_velocity_limits_reports_none(tiny):
     assert r.max_joint_velocity_ratio is None and r.unlimited == ("j1", "j2", "j3")
     s = limit_summary(result, tiny, duration=path.duration)
     assert s["velocity_limits"] == "none" and s["max_joint_velocity_ratio"] is None
+    assert s["velocity_unlimited_joints"] == ["j1", "j2", "j3"]
     assert s["stop_reason"] is None and s["range_crossings"] == []
     assert limit_warnings(s) == []
     with pytest.raises(RetimingError, match="no velocity limits"):
@@ -233,6 +234,7 @@ def test_collision_report_names_the_link(cobot7):
     assert c.worst_time_s == h.t[int(np.nanargmin(h.clearance))]
     s = limit_summary(result, cobot7, [ELBOW_SPHERE], path.duration)
     assert s["collision"]["link"] == link
+    assert s["velocity_limits"] == "all" and s["velocity_unlimited_joints"] == []
     lines = [line for line in limit_warnings(s) if "obstacle" in line]
     assert len(lines) == 1 and f"link '{link}' enters obstacle 0" in lines[0]
     # the default 5 cm sphere is not touched: no collision

@@ -181,11 +181,6 @@ class VelocityReport:
     unlimited: tuple[str, ...]
 
     @property
-    def has_limits(self) -> bool:
-        """Whether at least one joint has a velocity limit."""
-        return self.max_joint_velocity_ratio is not None or len(self.unlimited) == 0
-
-    @property
     def within(self) -> bool:
         """Whether no joint exceeded its limit (true without limits)."""
         return not self.exceeding
@@ -402,8 +397,9 @@ def limit_summary(result, robot, obstacles=None, duration: float | None = None,
 
     Returns:
         ``max_joint_velocity_ratio``, ``velocity_limit_joint``, ``velocity_limit_time_s``,
-        ``velocity_limit_rad_s`` (that joint's limit), ``velocity_limits`` (``"none"``
-        when the robot gives none, else ``"read"``), ``velocity_crossings`` (list of
+        ``velocity_limit_rad_s`` (that joint's limit), ``velocity_limits`` (``"all"``,
+        ``"partial"`` or ``"none"``: which joints have one), ``velocity_unlimited_joints``,
+        ``velocity_crossings`` (list of
         ``joint, first_time_s, max_ratio, max_time_s, limit``),
         ``min_joint_limit_margin_joint``, ``min_joint_limit_margin_time_s``,
         ``range_crossings`` (list of ``joint, first_time_s, worst_excess, worst_time_s,
@@ -422,8 +418,9 @@ def limit_summary(result, robot, obstacles=None, duration: float | None = None,
         "velocity_limit_joint": vel.joint,
         "velocity_limit_time_s": vel.time_s,
         "velocity_limit_rad_s": vel.limit,
-        "velocity_limits": "read" if vel.max_joint_velocity_ratio is not None or (
-            len(vel.unlimited) < len(robot.joint_names)) else "none",
+        "velocity_limits": ("all" if not vel.unlimited else "none"
+                            if len(vel.unlimited) == len(robot.joint_names) else "partial"),
+        "velocity_unlimited_joints": list(vel.unlimited),
         "velocity_crossings": [e.as_dict() for e in vel.exceeding],
         "min_joint_limit_margin_joint": rng.joint,
         "min_joint_limit_margin_time_s": rng.time_s,
