@@ -9,10 +9,11 @@ law (17) on a line). A tracked run of it (the *geometric pass*) gives the joint 
 .. math:: |q_i'(\\tau)\\,\\dot\\tau| \\le m\\,\\dot q_{i,\\max}, \\qquad
           |q_i''(\\tau)\\,\\dot\\tau^2 + q_i'(\\tau)\\,\\ddot\\tau| \\le m\\,\\ddot q_{i,\\max}
 
-(the second only where the robot gives acceleration limits; the bundled robot files give
-none), where :math:`m < 1` is a safety margin (:data:`VELOCITY_MARGIN`): toppra checks the
-constraints at its grid points only, and the tracked run of the retimed path adds the
-null-space motion of the objective, which the geometric pass ran at the old timing.
+(the second only where the robot gives acceleration limits: the optional ``acceleration``
+[rad/s^2] of a joint in the robot file; the bundled robots give none), where
+:math:`m < 1` is a safety margin (:data:`VELOCITY_MARGIN`): toppra checks the constraints
+at its grid points only, and the tracked run of the retimed path adds the null-space
+motion of the objective, which the geometric pass ran at the old timing.
 
 :class:`RetimedPath` wraps the original path as a time warp:
 :math:`x(\\tau(t))`, velocity :math:`\\dot x(\\tau)\\dot\\tau`, acceleration
@@ -28,9 +29,15 @@ without limit there: with velocity limits alone the "time-optimal" warp would cr
 slow ends of the law in no time and with unbounded :math:`\\ddot\\tau`. projik caps the
 path speed at :math:`\\dot\\tau \\le` ``max_path_speed`` (default :data:`MAX_PATH_SPEED`,
 ten times the original), as a velocity limit of a virtual joint :math:`q_{n+1} = \\tau`
-handed to toppra with the others, and starts and ends the warp at that cap. Because
+handed to toppra with the others, and starts and ends the warp at the largest path speed
+the limits allow there (the cap, or less where an acceleration limit binds:
+:math:`|q''|\\dot\\tau^2 \\le m\\,\\ddot q_{\\max}`) rather than at rest: from rest, toppra's
+constraints, checked at the grid points, let the first interval overshoot the acceleration
+limits, since :math:`q' = 0` there leaves :math:`\\ddot\\tau` unconstrained. Because
 :math:`q'` vanishes at the ends, the retimed motion still starts and ends at rest
 (:math:`\\dot x = \\dot x(\\tau)\\dot\\tau = 0`), and :math:`\\dot\\tau` stays continuous.
+Without acceleration limits the timing is limited by the velocities alone, and the joints
+reach their speed limits within a few milliseconds.
 """
 
 from __future__ import annotations
@@ -54,7 +61,7 @@ VELOCITY_MARGIN = 0.97
 MARGINS = (0.97, 0.9, 0.8, 0.65, 0.5)
 #: Largest path speed :math:`\\dot\\tau` of the warp (the original timing is 1).
 MAX_PATH_SPEED = 10.0
-#: Grid points of the parameterization at most.
+#: Grid points of the parameterization (uniform in the path's own time).
 GRID_POINTS = 2001
 #: Slack on the velocity ratio of the verified run (float noise of the ratio itself).
 RATIO_TOLERANCE = 1e-9
@@ -209,7 +216,7 @@ def retime(robot, path, tau, q, *, margin: float = VELOCITY_MARGIN,
         max_path_speed: Cap on :math:`\\dot\\tau` (see the module's note on the ends).
         acceleration_limit: Joint acceleration limits [rad/s^2] (n,); default the robot's
             ``acceleration_limit`` if it has one, else none.
-        grid_points: Grid points of the parameterization at most.
+        grid_points: Grid points of the parameterization.
 
     Returns:
         The :class:`RetimedPath`.
