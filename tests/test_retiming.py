@@ -295,3 +295,21 @@ def test_cli_retime_of_a_path_the_arm_cannot_follow(tmp_path):
     assert summary["retimed_duration_s"] is None and summary["original_duration_s"] == 5.0
     assert summary["stop_reason"] == "unreachable"
     assert 0.0 < summary["stop_time_s"] < 5.0
+
+
+def test_anchoring_passes_through_the_warp():
+    class Anchorable(LinearTrajectory):
+        def anchored(self, rotation):
+            self.anchored_at = rotation
+            return _Spinning()
+
+    base = Anchorable(duration=2.0)
+    warp = _wavy_warp(2.0)
+    R = pin.utils.rotate("y", 0.3)
+    anchored = RetimedPath(base, warp).anchored(R)
+    assert isinstance(anchored, RetimedPath) and anchored.warp is warp
+    np.testing.assert_array_equal(base.anchored_at, R)
+    tau = warp(np.array([0.7]))[0][0]
+    np.testing.assert_allclose(anchored.target(0.7).rotation, _Spinning().target(tau).rotation)
+    plain = RetimedPath(_Spinning(), warp)
+    assert plain.anchored(R) is plain  # nothing to anchor

@@ -132,6 +132,12 @@ class RetimedPath(Trajectory):
         self.duration = warp.duration
         self.original_duration = float(path.duration)
 
+    def anchored(self, rotation) -> RetimedPath:
+        """The pose task's anchoring at the start orientation ``rotation`` (3, 3): the
+        wrapped path anchored (when it can be), under the same warp."""
+        anchored = getattr(self.path, "anchored", None)
+        return RetimedPath(anchored(rotation), self.warp) if anchored is not None else self
+
     def sample(self, t):
         x, v, a = self.sample_many(np.array([float(t)]))
         return x[0], v[0], a[0]
