@@ -21,9 +21,11 @@ from projik.objectives import Sphere, make_objective
 from projik.preflight import (
     EPS,
     MEMORY_LIMIT_BYTES,
+    PathHead,
     check_steps,
     check_tolerance,
     history_row_bytes,
+    measure_row_bytes,
     memory_limit_bytes,
     path_obstacle_warnings,
     preflight,
@@ -33,7 +35,7 @@ from projik.preflight import (
     step_count,
     tolerance_floor,
 )
-from projik.tracking import TrackingConfig, TrackingHistory, track
+from projik.tracking import TrackingConfig, track
 from projik.trajectories import POINT_A, POINT_B, LinearTrajectory, MotionLaw, make_trajectory
 
 REPO = Path(__file__).resolve().parents[1]
@@ -79,25 +81,44 @@ def test_step_count_matches_the_loop(cobot7):
     assert result.steps == step_count(1.0, 0.3)
 
 
-def test_history_row_bytes_is_the_history_of_the_loop():
-    h = TrackingHistory.allocate(100, 7)
-    assert sum(v.nbytes for v in h.__dict__.values()) == 100 * history_row_bytes(7)
+def test_history_row_bytes_is_the_history_of_the_loop(cobot7):
+    h = track(cobot7, LinearTrajectory(duration=1.0), TrackingConfig(dt=0.01)).history
+    arrays = [v for v in vars(h).values() if isinstance(v, np.ndarray)]
+    assert sum(v.nbytes for v in arrays) == len(h) * history_row_bytes(7)
 
 
 @pytest.mark.parametrize("task, level", [("position", "velocity"), ("pose", "acceleration")])
 def test_memory_estimate_against_tracemalloc(cobot7, task, level):
-    steps = 1000
+    """The probe's measured bytes per step predict a 10 times longer run's peak; the
+    estimate from the fields does not exceed it (it is the floor of a measurement)."""
+    steps, rows = 1000, 3 if task == "position" else 6
+    config = TrackingConfig(task=task, level=level)
+
+    def run(path):
+        track(cobot7, path, config, make_objective("manipulability", cobot7, task))
+
     path = LinearTrajectory(duration=steps * 1e-3)
-    objective = make_objective("manipulability", cobot7, task)
     gc.collect()
     tracemalloc.start()
     try:
-        track(cobot7, path, TrackingConfig(task=task, level=level), objective)
+        run(path)
         _, peak = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    estimate = run_memory_bytes(steps, cobot7.dof, 3 if task == "position" else 6)
-    assert 0.5 < peak / estimate < 2.0, (peak, estimate)
+    probed = measure_row_bytes(lambda count: run(PathHead(path, count * 1e-3)))
+    assert 0.7 < peak / (probed * (steps + 1)) < 1.5, (peak, probed)
+    assert run_memory_bytes(steps, cobot7.dof, rows) < 1.25 * peak
+    _, need = check_steps(path.duration, 1e-3, cobot7.dof, rows, row_bytes=probed)
+    assert need == max(run_memory_bytes(steps, cobot7.dof, rows), int(probed * (steps + 1)))
+
+
+def test_path_head_is_the_start_of_the_path():
+    path = LinearTrajectory(duration=5.0)
+    head = PathHead(path, 0.1)
+    assert head.duration == 0.1 and head.name == "linear"
+    np.testing.assert_array_equal(head.sample_many(np.array([0.05]))[0],
+                                  path.sample_many(np.array([0.05]))[0])
+    assert PathHead(path, 10.0).duration == 5.0
 
 
 def test_huge_step_counts_are_refused():

@@ -237,8 +237,13 @@ def run(args: argparse.Namespace) -> int:
         from .retiming import require_velocity_limits
         require_velocity_limits(robot)
     # refuse what cannot succeed before anything is computed or written
+    def probe(path):  # a short run of the same configuration, for its memory per step
+        Tracker(robot, path, config, make_objective(args.objective, robot, args.task,
+                                                    obstacles), obstacles).run()
+
     checked = preflight(robot, trajectory, dt=args.dt, tol=args.tol, task=args.task,
-                        obstacles=obstacles, out=out, runs=2 if with_baseline else 1)
+                        obstacles=obstacles, out=out, runs=2 if with_baseline else 1,
+                        probe=probe)
     for line in checked.warnings:
         sys.stderr.write(line + "\n")
 
@@ -246,7 +251,7 @@ def run(args: argparse.Namespace) -> int:
     if args.retime:
         meta["original_duration_s"] = trajectory.duration
         trajectory, result, retimed = _retimed(args, robot, trajectory, config, obstacles,
-                                               with_baseline)
+                                               with_baseline, checked.row_bytes)
         # None when the geometric pass stopped: that run is then the one reported
         meta["retimed_duration_s"] = trajectory.duration if retimed else None
     else:
@@ -271,7 +276,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _retimed(args, robot, trajectory, config, obstacles, with_baseline):
+def _retimed(args, robot, trajectory, config, obstacles, with_baseline, row_bytes=None):
     """``--retime``: the geometric pass, toppra's timing, and the tracked retimed run.
 
     Returns ``(path, result, retimed)``; when the geometric pass stopped early, that pass
@@ -281,7 +286,8 @@ def _retimed(args, robot, trajectory, config, obstacles, with_baseline):
     rows = 3 if args.task == "position" else 6
 
     def track_path(path):
-        check_steps(path.duration, args.dt, robot.dof, rows, 3 if with_baseline else 2)
+        check_steps(path.duration, args.dt, robot.dof, rows, 3 if with_baseline else 2,
+                    row_bytes=row_bytes)
         objective = make_objective(args.objective, robot, args.task, obstacles)
         return Tracker(robot, path, config, objective, obstacles).run()
 

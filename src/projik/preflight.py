@@ -16,10 +16,13 @@ clear message instead of failing (or filling the memory) part way.
   a tolerance below :math:`2\\,\\varepsilon X` (:data:`TOLERANCE_FACTOR`), and below
   :math:`2\\varepsilon` [rad] for the orientation rows of the pose task. The default 1e-13 m
   is 300 times above the floor of cobot7's and the Panda's paths (3.3e-16 m).
-- **steps and memory** (:func:`run_memory_bytes`): the run records one row per step; a
-  run that would need more than :func:`memory_limit_bytes` (:data:`MEMORY_LIMIT_BYTES`,
-  2 GiB, or the machine's available memory if less) is refused with its step count and
-  the memory it would need.
+- **steps and memory**: the run records one row per step; a run that would need more than
+  :func:`memory_limit_bytes` (:data:`MEMORY_LIMIT_BYTES`, 2 GiB, or the machine's
+  available memory if less) is refused with its step count and the memory it would need.
+  The bytes per step are measured on a short probe run of the same configuration
+  (:func:`measure_row_bytes`, :data:`PROBE_STEPS` steps, tracemalloc) when a probe is
+  given, so they follow whatever the loop keeps per step; else they are estimated from the
+  history's fields and the loop's per-step record (:func:`run_memory_bytes`).
 - **output folder** (:func:`prepare_output`): created before the run; a folder that cannot
   be created or written to is refused.
 - **obstacles on the path** (:func:`path_obstacle_warnings`): a desired path that itself
@@ -28,8 +31,10 @@ clear message instead of failing (or filling the memory) part way.
 
 from __future__ import annotations
 
+import gc
 import math
 import tempfile
+import tracemalloc
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,6 +47,8 @@ EPS = float(np.finfo(float).eps)  # 2.2e-16
 TOLERANCE_FACTOR = 2.0
 #: Runs whose record would need more than this [bytes] are refused (2 GiB).
 MEMORY_LIMIT_BYTES = 2 * 1024**3
+#: Steps of the probe run whose memory is measured (see :func:`measure_row_bytes`).
+PROBE_STEPS = 100
 #: Samples of the desired path for the tolerance and obstacle checks.
 PATH_SAMPLES = 2001
 #: Bytes of one numpy array object without its data (CPython 3.10-3.12, numpy 1.x-2.x).
@@ -59,6 +66,7 @@ class PreflightReport:
         memory_bytes: Estimated memory of the run [bytes]. memory_limit_bytes: The limit.
         tolerance_floor: The smallest tolerance the path allows [m].
         warnings: ``warning: ...`` lines to print before the run.
+        row_bytes: Measured bytes per row of one run (``None`` without a probe).
     """
 
     steps: int
@@ -67,6 +75,7 @@ class PreflightReport:
     memory_limit_bytes: int
     tolerance_floor: float
     warnings: tuple[str, ...]
+    row_bytes: float | None = None
 
 
 # --------------------------------------------------------------------------- sampling
@@ -172,15 +181,69 @@ def _bytes(n: float) -> str:
     return f"{int(n)} bytes"
 
 
+class PathHead:
+    """The first ``duration`` [s] of a path (the same targets, a shorter duration), for a
+    short probe run; an ``anchored`` path keeps the shorter duration."""
+
+    def __init__(self, path, duration: float):
+        self.path = path
+        self.duration = float(min(duration, path.duration))
+        self.name = getattr(path, "name", "path")
+
+    def __getattr__(self, name):  # sample, sample_many, points, target, targets, ...
+        return getattr(self.path, name)
+
+    def anchored(self, rotation):
+        anchored = getattr(self.path, "anchored", None)
+        return PathHead(anchored(rotation), self.duration) if anchored is not None else self
+
+
+def measure_row_bytes(run_steps, steps: int = PROBE_STEPS) -> float:
+    """Peak memory of a short run per recorded row [bytes], measured with tracemalloc.
+
+    Args:
+        run_steps: ``run_steps(steps)`` makes (and drops) a run of about ``steps`` steps of
+            the real configuration, e.g. a :class:`~projik.tracking.Tracker` on a
+            :class:`PathHead` of the path.
+        steps: Steps of the probe.
+    """
+    gc.collect()
+    tracing = tracemalloc.is_tracing()
+    if tracing:
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+    else:
+        tracemalloc.start()
+        base = 0
+    try:
+        run_steps(int(steps))
+        peak = tracemalloc.get_traced_memory()[1] - base
+    finally:
+        if not tracing:
+            tracemalloc.stop()
+    return max(float(peak), 0.0) / (int(steps) + 1)
+
+
 def check_steps(duration: float, dt: float, dof: int, rows: int = 3, runs: int = 1,
-                limit: int | None = None) -> tuple[int, int]:
+                limit: int | None = None, row_bytes: float | None = None) -> tuple[int, int]:
     """Refuse a run whose record would not fit in memory; return ``(steps, bytes)``.
+
+    Args:
+        duration: [s]. dt: [s]. dof: Joints. rows: Task rows (3 or 6).
+        runs: Runs whose histories are kept together.
+        limit: Memory limit [bytes] (default :func:`memory_limit_bytes`).
+        row_bytes: Measured bytes per row of one run (:func:`measure_row_bytes`); default
+            the estimate from the fields (:func:`loop_row_bytes`, :func:`history_row_bytes`),
+            which also bounds a measurement from below.
 
     Raises:
         PreflightError: with the step count and the memory it would need.
     """
     steps = step_count(duration, dt)
     need = run_memory_bytes(steps, dof, rows, runs)
+    if row_bytes is not None:  # measured; never below the fields' estimate
+        r = steps + 1
+        need = max(need, int(r * row_bytes + (max(runs, 1) - 1) * r * history_row_bytes(dof)))
     limit = memory_limit_bytes() if limit is None else int(limit)
     if need > limit:
         per = need / (steps + 1)
@@ -239,8 +302,8 @@ def path_obstacle_warnings(times, points, obstacles) -> list[str]:
 
 # -------------------------------------------------------------------------------- all
 def preflight(robot, path, *, dt: float, tol: float, task: str = "position",
-              obstacles=(), out=None, runs: int = 1,
-              memory_limit: int | None = None) -> PreflightReport:
+              obstacles=(), out=None, runs: int = 1, memory_limit: int | None = None,
+              probe=None) -> PreflightReport:
     """All the checks before a run, in this order: tolerance, steps and memory, then the
     output folder (created last, so that a refused run writes nothing).
 
@@ -254,6 +317,9 @@ def preflight(robot, path, *, dt: float, tol: float, task: str = "position",
         runs: Runs whose histories are kept together (e.g. 2 with the run without
             projection of the error figure).
         memory_limit: Override of :func:`memory_limit_bytes` [bytes].
+        probe: ``probe(path)`` tracks a path (a :class:`PathHead` of :data:`PROBE_STEPS`
+            steps) as the run will: its memory, measured, replaces the estimate from the
+            fields (whatever the loop keeps per step). ``None``: the estimate.
 
     Returns:
         The :class:`PreflightReport`, with the warnings to print.
@@ -265,14 +331,21 @@ def preflight(robot, path, *, dt: float, tol: float, task: str = "position",
     floor = check_tolerance(tol, points, task)
     rows = 3 if task == "position" else 6
     limit = memory_limit_bytes() if memory_limit is None else int(memory_limit)
-    steps, need = check_steps(float(path.duration), dt, robot.dof, rows, runs, limit)
+    row_bytes = None
+    if probe is not None:
+        def run_steps(count):
+            probe(PathHead(path, count * dt))
+        row_bytes = measure_row_bytes(run_steps)
+    steps, need = check_steps(float(path.duration), dt, robot.dof, rows, runs, limit,
+                              row_bytes)
     warnings = path_obstacle_warnings(times, points, obstacles)
     if out is not None:
         prepare_output(out)
-    return PreflightReport(steps, steps + 1, need, limit, floor, tuple(warnings))
+    return PreflightReport(steps, steps + 1, need, limit, floor, tuple(warnings), row_bytes)
 
 
-__all__ = ["EPS", "MEMORY_LIMIT_BYTES", "PATH_SAMPLES", "TOLERANCE_FACTOR", "PreflightReport",
-           "check_steps", "check_tolerance", "history_row_bytes", "loop_row_bytes",
-           "memory_limit_bytes", "path_obstacle_warnings", "preflight", "prepare_output",
-           "run_memory_bytes", "sample_path", "step_count", "tolerance_floor"]
+__all__ = ["EPS", "MEMORY_LIMIT_BYTES", "PATH_SAMPLES", "PROBE_STEPS", "TOLERANCE_FACTOR",
+           "PathHead", "PreflightReport", "check_steps", "check_tolerance",
+           "history_row_bytes", "loop_row_bytes", "measure_row_bytes", "memory_limit_bytes",
+           "path_obstacle_warnings", "preflight", "prepare_output", "run_memory_bytes",
+           "sample_path", "step_count", "tolerance_floor"]
