@@ -266,3 +266,24 @@ def test_cli_names_the_colliding_link(tmp_path):
                 "stop_message"):
         assert key in summary, key
     assert summary["stop_reason"] is None and summary["max_joint_velocity_ratio"] < 1.0
+
+
+def test_the_table_flags_what_crossed_a_limit(cobot7, tmp_path):
+    from projik.cli import _table
+    from projik.results import write_results
+
+    path = LinearTrajectory(duration=0.5)
+    result = track(cobot7, path, TrackingConfig(dt=0.05))
+    summary = write_results(tmp_path, result, {"robot": "cobot7", "traj": "linear"},
+                            cobot7.joint_names, robot=cobot7, duration=path.duration)
+    assert "<--" not in _table(summary)  # inside every limit
+    lines = _table({**summary, "min_joint_limit_margin_rad": -0.25,
+                    "max_joint_velocity_ratio": 1.5, "min_obstacle_clearance_m": -0.01}
+                   ).splitlines()
+    flagged = {line.split("  <-- ")[1] for line in lines if "  <-- " in line}
+    assert flagged == {"outside the range", "above the limit", "inside an obstacle"}
+    assert any("-0.2500  <-- outside the range" in line for line in lines)
+    none = _table({**summary, "max_joint_velocity_ratio": None, "velocity_limits": "none"})
+    assert "- (no velocity limits)" in none
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    assert saved["max_joint_velocity_ratio"] == summary["max_joint_velocity_ratio"] < 1.0

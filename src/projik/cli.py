@@ -209,7 +209,7 @@ def _flag(text: str, flagged: bool, what: str) -> str:
 def _velocity_cell(summary: dict) -> str:
     ratio = summary.get("max_joint_velocity_ratio")
     if ratio is None:
-        return "- (no velocity limits)" if "max_joint_velocity_ratio" in summary else "-"
+        return "- (no velocity limits)" if summary.get("velocity_limits") == "none" else "-"
     where = (f"{ratio:.3f} ({summary['velocity_limit_joint']}, t = "
              f"{summary['velocity_limit_time_s']:.3f} s)")
     return _flag(where, ratio > 1.0, "above the limit")
