@@ -272,7 +272,7 @@ def test_the_table_flags_what_crossed_a_limit(cobot7, tmp_path):
     from projik.cli import _table
     from projik.results import write_results
 
-    path = LinearTrajectory(duration=0.5)
+    path = LinearTrajectory(duration=2.0)  # slow enough for the velocity limits
     result = track(cobot7, path, TrackingConfig(dt=0.05))
     summary = write_results(tmp_path, result, {"robot": "cobot7", "traj": "linear"},
                             cobot7.joint_names, robot=cobot7, duration=path.duration)
