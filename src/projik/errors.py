@@ -131,3 +131,13 @@ class ProjikWarning(UserWarning):
 class MissingMeshWarning(ProjikWarning):
     """A mesh of a robot description cannot be found: the kinematic and dynamic model loads
     without it, and the viewer draws simple shapes instead."""
+
+
+class PreflightError(ProjikError):
+    """A run refused before it starts: a tolerance float64 cannot reach, more steps than
+    memory can record, an output folder that cannot be created."""
+
+
+class RetimingError(ProjikError):
+    """A path cannot be retimed: no velocity limits, a geometric pass that stopped early,
+    or no feasible time-optimal parameterization."""

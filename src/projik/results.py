@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .limits import limit_summary
 from .tracking import TrackingResult
 
 
@@ -62,7 +63,8 @@ def _json_ready(value):
 
 def write_results(out: Path, result: TrackingResult, meta: dict, joint_names: list[str],
                   baseline: TrackingResult | None = None,
-                  joint_units: list[str] | None = None) -> dict:
+                  joint_units: list[str] | None = None, *, robot=None, obstacles=None,
+                  duration: float | None = None) -> dict:
     """Write ``trajectory.csv`` and ``summary.json`` into ``out``; return the summary.
 
     Args:
@@ -72,10 +74,16 @@ def write_results(out: Path, result: TrackingResult, meta: dict, joint_names: li
         joint_names: Names of the joints, in order.
         baseline: The same run without projection; its max error joins the summary.
         joint_units: ``rad`` or ``m`` per joint (``Robot.joint_units``), for the CSV header.
+        robot: The robot of the run: its limits give the fields of
+            :func:`~projik.limits.limit_summary` (velocity ratio, range crossings,
+            collision, ``stop_reason``). obstacles: The obstacle spheres, for the
+            collision. duration: The path's duration [s], to tell a finished run.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary = {**meta, **result.summary(), "joints": list(joint_names)}
+    if robot is not None:
+        summary.update(limit_summary(result, robot, obstacles, duration))
     if baseline is not None:
         b = baseline.summary()
         summary["unprojected_max_position_error_m"] = b["max_position_error_m"]
