@@ -15,6 +15,8 @@ Pinocchio):
 - :func:`newton_step`: :math:`J_W^+ y` for one task vector ``y`` without building a
   :class:`~projik.laws.WeightedPseudoInverse` (the coordinate projection's Newton step;
   about 4k instructions cheaper than the object).
+- :func:`clip`: numpy's clip ufunc called directly (``np.clip`` costs four times more);
+  it keeps the projection's iterates inside the joint ranges.
 - :func:`error_floats`: the task error and its norm in one pass of float arithmetic,
   with the rotation vector :math:`\\log(R_d R^T)` written out (``pinocchio.log3`` plus the
   norms cost about 15k instructions more).
@@ -83,11 +85,7 @@ class SPDFactor:
         (3 rows: from the cofactors, no numpy call)."""
         if self.adj is None:
             return self.solve(np.array(y)).tolist()
-        a, b, c, d, e, f = self.adj
-        y0, y1, y2 = y
-        r = self.r
-        return [(a * y0 + b * y1 + c * y2) * r, (b * y0 + d * y1 + e * y2) * r,
-                (c * y0 + e * y1 + f * y2) * r]
+        return solve3(self.adj, self.r, y)
 
     def inverse(self) -> np.ndarray:
         """:math:`A^{-1}` as an array (read-only for 3 x 3)."""
@@ -115,6 +113,16 @@ def cofactors3(A: np.ndarray) -> tuple[float, tuple[float, ...]] | None:
     if not (det > 0.0 and c22 > 0.0 and a > 0.0):
         return None
     return det, (c00, c01, c02, a * f - c * c, b * c - a * e, c22)
+
+
+def solve3(adj: tuple[float, ...], r: float, y: list[float]) -> list[float]:
+    """:math:`A^{-1} y = \\operatorname{adj}(A)\\, y / \\det A` for a symmetric 3 x 3
+    :math:`A` given by its six cofactors ``adj`` and ``r`` = :math:`1/\\det A`: Python
+    floats in, Python floats out."""
+    a, b, c, d, e, f = adj
+    y0, y1, y2 = y
+    return [(a * y0 + b * y1 + c * y2) * r, (b * y0 + d * y1 + e * y2) * r,
+            (c * y0 + e * y1 + f * y2) * r]
 
 
 def factor_spd(A: np.ndarray) -> SPDFactor | None:
@@ -164,12 +172,26 @@ def newton_step(J: np.ndarray, W_inv: np.ndarray | None, y: list[float],
     singularities only.
     """
     JW = J if W_inv is None else J.dot(W_inv)
-    factor = factor_spd(JW.dot(J.T))
-    if factor is not None and factor.lambda_min_bound >= singular_threshold**2:
-        return apply_factor(factor, JW, y)
+    A = JW.dot(J.T)
+    if len(A) == 3:  # no SPDFactor object for one solve: about 2k instructions
+        cofactors = cofactors3(A)
+        if cofactors is not None:
+            det, adj = cofactors
+            if det / (adj[0] + adj[3] + adj[5]) >= singular_threshold**2:  # the free bound
+                return np.array(solve3(adj, 1.0 / det, y)).dot(JW)
+    else:
+        factor = factor_spd(A)
+        if factor is not None and factor.lambda_min_bound >= singular_threshold**2:
+            return apply_factor(factor, JW, y)
     from .laws import WeightedPseudoInverse  # the slow path; laws imports this module
 
     return WeightedPseudoInverse(J, W_inv, singular_threshold, damping).apply(np.array(y))
+
+
+try:  # numpy's clip ufunc itself: np.clip and ndarray.clip wrap it in 3k-13k instructions
+    from numpy._core.umath import clip
+except ImportError:  # numpy < 2
+    from numpy.core.umath import clip  # noqa: F401
 
 
 #: Beyond this angle [rad] the rotation vector is left to ``pinocchio.log3``.
@@ -197,8 +219,8 @@ def error_floats(state, target_floats: tuple) -> tuple[list[float], float]:
     small).
     """
     t = target_floats
-    if len(t) == 3:
-        px, py, pz = state.position.tolist()
+    if len(t) == 3:  # the position column alone: 1k instructions cheaper than all 16
+        px, py, pz = state.placement[:3, 3].tolist()
         dx, dy, dz = t[0] - px, t[1] - py, t[2] - pz
         return [dx, dy, dz], math.sqrt(dx * dx + dy * dy + dz * dz)
     (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz), _ = (

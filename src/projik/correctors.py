@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ._fast import error_floats, newton_step
+from ._fast import clip, error_floats, newton_step
 from .laws import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse
 from .robot import KinematicState, Robot
 from .targets import Target
@@ -69,7 +69,9 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
                         state: KinematicState | None = None,
                         hessian: bool = False, rows: int | None = None,
                         singular_threshold: float = SINGULAR_THRESHOLD,
-                        damping: float = DAMPING) -> CoordinateProjection:
+                        damping: float = DAMPING,
+                        bounds: tuple[np.ndarray, np.ndarray] | None = None
+                        ) -> CoordinateProjection:
     """Coordinate projection (14): the point of :math:`f(q) = x` nearest to :math:`q^*`.
 
     Solves :math:`\\min \\tfrac12 (q - q^*)^T P (q - q^*)` s.t. :math:`f(q) = x` by the
@@ -96,6 +98,9 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
         rows: 3 (position) or 6 (pose); by default 6 when the target has a rotation.
         singular_threshold, damping: Of the Newton step's pseudo-inverse near a
             singularity (see :class:`~projik.laws.WeightedPseudoInverse`).
+        bounds: ``(lower, upper)`` joint ranges [rad] that every iterate is clipped to, or
+            ``None``. A clipped iterate that is not on the manifold does not converge: a
+            projection that converges with bounds lies inside them.
 
     The iterates are evaluated by :meth:`Robot.frame_kinematics`; the configuration
     returned is then completed (:meth:`Robot.complete_kinematics`), so that Pinocchio's data
@@ -117,6 +122,8 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
         else:  # q = q*: the right-hand side is the error itself
             y = error
         q = q_star + newton_step(J, P_inv, y, singular_threshold, damping)
+        if bounds is not None:
+            clip(q, bounds[0], bounds[1], q)
         iterations += 1
         state = robot.frame_kinematics(q)
         computed = True

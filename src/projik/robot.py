@@ -67,18 +67,22 @@ class KinematicState:
             step made one (the manipulability gradient reuses its factorization).
     """
 
-    __slots__ = ("q", "position", "placement", "jacobian", "hessian_matrix", "_hessian",
-                 "complete", "task_pinv")
+    __slots__ = ("q", "placement", "jacobian", "hessian_matrix", "_hessian", "complete",
+                 "task_pinv")
 
     def __init__(self, q, placement, jacobian, hessian_matrix=None, complete=False):
         self.q = q
         self.placement = placement  # the (4, 4) homogeneous matrix
-        self.position = placement[:3, 3]
         self.jacobian = jacobian
         self.hessian_matrix = hessian_matrix
         self._hessian = None
         self.complete = complete
         self.task_pinv = None
+
+    @property
+    def position(self) -> np.ndarray:
+        # a view made on request: the step itself reads the placement's floats
+        return self.placement[:3, 3]
 
     @property
     def rotation(self) -> np.ndarray:
@@ -158,6 +162,9 @@ class Robot:
         # a live view of the end-effector placement in Pinocchio's data (the vector of frame
         # placements is allocated once, with the data)
         self._ee_placement = self.data.oMf[self.ee_frame_id]
+        # whether Pinocchio's Hessian buffer already is the (n, 6n) matrix (checked once)
+        self._hessian_as_is = _hessian_layout() == "F"
+        self._hessian_shape = (model.nv, 6 * model.nv)
         #: The state whose configuration Pinocchio's data holds, or ``None``.
         self.current: KinematicState | None = None
         self.nominal = (np.array(nominal, dtype=float) if nominal is not None
@@ -333,7 +340,8 @@ class Robot:
 
     def _attach_hessian(self, state: KinematicState) -> KinematicState:
         raw = pin.getFrameKinematicHessian(self.model, self.data, self.ee_frame_id, _LWA)
-        state.hessian_matrix = _hessian_matrix(raw)
+        state.hessian_matrix = (raw.reshape(self._hessian_shape) if self._hessian_as_is
+                                else _hessian_matrix(raw))
         return state
 
     def hessian_contraction(self, state: KinematicState, G: np.ndarray,
@@ -354,11 +362,11 @@ class Robot:
         if buffer is None:  # (n, 6) zeros; only the first ``rows`` columns are ever written
             full = np.zeros((self.model.nv, 6))
             buffer = self._contraction[rows] = (full[:, :rows], full.reshape(-1))
-        if scale == 1.0:
-            buffer[0][:] = G.T
-        else:  # the scale applied on the way into the buffer: no pass over the gradient
-            np.multiply(G.T, scale, buffer[0])
-        return state.hessian_matrix.dot(buffer[1])
+        buffer[0][:] = G.T
+        gradient = state.hessian_matrix.dot(buffer[1])
+        if scale != 1.0:
+            gradient *= scale
+        return gradient
 
     def ee_pose(self, q) -> pin.SE3:
         """End-effector placement in the world (eq. 2)."""

@@ -31,11 +31,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from operator import itemgetter as _itemgetter
-from operator import le as _le
 
 import numpy as np
 
-from ._fast import error_floats
+from ._fast import clip, error_floats
 from .correctors import (
     MAX_ITERATIONS,
     TOLERANCE,
@@ -286,6 +285,8 @@ class ProjectedIK:
         self._record_clearance = self.scene is not None and not self._clearance_is_phi
         self._hold = config.limits == "hard"
         self._lower, self._upper = robot.lower.tolist(), robot.upper.tolist()
+        self._bounds = (robot.lower, robot.upper) if self._hold else None
+        self._held: tuple[int, ...] = ()  # joints held at a limit by the last law
         self.last: StepResult | None = None
         self._W_inv = None
         self._qddot = None
@@ -316,6 +317,7 @@ class ProjectedIK:
             if not np.all(np.isfinite(v)):
                 raise InvalidParameter(f"{name} must be finite, got {v.tolist()}")
         self._W_inv = None
+        self._held = ()
         self._qddot = np.zeros(n)  # at rest: what the first step integrates
         if target is None:
             state = robot.kinematics(q0, self._hessian)
@@ -326,16 +328,10 @@ class ProjectedIK:
         self._check_target(target)
         iterations = max(max_iterations, self._max_iterations)
         start = robot.kinematics(q0)
-        proj = project_coordinates(robot, q0, target, None, self._tol, iterations, start,
-                                   self._hessian, self.rows, self._threshold, self._damping)
-        if not proj.converged:
-            raise ProjectionError(
-                f"the start point {np.round(target.position, 4).tolist()} m is out of "
-                f"reach from the given posture (residual {proj.residual:.2e} after "
-                f"{proj.iterations} iterations)", t, proj)
+        proj = self._project(q0, target, None, iterations, start)
         held = ()
-        if self._hold and not self._inside(proj.q):
-            proj, held = self._hold_ranges(q0, proj, target, None, t, iterations, True)
+        if not proj.converged:
+            proj, held = self._recover(q0, proj, target, None, t, iterations, True)
         self.last = self._evaluate(proj.q, proj.state, target, qdot0, proj.iterations,
                                    proj.error, t, 0.0, True, held)
         return self.last
@@ -374,75 +370,80 @@ class ProjectedIK:
             qdot_star = None
             q_star = q + dt * qdot
         t = last[0] + dt
-        # -- project onto the target
+        # -- project onto the target, the joints held at their limits at rest
+        held = self._held
+        W_inv = self._W_inv
+        metric = held_metric(W_inv, held, self.robot.dof) if held else W_inv
         if self._coordinate:
-            proj = project_coordinates(self.robot, q_star, target, self._W_inv, self._tol,
+            proj = project_coordinates(self.robot, q_star, target, metric, self._tol,
                                        self._max_iterations, None, self._hessian, self.rows,
-                                       self._threshold, self._damping)
+                                       self._threshold, self._damping, self._bounds)
             if not proj.converged:
-                raise ProjectionError(
-                    f"coordinate projection did not converge at t = {t:.4f} s (residual "
-                    f"{proj.residual:.2e} after {proj.iterations} iterations): the target "
-                    f"{np.round(target.position, 4).tolist()} m is out of reach", t, proj)
+                proj, held = self._recover(q_star, proj, target, W_inv, t,
+                                           self._max_iterations, False, held)
         else:
             if not np.isfinite(q_star).all():
                 raise DivergenceError(f"the integration diverged at t = {t:.4f} s", t)
+            if self._hold:
+                out = self._at_limits(q_star)
+                if out:
+                    q_star = clip(q_star, self._bounds[0], self._bounds[1])
+                    held = tuple(sorted(set(held) | set(out)))
             state = self.robot.kinematics(q_star, self._hessian)
             floats = target._floats if self.rows == 6 else target._floats[:3]
             proj = CoordinateProjection(q_star, 0, math.nan, True, state,
                                         error_floats(state, floats)[0])
-        held = ()
-        if self._hold and not self._inside(proj.q):
-            proj, held = self._hold_ranges(q_star, proj, target, self._W_inv, t,
-                                           self._max_iterations, False)
         self.last = self._evaluate(proj.q, proj.state, target, qdot_star, proj.iterations,
                                    proj.error, t, dt, False, held)
         return self.last
 
-    # ----------------------------------------------------------- joint ranges
-    def _inside(self, q: np.ndarray) -> bool:
-        """Whether every joint of ``q`` is within its range (False for NaN): Python floats,
-        about ten times cheaper than the numpy comparisons."""
-        values = q.tolist()
-        return all(map(_le, self._lower, values)) and all(map(_le, values, self._upper))
+    def _project(self, q_star, target, metric, iterations, state) -> CoordinateProjection:
+        """The coordinate projection (14) of the step, its iterates kept inside the joint
+        ranges when they are held."""
+        return project_coordinates(self.robot, q_star, target, metric, self._tol, iterations,
+                                   state, self._hessian, self.rows, self._threshold,
+                                   self._damping, self._bounds)
 
-    def _outside(self, q: np.ndarray) -> list[int]:
+    # ----------------------------------------------------------- joint ranges
+    def _at_limits(self, q: np.ndarray) -> list[int]:
+        """The joints of ``q`` on or beyond a limit of their range (Python floats: the
+        rare path, after a projection that did not converge)."""
         return [i for i, (lo, x, hi) in enumerate(zip(self._lower, q.tolist(), self._upper,
                                                       strict=True))
-                if not lo <= x <= hi]
+                if not lo < x < hi]
 
-    def _hold_ranges(self, q_star: np.ndarray, proj: CoordinateProjection, target: Target,
-                     W_inv: np.ndarray | None, t: float, iterations: int,
-                     start: bool) -> tuple[CoordinateProjection, tuple[int, ...]]:
-        """Hold the joints that ``proj.q`` carries out of their ranges at the limit and
-        project again with the others (metric :func:`held_metric`), until every joint is
-        inside: the saturation of the joint-space motion, one joint set at a time."""
+    def _recover(self, q_star: np.ndarray, proj: CoordinateProjection, target: Target,
+                 W_inv: np.ndarray | None, t: float, iterations: int, start: bool,
+                 held: tuple[int, ...] = ()) -> tuple[CoordinateProjection, tuple[int, ...]]:
+        """After a projection that did not converge: hold the joints that its iterates
+        pushed onto a limit of their range and project again with the others (metric
+        :func:`held_metric`), one joint set at a time, until it converges.
+
+        Raises:
+            ProjectionError: when no joint range is in the way (the target is out of
+                reach), or the ranges are not held (``limits="soft"``).
+            JointLimitError: when the joints left free cannot reach the target although
+                the arm could without its ranges.
+        """
         robot, n = self.robot, self.robot.dof
-        held: list[int] = []
-        q_fixed = q_star.copy()
-        for _ in range(n):
-            new = [i for i in self._outside(proj.q) if i not in held]
-            if not new:
-                break
-            held += new
-            for i in new:  # onto the limit it crossed
-                q_fixed[i] = min(max(proj.q[i], self._lower[i]), self._upper[i])
-            if len(held) == n:
-                break
-            if not self._coordinate:
-                q = np.clip(proj.q, self._lower, self._upper)
-                state = robot.kinematics(q, self._hessian)
-                floats = target._floats if self.rows == 6 else target._floats[:3]
-                proj = CoordinateProjection(q, proj.iterations, math.nan, True, state,
-                                            error_floats(state, floats)[0])
-                continue
-            metric = held_metric(W_inv, held, n)
-            proj = project_coordinates(robot, q_fixed, target, metric, self._tol,
-                                       iterations, None, self._hessian, self.rows,
-                                       self._threshold, self._damping)
-            if not proj.converged:
-                break
-        if not (proj.converged and self._inside(proj.q)):
+        held = list(held)
+        if self._hold:
+            q_fixed = q_star.copy()
+            new = [i for i in self._at_limits(proj.q) + self._at_limits(q_star)
+                   if i not in held]
+            while new and len(held) + len(set(new)) < n:
+                for i in dict.fromkeys(new):  # each once, onto the limit it reached
+                    held.append(i)
+                    q_fixed[i] = min(max(proj.q[i], self._lower[i]), self._upper[i])
+                proj = self._project(q_fixed, target, held_metric(W_inv, held, n),
+                                     iterations, None)
+                if proj.converged:
+                    return proj, tuple(held)
+                new = [i for i in self._at_limits(proj.q) if i not in held]
+        # why it failed: the ranges, or the target itself (the arm without its ranges)
+        free = project_coordinates(robot, q_star, target, W_inv, self._tol, iterations,
+                                   None, False, self.rows, self._threshold, self._damping)
+        if held and free.converged:
             names = robot.joint_names
             joints = ", ".join(f"'{names[i]}'" for i in held)
             where = ("no start posture inside the joint ranges reaches the first target"
@@ -451,14 +452,26 @@ class ProjectedIK:
             raise JointLimitError(
                 f"{where}: joint{'s' if len(held) > 1 else ''} {joints} held at "
                 f"{'their limits' if len(held) > 1 else 'its limit'} (residual "
-                f"{proj.residual:.2e})", t, proj, names[held[0]] if held else None)
-        return proj, tuple(held)
+                f"{proj.residual:.2e}; without the ranges it would reach it)", t, proj,
+                names[held[0]])
+        if start:
+            raise ProjectionError(
+                f"the start point {np.round(target.position, 4).tolist()} m is out of "
+                f"reach from the given posture (residual {free.residual:.2e} after "
+                f"{free.iterations} iterations)", t, free)
+        raise ProjectionError(
+            f"coordinate projection did not converge at t = {t:.4f} s (residual "
+            f"{free.residual:.2e} after {free.iterations} iterations): the target "
+            f"{np.round(target.position, 4).tolist()} m is out of reach", t, free)
 
     # -------------------------------------------------------------------- law
     def _evaluate(self, q: np.ndarray, state: KinematicState, target: Target,
                   qdot_star: np.ndarray | None, iterations: int, error: list, t: float,
-                  h: float, start: bool, held: tuple[int, ...]) -> StepResult:
-        """The law at ``state`` (velocity projection first at the acceleration level)."""
+                  h: float, start: bool, held: tuple[int, ...],
+                  hold: list[int] | None = None) -> StepResult:
+        """The law at ``state``: velocity (6), or the velocity projection (16) then the
+        acceleration law (8). ``hold``: joints kept at rest (the law is then solved with
+        the others, in the metric :func:`held_metric`)."""
         robot, objective = self.robot, self.objective
         rows = self.rows
         J = state.jacobian if rows == 6 else state.jacobian[:3]
@@ -468,61 +481,64 @@ class ProjectedIK:
             if self._record_clearance:
                 clearance = self.scene.closest(robot, state).distance
             W_inv = robot.inverse_mass_matrix_at(state)
-            pinv = WeightedPseudoInverse(J, W_inv, self._threshold, self._damping)
+            metric = W_inv if hold is None else held_metric(W_inv, hold, robot.dof)
+            pinv = WeightedPseudoInverse(J, metric, self._threshold, self._damping)
         else:
             W_inv = None
-            pinv = state.task_pinv = WeightedPseudoInverse(J, None, self._threshold,
-                                                           self._damping)
+            if hold is None:
+                pinv = state.task_pinv = WeightedPseudoInverse(J, None, self._threshold,
+                                                               self._damping)
+            else:
+                pinv = WeightedPseudoInverse(J, held_metric(None, hold, robot.dof),
+                                             self._threshold, self._damping)
             phi, z0 = objective.evaluate(robot, state, self._alpha)
             if self._record_clearance:
                 clearance = self.scene.closest(robot, state).distance
         if self._clearance_is_phi:
             clearance = phi
-        if start:
-            qdot_star = qdot_star.copy()
-        qdot, qddot = self._law(pinv, target, qdot_star, z0, state, start)
-        if held:  # keep at rest the held joints that the law moves further out
-            q_list, lower, upper = q.tolist(), self._lower, self._upper
-
-            def outward(i: int, rate: float) -> bool:
-                return ((rate > 0.0 and q_list[i] >= upper[i])
-                        or (rate < 0.0 and q_list[i] <= lower[i]))
-
-            v = qdot.tolist()
-            a = qddot.tolist() if qddot is not None else [0.0] * len(v)
-            pushing = [i for i in held
-                       if outward(i, v[i]) or (v[i] == 0.0 and outward(i, a[i]))]
+        if hold is not None:
+            z0[hold] = 0.0
+            if qdot_star is not None:
+                qdot_star = qdot_star.copy()
+                qdot_star[hold] = 0.0
+        if self._acceleration:
+            xdot = target._v3 if rows == 3 else target.velocity
+            # velocity projection (16); the start velocity is always projected
+            qdot = (projected_velocity(pinv, qdot_star, xdot) if self._velocity or start
+                    else qdot_star)
+            jdot_qdot = robot.jdot_qdot_at(state, qdot, rows)
+            z0 -= self._kd * qdot  # z0 = alpha dphi/dq - kd qdot, in place
+            qddot = acceleration_law(
+                pinv, target._a3 if rows == 3 else target.acceleration, jdot_qdot, z0)
+        else:
+            qdot = velocity_law(pinv, target._v3 if rows == 3 else target.velocity, z0)
+            qddot = None
+        if held and hold is None:  # keep at rest the held joints the law moves further out
+            pushing = self._pushing(q, qdot, qddot, held)
             if pushing:
-                pinv = WeightedPseudoInverse(J, held_metric(W_inv, pushing, robot.dof),
-                                             self._threshold, self._damping)
-                z0[pushing] = 0.0
-                if qdot_star is not None:
-                    qdot_star[pushing] = 0.0
-                qdot, qddot = self._law(pinv, target, qdot_star, z0, state, start)
+                return self._evaluate(q, state, target, qdot_star, iterations, error, t, h,
+                                      start, held, pushing)
+        self._held = () if hold is None else tuple(hold)
+        self._qddot = qddot
         self._W_inv = W_inv  # the metric of the next step's projection: W at its start
         previous = None if start else self.last[2]
         return tuple.__new__(StepResult, (t, q, qdot, qddot, target, state, iterations,
                                           pinv.singular, phi, clearance, held, error,
                                           previous, h))
 
-    def _law(self, pinv: WeightedPseudoInverse, target: Target,
-             qdot_star: np.ndarray | None, z0: np.ndarray, state: KinematicState,
-             start: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        """``(qdot, qddot)``: law (6) (``qddot`` None), or the velocity projection (16) of
-        ``qdot_star`` and law (8)."""
-        if self._acceleration:
-            rows = self.rows
-            xdot = target._v3 if rows == 3 else target.velocity
-            # velocity projection (16); the start velocity is always projected
-            qdot = (projected_velocity(pinv, qdot_star, xdot) if self._velocity or start
-                    else qdot_star)
-            jdot_qdot = self.robot.jdot_qdot_at(state, qdot, rows)
-            z0 = z0 - self._kd * qdot  # z0 = alpha dphi/dq - kd qdot
-            qddot = acceleration_law(
-                pinv, target._a3 if rows == 3 else target.acceleration, jdot_qdot, z0)
-            self._qddot = qddot
-            return qdot, qddot
-        return velocity_law(pinv, target._v3 if self.rows == 3 else target.velocity, z0), None
+    def _pushing(self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray | None,
+                 held: tuple[int, ...]) -> list[int]:
+        """The joints of ``held`` on a limit that ``qdot`` (or, at rest, ``qddot``) moves
+        further out."""
+        q_list, lower, upper = q.tolist(), self._lower, self._upper
+
+        def outward(i: int, rate: float) -> bool:
+            return ((rate > 0.0 and q_list[i] >= upper[i])
+                    or (rate < 0.0 and q_list[i] <= lower[i]))
+
+        v = qdot.tolist()
+        a = qddot.tolist() if qddot is not None else [0.0] * len(v)
+        return [i for i in held if outward(i, v[i]) or (v[i] == 0.0 and outward(i, a[i]))]
 
 
 def held_metric(W_inv: np.ndarray | None, held, n: int) -> np.ndarray:
