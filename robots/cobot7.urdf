@@ -1,5 +1,5 @@
 <?xml version='1.0' encoding='utf-8'?>
-<!-- compiled by projik.urdf from the DH table of 'cobot7'; digest 9307741b9b55002d9a4a21cd710f4aa4fa7ce5e8daf623786f304748fccb6506 -->
+<!-- compiled by projik.urdf from the DH table of 'cobot7'; digest fb3c7efd057c91497c04a0850a5d9f3ca8daf141dd506f1664101888fc5940de -->
 <robot name="cobot7">
   <link name="base_link">
     <visual name="base_link_joint">
