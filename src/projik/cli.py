@@ -5,7 +5,8 @@ a :class:`~projik.errors.ProjikError` prints one ``error: ...`` line on stderr (
 when the run itself stopped, e.g. an unreachable target, after writing what it computed).
 
 Vector values may start with a minus sign (``--end -0.1,0,0.9``):
-:func:`split_negative_values` joins them to their flag before argparse sees them. When a
+:func:`split_negative_values` joins them to their flag before argparse sees them (the
+parser of :func:`build_parser` does it itself in ``parse_args``). When a
 part of the run takes longer than :data:`PROGRESS_AFTER_S` and stderr is a terminal, one
 line says what it is doing (``projik: writing figures ...``); fast parts stay silent.
 With two CPUs the four figures are drawn by a second process, forked before the tracking
@@ -150,6 +151,15 @@ PROGRESS = Progress()
 
 
 class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line, and whose value-taking flags accept
+    values that start with a minus sign (``--q0 -0.5,1,0``, see :func:`split_negative_values`)."""
+
+    def parse_known_args(self, args=None, namespace=None):
+        # parse_args goes through here too, so every caller gets the negative values joined
+        args = sys.argv[1:] if args is None else list(args)
+        return super().parse_known_args(split_negative_values(args, value_flags(self)),
+                                        namespace)
+
     def error(self, message):  # one line, exit 2, no usage dump
         sys.stderr.write(f"error: {message}\n")
         raise SystemExit(2)
@@ -836,8 +846,7 @@ def main(argv=None) -> int:
     warnings.filterwarnings("ignore", category=UserWarning, module="pinocchio")
     np.seterr(all="ignore")  # a diverging run is reported by status, not by warnings
     parser = build_parser()
-    argv = sys.argv[1:] if argv is None else list(argv)
-    args = parser.parse_args(split_negative_values(argv, value_flags(parser)))
+    args = parser.parse_args(argv)  # the parser joins negative values to their flags
     global _FIGURE_WORKER
     _FIGURE_WORKER = _start_figure_worker(args)  # before any thread of ours starts
     PROGRESS.enabled = _stderr_is_terminal()
