@@ -34,6 +34,7 @@ from .errors import (
     UnknownRobot,
 )
 from .laws import WeightedPseudoInverse, acceleration_law, velocity_law
+from .loading import list_robots, load_robot
 from .objectives import (
     JointLimitDistance,
     Manipulability,
@@ -43,7 +44,6 @@ from .objectives import (
     Sphere,
     make_objective,
 )
-from .loading import list_robots, load_robot
 from .robot import KinematicState, Robot
 from .step import ProjectedIK, StepResult, TrackingConfig
 from .targets import Path, Target
