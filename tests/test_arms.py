@@ -187,8 +187,11 @@ def test_cli_runs_a_urdf_whose_meshes_are_missing(tmp_path):
                                                "package://missing_pkg/"))
     q0 = ",".join(map(str, ARMS["ur5"].q0))
     out = tmp_path / "run"
+    # 2 s (the same 100 steps): the 1 s circle takes the elbow above its velocity limit
+    # (1.37 x), which is a warning of its own; this one stays below (0.68 x)
     proc = _cli("--robot", urdf, "--ee", "tool0", "--q0", q0, "--relative", "--traj", "curve",
-                "--duration", DURATION, "--dt", DT, "--no-plots", "--out", out, cwd=tmp_path)
+                "--duration", 2 * DURATION, "--dt", 2 * DT, "--no-plots", "--out", out,
+                cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     lines = proc.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith("warning: "), proc.stderr

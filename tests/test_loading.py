@@ -394,10 +394,11 @@ def test_package_dir_flag_finds_the_meshes(tmp_path, capsys):
     assert robot.visual_model.ngeoms == load_robot("ur5").visual_model.ngeoms
     assert not [g for g in robot.visual_model.geometryObjects
                 if g.name.startswith("projik_stick")]
-    # the same through the command line: --package-dir silences the warning
+    # the same through the command line: --package-dir silences the warning (a 1 s line
+    # stays below the velocity limits, 0.61 x, so no velocity warning joins it)
     argv = ["--robot", str(meshless_urdf), "--ee", "tool0", "--q0",
-            ",".join(map(str, ARMS["ur5"].q0)), "--relative", "--duration", "0.2",
-            "--dt", "0.01", "--obstacle", "0,0,3,0.1", "--no-html", "--no-plots",
+            ",".join(map(str, ARMS["ur5"].q0)), "--relative", "--duration", "1.0",
+            "--dt", "0.05", "--obstacle", "0,0,3,0.1", "--no-html", "--no-plots",
             "--out", str(tmp_path / "out")]
     assert cli.main(argv) == 0
     err = capsys.readouterr().err
