@@ -21,7 +21,10 @@ from projik.cli import Progress, build_parser, split_negative_values, value_flag
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "scripts" / "run_trajectory.py"
-SHORT = ["--duration", "0.3", "--dt", "0.01"]
+# 30 steps of the paper's line, slow enough to stay below cobot7's velocity limits (0.57 x
+# at most), so that stderr holds only what a test is about (0.3 s would reach 2.84 x: a
+# warning line)
+SHORT = ["--duration", "1.5", "--dt", "0.05"]
 
 
 # ------------------------------------------------------------------- negative values
@@ -202,6 +205,23 @@ def test_an_error_in_the_first_process_ends_the_second(monkeypatch, tmp_path, ca
     assert _no_child_left()
     # the figure process had its job and finished it: whole files, no temporary ones
     assert len(list(tmp_path.glob("*.png"))) == 4 and not list(tmp_path.glob("*.tmp"))
+
+
+def test_warnings_come_before_the_one_error_line(monkeypatch, tmp_path, capsys):
+    """A run above the velocity limits that then fails: its warning, then one error line
+    last (the limits are reported before the page is written)."""
+    import projik.viewer
+
+    def failing_page(*args, **kwargs):
+        raise cli.ProjikError("cannot write the page")
+
+    monkeypatch.setattr(projik.viewer, "write_animation_html", failing_page)
+    assert _main_in_process(["--duration", "0.3", "--dt", "0.01", "--no-plots", "--out",
+                             str(tmp_path)]) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[-1] == "error: cannot write the page"
+    assert lines[:-1] == ["warning: joint 'joint1' reaches 2.84 x its velocity limit "
+                          "(1.71 rad/s) at t = 0.160 s"]
 
 
 def test_a_failure_before_the_figures_ends_the_figure_process(tmp_path, capsys, monkeypatch):
