@@ -23,6 +23,8 @@ from .targets import Target
 TOLERANCE = 1e-13
 #: Default maximum number of Newton iterations of the coordinate projection.
 MAX_ITERATIONS = 20
+#: Task error [m / rad] below which the next Newton iterate is expected to be the last.
+_LAST_STEP = 1e-6
 
 
 def task_error(state: KinematicState, target: Target) -> np.ndarray:
@@ -108,7 +110,7 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
     """
     if rows is None:
         rows = 3 if target.rotation is None else 6
-    floats = target._floats if rows == 6 else target._floats[:3]
+    floats = target._floats if rows == 6 else target._floats3
     q = q_star
     computed = state is None
     if computed:
@@ -125,12 +127,18 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
         if bounds is not None:
             clip(q, bounds[0], bounds[1], q)
         iterations += 1
-        state = robot.frame_kinematics(q)
+        if hessian and residual <= _LAST_STEP:
+            # one Newton step from here lands far below the tolerance (quadratic
+            # convergence): evaluate the iterate with everything the caller needs, in one
+            # Pinocchio pass, instead of the end-effector's chain and then the rest
+            state = robot.kinematics(q, True)
+        else:
+            state = robot.frame_kinematics(q)
         computed = True
         error, residual = error_floats(state, floats)
-    if computed:
+    if computed and not state.complete:
         robot.complete_kinematics(state, hessian)
-    elif hessian:
+    elif hessian and state.hessian_matrix is None:
         robot.add_hessian(state)
     return CoordinateProjection(q, iterations, residual, residual <= tol, state, error)
 

@@ -276,13 +276,14 @@ class Robot:
         path: ``q`` is not validated here (the other methods check its shape).
         """
         model, data = self.model, self.data
-        pin.computeJointJacobians(model, data, q)
+        if hessian:  # kinematics, joint Jacobians and their Hessians in one pass
+            pin.computeJointKinematicHessians(model, data, q)
+        else:
+            pin.computeJointJacobians(model, data, q)
         T = pin.updateFramePlacement(model, data, self.ee_frame_id).homogeneous  # a copy
         J = pin.getFrameJacobian(model, data, self.ee_frame_id, _LWA)
         self.current = state = KinematicState(q, T, J, None, True)
-        if hessian:
-            self.add_hessian(state)
-        return state
+        return self._attach_hessian(state) if hessian else state
 
     def frame_kinematics(self, q) -> KinematicState:
         """The end-effector placement and world-aligned Jacobian at ``q``, in one pass

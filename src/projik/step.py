@@ -390,7 +390,7 @@ class ProjectedIK:
                     q_star = clip(q_star, self._bounds[0], self._bounds[1])
                     held = tuple(sorted(set(held) | set(out)))
             state = self.robot.kinematics(q_star, self._hessian)
-            floats = target._floats if self.rows == 6 else target._floats[:3]
+            floats = target._floats if self.rows == 6 else target._floats3
             proj = CoordinateProjection(q_star, 0, math.nan, True, state,
                                         error_floats(state, floats)[0])
         self.last = self._evaluate(proj.q, proj.state, target, qdot_star, proj.iterations,

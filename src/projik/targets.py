@@ -81,6 +81,7 @@ class Target:
     _v3: np.ndarray = field(init=False, repr=False)
     _a3: np.ndarray = field(init=False, repr=False)
     _floats: tuple = field(init=False, repr=False)
+    _floats3: tuple = field(init=False, repr=False)
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -100,6 +101,7 @@ class Target:
         if R is not None:
             floats += tuple(R.ravel().tolist())
         set_(self, "_floats", floats)
+        set_(self, "_floats3", floats[:3])
 
     # ------------------------------------------------------------- constructors
     @classmethod
@@ -120,6 +122,7 @@ class Target:
         if rotation is not None:
             floats += tuple(rotation.ravel().tolist())
         set_(self, "_floats", floats)
+        set_(self, "_floats3", floats[:3])
         return self
 
     @classmethod
