@@ -39,12 +39,27 @@ Rows, all measured by one run on one machine, dt = 1 ms:
   end-effector position at the nominal posture, +0.10 m along y and +0.05 m along z; and on
   cobot7 with the manipulability objective while the clearance to 0, 1, 4 or 16 obstacle
   spheres (behind the robot, :func:`obstacle_spheres`) is computed every step (coal distances).
+- ``projik step API cobot7``: the configuration of the first target row (cobot7, the
+  paper's line, velocity law, W = I, both projections, manipulability) run the way a
+  user's control loop runs it: ``ik = ProjectedIK(robot, config, objective)``,
+  ``ik.reset(q0, targets[0])``, then ``result = ik.step(targets[k], dt)`` in a Python loop,
+  the targets made ahead (``path.targets(times)``) and handed over one at a time
+  (:func:`time_step_api`).
+- ``projik Panda pose, turning target``: the Panda pose task on the Panda's line while the
+  tool turns by ``rotate`` = :data:`PANDA_ROTATE` [rad] (world axes, law (17), anchored at
+  the start orientation by ``Tracker``); velocity law, W = I, both projections. Its record
+  has the orientation error too.
+- ``..., limits soft``: the two target rows with ``TrackingConfig(limits="soft")`` (the
+  paper's law literally: the joint ranges are not held), next to the default ``"hard"``
+  rows, so that the cost of holding the ranges shows.
 
 Timing. Every row runs once untimed (warm-up), then ``--repeats`` times timed. Each step is
 timed on its own with :func:`time.perf_counter_ns`:
 
 - the reference loops and pink: the two stamps wrap one step (sample the path, solve,
   integrate); the check of the position error after it is outside them;
+- the step-API row: the two stamps wrap the ``ik.step`` call; keeping its result and the
+  loop itself are outside them;
 - projik: the loop is ``Tracker.run`` itself, unchanged. The objective handed to it is a
   subclass of :class:`~projik.objectives.Manipulability` that stamps the clock each time the
   loop evaluates it. The law needs one gradient per step, so the gap between two stamps is
@@ -60,18 +75,25 @@ the per-step samples of all timed runs together; ``us_per_step_mean`` is the mea
 the loop (for projik ``TrackingResult.us_per_step``, median over the runs). The garbage
 collector stays on (it is part of what a step costs) and BLAS runs on one thread (set below,
 before numpy loads).
-``max_position_error_m`` is :math:`\\max_k \\lVert x_d(t_k) - x(q_k)\\rVert` over the run.
+``max_position_error_m`` is :math:`\\max_k \\lVert x_d(t_k) - x(q_k)\\rVert` over the run;
+``max_orientation_error_rad`` (projik's pose rows, else null) the largest angle between the
+desired and the reached orientation.
 
-Targets. The two rows with a target in µs (:data:`TARGETS`) are measured once more at the
-end, interleaved: ``--repeats`` rounds of one run of each (:func:`interleaved_target_timings`),
-and the targets read the median of those runs. Within a row the runs come one after the
-other, so one burst of load on a shared machine can spoil all of them; interleaved, it
-spoils one run of each row, which the median drops. The table keeps its own number, and
-``bench.json`` has both. pink / projik reads the back-to-back pairs for the same reason.
+Targets. The rows with a target in µs (:data:`TARGETS` and the step-API row) are measured
+once more at the end, interleaved: ``--repeats`` rounds of one run of each
+(:func:`interleaved_target_timings`), and the targets read the median of those runs.
+Within a row the runs come one after the other, so one burst of load on a shared machine
+can spoil all of them; interleaved, it spoils one run of each row, which the median drops.
+The table keeps its own number, and ``bench.json`` has both. The step-API row runs in the
+same rounds, right after the full-path run of its configuration; the ratio step API / full
+path is taken within each round, and its median is what the ratio's target
+(:data:`STEP_API_RATIO_TARGET`) reads. pink / projik reads the back-to-back pairs for the
+same reason.
 
 ``--steps N`` runs every path in N steps of 1 ms. Below 5000 the line is shortened to
-N/5000 of its length (same start and direction), so the mean end-effector speed stays that
-of the full run; above it the full line is run more slowly.
+N/5000 of its length (same start and direction), and the turning target's rotation to
+N/5000 of its angle, so the mean end-effector speeds stay those of the full run; above it
+the full line is run more slowly.
 """
 
 import os
@@ -99,10 +121,11 @@ import pinocchio as pin  # noqa: E402
 
 import projik  # noqa: E402
 from projik.description import RobotDescription, load_description  # noqa: E402
-from projik.errors import ProjikError  # noqa: E402
+from projik.errors import ProjikError, StepError  # noqa: E402
 from projik.loading import bundled_robot_file, load_robot  # noqa: E402
 from projik.objectives import Manipulability, Sphere  # noqa: E402
 from projik.robot import Robot  # noqa: E402
+from projik.step import ProjectedIK  # noqa: E402
 from projik.tracking import Tracker, TrackingConfig  # noqa: E402
 from projik.trajectories import POINT_A, POINT_B, Trajectory, make_trajectory  # noqa: E402
 
@@ -127,6 +150,13 @@ TARGETS = (  # (row, us per step at most): the project's goals, reported, not en
 )
 PINK_SPEEDUP_TARGET = 3.0
 PANDA_REFERENCE_ROW = "projik panda pose velocity/identity/both"
+PANDA_ROTATE = (0.0, 0.0, 1.0)      # rad, world axes: the turning target's rotation vector
+PANDA_TURNING_ROW = "projik Panda pose, turning target"
+STEP_API_ROW = "projik step API cobot7"
+STEP_API_FULL_PATH_ROW = TARGETS[0][0]  # same configuration, run by Tracker.run
+STEP_API_TARGET = 25.0          # us per step at most
+STEP_API_RATIO_TARGET = 1.25    # step API / full path, at most
+SOFT_SUFFIX = ", limits soft"   # the target rows with TrackingConfig(limits="soft")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -177,12 +207,15 @@ class Case:
     steps: int
 
 
-def _line(start, end, steps: int) -> Trajectory:
-    """The line start->end run in ``steps`` steps of DT, shortened below FULL_STEPS."""
+def _line(start, end, steps: int, rotate=None) -> Trajectory:
+    """The line start->end run in ``steps`` steps of DT, shortened below FULL_STEPS (and
+    ``rotate`` [rad], the tool's turn, by the same fraction)."""
     start = np.asarray(start, float)
     fraction = min(1.0, steps / FULL_STEPS)
     end = start + fraction * (np.asarray(end, float) - start)
-    return make_trajectory("linear", start, end, steps * DT)
+    if rotate is not None:
+        rotate = fraction * np.asarray(rotate, float)
+    return make_trajectory("linear", start, end, steps * DT, rotate=rotate)
 
 
 def chain_description(dof: int) -> RobotDescription:
@@ -221,9 +254,11 @@ def obstacle_spheres(count: int) -> list[Sphere]:
     return [Sphere(c, SPHERE_RADIUS) for c in centres]
 
 
-def _from_nominal(label: str, robot: Robot, task: str, offset, steps: int) -> Case:
+def _from_nominal(label: str, robot: Robot, task: str, offset, steps: int,
+                  rotate=None) -> Case:
     start = robot.ee_position(robot.nominal)
-    return Case(label, robot, task, _line(start, start + np.asarray(offset), steps), steps)
+    return Case(label, robot, task, _line(start, start + np.asarray(offset), steps, rotate),
+                steps)
 
 
 # --------------------------------------------------------------------------- timing
@@ -288,6 +323,64 @@ def time_projik(case: Case, config: TrackingConfig, repeats: int,
                        "is the loop's mean, no p95")
         return timing, summary, q_start
     return _timing(samples, means), summary, q_start
+
+
+def step_api_targets(case: Case, q0: np.ndarray) -> list:
+    """The targets of ``case`` at every DT, made ahead as a user would: ``path.targets``
+    (for the pose task, of the path anchored at the orientation of ``q0``)."""
+    trajectory = case.trajectory
+    times = np.arange(case.steps + 1) * DT
+    times[-1] = trajectory.duration
+    if case.task == "pose":
+        trajectory = trajectory.anchored(case.robot.kinematics(q0).rotation.copy())
+    return trajectory.targets(times)
+
+
+def time_step_api(case: Case, config: TrackingConfig, repeats: int):
+    """Warm-up plus ``repeats`` timed runs of a user's control loop over the step API:
+    ``ik = ProjectedIK(robot, config, Manipulability)``, ``ik.reset(q0, targets[0])``, then
+    ``result = ik.step(targets[k], DT)`` for every k, each call between two
+    :func:`time.perf_counter_ns` stamps. Returns (timing, run facts of the warm-up run:
+    ``max_position_error_m``, ``max_orientation_error_rad``, ``status``, ``message``,
+    ``max_projection_iterations``)."""
+    robot = case.robot
+    q0 = robot.nominal
+    targets = step_api_targets(case, q0)
+    clock = time.perf_counter_ns
+    samples, means, facts = [], [], None
+    for run in range(repeats + 1):
+        ik = ProjectedIK(robot, config, Manipulability(case.task))
+        status, message = "ok", ""
+        durations: list[int] = []
+        results = []
+        try:
+            results.append(ik.reset(q0, targets[0]))
+            for k in range(1, len(targets)):
+                start = clock()
+                result = ik.step(targets[k], DT)
+                durations.append(clock() - start)
+                results.append(result)
+        except StepError as exc:
+            status, message = exc.status, str(exc)
+        if run == 0:
+            position = [r.position_error for r in results]
+            orientation = [r.orientation_error for r in results]
+            facts = {"max_position_error_m": max(position) if position else None,
+                     "max_orientation_error_rad": (max(orientation) if orientation and
+                                                   case.task == "pose" else None),
+                     "status": status if status != "ok" or not any(r.damped for r in results)
+                     else "singular",
+                     "message": message,
+                     "max_projection_iterations": max((r.iterations for r in results),
+                                                      default=None)}
+            if status != "ok":
+                break
+            continue
+        if durations:
+            stamps = np.asarray(durations, dtype=np.int64)
+            samples.append(stamps)
+            means.append(float(stamps.mean()) / 1e3)
+    return _timing(samples, means), facts
 
 
 class NumpyReference:
@@ -426,17 +519,20 @@ def _finite_or_none(value):
 
 def record(name: str, solver: str, case: Case, timing: Timing | None, error, status: str,
            note: str = "", level=None, weight=None, projection=None, objective=None,
-           obstacles: int = 0) -> dict:
-    """One row of bench.json."""
+           obstacles: int = 0, limits=None, orientation_error=None) -> dict:
+    """One row of bench.json (``limits``: projik's joint-range handling, ``hard`` or
+    ``soft``; ``orientation_error`` [rad]: projik's pose rows)."""
     return {
         "name": name, "solver": solver, "robot": case.robot.name, "dof": case.robot.dof,
         "task": case.task, "level": level, "weight": weight, "projection": projection,
-        "objective": objective, "obstacles": obstacles, "steps": case.steps,
+        "objective": objective, "obstacles": obstacles, "limits": limits,
+        "steps": case.steps,
         "us_per_step_median": _finite_or_none(timing.median) if timing else None,
         "us_per_step_p95": _finite_or_none(timing.p95) if timing else None,
         "us_per_step_mean": _finite_or_none(timing.mean) if timing else None,
         "samples": timing.samples if timing else 0,
         "max_position_error_m": _finite_or_none(error),
+        "max_orientation_error_rad": _finite_or_none(orientation_error),
         "status": status,
         "note": "; ".join(n for n in (note, timing.note if timing else "") if n),
     }
@@ -452,8 +548,21 @@ def projik_row(name: str, case: Case, config: TrackingConfig, repeats: int,
                                            f"{summary['max_projection_iterations']}") if n)
     row = record(name, "projik", case, timing, summary["max_position_error_m"],
                  summary["status"], note, config.level, config.weight, config.projection,
-                 "manipulability", len(obstacles or []))
+                 "manipulability", len(obstacles or []), config.limits,
+                 summary["max_orientation_error_rad"])
     return row, q_start
+
+
+def step_api_row(case: Case, config: TrackingConfig, repeats: int) -> dict:
+    """The step-API row (:func:`time_step_api`)."""
+    timing, facts = time_step_api(case, config, repeats)
+    note = "; ".join(n for n in (
+        facts["message"], "user loop: ProjectedIK.reset, then ProjectedIK.step per target, "
+        "targets made ahead", f"max projection iterations {facts['max_projection_iterations']}")
+        if n)
+    return record(STEP_API_ROW, "projik", case, timing, facts["max_position_error_m"],
+                  facts["status"], note, config.level, config.weight, config.projection,
+                  "manipulability", 0, config.limits, facts["max_orientation_error_rad"])
 
 
 def reference_rows(case: Case, q0: np.ndarray, repeats: int) -> list[dict]:
@@ -533,32 +642,51 @@ def paired_pink_ratios(case: Case, config: TrackingConfig, q0: np.ndarray,
             for label, values in ratios.items()}
 
 
-def interleaved_target_timings(case: Case, repeats: int) -> dict:
-    """The rows with a target in µs (:data:`TARGETS`, cobot7) measured again, interleaved:
-    ``repeats`` rounds of one run of each (after its warm-up), so that a burst of load on a
-    shared machine lands on one run of every row rather than on all the runs of one row.
+def target_config(name: str, task: str, limits: str = "hard") -> TrackingConfig:
+    """The configuration of a row named ``... level/weight/projection``."""
+    level, weight, projection = name.rsplit(" ", 1)[1].split("/")
+    return TrackingConfig(task=task, level=level, weight=weight, projection=projection,
+                          alpha=ALPHA, dt=DT, limits=limits)
 
-    Returns row name -> ``{"medians": [per-run medians, us], "median": their median}``.
+
+def interleaved_target_timings(case: Case, repeats: int) -> tuple[dict, dict]:
+    """The rows with a target in µs (:data:`TARGETS` and the step-API row, cobot7) measured
+    again, interleaved: ``repeats`` rounds of one run of each (after its warm-up), so that a
+    burst of load on a shared machine lands on one run of every row rather than on all the
+    runs of one row. The step-API run comes right after the full-path run of its
+    configuration (:data:`STEP_API_FULL_PATH_ROW`), and their ratio is taken in each round.
+
+    Returns (row name -> ``{"medians": [per-run medians, us], "median": their median}``,
+    ``{"row", "full_path_row", "ratios": [step API / full path, per round], "median"}``).
     """
-    configs = {}
-    for name, _ in TARGETS:
-        level, weight, projection = name.rsplit(" ", 1)[1].split("/")
-        configs[name] = TrackingConfig(task=case.task, level=level, weight=weight,
-                                       projection=projection, alpha=ALPHA, dt=DT)
-    medians: dict[str, list[float]] = {name: [] for name in configs}
+    configs = {name: target_config(name, case.task) for name, _ in TARGETS}
+    medians: dict[str, list[float]] = {name: [] for name in (*configs, STEP_API_ROW)}
+    ratios: list[float] = []
     for _ in range(repeats):
         for name, config in configs.items():
             timing, _, _ = time_projik(case, config, 1)
             if timing.median is not None:
                 medians[name].append(timing.median)
-    return {name: {"medians": values, "median": float(np.median(values)) if values else None}
-            for name, values in medians.items()}
+            if name == STEP_API_FULL_PATH_ROW:
+                step_timing, _ = time_step_api(case, config, 1)
+                if step_timing.median is not None:
+                    medians[STEP_API_ROW].append(step_timing.median)
+                    if timing.median:
+                        ratios.append(step_timing.median / timing.median)
+    timings = {name: {"medians": values,
+                      "median": float(np.median(values)) if values else None}
+               for name, values in medians.items()}
+    ratio = {"row": STEP_API_ROW, "full_path_row": STEP_API_FULL_PATH_ROW, "ratios": ratios,
+             "median": float(np.median(ratios)) if ratios else None}
+    return timings, ratio
 
 
-def run_benchmark(steps: int, repeats: int, progress=print) -> tuple[list[dict], dict, dict]:
+def run_benchmark(steps: int, repeats: int, progress=print
+                  ) -> tuple[list[dict], dict, dict, dict]:
     """Measure every row; ``progress`` gets one line per row. Returns the rows, the
-    paired pink / projik ratios (pink row name -> ``{"ratios": [...], "median": ...}``) and
-    the interleaved timings of the target rows (:func:`interleaved_target_timings`)."""
+    paired pink / projik ratios (pink row name -> ``{"ratios": [...], "median": ...}``),
+    the interleaved timings of the target rows and the step API / full path ratio
+    (:func:`interleaved_target_timings`)."""
     paired: dict[str, dict] = {}
     cobot7 = load_robot("cobot7")
     panda = load_robot("panda")
@@ -581,6 +709,23 @@ def run_benchmark(steps: int, repeats: int, progress=print) -> tuple[list[dict],
                     row, q0 = projik_row(name, case, config, repeats)
                     q_start = q_start if q_start is not None else q0
                     add(row)
+        if case.task == "position":  # cobot7: the ranges not held, and the step API
+            for name, _ in TARGETS:
+                row, _ = projik_row(name + SOFT_SUFFIX, case,
+                                    target_config(name, case.task, "soft"), repeats)
+                add(row)
+            add(step_api_row(case, target_config(STEP_API_FULL_PATH_ROW, case.task),
+                             repeats))
+        else:  # the Panda: the same line, the tool turning
+            turning = _from_nominal("panda pose, turning", case.robot, "pose", PANDA_OFFSET,
+                                    steps, PANDA_ROTATE)
+            config = TrackingConfig(task="pose", level="velocity", weight="identity",
+                                    projection="both", alpha=ALPHA, dt=DT)
+            row, _ = projik_row(PANDA_TURNING_ROW, turning, config, repeats)
+            row["note"] = "; ".join(n for n in (
+                f"rotate ({', '.join(format(r, 'g') for r in turning.trajectory.rotate)}) "
+                "rad (world axes), anchored at the start orientation", row["note"]) if n)
+            add(row)
         if q_start is None:  # every projik run failed to start: nothing to compare with
             continue
         for row in reference_rows(case, q_start, repeats):
@@ -606,7 +751,8 @@ def run_benchmark(steps: int, repeats: int, progress=print) -> tuple[list[dict],
         row, _ = projik_row(f"projik scaling cobot7 manipulability + clearance to {count} "
                             "spheres", case, scaling, repeats, spheres)
         add(row)
-    return records, paired, interleaved_target_timings(cases[0], repeats)
+    interleaved, step_api = interleaved_target_timings(cases[0], repeats)
+    return records, paired, interleaved, step_api
 
 
 # --------------------------------------------------------------------------- report
@@ -673,10 +819,11 @@ def machine_facts(repeats: int, steps: int) -> dict:
 
 
 def comparisons(records: list[dict], paired: dict | None = None,
-                interleaved: dict | None = None) -> dict:
+                interleaved: dict | None = None, step_api: dict | None = None) -> dict:
     """pink / projik on the Panda pose task (from the rows, and from the back-to-back pairs
-    of :func:`paired_pink_ratios`), and the project's targets (µs targets read from the
-    interleaved timings when there are some, else from the rows)."""
+    of :func:`paired_pink_ratios`), the step API / full path ratio (interleaved rounds of
+    :func:`interleaved_target_timings`), and the project's targets (µs targets read from
+    the interleaved timings when there are some, else from the rows)."""
     by_name = {r["name"]: r for r in records}
     projik_us = (by_name.get(PANDA_REFERENCE_ROW) or {}).get("us_per_step_median")
     ratios = {}
@@ -685,7 +832,7 @@ def comparisons(records: list[dict], paired: dict | None = None,
             pink_us = r["us_per_step_median"]
             ratios[r["name"]] = (pink_us / projik_us if pink_us and projik_us else None)
     targets = []
-    for name, limit in TARGETS:
+    for name, limit in (*TARGETS, (STEP_API_ROW, STEP_API_TARGET)):
         in_table = (by_name.get(name) or {}).get("us_per_step_median")
         measured = (interleaved or {}).get(name, {}).get("median")
         if measured is None:
@@ -700,9 +847,14 @@ def comparisons(records: list[dict], paired: dict | None = None,
     targets.append({"row": f"pink / {PANDA_REFERENCE_ROW}", "ratio_at_least":
                     PINK_SPEEDUP_TARGET, "measured": first,
                     "met": first is not None and first >= PINK_SPEEDUP_TARGET})
+    step_ratio = (step_api or {}).get("median")
+    targets.append({"row": f"{STEP_API_ROW} / {STEP_API_FULL_PATH_ROW}",
+                    "ratio_at_most": STEP_API_RATIO_TARGET, "measured": step_ratio,
+                    "met": step_ratio is not None and step_ratio <= STEP_API_RATIO_TARGET})
     return {"pink_over_projik": {"projik_row": PANDA_REFERENCE_ROW, "ratios": ratios,
                                  "paired": paired or {}},
-            "interleaved": interleaved or {}, "targets": targets}
+            "interleaved": interleaved or {}, "step_api_over_full_path": step_api or {},
+            "targets": targets}
 
 
 def _fmt(value, spec):
@@ -713,14 +865,16 @@ _WIDTH = 62
 
 
 def _row_line(r: dict) -> str:
-    return (f"{r['name']:<{_WIDTH}} {_fmt(r['us_per_step_median'], '9.1f')} "
-            f"{_fmt(r['us_per_step_p95'], '9.1f')} {_fmt(r['max_position_error_m'], '10.2e')}"
-            f"  {r['status']}")
+    return (f"{r['name']:<{_WIDTH}} {_fmt(r['us_per_step_median'], '9.1f'):>9} "
+            f"{_fmt(r['us_per_step_p95'], '9.1f'):>9} "
+            f"{_fmt(r['max_position_error_m'], '10.2e'):>10} "
+            f"{_fmt(r['max_orientation_error_rad'], '10.2e'):>10}  {r['status']}")
 
 
 def _header() -> str:
-    return (f"{'row':<{_WIDTH}} {'median':>9} {'p95':>9} {'max |e|':>10}  status\n"
-            f"{'':<{_WIDTH}} {'[us]':>9} {'[us]':>9} {'[m]':>10}")
+    return (f"{'row':<{_WIDTH}} {'median':>9} {'p95':>9} {'max |e|':>10} {'max |eR|':>10}"
+            f"  status\n"
+            f"{'':<{_WIDTH}} {'[us]':>9} {'[us]':>9} {'[m]':>10} {'[rad]':>10}")
 
 
 def report(summary: dict) -> str:
@@ -735,11 +889,21 @@ def report(summary: dict) -> str:
                      f"{', '.join(format(r, '.2f') for r in pair['ratios'])})")
     for name, runs in summary.get("interleaved", {}).items():
         lines.append(f"{name}, {len(runs['medians'])} runs interleaved with the other target "
-                     f"row: median {_fmt(runs['median'], '.2f')} us (runs "
+                     f"rows: median {_fmt(runs['median'], '.2f')} us (runs "
                      f"{', '.join(format(m, '.1f') for m in runs['medians'])})")
+    step_api = summary.get("step_api_over_full_path") or {}
+    if step_api:
+        lines.append(f"{step_api['row']} / {step_api['full_path_row']}, in "
+                     f"{len(step_api['ratios'])} interleaved rounds: median "
+                     f"{_fmt(step_api['median'], '.3f')} (rounds "
+                     f"{', '.join(format(r, '.3f') for r in step_api['ratios'])})")
     for t in summary["targets"]:
-        bound = (f"<= {t['us_per_step_at_most']:g} us" if "us_per_step_at_most" in t
-                 else f">= {t['ratio_at_least']:g}x")
+        if "us_per_step_at_most" in t:
+            bound = f"<= {t['us_per_step_at_most']:g} us"
+        elif "ratio_at_most" in t:
+            bound = f"<= {t['ratio_at_most']:g}x"
+        else:
+            bound = f">= {t['ratio_at_least']:g}x"
         where = ""
         if "measured_in_table" in t and t["measured_in_table"] != t["measured"]:
             where = f" interleaved ({_fmt(t['measured_in_table'], '.2f')} in the table)"
@@ -768,13 +932,13 @@ def main(argv=None) -> int:
     print(_header())
     machine = machine_facts(repeats, steps)  # before the run: the commit that was imported
     try:
-        records, paired, interleaved = run_benchmark(steps, repeats)
+        records, paired, interleaved, step_api = run_benchmark(steps, repeats)
     except ProjikError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 1
     if hasattr(os, "getloadavg"):  # other work on the machine during the run shows here
         machine["load_average_end"] = list(os.getloadavg())
-    summary = comparisons(records, paired, interleaved)
+    summary = comparisons(records, paired, interleaved, step_api)
     bench = {"machine": machine, "records": records, **summary}
     (out / "bench.json").write_text(json.dumps(bench, indent=2) + "\n")
     print()

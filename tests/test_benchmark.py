@@ -1,5 +1,6 @@
 """scripts/benchmark.py, run as a user runs it (``--quick``): bench.json holds every row with
-finite numbers, projik's projected runs are exact, and bad arguments give one ``error:`` line.
+finite numbers, projik's projected runs are exact (position and orientation), the step-API
+row is compared with its full-path row, and bad arguments give one ``error:`` line.
 
 No timing is asserted: how fast a step is belongs to the benchmark, not to the tests.
 """
@@ -22,8 +23,13 @@ _PROJIK = [f"projik {case} {level}/{weight}/{projection}"
            for level in ("velocity", "acceleration")
            for weight in ("identity", "mass")
            for projection in ("both", "none")]
+STEP_API = "projik step API cobot7"
+STEP_API_FULL_PATH = "projik cobot7 position velocity/identity/both"
+TURNING = "projik Panda pose, turning target"
+SOFT = ["projik cobot7 position velocity/identity/both, limits soft",
+        "projik cobot7 position acceleration/mass/both, limits soft"]
 EXPECTED = {
-    *_PROJIK,
+    *_PROJIK, STEP_API, TURNING, *SOFT,
     "numpy-reference cobot7 position", "dls-reference cobot7 position",
     "numpy-reference panda pose", "dls-reference panda pose",
     "pink panda pose (posture cost 1e-3)", "pink panda pose (posture cost 1e-6)",
@@ -33,8 +39,9 @@ EXPECTED = {
     *(f"projik scaling cobot7 manipulability + clearance to {k} spheres" for k in (0, 1, 4, 16)),
 }
 FIELDS = {"name", "solver", "robot", "dof", "task", "level", "weight", "projection", "objective",
-          "obstacles", "steps", "us_per_step_median", "us_per_step_p95", "us_per_step_mean",
-          "samples", "max_position_error_m", "status", "note"}
+          "obstacles", "limits", "steps", "us_per_step_median", "us_per_step_p95",
+          "us_per_step_mean", "samples", "max_position_error_m", "max_orientation_error_rad",
+          "status", "note"}
 
 
 def _run(*args) -> subprocess.CompletedProcess:
@@ -93,9 +100,58 @@ def test_timings_and_errors_are_finite(quick):
 def test_projected_projik_rows_are_exact(quick):
     _, rows, _ = quick
     both = [r for r in rows.values() if r["solver"] == "projik" and r["projection"] == "both"]
-    assert len(both) == 8 + 3 + 4
+    assert len(both) == 8 + 3 + 4 + 1 + 1 + 2  # + step API, turning target, limits soft
     for row in both:
         assert row["max_position_error_m"] <= 1e-12, (row["name"], row["max_position_error_m"])
+        if row["task"] == "pose":
+            assert row["max_orientation_error_rad"] <= 1e-12, row["name"]
+        else:
+            assert row["max_orientation_error_rad"] is None, row["name"]
+
+
+def test_new_rows_say_what_they_ran(quick):
+    _, rows, _ = quick
+    for name in SOFT:
+        assert rows[name]["limits"] == "soft"
+        hard = rows[name.removesuffix(", limits soft")]
+        assert hard["limits"] == "hard"
+        assert (rows[name]["level"], rows[name]["weight"]) == (hard["level"], hard["weight"])
+    step = rows[STEP_API]
+    assert (step["robot"], step["task"], step["level"], step["weight"], step["projection"],
+            step["objective"], step["limits"]) == ("cobot7", "position", "velocity",
+                                                   "identity", "both", "manipulability",
+                                                   "hard")
+    assert step["samples"] == 2 * 300  # one stamp pair per step call, 2 timed runs
+    # the same algorithm on the same targets as its full-path row: the same error, to
+    # rounding (the full path's steps come from differences of the sample times)
+    full = rows[STEP_API_FULL_PATH]["max_position_error_m"]
+    assert abs(step["max_position_error_m"] - full) <= 0.1 * full + 1e-15
+    turning = rows[TURNING]
+    assert (turning["robot"], turning["task"], turning["level"], turning["weight"],
+            turning["projection"]) == ("panda", "pose", "velocity", "identity", "both")
+    assert "rotate (0, 0, 0.06) rad" in turning["note"]  # 1 rad scaled to 300 of 5000 steps
+    assert isinstance(turning["max_orientation_error_rad"], float)
+
+
+def test_step_api_ratio_is_interleaved(quick):
+    bench, rows, stdout = quick
+    ratio = bench["step_api_over_full_path"]
+    assert (ratio["row"], ratio["full_path_row"]) == (STEP_API, STEP_API_FULL_PATH)
+    assert len(ratio["ratios"]) == bench["machine"]["repeats"]
+    assert all(np.isfinite(r) and r > 0 for r in ratio["ratios"])
+    assert ratio["median"] == pytest.approx(float(np.median(ratio["ratios"])))
+    # each round's ratio is that round's step-API run over that round's full-path run
+    runs = bench["interleaved"]
+    expected = [s / f for s, f in zip(runs[STEP_API]["medians"],
+                                      runs[STEP_API_FULL_PATH]["medians"], strict=True)]
+    assert ratio["ratios"] == pytest.approx(expected)
+    [target] = [t for t in bench["targets"] if "ratio_at_most" in t]
+    assert target["row"] == f"{STEP_API} / {STEP_API_FULL_PATH}"
+    assert target["ratio_at_most"] == 1.25
+    assert target["measured"] == ratio["median"]
+    assert target["met"] == (ratio["median"] <= 1.25)
+    assert f"{STEP_API} / {STEP_API_FULL_PATH}, in 2 interleaved rounds" in stdout
+    assert f"target {STEP_API} / {STEP_API_FULL_PATH}: <= 1.25x" in stdout
 
 
 def test_unprojected_runs_drift_and_the_references_track(quick):
@@ -144,7 +200,8 @@ def test_targets_read_the_interleaved_runs(quick):
     limits = {t["row"]: t for t in bench["targets"] if "us_per_step_at_most" in t}
     assert set(interleaved) == set(limits) == {
         "projik cobot7 position velocity/identity/both",
-        "projik cobot7 position acceleration/mass/both"}
+        "projik cobot7 position acceleration/mass/both", STEP_API}
+    assert limits[STEP_API]["us_per_step_at_most"] == 25.0
     for name, runs in interleaved.items():
         assert len(runs["medians"]) == bench["machine"]["repeats"]
         assert all(np.isfinite(m) and m > 0 for m in runs["medians"])
@@ -153,7 +210,7 @@ def test_targets_read_the_interleaved_runs(quick):
         assert target["measured"] == runs["median"]
         assert target["measured_in_table"] == rows[name]["us_per_step_median"]
         assert target["met"] == (runs["median"] <= target["us_per_step_at_most"])
-        assert f"{name}, 2 runs interleaved with the other target row" in stdout
+        assert f"{name}, 2 runs interleaved with the other target rows" in stdout
 
 
 @pytest.mark.parametrize("args, fragment", [
