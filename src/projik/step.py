@@ -149,8 +149,11 @@ class StepResult(tuple):
         qddot: Joint accelerations [rad/s^2]: the law's at the acceleration level; at the
             velocity level the change of ``qdot`` since the previous step divided by the
             step (zero at the start).
-        target: The target of this step.
-        state: The kinematics at ``q`` (placement, world-aligned Jacobian).
+        position_desired: The target's position [m], (3,).
+        velocity_desired: The target's task velocity [m/s] (and [rad/s]), (3,) or (6,).
+        placement: The end-effector placement at ``q``, a (4, 4) homogeneous matrix.
+        jacobian: The world-aligned frame Jacobian at ``q``, (6, n).
+        position: The end-effector position at ``q`` [m], (3,).
         iterations: Coordinate-projection iterations this step took.
         damped: Whether the laws had to damp (a near-singular Jacobian).
         phi: Value of the objective at ``q``.
@@ -166,48 +169,60 @@ class StepResult(tuple):
     """
 
     __slots__ = ()
-    _FIELDS = ("t", "q", "qdot", "law_qddot", "target", "state", "iterations", "damped",
-               "phi", "clearance", "held", "error_floats", "previous_qdot", "h")
+    # A run keeps one record a step, so a record holds arrays, numbers and tuples of
+    # numbers only (no target, no kinematic state, no pseudo-inverse): the cycle collector
+    # then stops visiting it. Measured: 11k instructions a step otherwise.
+    _FIELDS = ("t", "q", "qdot", "law_qddot", "position_desired", "velocity_desired",
+               "placement", "jacobian", "iterations", "damped", "phi", "clearance", "held",
+               "error_floats", "previous_qdot", "h")
 
-    def __new__(cls, t, q, qdot, law_qddot, target, state, iterations, damped, phi,
-                clearance, held, error_floats, previous_qdot, h):
-        return tuple.__new__(cls, (t, q, qdot, law_qddot, target, state, iterations,
-                                   damped, phi, clearance, held, error_floats,
+    def __new__(cls, t, q, qdot, law_qddot, position_desired, velocity_desired, placement,
+                jacobian, iterations, damped, phi, clearance, held, error_floats,
+                previous_qdot, h):
+        return tuple.__new__(cls, (t, q, qdot, law_qddot, position_desired,
+                                   velocity_desired, placement, jacobian, iterations, damped,
+                                   phi, clearance, tuple(held), tuple(error_floats),
                                    previous_qdot, h))
 
     t = property(_itemgetter(0))
     q = property(_itemgetter(1))
     qdot = property(_itemgetter(2))
-    target = property(_itemgetter(4))
-    state = property(_itemgetter(5))
-    iterations = property(_itemgetter(6))
-    damped = property(_itemgetter(7))
-    phi = property(_itemgetter(8))
-    clearance = property(_itemgetter(9))
-    held = property(_itemgetter(10))
+    position_desired = property(_itemgetter(4))
+    velocity_desired = property(_itemgetter(5))
+    placement = property(_itemgetter(6))
+    jacobian = property(_itemgetter(7))
+    iterations = property(_itemgetter(8))
+    damped = property(_itemgetter(9))
+    phi = property(_itemgetter(10))
+    clearance = property(_itemgetter(11))
+    held = property(_itemgetter(12))
+
+    @property
+    def position(self) -> np.ndarray:
+        return self[6][:3, 3]
 
     @property
     def qddot(self) -> np.ndarray:
         law = self[3]
         if law is not None:
             return law
-        previous, h = self[12], self[13]  # velocity level: the change of the command
+        previous, h = self[14], self[15]  # velocity level: the change of the command
         if previous is None or not h > 0.0:
             return np.zeros_like(self[2])
         return (self[2] - previous) / h
 
     @property
     def error(self) -> np.ndarray:
-        return np.array(self[11])
+        return np.array(self[13])
 
     @property
     def position_error(self) -> float:
-        x, y, z = self[11][:3]
+        x, y, z = self[13][:3]
         return math.sqrt(x * x + y * y + z * z)
 
     @property
     def orientation_error(self) -> float:
-        e = self[11]
+        e = self[13]
         if len(e) == 3:
             return 0.0
         x, y, z = e[3:]
@@ -215,14 +230,13 @@ class StepResult(tuple):
 
     @property
     def velocity_residual(self) -> float:
-        rows = len(self[11])
-        r = self[5].jacobian[:rows].dot(self[2]) - self[4].task_velocity(rows)
+        r = self[7][:len(self[5])].dot(self[2]) - self[5]
         return float(np.sqrt(r.dot(r)))
 
     def __repr__(self) -> str:
         return (f"StepResult(t={self[0]:.6g}, position_error={self.position_error:.3g}, "
                 f"orientation_error={self.orientation_error:.3g}, "
-                f"iterations={self[6]}, damped={self[7]}, held={list(self[10])})")
+                f"iterations={self[8]}, damped={self[9]}, held={list(self[12])})")
 
     def __reduce__(self):
         return (StepResult, tuple(self))
@@ -321,9 +335,10 @@ class ProjectedIK:
         self._qddot = np.zeros(n)  # at rest: what the first step integrates
         if target is None:
             state = robot.kinematics(q0, self._hessian)
-            self.last = StepResult(t, q0, qdot0, self._qddot, None, state, 0, False,
-                                   math.nan, math.nan, (), [math.nan] * self.rows, None,
-                                   0.0)
+            nan = np.full(3, math.nan)
+            self.last = StepResult(t, q0, qdot0, self._qddot, nan, np.full(self.rows, math.nan),
+                                   state.placement, state.jacobian, 0, False, math.nan,
+                                   math.nan, (), [math.nan] * self.rows, None, 0.0)
             return self.last
         self._check_target(target)
         iterations = max(max_iterations, self._max_iterations)
@@ -501,8 +516,8 @@ class ProjectedIK:
             if qdot_star is not None:
                 qdot_star = qdot_star.copy()
                 qdot_star[hold] = 0.0
+        xdot = target._v3 if rows == 3 else target.velocity
         if self._acceleration:
-            xdot = target._v3 if rows == 3 else target.velocity
             # velocity projection (16); the start velocity is always projected
             qdot = (projected_velocity(pinv, qdot_star, xdot) if self._velocity or start
                     else qdot_star)
@@ -511,7 +526,7 @@ class ProjectedIK:
             qddot = acceleration_law(
                 pinv, target._a3 if rows == 3 else target.acceleration, jdot_qdot, z0)
         else:
-            qdot = velocity_law(pinv, target._v3 if rows == 3 else target.velocity, z0)
+            qdot = velocity_law(pinv, xdot, z0)
             qddot = None
         if held and hold is None:  # keep at rest the held joints the law moves further out
             pushing = self._pushing(q, qdot, qddot, held)
@@ -522,8 +537,9 @@ class ProjectedIK:
         self._qddot = qddot
         self._W_inv = W_inv  # the metric of the next step's projection: W at its start
         previous = None if start else self.last[2]
-        return tuple.__new__(StepResult, (t, q, qdot, qddot, target, state, iterations,
-                                          pinv.singular, phi, clearance, held, error,
+        return tuple.__new__(StepResult, (t, q, qdot, qddot, target.position, xdot,
+                                          state.placement, state.jacobian, iterations,
+                                          pinv.singular, phi, clearance, held, tuple(error),
                                           previous, h))
 
     def _pushing(self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray | None,

@@ -85,10 +85,10 @@ class TrackingHistory:
         q = np.array([s.q for s in steps])
         qdot = np.array([s.qdot for s in steps])
         qddot = np.array([s.qddot for s in steps])
-        x = np.array([s.state.position for s in steps])
-        x_desired = np.array([s.target.position for s in steps])
-        J = np.array([s.state.jacobian[:rows] for s in steps])
-        xdot_desired = np.array([s.target.task_velocity(rows) for s in steps])
+        x = np.array([s.placement[:3, 3] for s in steps])
+        x_desired = np.array([s.position_desired for s in steps])
+        J = np.array([s.jacobian[:rows] for s in steps])
+        xdot_desired = np.array([s.velocity_desired for s in steps])
         residual = np.einsum("kij,kj->ki", J, qdot) - xdot_desired
         gram = np.einsum("kij,klj->kil", J, J)
         return cls(
