@@ -1,0 +1,531 @@
+"""Position-level inverse kinematics: one configuration for one pose, from any seed.
+
+:func:`solve_ik` answers "which joint angles put the tool here?". It is a damped
+Gauss-Newton (Levenberg-Marquardt) iteration on the task error, the same Newton iteration
+onto :math:`f(q) = x` as the coordinate projection (14), made global:
+
+- **Error**: position :math:`p_d - p(q)` [m] and, for a pose, the world-frame rotation
+  vector :math:`\\log(R_d R(q)^T)` [rad] (``pinocchio.log3``), against the world-aligned
+  frame Jacobian (one ``pinocchio.computeFrameJacobian`` pass gives the Jacobian and the
+  placement).
+- **Step**: :math:`\\Delta q = J^T (J J^T + \\lambda I)^{-1} e` with :math:`\\lambda = \\mu E
+  + \\lambda_0`, :math:`E = \\tfrac12 e^T e`. A step that lowers :math:`E` is taken and
+  :math:`\\mu` halves; one that does not is refused and :math:`\\mu` quadruples, so the
+  iteration damps itself near singular postures and becomes an undamped Newton iteration
+  (quadratic convergence down to ~1e-15) near a solution. The largest joint step is capped.
+- **Joint limits**: a step that would leave the limits puts the offending joints on their
+  limits and solves again for the others (an active set), so a returned ``q`` is always
+  inside the limits. Joints whose limits are infinite (or beyond :data:`UNBOUNDED`) are
+  unbounded.
+- **Restarts**: an attempt that stops making progress (its error has not halved in four
+  iterations after the eighth, or after 40 iterations) restarts from a configuration drawn
+  uniformly within the limits (``[-pi, pi]`` for an unbounded joint), until the time or
+  iteration budget is spent. The draws come from ``random_state``, so a solve is
+  deterministic for a given random state (bit for bit when no timeout cuts it short).
+- **Null-space objective** (optional, redundant arms): once a solution is found, steps of
+  :math:`(I - J^+ J) z` along the gradient of an objective (eq. 9-12, or "stay close to the
+  seed"), each projected back onto :math:`f(q) = x` by the same Newton iteration, improve it
+  while the budget lasts; the returned solution always satisfies the tolerances.
+
+A solver is not thread-safe: it writes the robot's Pinocchio data.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import DimensionError, InvalidParameter
+from .robot import Robot
+from .targets import Target
+
+try:  # LAPACK's Cholesky solve, several times cheaper per call than numpy.linalg.solve
+    from scipy.linalg.lapack import dposv as _dposv
+except ImportError:  # pragma: no cover - scipy is a dependency
+    _dposv = None
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+#: A joint limit at or beyond this magnitude [rad or m] counts as no limit.
+UNBOUNDED = 1e10
+#: Default position tolerance [m] and orientation tolerance [rad].
+POSITION_TOLERANCE = 1e-12
+ORIENTATION_TOLERANCE = 1e-12
+#: Default time budget of one solve [s].
+TIMEOUT = 0.02
+#: Names accepted for ``objective`` besides a :class:`~projik.objectives.Objective`.
+OBJECTIVE_NAMES = ("seed",)
+
+# Tuning of the iteration, chosen on random reachable poses of the Panda, the UR5 and cobot7.
+_MU0 = 1.0             # initial damping factor (lambda = mu E + lambda_0)
+_MU_DOWN = 0.5         # after a step that lowered E
+_MU_UP = 4.0           # after a refused step
+_LAMBDA0 = 1e-12       # floor of the damping, keeps J J^T + lambda I positive definite
+_MAX_STEP = 1.0        # largest joint step of one iteration [rad]
+_PATIENCE = 8          # iterations before the progress test applies
+_WINDOW = 4            # the error must halve over this many iterations, or restart
+_RATIO = 0.5           # ... by this factor
+_SETTLED = 0.0         # below this E [m^2] an attempt is never stopped for slow progress
+_ATTEMPT_ITERATIONS = 40  # iterations of one attempt before a restart
+_OBJECTIVE_STEP = 0.2     # largest joint step of one null-space step [rad]
+_OBJECTIVE_ITERATIONS = 20  # null-space steps after the first solution
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class IKSolution:
+    """The outcome of :func:`solve_ik`.
+
+    Attributes:
+        q: The configuration [rad] (the best one found when ``success`` is false), always
+            within the joint limits.
+        success: Whether ``q`` meets both tolerances.
+        position_error: :math:`\\lVert p_d - p(q) \\rVert` [m].
+        orientation_error: Rotation angle of :math:`R_d R(q)^T` [rad]; ``None`` for a
+            position target.
+        iterations: Gauss-Newton iterations, all attempts and the objective phase included.
+        restarts: Attempts started from a random configuration.
+        time_s: Wall time of the solve [s].
+        message: What happened, in words.
+    """
+
+    q: np.ndarray
+    success: bool
+    position_error: float
+    orientation_error: float | None
+    iterations: int
+    restarts: int
+    time_s: float
+    message: str
+
+
+class _Chain:
+    """What a solve needs of a robot, computed once per robot."""
+
+    __slots__ = ("model", "data", "frame_id", "placement", "lower", "upper", "lower_list",
+                 "upper_list", "bounded", "sample_low", "sample_span", "middle", "n",
+                 "__weakref__")
+
+    def __init__(self, robot: Robot):
+        model = robot.model
+        self.model, self.data, self.frame_id = model, robot.data, robot.ee_frame_id
+        self.placement = self.data.oMf[self.frame_id]  # live view, updated by each pass
+        lower = np.array(model.lowerPositionLimit, dtype=float)
+        upper = np.array(model.upperPositionLimit, dtype=float)
+        free_low = ~(np.abs(lower) < UNBOUNDED)
+        free_up = ~(np.abs(upper) < UNBOUNDED)
+        lower[free_low], upper[free_up] = -np.inf, np.inf
+        self.lower, self.upper = lower, upper
+        self.lower_list, self.upper_list = lower.tolist(), upper.tolist()
+        self.bounded = bool(np.any(np.isfinite(lower) | np.isfinite(upper)))
+        low = np.where(free_low, -math.pi, lower)
+        high = np.where(free_up, math.pi, upper)
+        low = np.minimum(low, high)  # one-sided joint: sample within pi of its limit
+        high = np.where(free_up & ~free_low, lower + 2 * math.pi, high)
+        low = np.where(free_low & ~free_up, upper - 2 * math.pi, low)
+        self.sample_low, self.sample_span = low, high - low
+        self.middle = low + 0.5 * self.sample_span
+        self.n = model.nv
+
+
+_CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _chain(robot: Robot) -> _Chain:
+    chain = _CHAINS.get(robot)
+    if chain is None or chain.model is not robot.model:
+        chain = _CHAINS[robot] = _Chain(robot)
+    return chain
+
+
+def _as_target(target) -> tuple[np.ndarray, np.ndarray | None]:
+    """(position (3,), rotation (3, 3) or None) of a Target, an SE3, a (4, 4) homogeneous
+    matrix or a 3-vector."""
+    if isinstance(target, Target):
+        return target.position, target.rotation
+    if isinstance(target, pin.SE3):
+        p, R = np.array(target.translation), np.array(target.rotation)
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
+            raise InvalidParameter("target placement must be finite")
+        return p, R
+    arr = np.asarray(target, dtype=float)
+    if arr.shape == (4, 4):
+        return Target(arr[:3, 3], arr[:3, :3]).position, np.array(arr[:3, :3])
+    if arr.shape == (3,):
+        return Target(arr).position, None
+    raise InvalidParameter("target must be a projik Target, a pinocchio.SE3, a (4, 4) "
+                           f"homogeneous matrix or a position (3,) [m]; got shape {arr.shape}")
+
+
+def _positive(value, name: str, unit: str, allow_none: bool = False):
+    if value is None and allow_none:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidParameter(f"{name} must be a positive number {unit}, got "
+                               f"{value!r}") from None
+    if not (v > 0.0 and math.isfinite(v)):
+        raise InvalidParameter(f"{name} must be a positive finite number {unit}, got {value!r}")
+    return v
+
+
+class IKSolver:
+    """Damped Gauss-Newton IK with joint limits, random restarts and an optional
+    null-space objective, for one robot (see the module docstring for the method).
+
+    Args:
+        robot: The robot; its end-effector frame is the one that is placed.
+        position_tolerance: Largest accepted :math:`\\lVert p_d - p(q) \\rVert` [m].
+        orientation_tolerance: Largest accepted rotation angle of :math:`R_d R(q)^T` [rad].
+        timeout: Time budget of one solve [s]; ``None`` for no time limit (then
+            ``max_iterations`` or ``max_restarts`` must bound the solve).
+        max_iterations: Budget of Gauss-Newton iterations of one solve, or ``None``.
+        max_restarts: Largest number of random restarts, or ``None``.
+        objective: ``None``; ``"seed"`` (among the solutions, stay close to the seed: the
+            objective :math:`-\\tfrac12 \\lVert q - q_{seed} \\rVert^2`); or a
+            :class:`~projik.objectives.Objective` to increase (eq. 10-12) in the null space
+            of the task once a solution is found. Only a redundant task has a null space.
+        objective_iterations: Null-space steps of the objective phase.
+
+    Raises:
+        InvalidParameter: for a non-positive tolerance or budget, an unknown objective, or
+            no budget at all.
+    """
+
+    _patience, _window, _ratio, _length, _settled = (_PATIENCE, _WINDOW, _RATIO,
+                                                     _ATTEMPT_ITERATIONS, _SETTLED)
+    _local, _sigma = 0, 0.1
+
+    def __init__(self, robot: Robot, *, position_tolerance: float = POSITION_TOLERANCE,
+                 orientation_tolerance: float = ORIENTATION_TOLERANCE,
+                 timeout: float | None = TIMEOUT, max_iterations: int | None = None,
+                 max_restarts: int | None = None, objective=None,
+                 objective_iterations: int = _OBJECTIVE_ITERATIONS):
+        self.robot = robot
+        self.position_tolerance = _positive(position_tolerance, "position_tolerance", "[m]")
+        self.orientation_tolerance = _positive(orientation_tolerance,
+                                               "orientation_tolerance", "[rad]")
+        self.timeout = _positive(timeout, "timeout", "[s]", allow_none=True)
+        for name, value in (("max_iterations", max_iterations),
+                            ("max_restarts", max_restarts),
+                            ("objective_iterations", objective_iterations)):
+            if value is not None and (not isinstance(value, (int, np.integer)) or value < 0
+                                      or isinstance(value, bool)):
+                raise InvalidParameter(f"{name} must be a non-negative integer, got {value!r}")
+        if self.timeout is None and max_iterations is None and max_restarts is None:
+            raise InvalidParameter("give a budget: timeout [s], max_iterations or "
+                                   "max_restarts (all three are None)")
+        self.max_iterations = None if max_iterations is None else int(max_iterations)
+        self.max_restarts = None if max_restarts is None else int(max_restarts)
+        self.objective_iterations = int(objective_iterations)
+        if objective is not None and not (objective in OBJECTIVE_NAMES if isinstance(
+                objective, str) else hasattr(objective, "evaluate")):
+            raise InvalidParameter(f"unknown objective {objective!r}; choose None, "
+                                   f"{', '.join(repr(n) for n in OBJECTIVE_NAMES)} or a "
+                                   "projik objective (projik.objectives)")
+        self.objective = objective
+        self._chain = _chain(robot)
+
+    # ----------------------------------------------------------------- public
+    def solve(self, target, seed=None, random_state=0) -> IKSolution:
+        """Solve for one target.
+
+        Args:
+            target: A :class:`~projik.targets.Target` (a position-only target is the 3-row
+                position task), a ``pinocchio.SE3``, a (4, 4) homogeneous matrix, or a
+                position (3,) [m].
+            seed: First configuration tried [rad]; the robot's nominal posture if omitted.
+                A seed outside the limits is clipped into them.
+            random_state: Seed of the random restarts (an int, a
+                ``numpy.random.Generator`` or ``None`` for fresh entropy).
+
+        Returns:
+            The :class:`IKSolution`.
+        """
+        start = time.perf_counter()
+        chain = self._chain
+        position, rotation = _as_target(target)
+        q0 = self.robot.nominal if seed is None else seed
+        q0 = np.array(q0, dtype=float).reshape(-1) if not isinstance(q0, np.ndarray) or \
+            q0.dtype != float else q0
+        if q0.shape != (chain.n,):
+            raise DimensionError(f"seed has shape {q0.shape}, robot '{self.robot.name}' "
+                                 f"expects ({chain.n},)")
+        if not np.all(np.isfinite(q0)):
+            raise InvalidParameter("seed must be finite")
+        q = np.minimum(np.maximum(q0, chain.lower), chain.upper)
+        rng = random_state if isinstance(random_state, np.random.Generator) else \
+            np.random.default_rng(random_state)
+        deadline = math.inf if self.timeout is None else start + self.timeout
+        max_it = math.inf if self.max_iterations is None else self.max_iterations
+        max_restarts = math.inf if self.max_restarts is None else self.max_restarts
+        tp2 = self.position_tolerance ** 2
+        tr2 = self.orientation_tolerance ** 2 if rotation is not None else math.inf
+
+        iterations = 0
+        restarts = 0
+        best = None  # (E, q, pe2, re2)
+        reason = ""
+        while True:
+            ok, q, E, pe2, re2, k = self._attempt(q, position, rotation, tp2, tr2, deadline,
+                                                  max_it - iterations)
+            iterations += k
+            if best is None or E < best[0] or ok:
+                best = (E, q, pe2, re2)
+            if ok:
+                break
+            if time.perf_counter() >= deadline:
+                reason = f"time budget of {self.timeout:g} s spent"
+                break
+            if iterations >= max_it:
+                reason = f"iteration budget of {self.max_iterations} spent"
+                break
+            if restarts >= max_restarts:
+                reason = f"{self.max_restarts} restarts spent"
+                break
+            restarts += 1
+            if self._local and restarts % self._local == 0:
+                q = best[1] + self._sigma * chain.sample_span * (rng.random(chain.n) - 0.5)
+                q = np.minimum(np.maximum(q, chain.lower), chain.upper)
+            else:
+                q = chain.sample_low + chain.sample_span * rng.random(chain.n)
+
+        E, q, pe2, re2 = best
+        success = pe2 <= tp2 and re2 <= tr2
+        if success:
+            message = "converged" + (f" after {restarts} restarts" if restarts else "")
+            if self.objective is not None:
+                q, pe2, re2, k = self._improve(q, q0, position, rotation, tp2, tr2, deadline,
+                                               max_it - iterations)
+                iterations += k
+                message += f", objective improved over {k} iterations"
+        else:
+            message = (f"not solved: {reason}; best residual {math.sqrt(pe2):.3e} m"
+                       + ("" if rotation is None else f", {math.sqrt(re2):.3e} rad"))
+        return IKSolution(q.copy(), bool(success), math.sqrt(pe2),
+                          None if rotation is None else math.sqrt(re2), int(iterations),
+                          restarts, time.perf_counter() - start, message)
+
+    # ---------------------------------------------------------------- the core
+    def _attempt(self, q, position, rotation, tp2, tr2, deadline, budget, patience=None,
+                 length=None):
+        """One damped Gauss-Newton attempt from ``q``.
+
+        Returns ``(converged, q, E, |e_p|^2, |e_r|^2, iterations)``, where ``q`` is the
+        attempt's best configuration (every taken step lowers E).
+        """
+        c = self._chain
+        patience = self._patience if patience is None else patience
+        length = self._length if length is None else length
+        window, ratio, settled = self._window, self._ratio, self._settled
+        model, data, fid, oMf = c.model, c.data, c.frame_id, c.placement
+        lol, hil = c.lower_list, c.upper_list
+        bounded = c.bounded
+        cfj, log3, dposv, perf = pin.computeFrameJacobian, pin.log3, _dposv, time.perf_counter
+        pose = rotation is not None
+        m = 6 if pose else 3
+        A = np.empty((m, m))
+        diag = A.ravel()[:: m + 1]
+        rows = slice(0, m)
+
+        def evaluate(q):
+            J = cfj(model, data, q, fid, _LWA)
+            if pose:
+                e = np.concatenate((position - oMf.translation,
+                                    log3(rotation.dot(oMf.rotation.T))))
+                a, b, d, x, y, z = e.tolist()
+                return J, e, a * a + b * b + d * d, x * x + y * y + z * z
+            J = J[rows]
+            e = position - oMf.translation
+            a, b, d = e.tolist()
+            return J, e, a * a + b * b + d * d, 0.0
+
+        J, e, pe2, re2 = evaluate(q)
+        E = 0.5 * (pe2 + re2)
+        if pe2 <= tp2 and re2 <= tr2:
+            return True, q, E, pe2, re2, 0
+        mu = _MU0
+        history = [E]
+        k = 0
+        while k < budget:
+            k += 1
+            lam = mu * E + _LAMBDA0
+            np.dot(J, J.T, out=A)
+            diag += lam
+            y, info = _solve_spd(dposv, A, e)
+            if info != 0:  # not positive definite in floating point: damp more
+                mu *= _MU_UP
+                history.append(E)
+                continue
+            dq = J.T.dot(y)
+            s = max(map(abs, dq.tolist()))
+            if s > _MAX_STEP:
+                dq *= _MAX_STEP / s
+            qn = q + dq
+            if bounded:
+                qn_list = qn.tolist()
+                if any(v < lo or v > hi for v, lo, hi in zip(qn_list, lol, hil)):
+                    qn = self._limited_step(q, qn, J, e, lam, A, diag)
+            Jn, en, pe2n, re2n = evaluate(qn)
+            En = 0.5 * (pe2n + re2n)
+            if pe2n <= tp2 and re2n <= tr2:
+                return True, qn, En, pe2n, re2n, k
+            if En < E:
+                q, J, e, E, pe2, re2 = qn, Jn, en, En, pe2n, re2n
+                mu *= _MU_DOWN
+            else:
+                mu *= _MU_UP
+            history.append(E)
+            if perf() >= deadline or k >= length or (
+                    k >= patience and E > ratio * history[-1 - window] and E > settled):
+                break
+        return False, q, E, pe2, re2, k
+
+    def _limited_step(self, q, qn, J, e, lam, A, diag):
+        """The step when ``qn`` leaves the limits: the joints that would leave stop on
+        their limits, and the others solve the rest of the error (one active-set pass),
+        then everything is clipped."""
+        c = self._chain
+        lower, upper = c.lower, c.upper
+        out = (qn < lower) | (qn > upper)
+        np.minimum(np.maximum(qn, lower, out=qn), upper, out=qn)
+        d_fixed = np.where(out, qn - q, 0.0)
+        Jf = J * ~out
+        np.dot(Jf, Jf.T, out=A)
+        diag += lam
+        y, info = _solve_spd(_dposv, A, e - J.dot(d_fixed))
+        if info != 0:
+            return qn
+        dq = Jf.T.dot(y)
+        s = max(map(abs, dq.tolist()))
+        if s > _MAX_STEP:
+            dq *= _MAX_STEP / s
+        qn = q + d_fixed + dq
+        return np.minimum(np.maximum(qn, lower, out=qn), upper, out=qn)
+
+    # ------------------------------------------------------ null-space phase
+    def _improve(self, q, seed, position, rotation, tp2, tr2, deadline, budget):
+        """Improve the objective over the solution set from the solution ``q``: steps of
+        :math:`(I - J^+ J) z`, :math:`z` the objective's gradient (9), each projected back
+        onto :math:`f(q) = x` by Newton iterations; a step is kept when the objective
+        improves and the tolerances still hold, else the gain halves."""
+        c = self._chain
+        m = 6 if rotation is not None else 3
+        robot = self.robot
+        phi_of = self._objective_function(seed, m)
+        phi, grad = phi_of(q)
+        pe2, re2 = self._residuals(q, position, rotation)
+        gain = 1.0
+        k = 0
+        for _ in range(self.objective_iterations):
+            if time.perf_counter() >= deadline or k >= budget or gain < 1e-3:
+                break
+            J = pin.computeFrameJacobian(c.model, c.data, q, c.frame_id, _LWA)[:m]
+            JJt = J.dot(J.T)
+            try:
+                z = grad - J.T.dot(np.linalg.solve(JJt, J.dot(grad)))
+            except np.linalg.LinAlgError:
+                break
+            dq = gain * z
+            s = float(np.abs(dq).max()) if dq.size else 0.0
+            if s < 1e-12:
+                break
+            if s > _OBJECTIVE_STEP:
+                dq *= _OBJECTIVE_STEP / s
+            trial = np.minimum(np.maximum(q + dq, c.lower), c.upper)
+            ok, trial, _, pe2t, re2t, it = self._attempt(trial, position, rotation, tp2, tr2,
+                                                         deadline, budget - k, patience=10**9,
+                                                         length=10)
+            k += it + 1
+            if ok:
+                phi_t, grad_t = phi_of(trial)
+                if phi_t > phi:
+                    q, phi, grad, pe2, re2 = trial, phi_t, grad_t, pe2t, re2t
+                    gain = min(1.0, 2.0 * gain)
+                    continue
+            gain *= 0.5
+        del robot
+        return q, pe2, re2, k
+
+    def _objective_function(self, seed, rows):
+        if isinstance(self.objective, str):  # "seed"
+            def phi_of(q):
+                d = seed - q
+                return -0.5 * float(d @ d), d
+            return phi_of
+        objective, robot = self.objective, self.robot
+
+        def phi_of(q):
+            state = robot.kinematics(q, hessian=getattr(objective, "needs_hessian", False))
+            phi, grad = objective.evaluate(robot, state)
+            return float(phi), np.array(grad, dtype=float)
+        del rows
+        return phi_of
+
+    def _residuals(self, q, position, rotation) -> tuple[float, float]:
+        c = self._chain
+        pin.computeFrameJacobian(c.model, c.data, q, c.frame_id, _LWA)
+        dp = position - c.placement.translation
+        pe2 = float(dp @ dp)
+        if rotation is None:
+            return pe2, 0.0
+        w = pin.log3(rotation.dot(c.placement.rotation.T))
+        return pe2, float(w @ w)
+
+
+def _solve_spd(dposv, A, b):
+    """Solve the symmetric positive definite system ``A y = b``; ``(y, info)``."""
+    if dposv is not None:
+        _, y, info = dposv(A, b)
+        return y, info
+    try:  # pragma: no cover - without scipy
+        return np.linalg.solve(A, b), 0
+    except np.linalg.LinAlgError:  # pragma: no cover
+        return None, 1
+
+
+def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POSITION_TOLERANCE,
+             orientation_tolerance: float = ORIENTATION_TOLERANCE,
+             timeout: float | None = TIMEOUT, max_iterations: int | None = None,
+             max_restarts: int | None = None, objective=None, random_state=0) -> IKSolution:
+    """Joint angles that put the end effector on ``target``.
+
+    Args:
+        robot: The robot (its end-effector frame is placed on the target).
+        target: A :class:`~projik.targets.Target` (without rotation: the 3-row position
+            task), a ``pinocchio.SE3``, a (4, 4) homogeneous matrix or a position (3,) [m].
+        seed: First configuration tried [rad] (default: the robot's nominal posture),
+            clipped into the limits.
+        position_tolerance: [m], default 1e-12.
+        orientation_tolerance: [rad], default 1e-12.
+        timeout: Time budget [s] (default 0.02); ``None`` for none.
+        max_iterations: Iteration budget, or ``None``.
+        max_restarts: Largest number of random restarts, or ``None``.
+        objective: ``None``, ``"seed"`` (stay close to the seed) or a projik objective to
+            increase in the null space (see :class:`IKSolver`).
+        random_state: Seed of the restarts (int, ``numpy.random.Generator`` or ``None``).
+
+    Returns:
+        An :class:`IKSolution`; ``success`` is false when the budget ran out, and then ``q``
+        is the configuration with the smallest residual found.
+
+    Example:
+        >>> from projik.robot import load_robot
+        >>> robot = load_robot("panda")
+        >>> goal = robot.ee_pose([0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7])
+        >>> solve_ik(robot, goal).success
+        True
+    """
+    solver = IKSolver(robot, position_tolerance=position_tolerance,
+                      orientation_tolerance=orientation_tolerance, timeout=timeout,
+                      max_iterations=max_iterations, max_restarts=max_restarts,
+                      objective=objective)
+    return solver.solve(target, seed, random_state)
+
+
+__all__ = ["IKSolution", "IKSolver", "solve_ik"]
