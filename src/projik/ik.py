@@ -66,12 +66,16 @@ _MU0 = 1.0             # initial damping factor (lambda = mu E + lambda_0)
 _MU_DOWN = 0.5         # after a step that lowered E
 _MU_UP = 4.0           # after a refused step
 _LAMBDA0 = 1e-12       # floor of the damping, keeps J J^T + lambda I positive definite
-_MAX_STEP = 1.0        # largest joint step of one iteration [rad]
-_PATIENCE = 8          # iterations before the progress test applies
+_MAX_STEP = 1.0        # largest norm of the joint step of one iteration [rad]
+_PATIENCE = 5          # iterations before the progress test applies
 _WINDOW = 4            # the error must halve over this many iterations, or restart
 _RATIO = 0.5           # ... by this factor
-_SETTLED = 0.0         # below this E [m^2] an attempt is never stopped for slow progress
 _ATTEMPT_ITERATIONS = 40  # iterations of one attempt before a restart
+_ROTATION_WEIGHT = 0.3  # w [m/rad] of the rotation error in E (see _attempt)
+_TABLE_SIZE = 6000     # stored configurations and poses to start from (see _Starts)
+_TABLE_SEED = 20261215  # random seed of that table
+_TABLE_ROTATION_WEIGHT = 0.3  # [m/rad] in the nearness of two poses
+_TABLE_RESTARTS = 30   # restarts from the table before random ones
 _OBJECTIVE_STEP = 0.2     # largest joint step of one null-space step [rad]
 _OBJECTIVE_ITERATIONS = 20  # null-space steps after the first solution
 
@@ -108,7 +112,7 @@ class _Chain:
 
     __slots__ = ("model", "data", "frame_id", "placement", "lower", "upper", "lower_list",
                  "upper_list", "bounded", "sample_low", "sample_span", "middle", "n",
-                 "__weakref__")
+                 "_starts", "__weakref__")
 
     def __init__(self, robot: Robot):
         model = robot.model
@@ -130,6 +134,92 @@ class _Chain:
         self.sample_low, self.sample_span = low, high - low
         self.middle = low + 0.5 * self.sample_span
         self.n = model.nv
+        self._starts = None
+
+    def starts(self) -> _Starts:
+        """The table of stored configurations, made on first use."""
+        if self._starts is None:
+            self._starts = _Starts(self, _TABLE_SIZE)
+        return self._starts
+
+
+class _Starts:
+    """Configurations drawn uniformly within the limits (from a fixed random seed, so every
+    process makes the same table) and their end-effector poses, to start attempts near a
+    target: the first attempt from the stored configuration whose pose is nearest the target,
+    when it is nearer than the seed's; the restarts from the following nearest ones.
+
+    Nearness is the distance between the features ``(p, w R)`` [m] (``w`` =
+    :data:`_TABLE_ROTATION_WEIGHT` [m/rad]), found as the largest ``g_i . (f, 1)`` with
+    ``g_i = (f_i, -|f_i|^2 / 2)``: one matrix-vector product in float32.
+    """
+
+    __slots__ = ("q", "pose_features", "position_features", "model", "data", "frame",
+                 "placement", "_order", "_target", "_offset")
+
+    def __init__(self, chain: _Chain, size: int):
+        rng = np.random.default_rng(_TABLE_SEED)
+        q = chain.sample_low + chain.sample_span * rng.random((size, chain.n))
+        self.model, self.data, self.frame = chain.model, chain.model.createData(), chain.frame_id
+        self.placement = self.data.oMf[self.frame]
+        f = np.empty((size, 12))
+        for i, qi in enumerate(q):
+            f[i] = self._features(qi)
+        self.q = q
+        self.pose_features = self._augment(f)
+        self.position_features = self._augment(f[:, :3])
+        self._order = None
+        self._target = None
+        self._offset = 0
+
+    def _features(self, q) -> np.ndarray:
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return np.concatenate((self.placement.translation,
+                               _TABLE_ROTATION_WEIGHT * self.placement.rotation.ravel()))
+
+    @staticmethod
+    def _augment(f):
+        # column-major: the product with a vector runs several times faster on this shape
+        return np.asfortranarray(np.hstack((f, -0.5 * (f * f).sum(1, keepdims=True))),
+                                 dtype=np.float32)
+
+    def _scores(self, position, rotation):
+        if rotation is None:
+            return self.position_features.dot(np.append(position, 1.0).astype(np.float32))
+        g = np.concatenate((position, _TABLE_ROTATION_WEIGHT * rotation.ravel(), (1.0,)))
+        return self.pose_features.dot(g.astype(np.float32))
+
+    def first(self, seed, position, rotation):
+        """Whichever of ``seed`` and the nearest stored configuration is nearer the target."""
+        self._order, self._target, self._offset = None, None, 0
+        scores = self._scores(position, rotation)
+        j = int(scores.argmax())
+        fs = self._features(seed)
+        if rotation is None:
+            fs = fs[:3]
+            f = position
+        else:
+            f = np.concatenate((position, _TABLE_ROTATION_WEIGHT * rotation.ravel()))
+        d = fs - f
+        seed_score = -0.5 * float(d.dot(d)) + 0.5 * float(f.dot(f))  # g_seed . (f, 1)
+        if float(scores[j]) > seed_score:
+            self._offset = 1
+            return self.q[j].copy()
+        return seed
+
+    def next(self, restart: int, position, rotation):
+        """The start of the ``restart``-th restart (1, 2, ...): the next nearest stored
+        configuration (the nearest itself when the first attempt started from the seed)."""
+        if self._target is not position:
+            self._offset = 0
+        if self._order is None or self._target is not position:
+            scores = self._scores(position, rotation)
+            k = min(_TABLE_RESTARTS + 1, len(scores) - 1)
+            order = np.argpartition(-scores, k)[: k + 1]
+            self._order = order[np.argsort(-scores[order])]
+            self._target = position
+        i = min(restart - 1 + self._offset, len(self._order) - 1)
+        return self.q[self._order[i]].copy()
 
 
 _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -148,8 +238,8 @@ def _as_target(target) -> tuple[np.ndarray, np.ndarray | None]:
     if isinstance(target, Target):
         return target.position, target.rotation
     if isinstance(target, pin.SE3):
-        p, R = np.array(target.translation), np.array(target.rotation)
-        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(R))):
+        p, R = target.translation, target.rotation  # copies
+        if not (np.isfinite(p).all() and np.isfinite(R).all()):
             raise InvalidParameter("target placement must be finite")
         return p, R
     arr = np.asarray(target, dtype=float)
@@ -191,21 +281,25 @@ class IKSolver:
             :class:`~projik.objectives.Objective` to increase (eq. 10-12) in the null space
             of the task once a solution is found. Only a redundant task has a null space.
         objective_iterations: Null-space steps of the objective phase.
+        warm_start: Start from the stored configuration whose pose is nearest the target
+            when it is nearer than the seed's, and restart from the next nearest ones before
+            random ones (a table of 6000 configurations per robot, made on first use, about
+            0.1 s). ``False``: the seed, then random restarts only. With
+            ``objective="seed"`` the first attempt always starts from the seed.
 
     Raises:
         InvalidParameter: for a non-positive tolerance or budget, an unknown objective, or
             no budget at all.
     """
 
-    _patience, _window, _ratio, _length, _settled = (_PATIENCE, _WINDOW, _RATIO,
-                                                     _ATTEMPT_ITERATIONS, _SETTLED)
-    _local, _sigma = 0, 0.1
+    _patience, _window, _ratio, _length = _PATIENCE, _WINDOW, _RATIO, _ATTEMPT_ITERATIONS
+    _w = _ROTATION_WEIGHT
 
     def __init__(self, robot: Robot, *, position_tolerance: float = POSITION_TOLERANCE,
                  orientation_tolerance: float = ORIENTATION_TOLERANCE,
                  timeout: float | None = TIMEOUT, max_iterations: int | None = None,
                  max_restarts: int | None = None, objective=None,
-                 objective_iterations: int = _OBJECTIVE_ITERATIONS):
+                 objective_iterations: int = _OBJECTIVE_ITERATIONS, warm_start: bool = True):
         self.robot = robot
         self.position_tolerance = _positive(position_tolerance, "position_tolerance", "[m]")
         self.orientation_tolerance = _positive(orientation_tolerance,
@@ -229,6 +323,7 @@ class IKSolver:
                                    f"{', '.join(repr(n) for n in OBJECTIVE_NAMES)} or a "
                                    "projik objective (projik.objectives)")
         self.objective = objective
+        self.warm_start = bool(warm_start)
         self._chain = _chain(robot)
 
     # ----------------------------------------------------------------- public
@@ -248,19 +343,27 @@ class IKSolver:
             The :class:`IKSolution`.
         """
         start = time.perf_counter()
-        chain = self._chain
         position, rotation = _as_target(target)
+        return self._solve(position, rotation, seed, random_state, start)
+
+    def _solve(self, position, rotation, seed, random_state, start=None) -> IKSolution:
+        """:meth:`solve` of a validated target: position (3,) [m], rotation (3, 3) or None."""
+        if start is None:
+            start = time.perf_counter()
+        chain = self._chain
         q0 = self.robot.nominal if seed is None else seed
         q0 = np.array(q0, dtype=float).reshape(-1) if not isinstance(q0, np.ndarray) or \
             q0.dtype != float else q0
         if q0.shape != (chain.n,):
             raise DimensionError(f"seed has shape {q0.shape}, robot '{self.robot.name}' "
                                  f"expects ({chain.n},)")
-        if not np.all(np.isfinite(q0)):
+        if not np.isfinite(q0).all():
             raise InvalidParameter("seed must be finite")
         q = np.minimum(np.maximum(q0, chain.lower), chain.upper)
-        rng = random_state if isinstance(random_state, np.random.Generator) else \
-            np.random.default_rng(random_state)
+        starts = chain.starts() if self.warm_start else None
+        if starts is not None and not isinstance(self.objective, str):
+            q = starts.first(q, position, rotation)
+        rng = random_state if isinstance(random_state, np.random.Generator) else None
         deadline = math.inf if self.timeout is None else start + self.timeout
         max_it = math.inf if self.max_iterations is None else self.max_iterations
         max_restarts = math.inf if self.max_restarts is None else self.max_restarts
@@ -289,11 +392,12 @@ class IKSolver:
                 reason = f"{self.max_restarts} restarts spent"
                 break
             restarts += 1
-            if self._local and restarts % self._local == 0:
-                q = best[1] + self._sigma * chain.sample_span * (rng.random(chain.n) - 0.5)
-                q = np.minimum(np.maximum(q, chain.lower), chain.upper)
-            else:
-                q = chain.sample_low + chain.sample_span * rng.random(chain.n)
+            if starts is not None and restarts <= _TABLE_RESTARTS:
+                q = starts.next(restarts, position, rotation)
+                continue
+            if rng is None:  # made on the first restart: most solves need none
+                rng = np.random.default_rng(random_state)
+            q = chain.sample_low + chain.sample_span * rng.random(chain.n)
 
         E, q, pe2, re2 = best
         success = pe2 <= tp2 and re2 <= tr2
@@ -317,12 +421,14 @@ class IKSolver:
         """One damped Gauss-Newton attempt from ``q``.
 
         Returns ``(converged, q, E, |e_p|^2, |e_r|^2, iterations)``, where ``q`` is the
-        attempt's best configuration (every taken step lowers E).
+        attempt's best configuration (every taken step lowers E). This is the hot path of
+        every solve, written for few numpy calls per iteration (about 15, each of which
+        costs more than the arithmetic on these small arrays).
         """
         c = self._chain
         patience = self._patience if patience is None else patience
         length = self._length if length is None else length
-        window, ratio, settled = self._window, self._ratio, self._settled
+        window, ratio = self._window, self._ratio
         model, data, fid, oMf = c.model, c.data, c.frame_id, c.placement
         lol, hil = c.lower_list, c.upper_list
         bounded = c.bounded
@@ -331,22 +437,24 @@ class IKSolver:
         m = 6 if pose else 3
         A = np.empty((m, m))
         diag = A.ravel()[:: m + 1]
-        rows = slice(0, m)
+        # E = 1/2 (|e_p|^2 + w^2 |e_r|^2); the weight enters the step through the damping
+        # only: (J^T W J + lambda I)^-1 J^T W e = J^T (J J^T + lambda W^-1)^-1 e
+        w2 = self._w * self._w if pose else 1.0
+        damping = np.array((1.0, 1.0, 1.0, 1.0 / w2, 1.0 / w2, 1.0 / w2)) if pose else 1.0
+        max_step2 = _MAX_STEP * _MAX_STEP
 
-        def evaluate(q):
-            J = cfj(model, data, q, fid, _LWA)
-            if pose:
-                e = np.concatenate((position - oMf.translation,
-                                    log3(rotation.dot(oMf.rotation.T))))
-                a, b, d, x, y, z = e.tolist()
-                return J, e, a * a + b * b + d * d, x * x + y * y + z * z
-            J = J[rows]
+        J = cfj(model, data, q, fid, _LWA)
+        if pose:
+            e = np.concatenate((position - oMf.translation, log3(rotation.dot(oMf.rotation.T))))
+            a, b, d, x, y, z = e.tolist()
+            re2 = x * x + y * y + z * z
+        else:
+            J = J[:3]
             e = position - oMf.translation
             a, b, d = e.tolist()
-            return J, e, a * a + b * b + d * d, 0.0
-
-        J, e, pe2, re2 = evaluate(q)
-        E = 0.5 * (pe2 + re2)
+            re2 = 0.0
+        pe2 = a * a + b * b + d * d
+        E = 0.5 * (pe2 + w2 * re2)
         if pe2 <= tp2 and re2 <= tr2:
             return True, q, E, pe2, re2, 0
         mu = _MU0
@@ -354,25 +462,36 @@ class IKSolver:
         k = 0
         while k < budget:
             k += 1
-            lam = mu * E + _LAMBDA0
-            np.dot(J, J.T, out=A)
-            diag += lam
-            y, info = _solve_spd(dposv, A, e)
+            J.dot(J.T, out=A)
+            diag += (mu * E + _LAMBDA0) * damping
+            _, y, info = dposv(A, e)
             if info != 0:  # not positive definite in floating point: damp more
                 mu *= _MU_UP
                 history.append(E)
                 continue
-            dq = J.T.dot(y)
-            s = max(map(abs, dq.tolist()))
-            if s > _MAX_STEP:
-                dq *= _MAX_STEP / s
+            dq = y.dot(J)
+            s = dq.dot(dq)
+            if s > max_step2:
+                dq *= math.sqrt(max_step2 / s)
             qn = q + dq
             if bounded:
-                qn_list = qn.tolist()
-                if any(v < lo or v > hi for v, lo, hi in zip(qn_list, lol, hil)):
-                    qn = self._limited_step(q, qn, J, e, lam, A, diag)
-            Jn, en, pe2n, re2n = evaluate(qn)
-            En = 0.5 * (pe2n + re2n)
+                out = [i for i, (v, lo, hi) in enumerate(zip(qn.tolist(), lol, hil, strict=True))
+                       if v < lo or v > hi]
+                if out:
+                    qn = self._limited_step(q, qn, out, J, e, A, max_step2)
+            Jn = cfj(model, data, qn, fid, _LWA)
+            if pose:
+                en = np.concatenate((position - oMf.translation,
+                                     log3(rotation.dot(oMf.rotation.T))))
+                a, b, d, x, y, z = en.tolist()
+                re2n = x * x + y * y + z * z
+            else:
+                Jn = Jn[:3]
+                en = position - oMf.translation
+                a, b, d = en.tolist()
+                re2n = 0.0
+            pe2n = a * a + b * b + d * d
+            En = 0.5 * (pe2n + w2 * re2n)
             if pe2n <= tp2 and re2n <= tr2:
                 return True, qn, En, pe2n, re2n, k
             if En < E:
@@ -382,31 +501,30 @@ class IKSolver:
                 mu *= _MU_UP
             history.append(E)
             if perf() >= deadline or k >= length or (
-                    k >= patience and E > ratio * history[-1 - window] and E > settled):
+                    k >= patience and E > ratio * history[-1 - window]):
                 break
         return False, q, E, pe2, re2, k
 
-    def _limited_step(self, q, qn, J, e, lam, A, diag):
-        """The step when ``qn`` leaves the limits: the joints that would leave stop on
-        their limits, and the others solve the rest of the error (one active-set pass),
-        then everything is clipped."""
+    def _limited_step(self, q, qn, out, J, e, A, max_step2):
+        """The step when ``qn`` leaves the limits (joints ``out``): those joints stop on
+        their limits and the others solve for the rest of the error, with the same damping
+        (one active-set pass, ``A = J J^T + lambda W^-1`` updated by the removed columns);
+        the result is clipped into the limits."""
         c = self._chain
         lower, upper = c.lower, c.upper
-        out = (qn < lower) | (qn > upper)
         np.minimum(np.maximum(qn, lower, out=qn), upper, out=qn)
-        d_fixed = np.where(out, qn - q, 0.0)
-        Jf = J * ~out
-        np.dot(Jf, Jf.T, out=A)
-        diag += lam
-        y, info = _solve_spd(_dposv, A, e - J.dot(d_fixed))
+        J_out = J[:, out]
+        _, y, info = _dposv(A - J_out.dot(J_out.T), e - J_out.dot(qn[out] - q[out]))
         if info != 0:
             return qn
-        dq = Jf.T.dot(y)
-        s = max(map(abs, dq.tolist()))
-        if s > _MAX_STEP:
-            dq *= _MAX_STEP / s
-        qn = q + d_fixed + dq
-        return np.minimum(np.maximum(qn, lower, out=qn), upper, out=qn)
+        dq = y.dot(J)
+        dq[out] = 0.0
+        s = dq.dot(dq)
+        if s > max_step2:
+            dq *= math.sqrt(max_step2 / s)
+        dq += q
+        dq[out] = qn[out]
+        return np.minimum(np.maximum(dq, lower, out=dq), upper, out=dq)
 
     # ------------------------------------------------------ null-space phase
     def _improve(self, q, seed, position, rotation, tp2, tr2, deadline, budget):
@@ -492,7 +610,8 @@ def _solve_spd(dposv, A, b):
 def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POSITION_TOLERANCE,
              orientation_tolerance: float = ORIENTATION_TOLERANCE,
              timeout: float | None = TIMEOUT, max_iterations: int | None = None,
-             max_restarts: int | None = None, objective=None, random_state=0) -> IKSolution:
+             max_restarts: int | None = None, objective=None, warm_start: bool = True,
+             random_state=0) -> IKSolution:
     """Joint angles that put the end effector on ``target``.
 
     Args:
@@ -508,6 +627,8 @@ def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POS
         max_restarts: Largest number of random restarts, or ``None``.
         objective: ``None``, ``"seed"`` (stay close to the seed) or a projik objective to
             increase in the null space (see :class:`IKSolver`).
+        warm_start: Start from the nearest of a table of stored poses when it is nearer
+            than the seed (see :class:`IKSolver`).
         random_state: Seed of the restarts (int, ``numpy.random.Generator`` or ``None``).
 
     Returns:
@@ -524,7 +645,7 @@ def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POS
     solver = IKSolver(robot, position_tolerance=position_tolerance,
                       orientation_tolerance=orientation_tolerance, timeout=timeout,
                       max_iterations=max_iterations, max_restarts=max_restarts,
-                      objective=objective)
+                      objective=objective, warm_start=warm_start)
     return solver.solve(target, seed, random_state)
 
 

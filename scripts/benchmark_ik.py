@@ -1,0 +1,418 @@
+#!/usr/bin/env python3
+"""Benchmark single-pose IK with TRAC-IK's protocol: projik, TRAC-IK and robotics-toolbox.
+
+Usage::
+
+    python scripts/benchmark_ik.py                  # 10,000 poses per robot
+    python scripts/benchmark_ik.py --quick          # 300 poses, small batch (the test)
+    python scripts/benchmark_ik.py --poses 2000 --robots panda,ur5 --out results/bench_ik/
+
+Protocol (TRAC-IK's): for each robot (the Franka Panda, the UR5, cobot7), ``--poses``
+configurations drawn uniformly within the joint limits, their end-effector poses by
+Pinocchio's forward kinematics as targets, the middle of the joint ranges as the seed, a
+budget of 5 ms (``--timeout``). A solve is a success when it returns within the budget and
+its configuration is verified: inside the URDF limits, and at Pinocchio's forward
+kinematics (a separate ``pinocchio.Data``) ``|p_d - p(q)| <= tol`` [m] and the rotation
+angle of ``R_d R(q)^T`` ``<= tol`` [rad]. Times are wall times of the Python call
+(``time.perf_counter``), failures included; mean, median and 99th percentile are given.
+
+Solvers, on the same targets and seed, interleaved target by target:
+
+- ``projik``: :class:`projik.ik.IKSolver` at tol = 1e-5 and at projik's own 1e-12.
+- ``trac-ik``: ``pytracik`` (the ``bench`` extra), solve type Speed, its own 5 ms timeout
+  and ``eps = tol / sqrt(3)`` (TRAC-IK's eps bounds every component of the error, not its
+  norm). pytracik 0.0.3 reads the joint limits from ``<safety_controller>`` when there is
+  one (zeros on the Panda) and stores them as float32: they are reported as read, then set
+  from the URDF; a solution outside the real limits is rejected.
+- ``rtb-ik_LM``: robotics-toolbox-python's C++ ``ETS.ik_LM`` (Chan's damping, 30
+  iterations x 100 searches, joint limits on), ``tol = 1/2 tol^2`` (its tolerance is on
+  ``E = 1/2 e^T e``). It has no time budget: a success after 5 ms counts as a failure (both
+  counts are written). Its limits, as read from the URDF, are reported.
+
+Peers that are not installed are skipped. Batch throughput: solves per second of
+:func:`projik.batch.solve_many` on 1 and 2 worker processes (``--batch`` poses of the
+Panda, after a warm-up that starts the workers).
+
+Writes ``bench_ik.json`` to ``--out`` (default ``results/bench_ik/``) and prints a table.
+Exit codes: 0 done, 1 a robot could not be set up, 2 bad arguments (one ``error:`` line).
+"""
+
+from __future__ import annotations
+
+import os
+
+for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_variable] = "1"  # tiny arrays: BLAS threads only add noise
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import math  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+import warnings  # noqa: E402
+import xml.etree.ElementTree as ET  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+
+from projik.batch import make_robot, solve_many  # noqa: E402
+from projik.errors import ProjikError  # noqa: E402
+from projik.ik import IKSolver  # noqa: E402
+
+ROBOTS = ("panda", "ur5", "cobot7")
+TOLERANCES = (1e-5, 1e-12)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2
+        self.exit(2, f"error: {message}\n")
+
+
+def _positive_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _positive_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _robots(text):
+    names = [n for n in text.split(",") if n]
+    for n in names:
+        if n not in ROBOTS:
+            raise argparse.ArgumentTypeError(f"unknown robot {n!r}; choose from "
+                                             f"{', '.join(ROBOTS)}")
+    return names
+
+
+def build_parser():
+    p = _Parser(prog="benchmark_ik.py",
+                description="Single-pose IK benchmark (TRAC-IK's protocol): projik, TRAC-IK "
+                            "and robotics-toolbox's ik_LM on the same targets.")
+    p.add_argument("--poses", type=_positive_int, default=10000,
+                   help="random reachable poses per robot (default 10000)")
+    p.add_argument("--quick", action="store_true",
+                   help="300 poses and a batch of 200 (overrides --poses and --batch)")
+    p.add_argument("--robots", type=_robots, default=list(ROBOTS),
+                   help="comma-separated subset of panda,ur5,cobot7 (default: all)")
+    p.add_argument("--timeout", type=_positive_float, default=0.005,
+                   help="time budget of one solve [s] (default 0.005)")
+    p.add_argument("--batch", type=_positive_int, default=4000,
+                   help="Panda poses of the batch-throughput measurement (default 4000)")
+    p.add_argument("--no-batch", action="store_true", help="skip the batch throughput")
+    p.add_argument("--no-peers", action="store_true", help="only projik")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the targets")
+    p.add_argument("--out", type=Path, default=Path("results/bench_ik"),
+                   help="output folder (default results/bench_ik/)")
+    return p
+
+
+# ----------------------------------------------------------------------------- set-up
+def _urdf_text(robot) -> str:
+    text = robot.urdf or ""
+    if text.lstrip().startswith("<"):
+        return text
+    return Path(text).read_text()
+
+
+def kinematic_urdf(robot, folder: Path) -> Path:
+    """The robot's URDF without visual and collision elements (the peers need no meshes
+    and cannot resolve ``package://``), written to ``folder``."""
+    root = ET.fromstring(_urdf_text(robot))
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for element in link.findall(tag):
+                link.remove(element)
+    path = folder / f"{robot.name}_kinematic.urdf"
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    return path
+
+
+def base_link(urdf: Path) -> str:
+    root = ET.parse(urdf).getroot()
+    children = {j.find("child").get("link") for j in root.findall("joint")}
+    roots = [link.get("name") for link in root.iter("link") if link.get("name") not in children]
+    return roots[0]
+
+
+def make_targets(robot, count: int, seed: int):
+    """``count`` configurations uniform within the limits and their poses (Pinocchio FK)."""
+    model = robot.model
+    data = model.createData()
+    rng = np.random.default_rng(seed)
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    qs = lo + (hi - lo) * rng.random((count, model.nq))
+    poses = []
+    for q in qs:
+        pin.framesForwardKinematics(model, data, q)
+        poses.append(data.oMf[robot.ee_frame_id].copy())
+    return qs, poses
+
+
+class Verifier:
+    """Pinocchio forward kinematics on its own ``Data``, and the URDF limits."""
+
+    def __init__(self, robot):
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.frame = robot.ee_frame_id
+        self.lower = robot.model.lowerPositionLimit.copy()
+        self.upper = robot.model.upperPositionLimit.copy()
+
+    def residuals(self, q, target):
+        """(position error [m], rotation angle [rad], inside the limits)."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.model.nq,) or not np.all(np.isfinite(q)):
+            return math.inf, math.inf, False
+        pin.framesForwardKinematics(self.model, self.data, q)
+        M = self.data.oMf[self.frame]
+        dp = float(np.linalg.norm(target.translation - M.translation))
+        dr = float(np.linalg.norm(pin.log3(target.rotation @ M.rotation.T)))
+        inside = bool(np.all(q >= self.lower) and np.all(q <= self.upper))
+        return dp, dr, inside
+
+
+class ProjikSolver:
+    name = "projik"
+
+    def __init__(self, robot, tol, timeout):
+        self.solver = IKSolver(robot, position_tolerance=tol, orientation_tolerance=tol,
+                               timeout=timeout)
+        self.limits = {"lower": robot.model.lowerPositionLimit.tolist(),
+                       "upper": robot.model.upperPositionLimit.tolist(),
+                       "source": "Pinocchio model of the URDF (the reference)"}
+        self.settings = {"position_tolerance": tol, "orientation_tolerance": tol,
+                         "timeout_s": timeout}
+        self.index = 0
+
+    def solve(self, target, seed):
+        self.index += 1
+        sol = self.solver.solve(target, seed, random_state=self.index)
+        return sol.success, sol.q
+
+
+class TracIKSolver:
+    name = "trac-ik"
+
+    def __init__(self, robot, urdf: Path, tol, timeout):
+        import pytracik
+
+        self._ik = pytracik.ik
+        self.eps = tol / math.sqrt(3.0)
+        self.solver = pytracik.TRAC_IK(base_link(urdf), robot.ee_frame, urdf.read_text(),
+                                       timeout, self.eps, pytracik.SolveType.Speed)
+        lower = robot.model.lowerPositionLimit
+        upper = robot.model.upperPositionLimit
+        read = (list(pytracik.get_joint_lower_bounds(self.solver)),
+                list(pytracik.get_joint_upper_bounds(self.solver)))
+        pytracik.set_joint_limits(self.solver, lower.tolist(), upper.tolist())
+        after = (np.array(pytracik.get_joint_lower_bounds(self.solver)),
+                 np.array(pytracik.get_joint_upper_bounds(self.solver)))
+        self.limits = {
+            "read_lower": read[0], "read_upper": read[1],
+            "set_lower": after[0].tolist(), "set_upper": after[1].tolist(),
+            "max_abs_difference_after_set": float(max(np.abs(after[0] - lower).max(),
+                                                      np.abs(after[1] - upper).max())),
+        }
+        self.settings = {"eps": self.eps, "timeout_s": timeout, "solve_type": "Speed"}
+
+    def solve(self, target, seed):
+        p = target.translation
+        x, y, z, w = pin.Quaternion(target.rotation).coeffs().tolist()
+        out = np.asarray(self._ik(self.solver, seed, p[0], p[1], p[2], x, y, z, w))
+        return bool(out[0] > 0), out[1:]
+
+
+class RtbSolver:
+    name = "rtb-ik_LM"
+
+    def __init__(self, robot, urdf: Path, tol):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            import roboticstoolbox as rtb
+
+            model = rtb.Robot.URDF(str(urdf))
+        self.ets = model.ets(end=robot.ee_frame)
+        self.tol = 0.5 * tol * tol
+        qlim = np.asarray(self.ets.qlim)
+        lower, upper = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+        q = 0.5 * (lower + upper) + 0.1
+        pin_T = robot.ee_pose(q).homogeneous
+        self.limits = {"read_lower": qlim[0].tolist(), "read_upper": qlim[1].tolist(),
+                       "max_abs_difference": float(max(np.abs(qlim[0] - lower).max(),
+                                                       np.abs(qlim[1] - upper).max())),
+                       "fk_difference_vs_pinocchio": float(
+                           np.abs(self.ets.fkine(q).A - pin_T).max())}
+        self.settings = {"tol_E": self.tol, "ilimit": 30, "slimit": 100, "method": "chan",
+                         "joint_limits": True, "timeout": "none (cannot be stopped)"}
+
+    def solve(self, target, seed):
+        sol = self.ets.ik_LM(target.homogeneous, q0=seed, tol=self.tol, joint_limits=True)
+        return bool(sol.success), np.asarray(sol.q, dtype=float)
+
+
+# ----------------------------------------------------------------------------- running
+def run_robot(name, poses, seed_q, solvers, verifier, tol, timeout):
+    """Every solver on every target, interleaved; returns one record per solver."""
+    records = {s.name: {"times": [], "claimed": 0, "verified": 0, "successes": 0,
+                        "outside_limits": 0, "verified_late": 0} for s in solvers}
+    perf = time.perf_counter
+    for i, target in enumerate(poses):
+        order = solvers[i % len(solvers):] + solvers[:i % len(solvers)]
+        for solver in order:
+            rec = records[solver.name]
+            t0 = perf()
+            claimed, q = solver.solve(target, seed_q)
+            elapsed = perf() - t0
+            rec["times"].append(elapsed)
+            if not claimed:
+                continue
+            rec["claimed"] += 1
+            dp, dr, inside = verifier.residuals(q, target)
+            if not inside:
+                rec["outside_limits"] += 1
+                continue
+            if dp <= tol and dr <= tol:
+                rec["verified"] += 1
+                if elapsed <= timeout:
+                    rec["successes"] += 1
+                else:
+                    rec["verified_late"] += 1
+    out = []
+    n = len(poses)
+    for solver in solvers:
+        rec = records[solver.name]
+        t = np.array(rec.pop("times")) * 1e3
+        out.append({"robot": name, "solver": solver.name, "tolerance": tol, "poses": n,
+                    **rec, "success_rate": rec["successes"] / n,
+                    "mean_ms": float(t.mean()), "median_ms": float(np.median(t)),
+                    "p99_ms": float(np.percentile(t, 99)), "max_ms": float(t.max()),
+                    "settings": solver.settings, "limits": solver.limits})
+    return out
+
+
+def batch_throughput(count, timeout, seed):
+    robot = make_robot("panda")
+    qs, poses = make_targets(robot, count, seed + 7)
+    mid = 0.5 * (robot.model.lowerPositionLimit + robot.model.upperPositionLimit)
+    out = []
+    for workers in (1, 2):
+        opts = dict(position_tolerance=1e-5, orientation_tolerance=1e-5, timeout=timeout)
+        solve_many("panda", poses[:8 * workers], mid, workers=workers, **opts)  # warm-up
+        t0 = time.perf_counter()
+        sols = solve_many("panda", poses, mid, workers=workers, **opts)
+        wall = time.perf_counter() - t0
+        out.append({"workers": workers, "poses": count, "wall_s": wall,
+                    "solves_per_s": count / wall,
+                    "successes": int(sum(s.success for s in sols))})
+    return out
+
+
+def table(rows) -> str:
+    head = (f"{'robot':<7} {'tol':>6} {'solver':<10} {'success':>16} {'mean ms':>8} "
+            f"{'median':>7} {'p99':>7}  notes")
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        notes = []
+        if r["outside_limits"]:
+            notes.append(f"{r['outside_limits']} outside limits rejected")
+        if r["verified_late"]:
+            notes.append(f"{r['verified_late']} verified after the budget")
+        if r["claimed"] - r["verified"] - r["outside_limits"]:
+            notes.append(f"{r['claimed'] - r['verified'] - r['outside_limits']} claims "
+                         "above tol")
+        lines.append(f"{r['robot']:<7} {r['tolerance']:>6.0e} {r['solver']:<10} "
+                     f"{r['successes']:>6}/{r['poses']:<5} {100 * r['success_rate']:6.2f}% "
+                     f"{r['mean_ms']:8.3f} {r['median_ms']:7.3f} {r['p99_ms']:7.3f}  "
+                     + "; ".join(notes))
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    poses_n = 300 if args.quick else args.poses
+    batch_n = 200 if args.quick else args.batch
+    warnings.filterwarnings("ignore", category=UserWarning)
+    peers_available = {}
+    if not args.no_peers:
+        for module, label in (("pytracik", "trac-ik"), ("roboticstoolbox", "rtb-ik_LM")):
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    __import__(module)
+                peers_available[label] = True
+            except ImportError:
+                peers_available[label] = False
+    rows = []
+    started = time.time()
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.robots:
+            try:
+                robot = make_robot(name)
+                urdf = kinematic_urdf(robot, Path(tmp))
+            except (ProjikError, OSError, ET.ParseError) as exc:
+                sys.stderr.write(f"error: cannot set up {name}: {exc}\n")
+                return 1
+            _, poses = make_targets(robot, poses_n, args.seed)
+            mid = 0.5 * (robot.model.lowerPositionLimit + robot.model.upperPositionLimit)
+            verifier = Verifier(robot)
+            for tol in TOLERANCES:
+                solvers = [ProjikSolver(robot, tol, args.timeout)]
+                if peers_available.get("trac-ik"):
+                    solvers.append(TracIKSolver(robot, urdf, tol, args.timeout))
+                if peers_available.get("rtb-ik_LM"):
+                    solvers.append(RtbSolver(robot, urdf, tol))
+                for s in solvers:  # warm-up: first calls load code and caches
+                    for target in poses[:5]:
+                        s.solve(target, mid)
+                rows += run_robot(name, poses, mid, solvers, verifier, tol, args.timeout)
+                print(table([r for r in rows if r["robot"] == name and r["tolerance"] == tol]),
+                      flush=True)
+    batch = [] if args.no_batch else batch_throughput(batch_n, args.timeout, args.seed)
+    try:
+        import importlib.metadata as md
+
+        versions = {p: md.version(p) for p in ("pin", "numpy", "scipy", "joblib")}
+        for p in ("pytracik", "roboticstoolbox-python"):
+            try:
+                versions[p] = md.version(p)
+            except md.PackageNotFoundError:
+                versions[p] = None
+    except Exception:  # noqa: BLE001 - versions are informative only
+        versions = {}
+    result = {"protocol": {"poses": poses_n, "timeout_s": args.timeout, "seed": args.seed,
+                           "seed_configuration": "middle of the joint ranges",
+                           "success": "verified by Pinocchio FK at tol (m, rad), inside "
+                                      "the URDF limits, returned within the budget"},
+              "machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(),
+                          "platform": platform.platform(), "versions": versions},
+              "rows": rows, "batch": batch, "wall_s": time.time() - started,
+              "peers_installed": peers_available}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bench_ik.json").write_text(json.dumps(result, indent=2))
+    print()
+    print(table(rows))
+    for b in batch:
+        print(f"batch (Panda, {b['poses']} poses, 1e-5): {b['workers']} worker(s): "
+              f"{b['solves_per_s']:.0f} solves/s ({b['successes']} solved)")
+    print(f"wrote {args.out / 'bench_ik.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
