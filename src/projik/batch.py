@@ -70,7 +70,14 @@ def make_robot(spec, ee_frame: str | None = None) -> Robot:
     if isinstance(spec, (str, Path)):
         if str(spec) == "ur5":
             return load_ur5()
-        return load_robot(str(spec), ee_frame)
+        try:
+            return load_robot(str(spec), ee_frame)
+        except UnknownRobot as exc:
+            if Path(str(spec)).suffix:
+                raise
+            raise UnknownRobot(f"unknown robot {str(spec)!r}; choose one of cobot7, panda, "
+                               f"{', '.join(EXTRA_ROBOTS)}, or give a .toml or .urdf "
+                               "file") from exc
     raise UnknownRobot(f"cannot make a robot from {spec!r}; give a name (cobot7, panda, ur5), "
                        "a .toml file, a (urdf, ee_frame) pair or a factory")
 
@@ -124,7 +131,7 @@ def _child_state(random_state, index: int):
 
 def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
                backend: str = "loky", chunk_size: int | None = None, random_state: int = 0,
-               progress: Callable[[int, int], None] | None = None,
+               first_index: int = 0, progress: Callable[[int, int], None] | None = None,
                **solver_options) -> list[IKSolution]:
     """Solve every target; the solutions come back in the order of ``targets``.
 
@@ -137,7 +144,10 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
         workers: Number of processes (1: in this process, no joblib).
         backend: ``"loky"`` or ``"ray"`` (joblib's Ray backend, needs the ``ray`` extra).
         chunk_size: Targets per task (default: about four tasks per worker).
-        random_state: Base of the per-target random states (``None``: fresh entropy).
+        random_state: Base of the per-target random states (``None``: fresh entropy):
+            target ``i`` restarts from ``numpy.random.default_rng((random_state,
+            first_index + i))``.
+        first_index: Index of the first target in a longer batch solved piece by piece.
         progress: Called as ``progress(done, total)`` after each finished chunk.
         **solver_options: Options of :class:`~projik.ik.IKSolver` (tolerances, timeout,
             budgets, objective).
@@ -163,7 +173,7 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
         results: list[IKSolution] = []
         for start in range(0, total, size):
             results += _solve_chunk(robot_obj, items[start:start + size], solver_options,
-                                    start, random_state)
+                                    first_index + start, random_state)
             if progress is not None:
                 progress(len(results), total)
         return results
@@ -181,8 +191,8 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
     starts = list(range(0, total, size))
     import joblib
 
-    calls = (joblib.delayed(_solve_chunk)(robot, items[s:s + size], solver_options, s,
-                                          random_state) for s in starts)
+    calls = (joblib.delayed(_solve_chunk)(robot, items[s:s + size], solver_options,
+                                          first_index + s, random_state) for s in starts)
     results = []
     if backend == "ray":
         try:

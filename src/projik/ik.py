@@ -325,6 +325,8 @@ class IKSolver:
         self.objective = objective
         self.warm_start = bool(warm_start)
         self._chain = _chain(robot)
+        if self.warm_start:
+            self._chain.starts()  # made here, once per robot, so no solve's time includes it
 
     # ----------------------------------------------------------------- public
     def solve(self, target, seed=None, random_state=0) -> IKSolution:
