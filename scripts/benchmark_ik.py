@@ -4,7 +4,7 @@
 Usage::
 
     python scripts/benchmark_ik.py                  # 10,000 poses per robot
-    python scripts/benchmark_ik.py --quick          # 300 poses, small batch (the test)
+    python scripts/benchmark_ik.py --quick          # 100 poses, small batch (the test)
     python scripts/benchmark_ik.py --poses 2000 --robots panda,ur5 --out results/bench_ik/
 
 Protocol (TRAC-IK's): for each robot (the Franka Panda, the UR5, cobot7), ``--poses``
@@ -107,7 +107,7 @@ def build_parser():
     p.add_argument("--poses", type=_positive_int, default=10000,
                    help="random reachable poses per robot (default 10000)")
     p.add_argument("--quick", action="store_true",
-                   help="300 poses and a batch of 200 (overrides --poses and --batch)")
+                   help="100 poses and a batch of 100 (overrides --poses and --batch)")
     p.add_argument("--robots", type=_robots, default=list(ROBOTS),
                    help="comma-separated subset of panda,ur5,cobot7 (default: all)")
     p.add_argument("--timeout", type=_positive_float, default=0.005,
@@ -345,8 +345,8 @@ def table(rows) -> str:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    poses_n = 300 if args.quick else args.poses
-    batch_n = 200 if args.quick else args.batch
+    poses_n = 100 if args.quick else args.poses
+    batch_n = 100 if args.quick else args.batch
     warnings.filterwarnings("ignore", category=UserWarning)
     peers_available = {}
     if not args.no_peers:

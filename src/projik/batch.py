@@ -201,8 +201,11 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
             raise InvalidParameter("backend 'ray' needs Ray: pip install \"projik[ray]\"") \
                 from None
         register_ray()
+    # loky hands the chunks back one by one, in order (progress after each); Ray's backend
+    # only returns the whole list
+    return_as = "list" if backend == "ray" else "generator"
     with joblib.parallel_config(backend=backend, n_jobs=workers):
-        for chunk in joblib.Parallel(return_as="generator")(calls):
+        for chunk in joblib.Parallel(return_as=return_as)(calls):
             results += chunk
             if progress is not None:
                 progress(len(results), total)

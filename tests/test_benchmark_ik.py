@@ -1,0 +1,46 @@
+"""scripts/benchmark_ik.py --quick on one robot: the JSON it writes and its checks."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "benchmark_ik.py"
+
+
+def test_quick_benchmark_on_cobot7(tmp_path):
+    # a budget of 20 ms: on a loaded machine 5 ms can cut a few solves short
+    r = subprocess.run([sys.executable, str(SCRIPT), "--quick", "--robots", "cobot7",
+                        "--timeout", "0.02", "--out", str(tmp_path)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    data = json.loads((tmp_path / "bench_ik.json").read_text())
+    rows = {(row["solver"], row["tolerance"]): row for row in data["rows"]}
+    for tol in (1e-5, 1e-12):
+        row = rows[("projik", tol)]
+        assert row["poses"] == 100 and row["successes"] >= 99
+        assert row["outside_limits"] == 0 and row["successes"] <= row["verified"] <= row[
+            "claimed"]
+        assert 0 < row["median_ms"] <= row["p99_ms"] <= row["max_ms"]
+    peers = {"trac-ik": "pytracik", "rtb-ik_LM": "roboticstoolbox"}
+    for solver, module in peers.items():
+        installed = importlib.util.find_spec(module) is not None
+        assert ((solver, 1e-5) in rows) == installed
+        if installed:
+            assert "read_lower" in rows[(solver, 1e-5)]["limits"]
+    if importlib.util.find_spec("pytracik") is not None:
+        # the limits are set from the URDF, as doubles stored in float32
+        assert rows[("trac-ik", 1e-5)]["limits"]["max_abs_difference_after_set"] < 1e-6
+    assert [b["workers"] for b in data["batch"]] == [1, 2]
+    assert all(b["solves_per_s"] > 0 for b in data["batch"])
+    assert "projik" in r.stdout and "solves/s" in r.stdout
+
+
+def test_bad_argument_is_one_error_line():
+    r = subprocess.run([sys.executable, str(SCRIPT), "--robots", "kuka"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.startswith("error: ") and \
+        len(r.stderr.strip().splitlines()) == 1
