@@ -8,19 +8,26 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
   vector :math:`\\log(R_d R(q)^T)` [rad] (``pinocchio.log3``), against the world-aligned
   frame Jacobian (one ``pinocchio.computeFrameJacobian`` pass gives the Jacobian and the
   placement).
-- **Step**: :math:`\\Delta q = J^T (J J^T + \\lambda I)^{-1} e` with :math:`\\lambda = \\mu E
-  + \\lambda_0`, :math:`E = \\tfrac12 e^T e`. A step that lowers :math:`E` is taken and
-  :math:`\\mu` halves; one that does not is refused and :math:`\\mu` quadruples, so the
-  iteration damps itself near singular postures and becomes an undamped Newton iteration
-  (quadratic convergence down to ~1e-15) near a solution. The largest joint step is capped.
+- **Step**: :math:`\\Delta q = J^T (J J^T + \\lambda W^{-1})^{-1} e`, the minimizer of
+  :math:`\\lVert J \\Delta q - e \\rVert_W^2 + \\lambda \\lVert \\Delta q \\rVert^2` with
+  :math:`W = \\mathrm{diag}(1, 1, 1, w^2, w^2, w^2)`, :math:`w` = 0.3 m/rad, and
+  :math:`\\lambda = \\mu E + \\lambda_0`, :math:`E = \\tfrac12 e^T W e`. A step that lowers
+  :math:`E` is taken and :math:`\\mu` halves; one that does not is refused and :math:`\\mu`
+  quadruples, so the iteration damps itself near singular postures and becomes an undamped
+  Newton iteration (quadratic convergence down to ~1e-15) near a solution. The step's norm
+  is capped at 1 rad.
 - **Joint limits**: a step that would leave the limits puts the offending joints on their
   limits and solves again for the others (an active set), so a returned ``q`` is always
   inside the limits. Joints whose limits are infinite (or beyond :data:`UNBOUNDED`) are
   unbounded.
-- **Restarts**: an attempt that stops making progress (its error has not halved in four
-  iterations after the eighth, or after 40 iterations) restarts from a configuration drawn
-  uniformly within the limits (``[-pi, pi]`` for an unbounded joint), until the time or
-  iteration budget is spent. The draws come from ``random_state``, so a solve is
+- **Starts and restarts**: each solver keeps a table of 6000 configurations drawn within
+  the limits and their poses. The first attempt starts from the seed, or from the stored
+  configuration whose pose is nearest the target when that one is nearer than the seed's
+  (``warm_start=True``, the default). An attempt that stops making progress (its error has
+  not halved in four iterations after the fifth, or after 40 iterations) gives way to the
+  next: from the following nearest stored configurations (30 of them), then from
+  configurations drawn uniformly within the limits (``[-pi, pi]`` for an unbounded joint)
+  from ``random_state``, until the time or iteration budget is spent. A solve is therefore
   deterministic for a given random state (bit for bit when no timeout cuts it short).
 - **Null-space objective** (optional, redundant arms): once a solution is found, steps of
   :math:`(I - J^+ J) z` along the gradient of an objective (eq. 9-12, or "stay close to the
