@@ -176,6 +176,24 @@ def test_unbounded_joints(cobot7):
         assert np.abs(cobot7.ee_pose(sol.q).translation - T.translation).max() < 1e-11
 
 
+def test_some_joints_unbounded(cobot7):
+    """Bounded and unbounded joints together: the bounded ones stay within their limits."""
+    model = cobot7.model.copy()
+    free = [0, 2, 4]
+    for i in free:
+        model.lowerPositionLimit[i] = -np.inf
+        model.upperPositionLimit[i] = np.inf
+    robot = Robot(model, cobot7.collision_model, cobot7.visual_model, cobot7.ee_frame,
+                  cobot7.nominal, "cobot7-mixed")
+    bounded = [i for i in range(7) if i not in free]
+    for T in _random_poses(cobot7, 15, seed=8):
+        sol = solve_ik(robot, T, **BUDGET)
+        assert sol.success
+        assert np.all(sol.q[bounded] >= cobot7.lower[bounded])
+        assert np.all(sol.q[bounded] <= cobot7.upper[bounded])
+        assert np.linalg.norm(cobot7.ee_pose(sol.q).translation - T.translation) < 1e-11
+
+
 def test_seed_outside_the_limits_is_clipped(cobot7):
     seed = cobot7.upper + 1.0
     sol = solve_ik(cobot7, np.array([0.3, 0.2, 0.5]), seed, **BUDGET)

@@ -118,8 +118,8 @@ class _Chain:
     """What a solve needs of a robot, computed once per robot."""
 
     __slots__ = ("model", "data", "frame_id", "placement", "lower", "upper", "lower_list",
-                 "upper_list", "bounded", "sample_low", "sample_span", "middle", "n",
-                 "_starts", "__weakref__")
+                 "upper_list", "bounded", "fully_bounded", "sample_low", "sample_span",
+                 "middle", "n", "_starts", "__weakref__")
 
     def __init__(self, robot: Robot):
         model = robot.model
@@ -133,6 +133,7 @@ class _Chain:
         self.lower, self.upper = lower, upper
         self.lower_list, self.upper_list = lower.tolist(), upper.tolist()
         self.bounded = bool(np.any(np.isfinite(lower) | np.isfinite(upper)))
+        self.fully_bounded = bool(np.all(np.isfinite(lower) & np.isfinite(upper)))
         low = np.where(free_low, -math.pi, lower)
         high = np.where(free_up, math.pi, upper)
         low = np.minimum(low, high)  # one-sided joint: sample within pi of its limit
@@ -451,6 +452,7 @@ class IKSolver:
         w2 = self._w * self._w if pose else 1.0
         damping = np.array((1.0, 1.0, 1.0, 1.0 / w2, 1.0 / w2, 1.0 / w2)) if pose else 1.0
         max_step2 = _MAX_STEP * _MAX_STEP
+        capped = not c.fully_bounded
 
         J = cfj(model, data, q, fid, _LWA)
         if pose:
@@ -479,15 +481,17 @@ class IKSolver:
                 history.append(E)
                 continue
             dq = y.dot(J)
-            s = dq.dot(dq)
-            if s > max_step2:
-                dq *= math.sqrt(max_step2 / s)
+            if capped:  # with unbounded joints; the limits bound the others' steps
+                s = dq.dot(dq)
+                if s > max_step2:
+                    dq *= math.sqrt(max_step2 / s)
             qn = q + dq
             if bounded:
-                out = [i for i, (v, lo, hi) in enumerate(zip(qn.tolist(), lol, hil, strict=True))
+                qn_list = qn.tolist()
+                out = [i for i, (v, lo, hi) in enumerate(zip(qn_list, lol, hil, strict=True))
                        if v < lo or v > hi]
                 if out:
-                    qn = self._limited_step(q, qn, out, J, e, A, max_step2)
+                    qn = self._limited_step(q, qn_list, out, J, e, A, max_step2)
             Jn = cfj(model, data, qn, fid, _LWA)
             if pose:
                 en = np.concatenate((position - oMf.translation,
@@ -514,26 +518,35 @@ class IKSolver:
                 break
         return False, q, E, pe2, re2, k
 
-    def _limited_step(self, q, qn, out, J, e, A, max_step2):
-        """The step when ``qn`` leaves the limits (joints ``out``): those joints stop on
-        their limits and the others solve for the rest of the error, with the same damping
-        (one active-set pass, ``A = J J^T + lambda W^-1`` updated by the removed columns);
-        the result is clipped into the limits."""
+    def _limited_step(self, q, qn_list, out, J, e, A, max_step2):
+        """The step when the joints ``out`` of ``qn_list`` leave the limits: those joints
+        stop on their limits and the others solve for the rest of the error, with the same
+        damping (one active-set pass, ``A = J J^T + lambda W^-1`` updated by the removed
+        columns); the result is clipped into the limits. The bookkeeping of these few joints
+        is done on Python floats, cheaper than numpy calls here."""
         c = self._chain
-        lower, upper = c.lower, c.upper
-        np.minimum(np.maximum(qn, lower, out=qn), upper, out=qn)
+        lol, hil = c.lower_list, c.upper_list
+        ql = q.tolist()
+        fixed = [lol[i] if qn_list[i] < lol[i] else hil[i] for i in out]
         J_out = J[:, out]
-        _, y, info = _dposv(A - J_out.dot(J_out.T), e - J_out.dot(qn[out] - q[out]))
-        if info != 0:
-            return qn
-        dq = y.dot(J)
-        dq[out] = 0.0
-        s = dq.dot(dq)
-        if s > max_step2:
-            dq *= math.sqrt(max_step2 / s)
-        dq += q
-        dq[out] = qn[out]
-        return np.minimum(np.maximum(dq, lower, out=dq), upper, out=dq)
+        _, y, info = _dposv(A - J_out.dot(J_out.T),
+                            e - J_out.dot([v - ql[i] for v, i in zip(fixed, out, strict=True)]))
+        if info == 0:
+            dql = y.dot(J).tolist()
+            for i in out:
+                dql[i] = 0.0
+            if not c.fully_bounded:
+                s = sum(x * x for x in dql)
+                if s > max_step2:
+                    f = math.sqrt(max_step2 / s)
+                    dql = [x * f for x in dql]
+            new = [a + b for a, b in zip(ql, dql, strict=True)]
+        else:
+            new = list(qn_list)
+        for i, v in zip(out, fixed, strict=True):
+            new[i] = v
+        return np.array([lo if v < lo else (hi if v > hi else v)
+                         for v, lo, hi in zip(new, lol, hil, strict=True)])
 
     # ------------------------------------------------------ null-space phase
     def _improve(self, q, seed, position, rotation, tp2, tr2, deadline, budget):
