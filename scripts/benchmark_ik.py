@@ -18,7 +18,9 @@ angle of ``R_d R(q)^T`` ``<= tol`` [rad]. Times are wall times of the Python cal
 
 Solvers, on the same targets and seed, interleaved target by target:
 
-- ``projik``: :class:`projik.ik.IKSolver` at tol = 1e-5 and at projik's own 1e-12.
+- ``projik``: :class:`projik.ik.IKSolver` at tol = 1e-5 and at projik's own 1e-12;
+  ``projik-cold`` the same with ``warm_start=False`` (the seed, then random restarts only,
+  no table of stored poses).
 - ``trac-ik``: ``pytracik`` (the ``bench`` extra), solve type Speed, its own 5 ms timeout
   and ``eps = tol / sqrt(3)`` (TRAC-IK's eps bounds every component of the error, not its
   norm). pytracik 0.0.3 reads the joint limits from ``<safety_controller>`` when there is
@@ -190,14 +192,16 @@ class Verifier:
 class ProjikSolver:
     name = "projik"
 
-    def __init__(self, robot, tol, timeout):
+    def __init__(self, robot, tol, timeout, warm_start=True):
+        if not warm_start:
+            self.name = "projik-cold"
         self.solver = IKSolver(robot, position_tolerance=tol, orientation_tolerance=tol,
-                               timeout=timeout)
+                               timeout=timeout, warm_start=warm_start)
         self.limits = {"lower": robot.model.lowerPositionLimit.tolist(),
                        "upper": robot.model.upperPositionLimit.tolist(),
                        "source": "Pinocchio model of the URDF (the reference)"}
         self.settings = {"position_tolerance": tol, "orientation_tolerance": tol,
-                         "timeout_s": timeout}
+                         "timeout_s": timeout, "warm_start": warm_start}
         self.index = 0
 
     def solve(self, target, seed):
@@ -372,7 +376,8 @@ def main(argv=None) -> int:
             mid = 0.5 * (robot.model.lowerPositionLimit + robot.model.upperPositionLimit)
             verifier = Verifier(robot)
             for tol in TOLERANCES:
-                solvers = [ProjikSolver(robot, tol, args.timeout)]
+                solvers = [ProjikSolver(robot, tol, args.timeout),
+                           ProjikSolver(robot, tol, args.timeout, warm_start=False)]
                 if peers_available.get("trac-ik"):
                     solvers.append(TracIKSolver(robot, urdf, tol, args.timeout))
                 if peers_available.get("rtb-ik_LM"):
