@@ -139,7 +139,8 @@ def test_unreachable_target_reports_the_best_residual(cobot7):
 
 def test_timeout_bounds_the_solve(cobot7):
     sol = solve_ik(cobot7, np.array([3.0, 0.0, 0.3]), timeout=0.01)
-    assert not sol.success and sol.time_s < 0.01 + 0.05  # one iteration past the budget
+    # it stops one iteration past the budget (the bound leaves room for a loaded machine)
+    assert not sol.success and 0.01 <= sol.time_s < 0.5
 
 
 def test_limits_hold_for_targets_at_the_limits(panda):

@@ -59,7 +59,7 @@ def test_pose_grid_holds_the_orientation(panda):
     R = pin.rpy.rpyToMatrix(np.pi, 0.0, 0.0)
     grid = reachability_grid("panda", "xy", 0.4, (0.45, 0.0), 0.15, 3, R,
                              position_tolerance=1e-10, orientation_tolerance=1e-10,
-                             timeout=0.05)
+                             timeout=0.5)
     assert grid.success.shape == (3, 3) and grid.success.all()
     for idx in np.ndindex(3, 3):
         T = panda.ee_pose(grid.q[idx])

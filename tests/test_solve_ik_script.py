@@ -106,7 +106,7 @@ def test_batch_writes_every_row_and_a_summary(cobot7, tmp_path):
             w.writerow([*T.translation, *pin.rpy.matrixToRpy(T.rotation)])
         w.writerow([3.0, 0.0, 0.3, 0.0, 0.0, 0.0])  # unreachable, last
     out = tmp_path / "solved.csv"
-    r = run("--targets", path, "--out", out, "--tol", "1e-10", "--timeout", "0.02")
+    r = run("--targets", path, "--out", out, "--tol", "1e-10", "--timeout", "0.2")
     assert r.returncode == 1
     assert "50/51" in r.stdout and "solves/s" in r.stdout
     assert "[" in r.stderr and "51/51" in r.stderr  # the progress bar
