@@ -47,14 +47,12 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+# LAPACK's Cholesky solve: several times cheaper per call than numpy.linalg.solve
+from scipy.linalg.lapack import dposv as _dposv
+
 from .errors import DimensionError, InvalidParameter
 from .robot import Robot
 from .targets import Target
-
-try:  # LAPACK's Cholesky solve, several times cheaper per call than numpy.linalg.solve
-    from scipy.linalg.lapack import dposv as _dposv
-except ImportError:  # pragma: no cover - scipy is a dependency
-    _dposv = None
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -556,8 +554,7 @@ class IKSolver:
         improves and the tolerances still hold, else the gain halves."""
         c = self._chain
         m = 6 if rotation is not None else 3
-        robot = self.robot
-        phi_of = self._objective_function(seed, m)
+        phi_of = self._objective_function(seed)
         phi, grad = phi_of(q)
         pe2, re2 = self._residuals(q, position, rotation)
         gain = 1.0
@@ -589,10 +586,10 @@ class IKSolver:
                     gain = min(1.0, 2.0 * gain)
                     continue
             gain *= 0.5
-        del robot
         return q, pe2, re2, k
 
-    def _objective_function(self, seed, rows):
+    def _objective_function(self, seed):
+        """``phi_of(q) -> (phi, dphi/dq)`` of the objective to increase."""
         if isinstance(self.objective, str):  # "seed"
             def phi_of(q):
                 d = seed - q
@@ -604,7 +601,6 @@ class IKSolver:
             state = robot.kinematics(q, hessian=getattr(objective, "needs_hessian", False))
             phi, grad = objective.evaluate(robot, state)
             return float(phi), np.array(grad, dtype=float)
-        del rows
         return phi_of
 
     def _residuals(self, q, position, rotation) -> tuple[float, float]:
@@ -616,17 +612,6 @@ class IKSolver:
             return pe2, 0.0
         w = pin.log3(rotation.dot(c.placement.rotation.T))
         return pe2, float(w @ w)
-
-
-def _solve_spd(dposv, A, b):
-    """Solve the symmetric positive definite system ``A y = b``; ``(y, info)``."""
-    if dposv is not None:
-        _, y, info = dposv(A, b)
-        return y, info
-    try:  # pragma: no cover - without scipy
-        return np.linalg.solve(A, b), 0
-    except np.linalg.LinAlgError:  # pragma: no cover
-        return None, 1
 
 
 def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POSITION_TOLERANCE,
