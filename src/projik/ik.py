@@ -43,6 +43,7 @@ import math
 import time
 import weakref
 from dataclasses import dataclass
+from operator import sub as _sub
 
 import numpy as np
 import pinocchio as pin
@@ -115,14 +116,16 @@ class IKSolution:
 class _Chain:
     """What a solve needs of a robot, computed once per robot."""
 
-    __slots__ = ("model", "data", "frame_id", "placement", "lower", "upper", "lower_list",
-                 "upper_list", "bounded", "fully_bounded", "sample_low", "sample_span",
-                 "middle", "n", "_starts", "__weakref__")
+    __slots__ = ("model", "data", "frame_id", "placement", "translation", "rotation",
+                 "lower", "upper", "lower_list", "upper_list", "bounded", "fully_bounded",
+                 "sample_low", "sample_span", "middle", "n", "_starts", "__weakref__")
 
     def __init__(self, robot: Robot):
         model = robot.model
         self.model, self.data, self.frame_id = model, robot.data, robot.ee_frame_id
         self.placement = self.data.oMf[self.frame_id]  # live view, updated by each pass
+        self.translation = self.placement.translation  # live views of its arrays too
+        self.rotation = self.placement.rotation
         lower = np.array(model.lowerPositionLimit, dtype=float)
         upper = np.array(model.upperPositionLimit, dtype=float)
         free_low = ~(np.abs(lower) < UNBOUNDED)
@@ -161,7 +164,7 @@ class _Starts:
     """
 
     __slots__ = ("q", "pose_features", "position_features", "model", "data", "frame",
-                 "placement", "_order", "_target", "_offset")
+                 "placement", "_scores", "_target")
 
     def __init__(self, chain: _Chain, size: int):
         rng = np.random.default_rng(_TABLE_SEED)
@@ -174,9 +177,8 @@ class _Starts:
         self.q = q
         self.pose_features = self._augment(f)
         self.position_features = self._augment(f[:, :3])
-        self._order = None
-        self._target = None
-        self._offset = 0
+        self._scores = np.empty(size, dtype=np.float32)  # of the current target
+        self._target = None  # the target those scores belong to
 
     def _features(self, q) -> np.ndarray:
         pin.framesForwardKinematics(self.model, self.data, q)
@@ -189,16 +191,20 @@ class _Starts:
         return np.asfortranarray(np.hstack((f, -0.5 * (f * f).sum(1, keepdims=True))),
                                  dtype=np.float32)
 
-    def _scores(self, position, rotation):
+    def _score(self, position, rotation):
+        """Fill the scores of every stored pose for this target (larger is nearer)."""
         if rotation is None:
-            return self.position_features.dot(np.append(position, 1.0).astype(np.float32))
-        g = np.concatenate((position, _TABLE_ROTATION_WEIGHT * rotation.ravel(), (1.0,)))
-        return self.pose_features.dot(g.astype(np.float32))
+            g = np.append(position, 1.0).astype(np.float32)
+            np.dot(self.position_features, g, out=self._scores)
+        else:
+            g = np.concatenate((position, _TABLE_ROTATION_WEIGHT * rotation.ravel(), (1.0,)))
+            np.dot(self.pose_features, g.astype(np.float32), out=self._scores)
+        self._target = position
+        return self._scores
 
     def first(self, seed, position, rotation):
         """Whichever of ``seed`` and the nearest stored configuration is nearer the target."""
-        self._order, self._target, self._offset = None, None, 0
-        scores = self._scores(position, rotation)
+        scores = self._score(position, rotation)
         j = int(scores.argmax())
         fs = self._features(seed)
         if rotation is None:
@@ -209,23 +215,22 @@ class _Starts:
         d = fs - f
         seed_score = -0.5 * float(d.dot(d)) + 0.5 * float(f.dot(f))  # g_seed . (f, 1)
         if float(scores[j]) > seed_score:
-            self._offset = 1
+            scores[j] = -np.inf  # used: the restarts take the following ones
             return self.q[j].copy()
         return seed
 
-    def next(self, restart: int, position, rotation):
-        """The start of the ``restart``-th restart (1, 2, ...): the next nearest stored
-        configuration (the nearest itself when the first attempt started from the seed)."""
-        if self._target is not position:
-            self._offset = 0
-        if self._order is None or self._target is not position:
-            scores = self._scores(position, rotation)
-            k = min(_TABLE_RESTARTS + 1, len(scores) - 1)
-            order = np.argpartition(-scores, k)[: k + 1]
-            self._order = order[np.argsort(-scores[order])]
-            self._target = position
-        i = min(restart - 1 + self._offset, len(self._order) - 1)
-        return self.q[self._order[i]].copy()
+    def forget(self) -> None:
+        """Drop the scores: the next :meth:`next` starts from the nearest stored pose."""
+        self._target = None
+
+    def next(self, position, rotation):
+        """The start of the next restart: the nearest stored configuration not used yet
+        for this target (one ``argmax`` over the scores of :meth:`first`, the used ones
+        masked; the nearest itself when the first attempt started from the seed)."""
+        scores = self._scores if self._target is position else self._score(position, rotation)
+        j = int(scores.argmax())
+        scores[j] = -np.inf
+        return self.q[j].copy()
 
 
 _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -236,6 +241,42 @@ def _chain(robot: Robot) -> _Chain:
     if chain is None or chain.model is not robot.model:
         chain = _CHAINS[robot] = _Chain(robot)
     return chain
+
+
+#: Beyond this rotation angle [rad] :func:`_log3_floats` leaves the log to ``pinocchio.log3``.
+_LOG3_FLOAT_MAX = 3.0
+
+
+def _log3_floats(rd: list[float], R: np.ndarray) -> list[float]:
+    """The world rotation vector :math:`\\log(R_d R^T)` [rad] as three Python floats.
+
+    ``rd`` is :math:`R_d` row by row (9 floats), ``R`` the current rotation (3, 3). With
+    :math:`E = R_d R^T` and :math:`s = (E - E^T)^\\vee = 2 \\sin\\theta\\, u`,
+    :math:`\\theta = \\operatorname{atan2}(\\lVert s \\rVert / 2, (\\operatorname{tr} E - 1) / 2)`
+    (accurate over :math:`[0, \\pi]`) and :math:`\\log E = \\theta / (2 \\sin\\theta)\\, s`;
+    above :data:`_LOG3_FLOAT_MAX`, where :math:`\\sin\\theta` is small, ``pinocchio.log3``.
+    One ``tolist`` and float arithmetic: several numpy and Pinocchio calls cheaper.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = rd
+    e01 = a00 * r10 + a01 * r11 + a02 * r12  # E_ij = sum_k Rd_ik R_jk
+    e10 = a10 * r00 + a11 * r01 + a12 * r02
+    e02 = a00 * r20 + a01 * r21 + a02 * r22
+    e20 = a20 * r00 + a21 * r01 + a22 * r02
+    e12 = a10 * r20 + a11 * r21 + a12 * r22
+    e21 = a20 * r10 + a21 * r11 + a22 * r12
+    trace = (a00 * r00 + a01 * r01 + a02 * r02 + a10 * r10 + a11 * r11 + a12 * r12
+             + a20 * r20 + a21 * r21 + a22 * r22)
+    sx, sy, sz = e21 - e12, e02 - e20, e10 - e01
+    sin2 = math.sqrt(sx * sx + sy * sy + sz * sz)  # 2 sin(theta)
+    angle = math.atan2(0.5 * sin2, 0.5 * (trace - 1.0))
+    if angle < 1e-6:  # theta / (2 sin theta) = 1/2 + theta^2 / 12 + O(theta^4)
+        f = 0.5 + angle * angle / 12.0
+    elif angle < _LOG3_FLOAT_MAX:
+        f = angle / sin2
+    else:
+        return pin.log3(np.array(rd).reshape(3, 3).dot(R.T)).tolist()
+    return [f * sx, f * sy, f * sz]
 
 
 def _as_target(target) -> tuple[np.ndarray, np.ndarray | None]:
@@ -369,8 +410,11 @@ class IKSolver:
             raise InvalidParameter("seed must be finite")
         q = np.minimum(np.maximum(q0, chain.lower), chain.upper)
         starts = chain.starts() if self.warm_start else None
-        if starts is not None and not isinstance(self.objective, str):
-            q = starts.first(q, position, rotation)
+        if starts is not None:
+            if isinstance(self.objective, str):  # "seed": the first attempt from the seed
+                starts.forget()
+            else:
+                q = starts.first(q, position, rotation)
         rng = random_state if isinstance(random_state, np.random.Generator) else None
         deadline = math.inf if self.timeout is None else start + self.timeout
         max_it = math.inf if self.max_iterations is None else self.max_iterations
@@ -401,7 +445,7 @@ class IKSolver:
                 break
             restarts += 1
             if starts is not None and restarts <= _TABLE_RESTARTS:
-                q = starts.next(restarts, position, rotation)
+                q = starts.next(position, rotation)
                 continue
             if rng is None:  # made on the first restart: most solves need none
                 rng = np.random.default_rng(random_state)
@@ -430,18 +474,24 @@ class IKSolver:
 
         Returns ``(converged, q, E, |e_p|^2, |e_r|^2, iterations)``, where ``q`` is the
         attempt's best configuration (every taken step lowers E). This is the hot path of
-        every solve, written for few numpy calls per iteration (about 15, each of which
-        costs more than the arithmetic on these small arrays).
+        every solve. Per iteration it makes one Pinocchio pass (the world-aligned frame
+        Jacobian, which also updates the placement read through live views), one product
+        :math:`J J^T`, one Cholesky solve and one product :math:`y^T J`; the error, the
+        rotation vector, the acceptance test and the limit check are Python float
+        arithmetic, cheaper than numpy calls on arrays this small.
         """
         c = self._chain
         patience = self._patience if patience is None else patience
         length = self._length if length is None else length
         window, ratio = self._window, self._ratio
-        model, data, fid, oMf = c.model, c.data, c.frame_id, c.placement
+        model, data, fid = c.model, c.data, c.frame_id
+        t_view, R_view = c.translation, c.rotation
         lol, hil = c.lower_list, c.upper_list
         bounded = c.bounded
-        cfj, log3, dposv, perf = pin.computeFrameJacobian, pin.log3, _dposv, time.perf_counter
+        cfj, dposv, perf = pin.computeFrameJacobian, _dposv, time.perf_counter
         pose = rotation is not None
+        px, py, pz = position.tolist()
+        rd = rotation.ravel().tolist() if pose else None
         m = 6 if pose else 3
         A = np.empty((m, m))
         diag = A.ravel()[:: m + 1]
@@ -452,17 +502,16 @@ class IKSolver:
         max_step2 = _MAX_STEP * _MAX_STEP
         capped = not c.fully_bounded
 
-        J = cfj(model, data, q, fid, _LWA)
-        if pose:
-            e = np.concatenate((position - oMf.translation, log3(rotation.dot(oMf.rotation.T))))
-            a, b, d, x, y, z = e.tolist()
-            re2 = x * x + y * y + z * z
-        else:
-            J = J[:3]
-            e = position - oMf.translation
-            a, b, d = e.tolist()
-            re2 = 0.0
-        pe2 = a * a + b * b + d * d
+        def error(J):
+            x, y, z = t_view.tolist()
+            ex, ey, ez = px - x, py - y, pz - z
+            pe2 = ex * ex + ey * ey + ez * ez
+            if not pose:
+                return [ex, ey, ez], pe2, 0.0, J[:3]
+            w = _log3_floats(rd, R_view)
+            return [ex, ey, ez] + w, pe2, w[0] * w[0] + w[1] * w[1] + w[2] * w[2], J
+
+        e, pe2, re2, J = error(cfj(model, data, q, fid, _LWA))
         E = 0.5 * (pe2 + w2 * re2)
         if pe2 <= tp2 and re2 <= tr2:
             return True, q, E, pe2, re2, 0
@@ -486,22 +535,12 @@ class IKSolver:
             qn = q + dq
             if bounded:
                 qn_list = qn.tolist()
-                out = [i for i, (v, lo, hi) in enumerate(zip(qn_list, lol, hil, strict=True))
-                       if v < lo or v > hi]
-                if out:
+                # cheap test first (two C-level passes); the list of offenders only if needed
+                if min(map(_sub, qn_list, lol)) < 0.0 or max(map(_sub, qn_list, hil)) > 0.0:
+                    out = [i for i, (v, lo, hi) in enumerate(zip(qn_list, lol, hil, strict=True))
+                           if v < lo or v > hi]
                     qn = self._limited_step(q, qn_list, out, J, e, A, max_step2)
-            Jn = cfj(model, data, qn, fid, _LWA)
-            if pose:
-                en = np.concatenate((position - oMf.translation,
-                                     log3(rotation.dot(oMf.rotation.T))))
-                a, b, d, x, y, z = en.tolist()
-                re2n = x * x + y * y + z * z
-            else:
-                Jn = Jn[:3]
-                en = position - oMf.translation
-                a, b, d = en.tolist()
-                re2n = 0.0
-            pe2n = a * a + b * b + d * d
+            en, pe2n, re2n, Jn = error(cfj(model, data, qn, fid, _LWA))
             En = 0.5 * (pe2n + w2 * re2n)
             if pe2n <= tp2 and re2n <= tr2:
                 return True, qn, En, pe2n, re2n, k
