@@ -43,12 +43,13 @@ import math
 import time
 import weakref
 from dataclasses import dataclass
-from operator import sub as _sub
 
 import numpy as np
 import pinocchio as pin
 
 # LAPACK's Cholesky solve: several times cheaper per call than numpy.linalg.solve
+from scipy.linalg.blas import dgemv as _dgemv
+from scipy.linalg.blas import dsyrk as _dsyrk
 from scipy.linalg.lapack import dposv as _dposv
 
 from .errors import DimensionError, InvalidParameter
@@ -118,7 +119,8 @@ class _Chain:
 
     __slots__ = ("model", "data", "frame_id", "placement", "translation", "rotation",
                  "lower", "upper", "lower_list", "upper_list", "bounded", "fully_bounded",
-                 "sample_low", "sample_span", "middle", "n", "_starts", "__weakref__")
+                 "sample_low", "sample_span", "middle", "n", "_starts", "_work",
+                 "__weakref__")
 
     def __init__(self, robot: Robot):
         model = robot.model
@@ -144,6 +146,19 @@ class _Chain:
         self.middle = low + 0.5 * self.sample_span
         self.n = model.nv
         self._starts = None
+        self._work = {}
+
+    def work(self, pose: bool, w2: float):
+        """``(A, diagonal view of A, damping)``: the arrays of one attempt's step, made once
+        per task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest)."""
+        key = (pose, w2)
+        arrays = self._work.get(key)
+        if arrays is None:
+            m = 6 if pose else 3
+            A = np.empty((m, m))
+            damping = np.array((1.0, 1.0, 1.0, 1.0 / w2, 1.0 / w2, 1.0 / w2)) if pose else 1.0
+            arrays = self._work[key] = (A, A.ravel()[:: m + 1], damping)
+        return arrays
 
     def starts(self) -> _Starts:
         """The table of stored configurations, made on first use."""
@@ -164,7 +179,7 @@ class _Starts:
     """
 
     __slots__ = ("q", "pose_features", "position_features", "model", "data", "frame",
-                 "placement", "_scores", "_target")
+                 "placement", "_scores", "_target", "_seed_key", "_seed_cache")
 
     def __init__(self, chain: _Chain, size: int):
         rng = np.random.default_rng(_TABLE_SEED)
@@ -179,6 +194,7 @@ class _Starts:
         self.position_features = self._augment(f[:, :3])
         self._scores = np.empty(size, dtype=np.float32)  # of the current target
         self._target = None  # the target those scores belong to
+        self._seed_key, self._seed_cache = None, None
 
     def _features(self, q) -> np.ndarray:
         pin.framesForwardKinematics(self.model, self.data, q)
@@ -191,29 +207,46 @@ class _Starts:
         return np.asfortranarray(np.hstack((f, -0.5 * (f * f).sum(1, keepdims=True))),
                                  dtype=np.float32)
 
-    def _score(self, position, rotation):
+    @staticmethod
+    def _target_features(position, rotation) -> list[float]:
+        """The features ``(p, w R)`` of a target as floats (``p`` only without rotation)."""
+        f = position.tolist()
+        if rotation is not None:
+            w = _TABLE_ROTATION_WEIGHT
+            for row in rotation.tolist():
+                f += [w * row[0], w * row[1], w * row[2]]
+        return f
+
+    def _score(self, position, rotation, f=None):
         """Fill the scores of every stored pose for this target (larger is nearer)."""
-        if rotation is None:
-            g = np.append(position, 1.0).astype(np.float32)
-            np.dot(self.position_features, g, out=self._scores)
-        else:
-            g = np.concatenate((position, _TABLE_ROTATION_WEIGHT * rotation.ravel(), (1.0,)))
-            np.dot(self.pose_features, g.astype(np.float32), out=self._scores)
+        if f is None:
+            f = self._target_features(position, rotation)
+        g = np.array(f + [1.0], dtype=np.float32)
+        np.dot(self.position_features if rotation is None else self.pose_features, g,
+               out=self._scores)
         self._target = position
         return self._scores
 
+    def _seed_features(self, seed) -> tuple[list[float], float]:
+        """``(f_s, |f_s|^2 / 2)`` of a seed; the last one is kept (seeds often repeat)."""
+        key = seed.tobytes()
+        if key != self._seed_key:
+            fs = self._features(seed).tolist()
+            self._seed_key = key
+            self._seed_cache = (fs, 0.5 * math.fsum(x * x for x in fs),
+                                0.5 * math.fsum(x * x for x in fs[:3]))
+        return self._seed_cache
+
     def first(self, seed, position, rotation):
         """Whichever of ``seed`` and the nearest stored configuration is nearer the target."""
-        scores = self._score(position, rotation)
+        f = self._target_features(position, rotation)
+        scores = self._score(position, rotation, f)
         j = int(scores.argmax())
-        fs = self._features(seed)
+        fs, half, half_position = self._seed_features(seed)
         if rotation is None:
-            fs = fs[:3]
-            f = position
-        else:
-            f = np.concatenate((position, _TABLE_ROTATION_WEIGHT * rotation.ravel()))
-        d = fs - f
-        seed_score = -0.5 * float(d.dot(d)) + 0.5 * float(f.dot(f))  # g_seed . (f, 1)
+            half = half_position
+        # g_seed . (f, 1) = f_s . f - |f_s|^2 / 2
+        seed_score = math.fsum(a * b for a, b in zip(fs, f, strict=False)) - half
         if float(scores[j]) > seed_score:
             scores[j] = -np.inf  # used: the restarts take the following ones
             return self.q[j].copy()
@@ -279,6 +312,12 @@ def _log3_floats(rd: list[float], R: np.ndarray) -> list[float]:
     return [f * sx, f * sy, f * sz]
 
 
+def _finite(a: np.ndarray) -> bool:
+    """Whether every entry of a small array is finite (cheaper than ``np.isfinite().all()``
+    at these sizes)."""
+    return all(map(math.isfinite, a.ravel().tolist()))
+
+
 def _as_target(target) -> tuple[np.ndarray, np.ndarray | None]:
     """(position (3,), rotation (3, 3) or None) of a Target, an SE3, a (4, 4) homogeneous
     matrix or a 3-vector."""
@@ -286,7 +325,7 @@ def _as_target(target) -> tuple[np.ndarray, np.ndarray | None]:
         return target.position, target.rotation
     if isinstance(target, pin.SE3):
         p, R = target.translation, target.rotation  # copies
-        if not (np.isfinite(p).all() and np.isfinite(R).all()):
+        if not (_finite(p) and _finite(R)):
             raise InvalidParameter("target placement must be finite")
         return p, R
     arr = np.asarray(target, dtype=float)
@@ -406,9 +445,10 @@ class IKSolver:
         if q0.shape != (chain.n,):
             raise DimensionError(f"seed has shape {q0.shape}, robot '{self.robot.name}' "
                                  f"expects ({chain.n},)")
-        if not np.isfinite(q0).all():
+        if not _finite(q0):
             raise InvalidParameter("seed must be finite")
-        q = np.minimum(np.maximum(q0, chain.lower), chain.upper)
+        q = np.array([lo if v < lo else (hi if v > hi else v) for v, lo, hi in
+                      zip(q0.tolist(), chain.lower_list, chain.upper_list, strict=True)])
         starts = chain.starts() if self.warm_start else None
         if starts is not None:
             if isinstance(self.objective, str):  # "seed": the first attempt from the seed
@@ -491,14 +531,13 @@ class IKSolver:
         cfj, dposv, perf = pin.computeFrameJacobian, _dposv, time.perf_counter
         pose = rotation is not None
         px, py, pz = position.tolist()
-        rd = rotation.ravel().tolist() if pose else None
-        m = 6 if pose else 3
-        A = np.empty((m, m))
-        diag = A.ravel()[:: m + 1]
+        if pose:
+            (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = rotation.tolist()
+            rd = [a00, a01, a02, a10, a11, a12, a20, a21, a22]
         # E = 1/2 (|e_p|^2 + w^2 |e_r|^2); the weight enters the step through the damping
         # only: (J^T W J + lambda I)^-1 J^T W e = J^T (J J^T + lambda W^-1)^-1 e
         w2 = self._w * self._w if pose else 1.0
-        damping = np.array((1.0, 1.0, 1.0, 1.0 / w2, 1.0 / w2, 1.0 / w2)) if pose else 1.0
+        A, diag, damping = c.work(pose, w2)
         max_step2 = _MAX_STEP * _MAX_STEP
         capped = not c.fully_bounded
 
@@ -535,11 +574,13 @@ class IKSolver:
             qn = q + dq
             if bounded:
                 qn_list = qn.tolist()
-                # cheap test first (two C-level passes); the list of offenders only if needed
-                if min(map(_sub, qn_list, lol)) < 0.0 or max(map(_sub, qn_list, hil)) > 0.0:
-                    out = [i for i, (v, lo, hi) in enumerate(zip(qn_list, lol, hil, strict=True))
-                           if v < lo or v > hi]
-                    qn = self._limited_step(q, qn_list, out, J, e, A, max_step2)
+                for v, lo, hi in zip(qn_list, lol, hil, strict=True):  # cheap test first
+                    if v < lo or v > hi:
+                        out = [i for i, (v, lo, hi) in
+                               enumerate(zip(qn_list, lol, hil, strict=True))
+                               if v < lo or v > hi]
+                        qn = self._limited_step(q, qn_list, out, J, e, A, max_step2)
+                        break
             en, pe2n, re2n, Jn = error(cfj(model, data, qn, fid, _LWA))
             En = 0.5 * (pe2n + w2 * re2n)
             if pe2n <= tp2 and re2n <= tr2:
@@ -565,9 +606,11 @@ class IKSolver:
         lol, hil = c.lower_list, c.upper_list
         ql = q.tolist()
         fixed = [lol[i] if qn_list[i] < lol[i] else hil[i] for i in out]
-        J_out = J[:, out]
-        _, y, info = _dposv(A - J_out.dot(J_out.T),
-                            e - J_out.dot([v - ql[i] for v, i in zip(fixed, out, strict=True)]))
+        J_out = J[:, out[0]:out[0] + 1] if len(out) == 1 else J[:, out]  # a view for one
+        # BLAS: the upper triangle of A - J_out J_out^T (all dposv reads), e - J_out dq_out
+        _, y, info = _dposv(_dsyrk(-1.0, J_out, 1.0, A),
+                            _dgemv(-1.0, J_out, [v - ql[i] for v, i in
+                                                 zip(fixed, out, strict=True)], 1.0, e))
         if info == 0:
             dql = y.dot(J).tolist()
             for i in out:
