@@ -1,0 +1,741 @@
+"""Position-level inverse kinematics: one configuration for one pose, from any seed.
+
+:func:`solve_ik` answers "which joint angles put the tool here?". It is a damped
+Gauss-Newton (Levenberg-Marquardt) iteration on the task error, the same Newton iteration
+onto :math:`f(q) = x` as the coordinate projection (14), made global:
+
+- **Error**: position :math:`p_d - p(q)` [m] and, for a pose, the world-frame rotation
+  vector :math:`\\log(R_d R(q)^T)` [rad] (``pinocchio.log3``), against the world-aligned
+  frame Jacobian (one ``pinocchio.computeFrameJacobian`` pass gives the Jacobian and the
+  placement).
+- **Step**: :math:`\\Delta q = J^T (J J^T + \\lambda W^{-1})^{-1} e`, the minimizer of
+  :math:`\\lVert J \\Delta q - e \\rVert_W^2 + \\lambda \\lVert \\Delta q \\rVert^2` with
+  :math:`W = \\mathrm{diag}(1, 1, 1, w^2, w^2, w^2)`, :math:`w` = 0.3 m/rad, and
+  :math:`\\lambda = \\mu E + \\lambda_0`, :math:`E = \\tfrac12 e^T W e`. A step that lowers
+  :math:`E` is taken and :math:`\\mu` halves; one that does not is refused and :math:`\\mu`
+  quadruples, so the iteration damps itself near singular postures and becomes an undamped
+  Newton iteration (quadratic convergence down to ~1e-15) near a solution. The step's norm
+  is capped at 1 rad.
+- **Joint limits**: a step that would leave the limits puts the offending joints on their
+  limits and solves again for the others (an active set), so a returned ``q`` is always
+  inside the limits. Joints whose limits are infinite (or beyond :data:`UNBOUNDED`) are
+  unbounded.
+- **Starts and restarts**: each solver keeps a table of 6000 configurations drawn within
+  the limits and their poses. The first attempt starts from the seed, or from the stored
+  configuration whose pose is nearest the target when that one is nearer than the seed's
+  (``warm_start=True``, the default). An attempt that stops making progress (its error has
+  not halved in four iterations after the fifth, or after 40 iterations) gives way to the
+  next: from the following nearest stored configurations (30 of them), then from
+  configurations drawn uniformly within the limits (``[-pi, pi]`` for an unbounded joint)
+  from ``random_state``, until the time or iteration budget is spent. A solve is therefore
+  deterministic for a given random state (bit for bit when no timeout cuts it short).
+- **Null-space objective** (optional, redundant arms): once a solution is found, steps of
+  :math:`(I - J^+ J) z` along the gradient of an objective (eq. 9-12, or "stay close to the
+  seed"), each projected back onto :math:`f(q) = x` by the same Newton iteration, improve it
+  while the budget lasts; the returned solution always satisfies the tolerances.
+
+A solver is not thread-safe: it writes the robot's Pinocchio data.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+# LAPACK's Cholesky solve: several times cheaper per call than numpy.linalg.solve
+from scipy.linalg.blas import dgemv as _dgemv
+from scipy.linalg.blas import dsyrk as _dsyrk
+from scipy.linalg.lapack import dposv as _dposv
+
+from .errors import DimensionError, InvalidParameter
+from .robot import Robot
+from .targets import Target
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+#: A joint limit at or beyond this magnitude [rad or m] counts as no limit.
+UNBOUNDED = 1e10
+#: Default position tolerance [m] and orientation tolerance [rad].
+POSITION_TOLERANCE = 1e-12
+ORIENTATION_TOLERANCE = 1e-12
+#: Default time budget of one solve [s].
+TIMEOUT = 0.02
+#: Names accepted for ``objective`` besides a :class:`~projik.objectives.Objective`.
+OBJECTIVE_NAMES = ("seed",)
+
+# Tuning of the iteration, chosen on random reachable poses of the Panda, the UR5 and cobot7.
+_MU0 = 1.0             # initial damping factor (lambda = mu E + lambda_0)
+_MU_DOWN = 0.5         # after a step that lowered E
+_MU_UP = 4.0           # after a refused step
+_LAMBDA0 = 1e-12       # floor of the damping, keeps J J^T + lambda I positive definite
+_MAX_STEP = 1.0        # largest norm of the joint step of one iteration [rad]
+_PATIENCE = 5          # iterations before the progress test applies
+_WINDOW = 4            # the error must halve over this many iterations, or restart
+_RATIO = 0.5           # ... by this factor
+_ATTEMPT_ITERATIONS = 40  # iterations of one attempt before a restart
+_ROTATION_WEIGHT = 0.3  # w [m/rad] of the rotation error in E (see _attempt)
+_TABLE_SIZE = 6000     # stored configurations and poses to start from (see _Starts)
+_TABLE_SEED = 20261215  # random seed of that table
+_TABLE_ROTATION_WEIGHT = 0.3  # [m/rad] in the nearness of two poses
+_TABLE_RESTARTS = 30   # restarts from the table before random ones
+_OBJECTIVE_STEP = 0.2     # largest joint step of one null-space step [rad]
+_OBJECTIVE_ITERATIONS = 20  # null-space steps after the first solution
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class IKSolution:
+    """The outcome of :func:`solve_ik`.
+
+    Attributes:
+        q: The configuration [rad] (the best one found when ``success`` is false), always
+            within the joint limits.
+        success: Whether ``q`` meets both tolerances.
+        position_error: :math:`\\lVert p_d - p(q) \\rVert` [m].
+        orientation_error: Rotation angle of :math:`R_d R(q)^T` [rad]; ``None`` for a
+            position target.
+        iterations: Gauss-Newton iterations, all attempts and the objective phase included.
+        restarts: Attempts started from a random configuration.
+        time_s: Wall time of the solve [s].
+        message: What happened, in words.
+    """
+
+    q: np.ndarray
+    success: bool
+    position_error: float
+    orientation_error: float | None
+    iterations: int
+    restarts: int
+    time_s: float
+    message: str
+
+
+class _Chain:
+    """What a solve needs of a robot, computed once per robot."""
+
+    __slots__ = ("model", "data", "frame_id", "placement", "translation", "rotation",
+                 "lower", "upper", "lower_list", "upper_list", "bounded", "fully_bounded",
+                 "sample_low", "sample_span", "middle", "n", "_starts", "_work",
+                 "__weakref__")
+
+    def __init__(self, robot: Robot):
+        model = robot.model
+        self.model, self.data, self.frame_id = model, robot.data, robot.ee_frame_id
+        self.placement = self.data.oMf[self.frame_id]  # live view, updated by each pass
+        self.translation = self.placement.translation  # live views of its arrays too
+        self.rotation = self.placement.rotation
+        lower = np.array(model.lowerPositionLimit, dtype=float)
+        upper = np.array(model.upperPositionLimit, dtype=float)
+        free_low = ~(np.abs(lower) < UNBOUNDED)
+        free_up = ~(np.abs(upper) < UNBOUNDED)
+        lower[free_low], upper[free_up] = -np.inf, np.inf
+        self.lower, self.upper = lower, upper
+        self.lower_list, self.upper_list = lower.tolist(), upper.tolist()
+        self.bounded = bool(np.any(np.isfinite(lower) | np.isfinite(upper)))
+        self.fully_bounded = bool(np.all(np.isfinite(lower) & np.isfinite(upper)))
+        low = np.where(free_low, -math.pi, lower)
+        high = np.where(free_up, math.pi, upper)
+        low = np.minimum(low, high)  # one-sided joint: sample within pi of its limit
+        high = np.where(free_up & ~free_low, lower + 2 * math.pi, high)
+        low = np.where(free_low & ~free_up, upper - 2 * math.pi, low)
+        self.sample_low, self.sample_span = low, high - low
+        self.middle = low + 0.5 * self.sample_span
+        self.n = model.nv
+        self._starts = None
+        self._work = {}
+
+    def work(self, pose: bool, w2: float):
+        """``(A, diagonal view of A, damping)``: the arrays of one attempt's step, made once
+        per task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest)."""
+        key = (pose, w2)
+        arrays = self._work.get(key)
+        if arrays is None:
+            m = 6 if pose else 3
+            A = np.empty((m, m))
+            damping = np.array((1.0, 1.0, 1.0, 1.0 / w2, 1.0 / w2, 1.0 / w2)) if pose else 1.0
+            arrays = self._work[key] = (A, A.ravel()[:: m + 1], damping)
+        return arrays
+
+    def starts(self) -> _Starts:
+        """The table of stored configurations, made on first use."""
+        if self._starts is None:
+            self._starts = _Starts(self, _TABLE_SIZE)
+        return self._starts
+
+
+class _Starts:
+    """Configurations drawn uniformly within the limits (from a fixed random seed, so every
+    process makes the same table) and their end-effector poses, to start attempts near a
+    target: the first attempt from the stored configuration whose pose is nearest the target,
+    when it is nearer than the seed's; the restarts from the following nearest ones.
+
+    Nearness is the distance between the features ``(p, w R)`` [m] (``w`` =
+    :data:`_TABLE_ROTATION_WEIGHT` [m/rad]), found as the largest ``g_i . (f, 1)`` with
+    ``g_i = (f_i, -|f_i|^2 / 2)``: one matrix-vector product in float32.
+    """
+
+    __slots__ = ("q", "pose_features", "position_features", "model", "data", "frame",
+                 "placement", "_scores", "_target", "_seed_key", "_seed_cache")
+
+    def __init__(self, chain: _Chain, size: int):
+        rng = np.random.default_rng(_TABLE_SEED)
+        q = chain.sample_low + chain.sample_span * rng.random((size, chain.n))
+        self.model, self.data, self.frame = chain.model, chain.model.createData(), chain.frame_id
+        self.placement = self.data.oMf[self.frame]
+        f = np.empty((size, 12))
+        for i, qi in enumerate(q):
+            f[i] = self._features(qi)
+        self.q = q
+        self.pose_features = self._augment(f)
+        self.position_features = self._augment(f[:, :3])
+        self._scores = np.empty(size, dtype=np.float32)  # of the current target
+        self._target = None  # the target those scores belong to
+        self._seed_key, self._seed_cache = None, None
+
+    def _features(self, q) -> np.ndarray:
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return np.concatenate((self.placement.translation,
+                               _TABLE_ROTATION_WEIGHT * self.placement.rotation.ravel()))
+
+    @staticmethod
+    def _augment(f):
+        # column-major: the product with a vector runs several times faster on this shape
+        return np.asfortranarray(np.hstack((f, -0.5 * (f * f).sum(1, keepdims=True))),
+                                 dtype=np.float32)
+
+    @staticmethod
+    def _target_features(position, rotation) -> list[float]:
+        """The features ``(p, w R)`` of a target as floats (``p`` only without rotation)."""
+        f = position.tolist()
+        if rotation is not None:
+            w = _TABLE_ROTATION_WEIGHT
+            for row in rotation.tolist():
+                f += [w * row[0], w * row[1], w * row[2]]
+        return f
+
+    def _score(self, position, rotation, f=None):
+        """Fill the scores of every stored pose for this target (larger is nearer)."""
+        if f is None:
+            f = self._target_features(position, rotation)
+        g = np.array(f + [1.0], dtype=np.float32)
+        np.dot(self.position_features if rotation is None else self.pose_features, g,
+               out=self._scores)
+        self._target = position
+        return self._scores
+
+    def _seed_features(self, seed) -> tuple[list[float], float]:
+        """``(f_s, |f_s|^2 / 2)`` of a seed; the last one is kept (seeds often repeat)."""
+        key = seed.tobytes()
+        if key != self._seed_key:
+            fs = self._features(seed).tolist()
+            self._seed_key = key
+            self._seed_cache = (fs, 0.5 * math.fsum(x * x for x in fs),
+                                0.5 * math.fsum(x * x for x in fs[:3]))
+        return self._seed_cache
+
+    def first(self, seed, position, rotation):
+        """Whichever of ``seed`` and the nearest stored configuration is nearer the target."""
+        f = self._target_features(position, rotation)
+        scores = self._score(position, rotation, f)
+        j = int(scores.argmax())
+        fs, half, half_position = self._seed_features(seed)
+        if rotation is None:
+            half = half_position
+        # g_seed . (f, 1) = f_s . f - |f_s|^2 / 2
+        seed_score = math.fsum(a * b for a, b in zip(fs, f, strict=False)) - half
+        if float(scores[j]) > seed_score:
+            scores[j] = -np.inf  # used: the restarts take the following ones
+            return self.q[j].copy()
+        return seed
+
+    def forget(self) -> None:
+        """Drop the scores: the next :meth:`next` starts from the nearest stored pose."""
+        self._target = None
+
+    def next(self, position, rotation):
+        """The start of the next restart: the nearest stored configuration not used yet
+        for this target (one ``argmax`` over the scores of :meth:`first`, the used ones
+        masked; the nearest itself when the first attempt started from the seed)."""
+        scores = self._scores if self._target is position else self._score(position, rotation)
+        j = int(scores.argmax())
+        scores[j] = -np.inf
+        return self.q[j].copy()
+
+
+_CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _chain(robot: Robot) -> _Chain:
+    chain = _CHAINS.get(robot)
+    if chain is None or chain.model is not robot.model:
+        chain = _CHAINS[robot] = _Chain(robot)
+    return chain
+
+
+#: Beyond this rotation angle [rad] :func:`_log3_floats` leaves the log to ``pinocchio.log3``.
+_LOG3_FLOAT_MAX = 3.0
+
+
+def _log3_floats(rd: list[float], R: np.ndarray) -> list[float]:
+    """The world rotation vector :math:`\\log(R_d R^T)` [rad] as three Python floats.
+
+    ``rd`` is :math:`R_d` row by row (9 floats), ``R`` the current rotation (3, 3). With
+    :math:`E = R_d R^T` and :math:`s = (E - E^T)^\\vee = 2 \\sin\\theta\\, u`,
+    :math:`\\theta = \\operatorname{atan2}(\\lVert s \\rVert / 2, (\\operatorname{tr} E - 1) / 2)`
+    (accurate over :math:`[0, \\pi]`) and :math:`\\log E = \\theta / (2 \\sin\\theta)\\, s`;
+    above :data:`_LOG3_FLOAT_MAX`, where :math:`\\sin\\theta` is small, ``pinocchio.log3``.
+    One ``tolist`` and float arithmetic: several numpy and Pinocchio calls cheaper.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = rd
+    e01 = a00 * r10 + a01 * r11 + a02 * r12  # E_ij = sum_k Rd_ik R_jk
+    e10 = a10 * r00 + a11 * r01 + a12 * r02
+    e02 = a00 * r20 + a01 * r21 + a02 * r22
+    e20 = a20 * r00 + a21 * r01 + a22 * r02
+    e12 = a10 * r20 + a11 * r21 + a12 * r22
+    e21 = a20 * r10 + a21 * r11 + a22 * r12
+    trace = (a00 * r00 + a01 * r01 + a02 * r02 + a10 * r10 + a11 * r11 + a12 * r12
+             + a20 * r20 + a21 * r21 + a22 * r22)
+    sx, sy, sz = e21 - e12, e02 - e20, e10 - e01
+    sin2 = math.sqrt(sx * sx + sy * sy + sz * sz)  # 2 sin(theta)
+    angle = math.atan2(0.5 * sin2, 0.5 * (trace - 1.0))
+    if angle < 1e-6:  # theta / (2 sin theta) = 1/2 + theta^2 / 12 + O(theta^4)
+        f = 0.5 + angle * angle / 12.0
+    elif angle < _LOG3_FLOAT_MAX:
+        f = angle / sin2
+    else:
+        return pin.log3(np.array(rd).reshape(3, 3).dot(R.T)).tolist()
+    return [f * sx, f * sy, f * sz]
+
+
+def _finite(a: np.ndarray) -> bool:
+    """Whether every entry of a small array is finite (cheaper than ``np.isfinite().all()``
+    at these sizes)."""
+    return all(map(math.isfinite, a.ravel().tolist()))
+
+
+def _as_target(target) -> tuple[np.ndarray, np.ndarray | None]:
+    """(position (3,), rotation (3, 3) or None) of a Target, an SE3, a (4, 4) homogeneous
+    matrix or a 3-vector."""
+    if isinstance(target, Target):
+        return target.position, target.rotation
+    if isinstance(target, pin.SE3):
+        p, R = target.translation, target.rotation  # copies
+        if not (_finite(p) and _finite(R)):
+            raise InvalidParameter("target placement must be finite")
+        return p, R
+    arr = np.asarray(target, dtype=float)
+    if arr.shape == (4, 4):
+        return Target(arr[:3, 3], arr[:3, :3]).position, np.array(arr[:3, :3])
+    if arr.shape == (3,):
+        return Target(arr).position, None
+    raise InvalidParameter("target must be a projik Target, a pinocchio.SE3, a (4, 4) "
+                           f"homogeneous matrix or a position (3,) [m]; got shape {arr.shape}")
+
+
+def _positive(value, name: str, unit: str, allow_none: bool = False):
+    if value is None and allow_none:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidParameter(f"{name} must be a positive number {unit}, got "
+                               f"{value!r}") from None
+    if not (v > 0.0 and math.isfinite(v)):
+        raise InvalidParameter(f"{name} must be a positive finite number {unit}, got {value!r}")
+    return v
+
+
+class IKSolver:
+    """Damped Gauss-Newton IK with joint limits, random restarts and an optional
+    null-space objective, for one robot (see the module docstring for the method).
+
+    Args:
+        robot: The robot; its end-effector frame is the one that is placed.
+        position_tolerance: Largest accepted :math:`\\lVert p_d - p(q) \\rVert` [m].
+        orientation_tolerance: Largest accepted rotation angle of :math:`R_d R(q)^T` [rad].
+        timeout: Time budget of one solve [s]; ``None`` for no time limit (then
+            ``max_iterations`` or ``max_restarts`` must bound the solve).
+        max_iterations: Budget of Gauss-Newton iterations of one solve, or ``None``.
+        max_restarts: Largest number of random restarts, or ``None``.
+        objective: ``None``; ``"seed"`` (among the solutions, stay close to the seed: the
+            objective :math:`-\\tfrac12 \\lVert q - q_{seed} \\rVert^2`); or a
+            :class:`~projik.objectives.Objective` to increase (eq. 10-12) in the null space
+            of the task once a solution is found. Only a redundant task has a null space.
+        objective_iterations: Null-space steps of the objective phase.
+        warm_start: Start from the stored configuration whose pose is nearest the target
+            when it is nearer than the seed's, and restart from the next nearest ones before
+            random ones (a table of 6000 configurations per robot, made on first use, about
+            0.1 s). ``False``: the seed, then random restarts only. With
+            ``objective="seed"`` the first attempt always starts from the seed.
+
+    Raises:
+        InvalidParameter: for a non-positive tolerance or budget, an unknown objective, or
+            no budget at all.
+    """
+
+    _patience, _window, _ratio, _length = _PATIENCE, _WINDOW, _RATIO, _ATTEMPT_ITERATIONS
+    _w = _ROTATION_WEIGHT
+
+    def __init__(self, robot: Robot, *, position_tolerance: float = POSITION_TOLERANCE,
+                 orientation_tolerance: float = ORIENTATION_TOLERANCE,
+                 timeout: float | None = TIMEOUT, max_iterations: int | None = None,
+                 max_restarts: int | None = None, objective=None,
+                 objective_iterations: int = _OBJECTIVE_ITERATIONS, warm_start: bool = True):
+        self.robot = robot
+        self.position_tolerance = _positive(position_tolerance, "position_tolerance", "[m]")
+        self.orientation_tolerance = _positive(orientation_tolerance,
+                                               "orientation_tolerance", "[rad]")
+        self.timeout = _positive(timeout, "timeout", "[s]", allow_none=True)
+        for name, value in (("max_iterations", max_iterations),
+                            ("max_restarts", max_restarts),
+                            ("objective_iterations", objective_iterations)):
+            if value is not None and (not isinstance(value, (int, np.integer)) or value < 0
+                                      or isinstance(value, bool)):
+                raise InvalidParameter(f"{name} must be a non-negative integer, got {value!r}")
+        if self.timeout is None and max_iterations is None and max_restarts is None:
+            raise InvalidParameter("give a budget: timeout [s], max_iterations or "
+                                   "max_restarts (all three are None)")
+        self.max_iterations = None if max_iterations is None else int(max_iterations)
+        self.max_restarts = None if max_restarts is None else int(max_restarts)
+        self.objective_iterations = int(objective_iterations)
+        if objective is not None and not (objective in OBJECTIVE_NAMES if isinstance(
+                objective, str) else hasattr(objective, "evaluate")):
+            raise InvalidParameter(f"unknown objective {objective!r}; choose None, "
+                                   f"{', '.join(repr(n) for n in OBJECTIVE_NAMES)} or a "
+                                   "projik objective (projik.objectives)")
+        self.objective = objective
+        self.warm_start = bool(warm_start)
+        self._chain = _chain(robot)
+        if self.warm_start:
+            self._chain.starts()  # made here, once per robot, so no solve's time includes it
+
+    # ----------------------------------------------------------------- public
+    def solve(self, target, seed=None, random_state=0) -> IKSolution:
+        """Solve for one target.
+
+        Args:
+            target: A :class:`~projik.targets.Target` (a position-only target is the 3-row
+                position task), a ``pinocchio.SE3``, a (4, 4) homogeneous matrix, or a
+                position (3,) [m].
+            seed: First configuration tried [rad]; the robot's nominal posture if omitted.
+                A seed outside the limits is clipped into them.
+            random_state: Seed of the random restarts (an int, a
+                ``numpy.random.Generator`` or ``None`` for fresh entropy).
+
+        Returns:
+            The :class:`IKSolution`.
+        """
+        start = time.perf_counter()
+        position, rotation = _as_target(target)
+        return self._solve(position, rotation, seed, random_state, start)
+
+    def _solve(self, position, rotation, seed, random_state, start=None) -> IKSolution:
+        """:meth:`solve` of a validated target: position (3,) [m], rotation (3, 3) or None."""
+        if start is None:
+            start = time.perf_counter()
+        chain = self._chain
+        q0 = self.robot.nominal if seed is None else seed
+        q0 = np.array(q0, dtype=float).reshape(-1) if not isinstance(q0, np.ndarray) or \
+            q0.dtype != float else q0
+        if q0.shape != (chain.n,):
+            raise DimensionError(f"seed has shape {q0.shape}, robot '{self.robot.name}' "
+                                 f"expects ({chain.n},)")
+        if not _finite(q0):
+            raise InvalidParameter("seed must be finite")
+        q = np.array([lo if v < lo else (hi if v > hi else v) for v, lo, hi in
+                      zip(q0.tolist(), chain.lower_list, chain.upper_list, strict=True)])
+        starts = chain.starts() if self.warm_start else None
+        if starts is not None:
+            if isinstance(self.objective, str):  # "seed": the first attempt from the seed
+                starts.forget()
+            else:
+                q = starts.first(q, position, rotation)
+        rng = random_state if isinstance(random_state, np.random.Generator) else None
+        deadline = math.inf if self.timeout is None else start + self.timeout
+        max_it = math.inf if self.max_iterations is None else self.max_iterations
+        max_restarts = math.inf if self.max_restarts is None else self.max_restarts
+        tp2 = self.position_tolerance ** 2
+        tr2 = self.orientation_tolerance ** 2 if rotation is not None else math.inf
+
+        iterations = 0
+        restarts = 0
+        best = None  # (E, q, pe2, re2)
+        reason = ""
+        while True:
+            ok, q, E, pe2, re2, k = self._attempt(q, position, rotation, tp2, tr2, deadline,
+                                                  max_it - iterations)
+            iterations += k
+            if best is None or E < best[0] or ok:
+                best = (E, q, pe2, re2)
+            if ok:
+                break
+            if time.perf_counter() >= deadline:
+                reason = f"time budget of {self.timeout:g} s spent"
+                break
+            if iterations >= max_it:
+                reason = f"iteration budget of {self.max_iterations} spent"
+                break
+            if restarts >= max_restarts:
+                reason = f"{self.max_restarts} restarts spent"
+                break
+            restarts += 1
+            if starts is not None and restarts <= _TABLE_RESTARTS:
+                q = starts.next(position, rotation)
+                continue
+            if rng is None:  # made on the first restart: most solves need none
+                rng = np.random.default_rng(random_state)
+            q = chain.sample_low + chain.sample_span * rng.random(chain.n)
+
+        E, q, pe2, re2 = best
+        success = pe2 <= tp2 and re2 <= tr2
+        if success:
+            message = "converged" + (f" after {restarts} restarts" if restarts else "")
+            if self.objective is not None:
+                q, pe2, re2, k = self._improve(q, q0, position, rotation, tp2, tr2, deadline,
+                                               max_it - iterations)
+                iterations += k
+                message += f", objective improved over {k} iterations"
+        else:
+            message = (f"not solved: {reason}; best residual {math.sqrt(pe2):.3e} m"
+                       + ("" if rotation is None else f", {math.sqrt(re2):.3e} rad"))
+        return IKSolution(q.copy(), bool(success), math.sqrt(pe2),
+                          None if rotation is None else math.sqrt(re2), int(iterations),
+                          restarts, time.perf_counter() - start, message)
+
+    # ---------------------------------------------------------------- the core
+    def _attempt(self, q, position, rotation, tp2, tr2, deadline, budget, patience=None,
+                 length=None):
+        """One damped Gauss-Newton attempt from ``q``.
+
+        Returns ``(converged, q, E, |e_p|^2, |e_r|^2, iterations)``, where ``q`` is the
+        attempt's best configuration (every taken step lowers E). This is the hot path of
+        every solve. Per iteration it makes one Pinocchio pass (the world-aligned frame
+        Jacobian, which also updates the placement read through live views), one product
+        :math:`J J^T`, one Cholesky solve and one product :math:`y^T J`; the error, the
+        rotation vector, the acceptance test and the limit check are Python float
+        arithmetic, cheaper than numpy calls on arrays this small.
+        """
+        c = self._chain
+        patience = self._patience if patience is None else patience
+        length = self._length if length is None else length
+        window, ratio = self._window, self._ratio
+        model, data, fid = c.model, c.data, c.frame_id
+        t_view, R_view = c.translation, c.rotation
+        lol, hil = c.lower_list, c.upper_list
+        bounded = c.bounded
+        cfj, dposv, perf = pin.computeFrameJacobian, _dposv, time.perf_counter
+        pose = rotation is not None
+        px, py, pz = position.tolist()
+        if pose:
+            (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = rotation.tolist()
+            rd = [a00, a01, a02, a10, a11, a12, a20, a21, a22]
+        # E = 1/2 (|e_p|^2 + w^2 |e_r|^2); the weight enters the step through the damping
+        # only: (J^T W J + lambda I)^-1 J^T W e = J^T (J J^T + lambda W^-1)^-1 e
+        w2 = self._w * self._w if pose else 1.0
+        A, diag, damping = c.work(pose, w2)
+        max_step2 = _MAX_STEP * _MAX_STEP
+        capped = not c.fully_bounded
+
+        def error(J):
+            x, y, z = t_view.tolist()
+            ex, ey, ez = px - x, py - y, pz - z
+            pe2 = ex * ex + ey * ey + ez * ez
+            if not pose:
+                return [ex, ey, ez], pe2, 0.0, J[:3]
+            w = _log3_floats(rd, R_view)
+            return [ex, ey, ez] + w, pe2, w[0] * w[0] + w[1] * w[1] + w[2] * w[2], J
+
+        e, pe2, re2, J = error(cfj(model, data, q, fid, _LWA))
+        E = 0.5 * (pe2 + w2 * re2)
+        if pe2 <= tp2 and re2 <= tr2:
+            return True, q, E, pe2, re2, 0
+        mu = _MU0
+        history = [E]
+        k = 0
+        while k < budget:
+            k += 1
+            J.dot(J.T, out=A)
+            diag += (mu * E + _LAMBDA0) * damping
+            _, y, info = dposv(A, e)
+            if info != 0:  # not positive definite in floating point: damp more
+                mu *= _MU_UP
+                history.append(E)
+                continue
+            dq = y.dot(J)
+            if capped:  # with unbounded joints; the limits bound the others' steps
+                s = dq.dot(dq)
+                if s > max_step2:
+                    dq *= math.sqrt(max_step2 / s)
+            qn = q + dq
+            if bounded:
+                qn_list = qn.tolist()
+                for v, lo, hi in zip(qn_list, lol, hil, strict=True):  # cheap test first
+                    if v < lo or v > hi:
+                        out = [i for i, (v, lo, hi) in
+                               enumerate(zip(qn_list, lol, hil, strict=True))
+                               if v < lo or v > hi]
+                        qn = self._limited_step(q, qn_list, out, J, e, A, max_step2)
+                        break
+            en, pe2n, re2n, Jn = error(cfj(model, data, qn, fid, _LWA))
+            En = 0.5 * (pe2n + w2 * re2n)
+            if pe2n <= tp2 and re2n <= tr2:
+                return True, qn, En, pe2n, re2n, k
+            if En < E:
+                q, J, e, E, pe2, re2 = qn, Jn, en, En, pe2n, re2n
+                mu *= _MU_DOWN
+            else:
+                mu *= _MU_UP
+            history.append(E)
+            if perf() >= deadline or k >= length or (
+                    k >= patience and E > ratio * history[-1 - window]):
+                break
+        return False, q, E, pe2, re2, k
+
+    def _limited_step(self, q, qn_list, out, J, e, A, max_step2):
+        """The step when the joints ``out`` of ``qn_list`` leave the limits: those joints
+        stop on their limits and the others solve for the rest of the error, with the same
+        damping (one active-set pass, ``A = J J^T + lambda W^-1`` updated by the removed
+        columns); the result is clipped into the limits. The bookkeeping of these few joints
+        is done on Python floats, cheaper than numpy calls here."""
+        c = self._chain
+        lol, hil = c.lower_list, c.upper_list
+        ql = q.tolist()
+        fixed = [lol[i] if qn_list[i] < lol[i] else hil[i] for i in out]
+        J_out = J[:, out[0]:out[0] + 1] if len(out) == 1 else J[:, out]  # a view for one
+        # BLAS: the upper triangle of A - J_out J_out^T (all dposv reads), e - J_out dq_out
+        _, y, info = _dposv(_dsyrk(-1.0, J_out, 1.0, A),
+                            _dgemv(-1.0, J_out, [v - ql[i] for v, i in
+                                                 zip(fixed, out, strict=True)], 1.0, e))
+        if info == 0:
+            dql = y.dot(J).tolist()
+            for i in out:
+                dql[i] = 0.0
+            if not c.fully_bounded:
+                s = sum(x * x for x in dql)
+                if s > max_step2:
+                    f = math.sqrt(max_step2 / s)
+                    dql = [x * f for x in dql]
+            new = [a + b for a, b in zip(ql, dql, strict=True)]
+        else:
+            new = list(qn_list)
+        for i, v in zip(out, fixed, strict=True):
+            new[i] = v
+        return np.array([lo if v < lo else (hi if v > hi else v)
+                         for v, lo, hi in zip(new, lol, hil, strict=True)])
+
+    # ------------------------------------------------------ null-space phase
+    def _improve(self, q, seed, position, rotation, tp2, tr2, deadline, budget):
+        """Improve the objective over the solution set from the solution ``q``: steps of
+        :math:`(I - J^+ J) z`, :math:`z` the objective's gradient (9), each projected back
+        onto :math:`f(q) = x` by Newton iterations; a step is kept when the objective
+        improves and the tolerances still hold, else the gain halves."""
+        c = self._chain
+        m = 6 if rotation is not None else 3
+        phi_of = self._objective_function(seed)
+        phi, grad = phi_of(q)
+        pe2, re2 = self._residuals(q, position, rotation)
+        gain = 1.0
+        k = 0
+        for _ in range(self.objective_iterations):
+            if time.perf_counter() >= deadline or k >= budget or gain < 1e-3:
+                break
+            J = pin.computeFrameJacobian(c.model, c.data, q, c.frame_id, _LWA)[:m]
+            JJt = J.dot(J.T)
+            try:
+                z = grad - J.T.dot(np.linalg.solve(JJt, J.dot(grad)))
+            except np.linalg.LinAlgError:
+                break
+            dq = gain * z
+            s = float(np.abs(dq).max()) if dq.size else 0.0
+            if s < 1e-12:
+                break
+            if s > _OBJECTIVE_STEP:
+                dq *= _OBJECTIVE_STEP / s
+            trial = np.minimum(np.maximum(q + dq, c.lower), c.upper)
+            ok, trial, _, pe2t, re2t, it = self._attempt(trial, position, rotation, tp2, tr2,
+                                                         deadline, budget - k, patience=10**9,
+                                                         length=10)
+            k += it + 1
+            if ok:
+                phi_t, grad_t = phi_of(trial)
+                if phi_t > phi:
+                    q, phi, grad, pe2, re2 = trial, phi_t, grad_t, pe2t, re2t
+                    gain = min(1.0, 2.0 * gain)
+                    continue
+            gain *= 0.5
+        return q, pe2, re2, k
+
+    def _objective_function(self, seed):
+        """``phi_of(q) -> (phi, dphi/dq)`` of the objective to increase."""
+        if isinstance(self.objective, str):  # "seed"
+            def phi_of(q):
+                d = seed - q
+                return -0.5 * float(d @ d), d
+            return phi_of
+        objective, robot = self.objective, self.robot
+
+        def phi_of(q):
+            state = robot.kinematics(q, hessian=getattr(objective, "needs_hessian", False))
+            phi, grad = objective.evaluate(robot, state)
+            return float(phi), np.array(grad, dtype=float)
+        return phi_of
+
+    def _residuals(self, q, position, rotation) -> tuple[float, float]:
+        c = self._chain
+        pin.computeFrameJacobian(c.model, c.data, q, c.frame_id, _LWA)
+        dp = position - c.placement.translation
+        pe2 = float(dp @ dp)
+        if rotation is None:
+            return pe2, 0.0
+        w = pin.log3(rotation.dot(c.placement.rotation.T))
+        return pe2, float(w @ w)
+
+
+def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POSITION_TOLERANCE,
+             orientation_tolerance: float = ORIENTATION_TOLERANCE,
+             timeout: float | None = TIMEOUT, max_iterations: int | None = None,
+             max_restarts: int | None = None, objective=None, warm_start: bool = True,
+             random_state=0) -> IKSolution:
+    """Joint angles that put the end effector on ``target``.
+
+    Args:
+        robot: The robot (its end-effector frame is placed on the target).
+        target: A :class:`~projik.targets.Target` (without rotation: the 3-row position
+            task), a ``pinocchio.SE3``, a (4, 4) homogeneous matrix or a position (3,) [m].
+        seed: First configuration tried [rad] (default: the robot's nominal posture),
+            clipped into the limits.
+        position_tolerance: [m], default 1e-12.
+        orientation_tolerance: [rad], default 1e-12.
+        timeout: Time budget [s] (default 0.02); ``None`` for none.
+        max_iterations: Iteration budget, or ``None``.
+        max_restarts: Largest number of random restarts, or ``None``.
+        objective: ``None``, ``"seed"`` (stay close to the seed) or a projik objective to
+            increase in the null space (see :class:`IKSolver`).
+        warm_start: Start from the nearest of a table of stored poses when it is nearer
+            than the seed (see :class:`IKSolver`).
+        random_state: Seed of the restarts (int, ``numpy.random.Generator`` or ``None``).
+
+    Returns:
+        An :class:`IKSolution`; ``success`` is false when the budget ran out, and then ``q``
+        is the configuration with the smallest residual found.
+
+    Example:
+        >>> from projik.robot import load_robot
+        >>> robot = load_robot("panda")
+        >>> goal = robot.ee_pose([0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7])
+        >>> solve_ik(robot, goal).success
+        True
+    """
+    solver = IKSolver(robot, position_tolerance=position_tolerance,
+                      orientation_tolerance=orientation_tolerance, timeout=timeout,
+                      max_iterations=max_iterations, max_restarts=max_restarts,
+                      objective=objective, warm_start=warm_start)
+    return solver.solve(target, seed, random_state)
+
+
+__all__ = ["IKSolution", "IKSolver", "solve_ik"]
