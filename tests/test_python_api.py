@@ -109,17 +109,15 @@ def test_the_task_is_given_once(cobot7):
     assert pose.rows == 6
 
 
-def test_joint_ranges_are_held(cobot7):
-    """A line that drives joint 2 past its range: held at the limit, the run stops with
-    joint_limit (not unreachable), no recorded posture outside the ranges; soft limits
-    cross them."""
+def test_no_start_inside_the_ranges_is_a_joint_limit(cobot7):
+    """A vertical line above the base: every posture that reaches its start leaves the
+    joint ranges. The run says so (joint_limit, not unreachable) and records nothing
+    outside them; with soft limits the arm crosses them."""
     path = projik.LinearTrajectory((0.0, 0.0, 0.9), (0.0, 0.0, 1.2), 5.0)
     hard = projik.track(cobot7, path, projik.TrackingConfig(dt=0.01),
                         projik.Manipulability())
     assert hard.status == "joint_limit", hard.message
-    assert "joint2" in hard.message
-    q = hard.history.q
-    assert np.all(q >= cobot7.lower) and np.all(q <= cobot7.upper)
+    assert "inside the joint ranges" in hard.message and len(hard.history) == 0
     soft = projik.track(cobot7, path, projik.TrackingConfig(dt=0.01, limits="soft"),
                         projik.Manipulability())
     assert soft.status == "unreachable"
@@ -127,4 +125,31 @@ def test_joint_ranges_are_held(cobot7):
     with pytest.raises(JointLimitError) as info:
         projik.ProjectedIK(cobot7, projik.TrackingConfig(), projik.Manipulability()).reset(
             cobot7.nominal, path.target(0.0))
-    assert info.value.joint == "joint2" and info.value.status == "joint_limit"
+    assert info.value.status == "joint_limit" and info.value.joint in cobot7.joint_names
+
+
+@pytest.mark.parametrize("level", ["velocity", "acceleration"])
+def test_a_joint_is_held_at_its_limit_and_the_others_do_the_task(level):
+    """Joint 3 of cobot7 turns from 0.14 to -0.21 rad along the paper's line; with its range
+    cut at -0.05 rad it is held there, the six others keep the line exact, and it is never
+    beyond its limit."""
+    robot = projik.load_robot("cobot7")  # its own copy: the range is changed below
+    robot.model.lowerPositionLimit[2] = -0.05
+    path = projik.LinearTrajectory(duration=2.0)
+    ik = projik.ProjectedIK(robot, projik.TrackingConfig(level=level),
+                            projik.Manipulability())
+    results = [ik.reset(robot.nominal, path.target(0.0))]
+    times = np.arange(1, 201) * 0.01
+    for t in times:
+        results.append(ik.step(path.target(float(t)), 0.01))
+    q = np.array([r.q for r in results])
+    assert q[:, 2].min() >= -0.05  # never beyond, not even by rounding
+    held = [k for k, r in enumerate(results) if 2 in r.held]
+    assert len(held) > 20  # it was held for a good part of the path
+    assert np.all(np.abs(q[held, 2] + 0.05) <= 1e-12)  # on its limit while held
+    assert max(r.position_error for r in results) <= 1e-12
+    assert max(r.velocity_residual for r in results) <= 1e-12
+    soft = projik.track(robot, path, projik.TrackingConfig(level=level, dt=0.01,
+                                                           limits="soft"),
+                        projik.Manipulability())
+    assert soft.history.q[:, 2].min() < -0.1  # the paper's law alone goes through it

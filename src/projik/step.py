@@ -66,6 +66,8 @@ PROJECTIONS = ("both", "coordinate", "velocity", "none")
 LIMITS = ("hard", "soft")
 #: Iterations the start projection may take (it may start far from the path).
 START_ITERATIONS = 100
+#: Iteration budget of the single-pose solver when the start projection finds no posture.
+START_SOLVER_ITERATIONS = 5000
 
 
 @dataclass(frozen=True)
@@ -301,6 +303,10 @@ class ProjectedIK:
         self._lower, self._upper = robot.lower.tolist(), robot.upper.tolist()
         self._bounds = (robot.lower, robot.upper) if self._hold else None
         self._held: tuple[int, ...] = ()  # joints held at a limit by the last law
+        # an upper bound of the reach from the first joint [m]: the sum of the distances
+        # between consecutive joint origins and to the tool (rigid for revolute joints;
+        # a prismatic joint makes it unbounded)
+        self._base_origin, self._reach = _reach_bound(robot)
         self.last: StepResult | None = None
         self._W_inv = None
         self._qddot = None
@@ -455,6 +461,21 @@ class ProjectedIK:
                 if proj.converged:
                     return proj, tuple(held)
                 new = [i for i in self._at_limits(proj.q) if i not in held]
+        if start:  # the local projection found nothing: search globally, inside the ranges
+            found, best = self._start_from_solver(q_star, target, iterations)
+            if found is not None:
+                return found, tuple(self._at_limits(found.q)) if self._hold else ()
+            distance = float(np.linalg.norm(target.position - self._base_origin))
+            if self._hold and distance <= self._reach:
+                names = robot.joint_names
+                at = self._at_limits(best.q)
+                joints = ", ".join(f"'{names[i]}'" for i in at) or "none"
+                raise JointLimitError(
+                    f"no start posture inside the joint ranges reaches the first target "
+                    f"{np.round(target.position, 4).tolist()} m: the single-pose solver's "
+                    f"best residual within the ranges is {best.position_error:.2e} m "
+                    f"(joints on a limit there: {joints})", t, best,
+                    names[at[0]] if at else None)
         # why it failed: the ranges, or the target itself (the arm without its ranges)
         free = project_coordinates(robot, q_star, target, W_inv, self._tol, iterations,
                                    None, False, self.rows, self._threshold, self._damping)
@@ -478,6 +499,25 @@ class ProjectedIK:
             f"coordinate projection did not converge at t = {t:.4f} s (residual "
             f"{free.residual:.2e} after {free.iterations} iterations): the target "
             f"{np.round(target.position, 4).tolist()} m is out of reach", t, free)
+
+    def _start_from_solver(self, q0: np.ndarray, target: Target,
+                           iterations: int):
+        """A start posture inside the joint ranges when the projection of ``q0`` finds
+        none: the single-pose solver (:func:`projik.ik.solve_ik`) from ``q0``, the solution
+        nearest to it, then the projection of that solution (to the tracker's tolerance,
+        with the state it needs). Deterministic (an iteration budget, not a time budget).
+        Returns ``(projection or None, the solver's solution)``."""
+        from .ik import solve_ik  # the solver imports the robot layer only
+
+        goal = target if self.rows == 6 else Target(target.position)
+        solution = solve_ik(self.robot, goal, q0, position_tolerance=self._tol,
+                            orientation_tolerance=self._tol, timeout=None,
+                            max_iterations=START_SOLVER_ITERATIONS, objective="seed",
+                            random_state=0)
+        if not solution.success:
+            return None, solution
+        proj = self._project(solution.q, target, None, iterations, None)
+        return (proj if proj.converged else None), solution
 
     # -------------------------------------------------------------------- law
     def _evaluate(self, q: np.ndarray, state: KinematicState, target: Target,
@@ -555,6 +595,22 @@ class ProjectedIK:
         v = qdot.tolist()
         a = qddot.tolist() if qddot is not None else [0.0] * len(v)
         return [i for i in held if outward(i, v[i]) or (v[i] == 0.0 and outward(i, a[i]))]
+
+
+def _reach_bound(robot: Robot) -> tuple[np.ndarray, float]:
+    """The first joint's origin [m] and an upper bound of the distance from it to the
+    tool [m] (``inf`` with a prismatic joint)."""
+    import pinocchio as pin
+
+    model, data = robot.model, robot.model.createData()
+    pin.framesForwardKinematics(model, data, robot.nominal)
+    origins = [data.oMi[j].translation.copy() for j in range(1, model.njoints)]
+    origins.append(data.oMf[robot.ee_frame_id].translation.copy())
+    if any(model.joints[j].shortname().startswith("JointModelP")
+           for j in range(1, model.njoints)):
+        return origins[0], math.inf
+    return origins[0], float(sum(np.linalg.norm(b - a)
+                                 for a, b in zip(origins, origins[1:], strict=False)))
 
 
 def held_metric(W_inv: np.ndarray | None, held, n: int) -> np.ndarray:
