@@ -186,18 +186,6 @@ class StepResult(tuple):
                                    phi, clearance, tuple(held), tuple(error_floats),
                                    previous_qdot, h))
 
-    t = property(_itemgetter(0))
-    q = property(_itemgetter(1))
-    qdot = property(_itemgetter(2))
-    position_desired = property(_itemgetter(4))
-    velocity_desired = property(_itemgetter(5))
-    placement = property(_itemgetter(6))
-    jacobian = property(_itemgetter(7))
-    iterations = property(_itemgetter(8))
-    damped = property(_itemgetter(9))
-    phi = property(_itemgetter(10))
-    clearance = property(_itemgetter(11))
-    held = property(_itemgetter(12))
 
     @property
     def position(self) -> np.ndarray:
@@ -242,6 +230,13 @@ class StepResult(tuple):
 
     def __reduce__(self):
         return (StepResult, tuple(self))
+
+
+# the fields read by name, each an item of the record (qddot and error are derived above)
+for _index, _name in enumerate(StepResult._FIELDS):
+    if _name not in ("law_qddot", "error_floats", "previous_qdot", "h"):
+        setattr(StepResult, _name, property(_itemgetter(_index), doc="See the class."))
+del _index, _name
 
 
 class ProjectedIK:

@@ -84,33 +84,16 @@ class Target:
     _floats3: tuple = field(init=False, repr=False)
 
     def __post_init__(self):
-        set_ = object.__setattr__
         p = _vector(self.position, 3, "position", "[m]")
-        set_(self, "position", p)
         R = None if self.rotation is None else _rotation(self.rotation)
-        set_(self, "rotation", R)
         v = _twist(self.velocity, "velocity", "[m/s, rad/s]")
         a = _twist(self.acceleration, "acceleration", "[m/s^2, rad/s^2]")
         for arr in (p, v, a) + ((R,) if R is not None else ()):
             arr.flags.writeable = False
-        set_(self, "velocity", v)
-        set_(self, "acceleration", a)
-        set_(self, "_v3", v[:3])
-        set_(self, "_a3", a[:3])
-        floats = tuple(p.tolist())
-        if R is not None:
-            floats += tuple(R.ravel().tolist())
-        set_(self, "_floats", floats)
-        set_(self, "_floats3", floats[:3])
+        self._arrange(p, R, v, a)
 
-    # ------------------------------------------------------------- constructors
-    @classmethod
-    def _from_arrays(cls, position: np.ndarray, rotation: np.ndarray | None,
-                     velocity: np.ndarray, acceleration: np.ndarray) -> Target:
-        """A target from arrays a path has already made and checked (position (3,),
-        rotation (3, 3) or ``None``, velocity and acceleration (6,)): no validation, no
-        copies, for the vectorized sampling of a whole path."""
-        self = object.__new__(cls)
+    def _arrange(self, position, rotation, velocity, acceleration) -> None:
+        """Set the fields from checked arrays, and the step's views and floats of them."""
         set_ = object.__setattr__
         set_(self, "position", position)
         set_(self, "rotation", rotation)
@@ -123,6 +106,16 @@ class Target:
             floats += tuple(rotation.ravel().tolist())
         set_(self, "_floats", floats)
         set_(self, "_floats3", floats[:3])
+
+    # ------------------------------------------------------------- constructors
+    @classmethod
+    def _from_arrays(cls, position: np.ndarray, rotation: np.ndarray | None,
+                     velocity: np.ndarray, acceleration: np.ndarray) -> Target:
+        """A target from arrays a path has already made and checked (position (3,),
+        rotation (3, 3) or ``None``, velocity and acceleration (6,)): no validation, no
+        copies, for the vectorized sampling of a whole path."""
+        self = object.__new__(cls)
+        self._arrange(position, rotation, velocity, acceleration)
         return self
 
     @classmethod
