@@ -142,25 +142,12 @@ class Target:
         """Whether the target has an orientation."""
         return self.rotation is not None
 
-    @property
-    def linear_velocity(self) -> np.ndarray:
-        """[m/s], (3,)."""
-        return self._v3
-
-    @property
-    def angular_velocity(self) -> np.ndarray:
-        """[rad/s], world axes, (3,)."""
-        return self.velocity[3:]
-
-    @property
-    def linear_acceleration(self) -> np.ndarray:
-        """[m/s^2], (3,)."""
-        return self._a3
-
-    @property
-    def angular_acceleration(self) -> np.ndarray:
-        """[rad/s^2], world axes, (3,)."""
-        return self.acceleration[3:]
+    # the parts of the twist and of its derivative, world axes
+    linear_velocity = property(lambda self: self._v3, doc="[m/s], (3,).")
+    angular_velocity = property(lambda self: self.velocity[3:], doc="[rad/s], (3,).")
+    linear_acceleration = property(lambda self: self._a3, doc="[m/s^2], (3,).")
+    angular_acceleration = property(lambda self: self.acceleration[3:],
+                                    doc="[rad/s^2], (3,).")
 
     def task_velocity(self, rows: int) -> np.ndarray:
         """The desired task velocity of a 3-row (position) or 6-row (pose) task."""
