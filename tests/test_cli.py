@@ -3,10 +3,12 @@ progress line on a terminal (silent on fast parts, one line for a slow one)."""
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import os
 import pty
+import re
 import subprocess
 import sys
 import time
@@ -25,6 +27,35 @@ SCRIPT = REPO / "scripts" / "run_trajectory.py"
 # at most), so that stderr holds only what a test is about (0.3 s would reach 2.84 x: a
 # warning line)
 SHORT = ["--duration", "1.5", "--dt", "0.05"]
+
+
+# ----------------------------------------------------- value parsers shared by the scripts
+@pytest.mark.parametrize(("parse", "text", "value"), [
+    (cli.vector_type(3, "p"), "-1,2.5,1e-3", (-1.0, 2.5, 1e-3)),
+    (cli.vector_type(None, "q"), "0.5", (0.5,)),
+    (cli.finite_number, "-2", -2.0),
+    (cli.positive_number, "1e-12", 1e-12),
+    (cli.integer_at_least(2), "2", 2),
+])
+def test_value_parsers_accept(parse, text, value):
+    assert parse(text) == value
+
+
+@pytest.mark.parametrize(("parse", "text", "message"), [
+    (cli.vector_type(3, "p"), "1,2", "p must be 3 finite comma-separated numbers, got '1,2'"),
+    (cli.vector_type(3, "p"), "1,x,2", "p must be 3 comma-separated numbers, got '1,x,2'"),
+    (cli.vector_type(None, "q"), "1,nan", "q must be finite comma-separated numbers"),
+    (cli.finite_number, "inf", "expected a finite number, got 'inf'"),
+    (cli.finite_number, "a", "expected a number, got 'a'"),
+    (cli.positive_number, "0", "expected a positive number, got '0'"),
+    (cli.positive_number, "inf", "expected a positive number, got 'inf'"),
+    (cli.positive_number, "a", "expected a positive number, got 'a'"),
+    (cli.integer_at_least(1), "0", "expected a positive integer, got '0'"),
+    (cli.integer_at_least(2), "1.5", "expected an integer >= 2, got '1.5'"),
+])
+def test_value_parsers_refuse_with_the_reason(parse, text, message):
+    with pytest.raises(argparse.ArgumentTypeError, match=re.escape(message)):
+        parse(text)
 
 
 # ------------------------------------------------------------------- negative values

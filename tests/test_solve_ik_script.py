@@ -11,7 +11,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from projik.cli_ik import main, normalize_argv
+from projik.cli_ik import build_parser, main
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "solve_ik.py"
 
@@ -51,11 +51,16 @@ def test_negative_vectors_are_values_not_flags(cobot7, tmp_path):
     assert r2.returncode == 0, r2.stderr
 
 
-def test_normalize_argv():
-    assert normalize_argv(["--position", "-0.1,0,0.5", "--tol", "1e-9"]) == \
-        ["--position=-0.1,0,0.5", "--tol", "1e-9"]
-    assert normalize_argv(["--rpy", "-.5,0,0"]) == ["--rpy=-.5,0,0"]
-    assert normalize_argv(["--position", "--tol"]) == ["--position", "--tol"]
+def test_negative_vectors_parse_as_values_and_a_missing_value_is_an_error(capsys):
+    parser = build_parser()
+    args = parser.parse_args(["--position", "-0.1,0,0.5", "--tol", "1e-9", "--rpy", "-.5,0,0"])
+    assert args.position == (-0.1, 0.0, 0.5) and args.tol == 1e-9
+    assert args.rpy == (-0.5, 0.0, 0.0)
+    with pytest.raises(SystemExit) as exc:
+        parser.parse_args(["--position", "--tol"])  # --tol is a flag, not the position
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: argument --position: expected one argument"]
 
 
 def test_unreachable_exits_1_with_the_best_residual():
@@ -67,7 +72,7 @@ def test_unreachable_exits_1_with_the_best_residual():
 
 
 @pytest.mark.parametrize("args, words", [
-    (["--position", "1,2"], "3 comma-separated"),
+    (["--position", "1,2"], "3 finite comma-separated numbers, got '1,2'"),
     (["--position", "1,2,x"], "numbers"),
     (["--robot", "nope", "--position", "1,2,3"], "ur5"),
     (["--position", "0.3,0,0.4", "--quat", "0,0,0,0"], "zero norm"),

@@ -165,25 +165,44 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def _vector(text: str, size: int, name: str) -> tuple[float, ...]:
-    parts = text.split(",")
+def number_vector(text: str, size: int | None, name: str) -> tuple[float, ...]:
+    """Parse a command-line value of comma-separated finite numbers.
+
+    Shared by the scripts' parsers (run_trajectory.py, solve_ik.py, reachability.py).
+
+    Args:
+        text: The value as given, e.g. ``"0.5,-0.1,0.3"``.
+        size: How many numbers it must hold; ``None`` for any number.
+        name: What the value is, for the message (e.g. ``"a point x,y,z [m]"``).
+
+    Returns:
+        The numbers (units as the option says).
+
+    Raises:
+        argparse.ArgumentTypeError: A part is not a number, there are not ``size`` of
+            them, or one is not finite.
+    """
+    count = "" if size is None else f"{size} "
     try:
-        values = tuple(float(p) for p in parts)
+        values = tuple(float(p) for p in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{name} must be {size} comma-separated numbers, "
+        raise argparse.ArgumentTypeError(f"{name} must be {count}comma-separated numbers, "
                                          f"got {text!r}") from None
-    if len(values) != size or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"{name} must be {size} finite comma-separated "
+    if (size is not None and len(values) != size) or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"{name} must be {count}finite comma-separated "
                                          f"numbers, got {text!r}")
     return values
 
 
-def _point(text):
-    return _vector(text, 3, "a point x,y,z [m]")
+def vector_type(size: int | None, name: str):
+    """An argparse ``type`` that parses :func:`number_vector` ``(text, size, name)``."""
+    def parse(text):
+        return number_vector(text, size, name)
+    return parse
 
 
-def _rotation_vector(text):
-    return _vector(text, 3, "a rotation vector rx,ry,rz [rad]")
+_point = vector_type(3, "a point x,y,z [m]")
+_rotation_vector = vector_type(3, "a rotation vector rx,ry,rz [rad]")
 
 
 def _is_waypoint_file(traj: str) -> bool:
@@ -198,7 +217,7 @@ def _traj(text):
 
 
 def _sphere(text):
-    x, y, z, r = _vector(text, 4, "an obstacle x,y,z,r [m]")
+    x, y, z, r = number_vector(text, 4, "an obstacle x,y,z,r [m]")
     if r <= 0:
         raise argparse.ArgumentTypeError(f"obstacle radius must be positive, got {r}")
     return Sphere((x, y, z), r)
@@ -229,17 +248,8 @@ def _lock(text):
     return name, number
 
 
-def _positive(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
-
-
-def _finite(text):
+def finite_number(text: str) -> float:
+    """An argparse ``type``: one finite number."""
     try:
         value = float(text)
     except ValueError:
@@ -249,8 +259,34 @@ def _finite(text):
     return value
 
 
+def positive_number(text: str) -> float:
+    """An argparse ``type``: one finite number > 0."""
+    try:
+        value = finite_number(text)
+    except argparse.ArgumentTypeError:
+        value = math.nan
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def integer_at_least(minimum: int):
+    """An argparse ``type``: an integer >= ``minimum`` (e.g. 1 for a count of workers)."""
+    what = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
+
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            value = minimum - 1
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return value
+    return parse
+
+
 def _non_negative(text):
-    value = _finite(text)
+    value = finite_number(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected a non-negative number, got {text!r}")
     return value
@@ -273,10 +309,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "[rad], world axes, with the same motion law as the position "
                         "(the rotation is for the pose task; the position task follows "
                         "the positions)")
-    p.add_argument("--speed-limit", type=_positive, default=None, metavar="M_PER_S",
+    p.add_argument("--speed-limit", type=positive_number, default=None, metavar="M_PER_S",
                    help="peak speed [m/s] of a waypoint file without a t column: sets the "
                         "segment durations")
-    p.add_argument("--angular-speed-limit", type=_positive, default=None,
+    p.add_argument("--angular-speed-limit", type=positive_number, default=None,
                    metavar="RAD_PER_S",
                    help="peak angular speed [rad/s] of a waypoint file without a t column "
                         "(default: 0.5)")
@@ -315,15 +351,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--objective", choices=OBJECTIVES, default="manipulability",
                    help="null-space objective: manipulability (10), joint-limit distance "
                         "(11), obstacle distance (12), or none (default: manipulability)")
-    p.add_argument("--alpha", type=_finite, default=1.0,
+    p.add_argument("--alpha", type=finite_number, default=1.0,
                    help="gain of the objective gradient in z0 (9) (default: 1)")
     p.add_argument("--kd", type=_non_negative, default=10.0,
                    help="self-motion damping of the acceleration law, z0 = alpha grad phi - "
                         "kd qdot [1/s]; 0 is the paper's law literally (default: 10)")
     p.add_argument("--projection", choices=PROJECTIONS, default="both",
                    help="which projections to apply after each step (default: both)")
-    p.add_argument("--dt", type=_positive, default=1e-3, help="time step [s] (default: 0.001)")
-    p.add_argument("--duration", type=_positive, default=None,
+    p.add_argument("--dt", type=positive_number, default=1e-3,
+                   help="time step [s] (default: 0.001)")
+    p.add_argument("--duration", type=positive_number, default=None,
                    help="duration of the path [s] (default: 5; a waypoint file without a t "
                         "column: at least what the speed limits allow)")
     p.add_argument("--start", type=_point, default=None,
@@ -336,13 +373,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "both start at the end-effector position")
     p.add_argument("--centre", type=_point, default=None,
                    help="centre x,y,z of the circle [m] (default: midpoint of A and B)")
-    p.add_argument("--radius", type=_positive, default=None,
+    p.add_argument("--radius", type=positive_number, default=None,
                    help="radius of the circle [m] (default: 0.15)")
     p.add_argument("--obstacle", type=_sphere, action="append", default=None,
                    metavar="X,Y,Z,R",
                    help="obstacle sphere [m], repeatable; --objective obstacle without one "
                         "uses the default scene of the linear path")
-    p.add_argument("--tol", type=_positive, default=1e-13,
+    p.add_argument("--tol", type=positive_number, default=1e-13,
                    help="coordinate-projection tolerance [m] (default: 1e-13)")
     p.add_argument("--retime", action="store_true",
                    help="track the path once, give it the fastest timing that keeps every "
@@ -355,7 +392,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="do not write the offline animation.html")
     p.add_argument("--viz", action="store_true",
                    help="play the run in a live Meshcat viewer (prints its URL)")
-    p.add_argument("--speed", type=_positive, default=1.0,
+    p.add_argument("--speed", type=positive_number, default=1.0,
                    help="playback speed of --viz (default: 1, real time)")
     return p
 

@@ -30,68 +30,27 @@ import numpy as np
 import pinocchio as pin
 
 from .batch import BACKENDS, make_robot, solve_many
-from .cli import _Parser
+from .cli import _Parser, integer_at_least, number_vector, positive_number, vector_type
 from .errors import InvalidParameter, ProjikError
 from .ik import IKSolution, IKSolver
 from .targets import Target
 
-#: Flags whose value is a comma-separated vector, which may start with a minus sign.
-VECTOR_FLAGS = ("--position", "--quat", "--rpy", "--seed-q")
 #: A batch at least this long shows a progress bar on stderr.
 PROGRESS_MIN = 50
 
-
-def _numbers(text: str, size: int | None, name: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(p) for p in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{name} must be comma-separated numbers, got "
-                                         f"{text!r}") from None
-    if size is not None and len(values) != size:
-        raise argparse.ArgumentTypeError(f"{name} must be {size} comma-separated numbers, "
-                                         f"got {len(values)} in {text!r}")
-    if not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"{name} must be finite numbers, got {text!r}")
-    return values
-
-
-def _position(text):
-    return _numbers(text, 3, "--position x,y,z [m]")
+_position = vector_type(3, "--position x,y,z [m]")
+_rpy = vector_type(3, "--rpy roll,pitch,yaw [rad]")
 
 
 def _quat(text):
-    values = _numbers(text, 4, "--quat qw,qx,qy,qz")
+    values = number_vector(text, 4, "--quat qw,qx,qy,qz")
     if math.sqrt(sum(v * v for v in values)) < 1e-12:
         raise argparse.ArgumentTypeError("--quat has zero norm")
     return values
 
 
-def _rpy(text):
-    return _numbers(text, 3, "--rpy roll,pitch,yaw [rad]")
-
-
 def _seed_q(text):
-    return np.array(_numbers(text, None, "--seed-q q1,...,qn [rad]"))
-
-
-def _positive(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
-
-
-def _workers(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
+    return np.array(number_vector(text, None, "--seed-q q1,...,qn [rad]"))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -117,10 +76,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed-q", type=_seed_q, metavar="Q1,...,QN", default=None,
                    help="first configuration tried [rad] (default: the robot's nominal "
                         "posture)")
-    p.add_argument("--tol", type=_positive, default=1e-12,
+    p.add_argument("--tol", type=positive_number, default=1e-12,
                    help="tolerance on the position [m] and the orientation [rad] "
                         "(default: 1e-12)")
-    p.add_argument("--timeout", type=_positive, default=0.05,
+    p.add_argument("--timeout", type=positive_number, default=0.05,
                    help="time budget of one solve [s] (default: 0.05)")
     p.add_argument("--objective", choices=("none", "seed"), default="none",
                    help="'seed': among the solutions, the one nearest the seed (redundant "
@@ -132,30 +91,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "qw,qx,qy,qz or roll,pitch,yaw)")
     p.add_argument("--out", type=Path, default=None,
                    help="output CSV (batch default: <FILE>_solved.csv; one target: none)")
-    p.add_argument("--workers", type=_workers, default=1,
+    p.add_argument("--workers", type=integer_at_least(1), default=1,
                    help="processes for a batch (default: 1)")
     p.add_argument("--backend", choices=BACKENDS, default="loky",
                    help="joblib backend of --workers: loky (processes) or ray (needs the "
                         "'ray' extra) (default: loky)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return p
-
-
-def normalize_argv(argv: list[str]) -> list[str]:
-    """``--position -0.1,0,0.5`` -> ``--position=-0.1,0,0.5`` for every vector flag, so
-    that argparse does not read a negative vector as a flag."""
-    out: list[str] = []
-    i = 0
-    while i < len(argv):
-        arg = argv[i]
-        if arg in VECTOR_FLAGS and i + 1 < len(argv) and argv[i + 1].startswith("-") \
-                and len(argv[i + 1]) > 1 and (argv[i + 1][1].isdigit() or argv[i + 1][1] == "."):
-            out.append(f"{arg}={argv[i + 1]}")
-            i += 2
-            continue
-        out.append(arg)
-        i += 1
-    return out
 
 
 def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -388,8 +330,7 @@ def run(args) -> int:
 def main(argv=None) -> int:
     """Entry point of ``scripts/solve_ik.py``."""
     warnings.filterwarnings("ignore", category=UserWarning, module="pinocchio")
-    argv = normalize_argv(list(sys.argv[1:] if argv is None else argv))
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(argv)  # the parser joins negative vectors to their flags
     try:
         return run(args)
     except ProjikError as exc:

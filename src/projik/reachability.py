@@ -9,7 +9,6 @@ task Jacobian (3 or 6 rows). :func:`plot_reachability` draws both as a two-panel
 
 from __future__ import annotations
 
-import argparse
 import csv
 import math
 import sys
@@ -21,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from .batch import make_robot, solve_many
-from .cli import _Parser
+from .cli import _Parser, finite_number, integer_at_least, positive_number, vector_type
 from .errors import InvalidParameter, ProjikError
 from .targets import Target
 
@@ -173,60 +172,6 @@ def write_grid_csv(grid: ReachabilityGrid, path: Path, joint_names: list[str]) -
 
 
 # ---------------------------------------------------------------------- command line
-def _vector(size, name):
-    def parse(text):
-        try:
-            values = tuple(float(p) for p in text.split(","))
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be {size} comma-separated "
-                                             f"numbers, got {text!r}") from None
-        if len(values) != size or not all(math.isfinite(x) for x in values):
-            raise argparse.ArgumentTypeError(f"{name} must be {size} finite comma-separated "
-                                             f"numbers, got {text!r}")
-        return values
-    return parse
-
-
-def _positive(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
-
-
-def _resolution(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}") from None
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}")
-    return value
-
-
-def _workers(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
-def _finite(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return value
-
-
 def build_parser():
     p = _Parser(prog="reachability.py",
                 description="Reachability map: solve the IK on a grid of a plane and draw "
@@ -236,23 +181,23 @@ def build_parser():
     p.add_argument("--ee", default=None, help="end-effector frame of a .urdf robot")
     p.add_argument("--plane", choices=tuple(PLANES), default="xz",
                    help="plane of the grid (default xz)")
-    p.add_argument("--offset", type=_finite, default=0.0,
+    p.add_argument("--offset", type=finite_number, default=0.0,
                    help="coordinate of the plane along the third axis [m] (default 0)")
-    p.add_argument("--centre", type=_vector(2, "--centre u,v [m]"), default=None,
+    p.add_argument("--centre", type=vector_type(2, "--centre u,v [m]"), default=None,
                    help="centre of the grid in the plane [m] (default: 0 and the height of "
                         "the robot's shoulder in a vertical plane)")
-    p.add_argument("--half-width", type=_positive, default=None,
+    p.add_argument("--half-width", type=positive_number, default=None,
                    help="half the side of the grid [m] (default: 1.15 x the reach)")
-    p.add_argument("--resolution", type=_resolution, default=41,
+    p.add_argument("--resolution", type=integer_at_least(2), default=41,
                    help="points per side (default 41)")
-    p.add_argument("--rpy", type=_vector(3, "--rpy roll,pitch,yaw [rad]"), default=None,
+    p.add_argument("--rpy", type=vector_type(3, "--rpy roll,pitch,yaw [rad]"), default=None,
                    help="hold this orientation at every point (6-row pose task); default: "
                         "position only")
-    p.add_argument("--tol", type=_positive, default=1e-10,
+    p.add_argument("--tol", type=positive_number, default=1e-10,
                    help="position [m] and orientation [rad] tolerance (default 1e-10)")
-    p.add_argument("--timeout", type=_positive, default=0.02,
+    p.add_argument("--timeout", type=positive_number, default=0.02,
                    help="time budget per point [s] (default 0.02)")
-    p.add_argument("--workers", type=_workers, default=1, help="processes (default 1)")
+    p.add_argument("--workers", type=integer_at_least(1), default=1, help="processes (default 1)")
     p.add_argument("--out", type=Path, default=Path("results/reachability/reachability.png"),
                    help="PNG to write; the grid goes to the same name with .csv "
                         "(default results/reachability/reachability.png)")
