@@ -14,15 +14,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from projik import cli
-from projik.errors import (
-    DimensionError,
-    FrameNotFound,
-    InvalidParameter,
-    MissingMeshWarning,
-    ProjikError,
-    UnknownRobot,
-)
+from projik import cli, errors
 from projik.loading import (
     ARMS,
     default_posture,
@@ -199,19 +191,19 @@ def test_a_joint_on_the_chain_can_be_locked():
 
 
 def test_chain_errors_name_the_valid_choices():
-    with pytest.raises(FrameNotFound, match="arm_left_7_link"):
+    with pytest.raises(errors.FrameNotFound, match="arm_left_7_link"):
         load_robot(str(TALOS), "no_such_frame", geometry=False)
-    with pytest.raises(FrameNotFound, match="torso_2_link"):
+    with pytest.raises(errors.FrameNotFound, match="torso_2_link"):
         load_robot(str(TALOS), WRIST, base="no_such_base", geometry=False)
-    with pytest.raises(ProjikError, match="frames on that chain: .*torso_2_link"):
+    with pytest.raises(errors.ProjikError, match="frames on that chain: .*torso_2_link"):
         load_robot(str(TALOS), WRIST, base="arm_right_1_link", geometry=False)
-    with pytest.raises(ProjikError, match="joints: .*arm_left_1_joint"):
+    with pytest.raises(errors.ProjikError, match="joints: .*arm_left_1_joint"):
         load_robot(str(TALOS), WRIST, locked={"elbow": 0.1}, geometry=False)
-    with pytest.raises(UnknownRobot, match="--ee"):
+    with pytest.raises(errors.UnknownRobot, match="--ee"):
         load_robot(str(TALOS))
-    with pytest.raises(UnknownRobot, match="ur5.*tiago"):
+    with pytest.raises(errors.UnknownRobot, match="ur5.*tiago"):
         load_robot("ur6")
-    with pytest.raises(ProjikError, match="no joint is left"):
+    with pytest.raises(errors.ProjikError, match="no joint is left"):
         load_robot(str(UR5), "base_link", geometry=False)
 
 
@@ -259,7 +251,7 @@ def test_missing_meshes_warn_once_and_the_model_still_loads(meshless_urdf):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         robot = load_robot(str(meshless_urdf), "tool0")
-    mesh_warnings = [w for w in caught if issubclass(w.category, MissingMeshWarning)]
+    mesh_warnings = [w for w in caught if issubclass(w.category, errors.MissingMeshWarning)]
     assert len(mesh_warnings) == 1
     message = str(mesh_warnings[0].message)
     assert "package://missing_pkg/robots/ur_description/meshes/ur5/visual/base.dae" in message
@@ -272,13 +264,13 @@ def test_missing_meshes_warn_once_and_the_model_still_loads(meshless_urdf):
     sticks = [g for g in robot.visual_model.geometryObjects if g.name.startswith("projik_stick")]
     assert {g.parentJoint for g in sticks} == set(range(1, robot.model.njoints))
     assert not [g for g in robot.collision_model.geometryObjects if g.parentJoint != 0]
-    with pytest.raises(ProjikError, match="no collision geometry"):
+    with pytest.raises(errors.ProjikError, match="no collision geometry"):
         make_objective("obstacle", robot, "position", [Sphere((0.3, 0.0, 0.3), 0.05)])
 
 
 def test_the_stick_figure_follows_the_joint_origins(meshless_urdf):
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", MissingMeshWarning)
+        warnings.simplefilter("ignore", errors.MissingMeshWarning)
         robot = load_robot(str(meshless_urdf), "tool0")
     model, data = robot.model, robot.data
     q = np.array([0.3, -1.0, 1.4, 0.2, -0.5, 0.7])
@@ -317,9 +309,9 @@ def test_default_posture_is_the_middle_of_the_ranges():
 def test_q0_is_checked():
     robot = load_robot("ur5", q0=[0.1] * 6, geometry=False)
     np.testing.assert_array_equal(robot.nominal, [0.1] * 6)
-    with pytest.raises(DimensionError, match="6 values .*shoulder_pan_joint"):
+    with pytest.raises(errors.DimensionError, match="6 values .*shoulder_pan_joint"):
         load_robot("ur5", q0=[0.1] * 5, geometry=False)
-    with pytest.raises(InvalidParameter, match="elbow_joint"):
+    with pytest.raises(errors.InvalidParameter, match="elbow_joint"):
         load_robot("ur5", q0=[0, 0, 4.0, 0, 0, 0], geometry=False)
     np.testing.assert_array_equal(load_robot("cobot7", q0=[0.2] * 7).nominal, [0.2] * 7)
 
@@ -389,7 +381,7 @@ def test_package_dir_flag_finds_the_meshes(tmp_path, capsys):
     folder.mkdir()
     (folder / "missing_pkg").symlink_to(ROBOTS.parent, target_is_directory=True)
     with warnings.catch_warnings():
-        warnings.simplefilter("error", MissingMeshWarning)  # no warning at all
+        warnings.simplefilter("error", errors.MissingMeshWarning)  # no warning at all
         robot = load_robot(str(meshless_urdf), "tool0", package_dirs=[folder])
     assert robot.visual_model.ngeoms == load_robot("ur5").visual_model.ngeoms
     assert not [g for g in robot.visual_model.geometryObjects
