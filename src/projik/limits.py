@@ -23,7 +23,7 @@ and ``joint_names`` (a :class:`~projik.robot.Robot`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -37,9 +37,23 @@ UNLIMITED_VELOCITY = 1e6
 UNLIMITED_POSITION = 1e3
 
 
+@dataclass(frozen=True)
+class _JointEvent:
+    """A joint that broke one of its limits: its name, index (0-based) and the first
+    recorded time it did [s]; subclasses add what and when it was worst."""
+
+    joint: str
+    index: int
+    first_time_s: float
+
+    def as_dict(self) -> dict:
+        """Every field but ``index``, in field order (the summary's form)."""
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "index"}
+
+
 # ------------------------------------------------------------------------------ ranges
 @dataclass(frozen=True)
-class RangeCrossing:
+class RangeCrossing(_JointEvent):
     """A joint that left its range.
 
     Attributes:
@@ -50,17 +64,9 @@ class RangeCrossing:
         side: ``lower`` or ``upper``: the limit crossed at the worst excess.
     """
 
-    joint: str
-    index: int
-    first_time_s: float
     worst_excess: float
     worst_time_s: float
     side: str
-
-    def as_dict(self) -> dict:
-        return {"joint": self.joint, "first_time_s": self.first_time_s,
-                "worst_excess": self.worst_excess, "worst_time_s": self.worst_time_s,
-                "side": self.side}
 
 
 @dataclass(frozen=True)
@@ -134,7 +140,7 @@ def range_report(t, q, robot) -> RangeReport:
 
 # -------------------------------------------------------------------------- velocities
 @dataclass(frozen=True)
-class VelocityExcess:
+class VelocityExcess(_JointEvent):
     """A joint faster than its velocity limit.
 
     Attributes:
@@ -144,17 +150,9 @@ class VelocityExcess:
         limit: Its velocity limit [rad/s or m/s].
     """
 
-    joint: str
-    index: int
-    first_time_s: float
     max_ratio: float
     max_time_s: float
     limit: float
-
-    def as_dict(self) -> dict:
-        return {"joint": self.joint, "first_time_s": self.first_time_s,
-                "max_ratio": self.max_ratio, "max_time_s": self.max_time_s,
-                "limit": self.limit}
 
 
 @dataclass(frozen=True)
