@@ -5,15 +5,13 @@ the stop reasons."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 from types import SimpleNamespace
 
 import coal
 import numpy as np
 import pinocchio as pin
 import pytest
+from script_helpers import run_trajectory
 
 from projik.errors import ProjikError, RetimingError
 from projik.limits import (
@@ -31,8 +29,6 @@ from projik.robot import Robot
 from projik.tracking import TrackingConfig, track
 from projik.trajectories import LinearTrajectory
 
-REPO = Path(__file__).resolve().parents[1]
-SCRIPT = REPO / "scripts" / "run_trajectory.py"
 #: A sphere beside cobot7's elbow on the paper's line, 1 cm bigger than the default scene's:
 #: under the manipulability objective the arm passes 0.5 mm from the 5 cm one.
 ELBOW_SPHERE = Sphere((0.25, 0.25, 0.20), 0.06)
@@ -243,16 +239,11 @@ def test_collision_report_names_the_link(cobot7):
 
 
 # ------------------------------------------------------------------------------ the CLI
-def _script(*args, cwd):
-    return subprocess.run([sys.executable, str(SCRIPT), *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=300)
-
-
 def test_cli_names_the_colliding_link(tmp_path):
     s = ELBOW_SPHERE
-    proc = _script("--obstacle", f"{s.centre[0]},{s.centre[1]},{s.centre[2]},{s.radius}",
-                   "--dt", "0.01", "--no-plots", "--no-html", "--out", str(tmp_path),
-                   cwd=tmp_path)
+    proc = run_trajectory("--obstacle", f"{s.centre[0]},{s.centre[1]},{s.centre[2]},{s.radius}",
+                          "--dt", "0.01", "--no-plots", "--no-html", "--out", str(tmp_path),
+                          cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("warning: link '"), proc.stderr

@@ -13,6 +13,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pinocchio as pin
 import pytest
+from script_helpers import error_line
 
 from projik import cli, errors
 from projik.loading import (
@@ -363,13 +364,9 @@ def test_cli_flags_parse():
      "use one or the other"),
 ])
 def test_cli_input_errors_are_one_line(argv, fragment, capsys, tmp_path):
-    try:
-        code = cli.main([*argv, "--out", str(tmp_path / "out"), "--no-html", "--no-plots"])
-    except SystemExit as exc:  # argparse errors leave through SystemExit(2)
-        code = exc.code
-    err = capsys.readouterr().err
-    assert code == 2
-    assert len(err.splitlines()) == 1 and err.startswith("error: ") and fragment in err, err
+    line = error_line(cli.main, [*argv, "--out", str(tmp_path / "out"), "--no-html",
+                                 "--no-plots"], capsys)
+    assert fragment in line, line
 
 
 def test_package_dir_flag_finds_the_meshes(tmp_path, capsys):

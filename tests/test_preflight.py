@@ -8,13 +8,12 @@ from __future__ import annotations
 import gc
 import json
 import math
-import subprocess
-import sys
 import tracemalloc
 from pathlib import Path
 
 import numpy as np
 import pytest
+from script_helpers import run_trajectory
 
 from projik.errors import PreflightError
 from projik.objectives import Sphere, make_objective
@@ -37,9 +36,6 @@ from projik.preflight import (
 )
 from projik.tracking import TrackingConfig, track
 from projik.trajectories import POINT_A, POINT_B, LinearTrajectory, MotionLaw, make_trajectory
-
-REPO = Path(__file__).resolve().parents[1]
-SCRIPT = REPO / "scripts" / "run_trajectory.py"
 
 
 # -------------------------------------------------------------------------- tolerance
@@ -186,11 +182,6 @@ def test_preflight_writes_nothing_when_it_refuses(tmp_path):
 
 
 # ------------------------------------------------------------------------------ the CLI
-def _script(*args, cwd):
-    return subprocess.run([sys.executable, str(SCRIPT), *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=300)
-
-
 def _one_line(proc, kind="error"):
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, proc.stderr
@@ -201,7 +192,7 @@ def _one_line(proc, kind="error"):
 
 def test_cli_refuses_a_huge_step_count(tmp_path):
     out = tmp_path / "out"
-    proc = _script("--duration", "1e6", "--dt", "1e-6", "--out", str(out), cwd=tmp_path)
+    proc = run_trajectory("--duration", "1e6", "--dt", "1e-6", "--out", str(out), cwd=tmp_path)
     assert proc.returncode == 2
     line = _one_line(proc)
     assert "1,000,000,000,000 steps" in line and "would need about" in line
@@ -217,7 +208,7 @@ def test_cli_out_folder_that_cannot_be_created(tmp_path, where):
     else:
         (tmp_path / "plain").write_text("a regular file\n")
         out = tmp_path / "plain" / "results"
-    proc = _script("--dt", "0.01", "--out", str(out), cwd=tmp_path)
+    proc = run_trajectory("--dt", "0.01", "--out", str(out), cwd=tmp_path)
     assert proc.returncode == 2
     line = _one_line(proc)
     assert line.startswith(f"error: cannot create the output folder {out}")
@@ -226,7 +217,7 @@ def test_cli_out_folder_that_cannot_be_created(tmp_path, where):
 
 def test_cli_refuses_an_unreachable_tolerance(tmp_path):
     out = tmp_path / "out"
-    proc = _script("--tol", "1e-16", "--out", str(out), cwd=tmp_path)
+    proc = run_trajectory("--tol", "1e-16", "--out", str(out), cwd=tmp_path)
     assert proc.returncode == 2
     line = _one_line(proc)
     floor = 2 * EPS * math.dist((0, 0, 0), POINT_B)
@@ -238,8 +229,8 @@ def test_cli_says_the_path_enters_an_obstacle_before_the_run(tmp_path):
     """The issue's case: a sphere on the start point, the obstacle objective."""
     out = tmp_path / "out"
     a = ",".join(str(v) for v in POINT_A)
-    proc = _script("--obstacle", f"{a},0.05", "--objective", "obstacle", "--dt", "0.01",
-                   "--no-plots", "--no-html", "--out", str(out), cwd=tmp_path)
+    proc = run_trajectory("--obstacle", f"{a},0.05", "--objective", "obstacle", "--dt", "0.01",
+                          "--no-plots", "--no-html", "--out", str(out), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 2, proc.stderr

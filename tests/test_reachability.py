@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from script_helpers import error_line
 
 from projik.reachability import main, reachability_grid
 
@@ -75,9 +76,5 @@ def test_pose_grid_holds_the_orientation(panda):
     (["--centre", "1"], "2 finite"),
 ])
 def test_bad_input(args, words, capsys):
-    try:
-        code = main(args)
-    except SystemExit as exc:
-        code = exc.code
-    err = capsys.readouterr().err
-    assert code == 2 and len(err.strip().splitlines()) == 1 and words in err, err
+    line = error_line(main, args, capsys)
+    assert words in line, line

@@ -8,15 +8,13 @@ from __future__ import annotations
 import json
 import math
 import re
-import subprocess
-import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.interpolate import CubicSpline
+from script_helpers import REPO, run_trajectory
 
 from projik.description import load_description
 from projik.errors import RetimingError
@@ -35,8 +33,6 @@ from projik.targets import Target
 from projik.tracking import TrackingConfig, track
 from projik.trajectories import CircleTrajectory, LinearTrajectory
 
-REPO = Path(__file__).resolve().parents[1]
-SCRIPT = REPO / "scripts" / "run_trajectory.py"
 EXACT = 1e-12
 
 
@@ -236,14 +232,9 @@ def test_retiming_refuses_what_it_cannot_do(cobot7):
 
 
 # ------------------------------------------------------------------------------ the CLI
-def _script(*args, cwd):
-    return subprocess.run([sys.executable, str(SCRIPT), *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=300)
-
-
 def test_cli_warns_on_the_fast_line_and_retime_fixes_it(tmp_path):
-    fast = _script("--duration", "0.4", "--no-plots", "--no-html", "--out",
-                   str(tmp_path / "fast"), cwd=tmp_path)
+    fast = run_trajectory("--duration", "0.4", "--no-plots", "--no-html", "--out",
+                          str(tmp_path / "fast"), cwd=tmp_path)
     assert fast.returncode == 0, fast.stderr
     lines = [line for line in fast.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, fast.stderr
@@ -255,8 +246,8 @@ def test_cli_warns_on_the_fast_line_and_retime_fixes_it(tmp_path):
                         f"{summary['velocity_limit_time_s']:.3f} s")
     assert "<-- above the limit" in fast.stdout
 
-    slow = _script("--duration", "0.4", "--retime", "--no-plots", "--no-html", "--out",
-                   str(tmp_path / "retimed"), cwd=tmp_path)
+    slow = run_trajectory("--duration", "0.4", "--retime", "--no-plots", "--no-html", "--out",
+                          str(tmp_path / "retimed"), cwd=tmp_path)
     assert slow.returncode == 0, slow.stderr
     assert slow.stderr.strip() == ""
     summary = json.loads((tmp_path / "retimed" / "summary.json").read_text())
@@ -274,8 +265,8 @@ def test_cli_retime_without_velocity_limits_is_refused(tmp_path):
     text = (REPO / "robots" / "cobot7.urdf").read_text()
     urdf.write_text(re.sub(r'velocity="[^"]*"', 'velocity="0"', text))
     out = tmp_path / "out"
-    proc = _script("--robot", str(urdf), "--ee", "ee", "--retime", "--out", str(out),
-                   cwd=tmp_path)
+    proc = run_trajectory("--robot", str(urdf), "--ee", "ee", "--retime", "--out", str(out),
+                          cwd=tmp_path)
     assert proc.returncode == 2
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
@@ -286,8 +277,8 @@ def test_cli_retime_without_velocity_limits_is_refused(tmp_path):
 def test_cli_retime_of_a_path_the_arm_cannot_follow(tmp_path):
     """The geometric pass stops: that run is written and reported (exit 1), not retimed."""
     out = tmp_path / "out"
-    proc = _script("--end", "3,0,0", "--retime", "--dt", "0.01", "--no-plots", "--no-html",
-                   "--out", str(out), cwd=tmp_path)
+    proc = run_trajectory("--end", "3,0,0", "--retime", "--dt", "0.01", "--no-plots", "--no-html",
+                          "--out", str(out), cwd=tmp_path)
     assert proc.returncode == 1, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert lines[-1].startswith("error: ") and "out of reach" in lines[-1]

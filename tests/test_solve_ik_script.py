@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from script_helpers import error_line
 
 from projik.cli_ik import build_parser, main
 
@@ -84,14 +85,8 @@ def test_unreachable_exits_1_with_the_best_residual():
 ])
 def test_bad_input_is_one_error_line_and_exit_2(args, words, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    try:
-        code = main(args)
-    except SystemExit as exc:  # argparse errors
-        code = exc.code
-    err = capsys.readouterr().err
-    assert code == 2
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: ") and words in lines[0], err
+    line = error_line(main, args, capsys)
+    assert words in line, line
 
 
 def test_bad_input_through_the_script():
