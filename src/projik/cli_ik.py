@@ -333,10 +333,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)  # the parser joins negative vectors to their flags
     try:
         return run(args)
-    except ProjikError as exc:
-        sys.stderr.write(f"error: {exc}\n")
-        return 2
-    except OSError as exc:
+    except (ProjikError, OSError) as exc:  # bad input, or a file that cannot be read/written
         sys.stderr.write(f"error: {exc}\n")
         return 2
     except KeyboardInterrupt:

@@ -241,10 +241,7 @@ def main(argv=None) -> int:
                  f"{'xyz'[PLANES[args.plane][2]]} = {args.offset:g} m, tol {args.tol:g}")
         png = plot_reachability(grid, args.out, title)
         csv_path = write_grid_csv(grid, args.out.with_suffix(".csv"), robot.joint_names)
-    except ProjikError as exc:
-        sys.stderr.write(f"error: {exc}\n")
-        return 2
-    except OSError as exc:
+    except (ProjikError, OSError) as exc:  # bad input, or a file that cannot be read/written
         sys.stderr.write(f"error: {exc}\n")
         return 2
     finite = grid.manipulability[np.isfinite(grid.manipulability)]
