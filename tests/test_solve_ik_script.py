@@ -73,15 +73,17 @@ def test_unreachable_exits_1_with_the_best_residual():
 
 
 @pytest.mark.parametrize("args, words", [
-    (["--position", "1,2"], "3 finite comma-separated numbers, got '1,2'"),
-    (["--position", "1,2,x"], "numbers"),
-    (["--robot", "nope", "--position", "1,2,3"], "ur5"),
-    (["--position", "0.3,0,0.4", "--quat", "0,0,0,0"], "zero norm"),
-    (["--position", "0.3,0,0.4", "--seed-q", "1,2"], "7 joints"),
-    (["--quat", "1,0,0,0"], "--position"),
-    (["--tol", "-1", "--position", "0.3,0,0.4"], "positive"),
-    (["--targets", "missing.csv"], "not found"),
-    (["--position", "0.3,0,0.4", "--rpy", "0,0,0", "--quat", "1,0,0,0"], "not allowed"),
+    pytest.param(["--position", "1,2"], "3 finite comma-separated numbers, got '1,2'", id="count"),
+    pytest.param(["--position", "1,2,x"], "numbers", id="not-a-number"),
+    pytest.param(["--robot", "nope", "--position", "1,2,3"], "ur5", id="unknown-robot"),
+    pytest.param(["--position", "0.3,0,0.4", "--quat", "0,0,0,0"], "zero norm",
+                 id="zero-quaternion"),
+    pytest.param(["--position", "0.3,0,0.4", "--seed-q", "1,2"], "7 joints", id="seed-size"),
+    pytest.param(["--quat", "1,0,0,0"], "--position", id="no-position"),
+    pytest.param(["--tol", "-1", "--position", "0.3,0,0.4"], "positive", id="negative-tol"),
+    pytest.param(["--targets", "missing.csv"], "not found", id="missing-file"),
+    pytest.param(["--position", "0.3,0,0.4", "--rpy", "0,0,0", "--quat", "1,0,0,0"],
+                 "not allowed", id="quat-and-rpy"),
 ])
 def test_bad_input_is_one_error_line_and_exit_2(args, words, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
