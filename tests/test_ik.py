@@ -303,3 +303,43 @@ def test_ray_backend_when_installed(panda):
 def test_ur5_loader_has_six_joints(ur5):
     assert ur5.dof == 6 and ur5.ee_frame == "tool0"
     assert math.isclose(float(ur5.upper[0]), 2 * math.pi, rel_tol=1e-6)
+
+
+def test_float_rotation_log_matches_pinocchio():
+    """The per-iteration rotation vector on floats against pinocchio.log3, from tiny angles
+    to the pinocchio.log3 fallback near pi."""
+    from projik.ik import _log3_floats
+
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for angle in (0.0, 1e-9, 1e-7, 1e-3, 0.5, 2.0, 2.99, 3.01, 3.1, math.pi - 1e-6):
+        for _ in range(20):
+            axis = rng.normal(size=3)
+            R_d = pin.exp3(rng.normal(size=3))
+            R = pin.exp3(-angle * axis / np.linalg.norm(axis)).dot(R_d)  # R_d R^T = exp(angle u)
+            got = np.array(_log3_floats(R_d.ravel().tolist(), R))
+            worst = max(worst, float(np.abs(got - pin.log3(R_d.dot(R.T))).max()))
+            assert abs(np.linalg.norm(got) - angle) < 1e-9
+    assert worst < 1e-9
+
+
+def test_restarts_take_each_stored_start_once_nearest_first():
+    """The first attempt's stored start is not repeated by the first restart, and the
+    restarts come in order of nearness (the table's own score)."""
+    robot = make_robot("panda")
+    solver = IKSolver(robot, position_tolerance=1e-5, orientation_tolerance=1e-5,
+                      timeout=None, max_restarts=3)
+    starts = solver._chain.starts()
+    goal = robot.ee_pose([0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7])
+    p, R = goal.translation.copy(), goal.rotation.copy()
+    far_seed = solver._chain.lower + 1e-3  # a seed far from the goal: the table wins
+    first = starts.first(far_seed, p, R)
+    assert not np.array_equal(first, far_seed)
+    restarts = [starts.next(p, R) for _ in range(5)]
+    picked = [first] + restarts
+    index = [int(np.flatnonzero((starts.q == q).all(1))[0]) for q in picked]
+    assert len(set(index)) == 6
+    features = np.concatenate((p, 0.3 * R.ravel(), (1.0,))).astype(np.float32)
+    scores = starts.pose_features.dot(features)
+    assert index[0] == int(scores.argmax())
+    assert all(scores[a] >= scores[b] for a, b in zip(index, index[1:], strict=False))

@@ -5,9 +5,9 @@ Gauss-Newton (Levenberg-Marquardt) iteration on the task error, the same Newton 
 onto :math:`f(q) = x` as the coordinate projection (14), made global:
 
 - **Error**: position :math:`p_d - p(q)` [m] and, for a pose, the world-frame rotation
-  vector :math:`\\log(R_d R(q)^T)` [rad] (``pinocchio.log3``), against the world-aligned
-  frame Jacobian (one ``pinocchio.computeFrameJacobian`` pass gives the Jacobian and the
-  placement).
+  vector :math:`\\log(R_d R(q)^T)` [rad] (written out on Python floats, see
+  :func:`_log3_floats`), against the world-aligned frame Jacobian (one
+  ``pinocchio.computeFrameJacobian`` pass gives the Jacobian and the placement).
 - **Step**: :math:`\\Delta q = J^T (J J^T + \\lambda W^{-1})^{-1} e`, the minimizer of
   :math:`\\lVert J \\Delta q - e \\rVert_W^2 + \\lambda \\lVert \\Delta q \\rVert^2` with
   :math:`W = \\mathrm{diag}(1, 1, 1, w^2, w^2, w^2)`, :math:`w` = 0.3 m/rad, and
