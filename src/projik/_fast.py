@@ -226,8 +226,22 @@ def error_floats(state, target_floats: tuple) -> tuple[list[float], float]:
     (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz), _ = (
         state.placement.tolist())
     dx, dy, dz = t[0] - px, t[1] - py, t[2] - pz
-    position = math.sqrt(dx * dx + dy * dy + dz * dz)
-    x, y, z, a00, a01, a02, a10, a11, a12, a20, a21, a22 = t
+    w, angle = rotation_log_floats(t[3:], (r00, r01, r02, r10, r11, r12, r20, r21, r22))
+    return [dx, dy, dz] + w, max(math.sqrt(dx * dx + dy * dy + dz * dz), angle)
+
+
+def rotation_log_floats(rd: tuple | list, r: tuple | list) -> tuple[list[float], float]:
+    """The world rotation vector :math:`\\log(R_d R^T)` [rad] (3 floats) and its angle
+    [rad], from :math:`R_d` and :math:`R` given row by row as 9 Python floats each.
+
+    With :math:`E = R_d R^T` and :math:`s = (E - E^T)^\\vee = 2 \\sin\\theta\\, u`,
+    :math:`\\theta = \\operatorname{atan2}(\\lVert s\\rVert / 2, (\\operatorname{tr} E - 1)
+    / 2)`, accurate over :math:`[0, \\pi]`, and :math:`\\log E = \\theta / (2
+    \\sin\\theta)\\, s` below :data:`LOG3_FLOAT_MAX` (``pinocchio.log3`` above, where
+    :math:`\\sin\\theta` is small).
+    """
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = rd
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
     # E_ij = sum_k Rd_ik R_jk
     e01 = a00 * r10 + a01 * r11 + a02 * r12
     e10 = a10 * r00 + a11 * r01 + a12 * r02
@@ -245,7 +259,6 @@ def error_floats(state, target_floats: tuple) -> tuple[list[float], float]:
     elif angle < LOG3_FLOAT_MAX:
         k = angle / sin2
     else:
-        Rd = np.array(t[3:]).reshape(3, 3)
-        w = pin.log3(Rd.dot(state.rotation.T)).tolist()
-        return [dx, dy, dz] + w, max(position, angle)
-    return [dx, dy, dz, k * sx, k * sy, k * sz], max(position, angle)
+        E = np.array(rd).reshape(3, 3).dot(np.array(r).reshape(3, 3).T)
+        return pin.log3(E).tolist(), angle
+    return [k * sx, k * sy, k * sz], angle

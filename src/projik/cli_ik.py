@@ -89,10 +89,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--targets", type=Path, default=None, metavar="FILE.csv",
                    help="batch: one target per row (columns x,y,z and optionally "
                         "qw,qx,qy,qz or roll,pitch,yaw)")
-    p.add_argument("--out", type=Path, default=None,
-                   help="output CSV (batch default: <FILE>_solved.csv; one target: none)")
-    p.add_argument("--workers", type=integer_at_least(1), default=1,
-                   help="processes for a batch (default: 1)")
+    p.add_argument("--out", type=Path, default=None, help="output CSV (batch default: "
+                   "<FILE>_solved.csv; one target: none)")
+    p.add_argument("--workers", type=integer_at_least(1), default=1, help="processes for a "
+                   "batch (default: 1)")
     p.add_argument("--backend", choices=BACKENDS, default="loky",
                    help="joblib backend of --workers: loky (processes) or ray (needs the "
                         "'ray' extra) (default: loky)")

@@ -52,6 +52,7 @@ from scipy.linalg.blas import dgemv as _dgemv
 from scipy.linalg.blas import dsyrk as _dsyrk
 from scipy.linalg.lapack import dposv as _dposv
 
+from ._fast import rotation_log_floats
 from .errors import DimensionError, InvalidParameter
 from .robot import Robot
 from .targets import Target
@@ -276,40 +277,11 @@ def _chain(robot: Robot) -> _Chain:
     return chain
 
 
-#: Beyond this rotation angle [rad] :func:`_log3_floats` leaves the log to ``pinocchio.log3``.
-_LOG3_FLOAT_MAX = 3.0
-
-
 def _log3_floats(rd: list[float], R: np.ndarray) -> list[float]:
-    """The world rotation vector :math:`\\log(R_d R^T)` [rad] as three Python floats.
-
-    ``rd`` is :math:`R_d` row by row (9 floats), ``R`` the current rotation (3, 3). With
-    :math:`E = R_d R^T` and :math:`s = (E - E^T)^\\vee = 2 \\sin\\theta\\, u`,
-    :math:`\\theta = \\operatorname{atan2}(\\lVert s \\rVert / 2, (\\operatorname{tr} E - 1) / 2)`
-    (accurate over :math:`[0, \\pi]`) and :math:`\\log E = \\theta / (2 \\sin\\theta)\\, s`;
-    above :data:`_LOG3_FLOAT_MAX`, where :math:`\\sin\\theta` is small, ``pinocchio.log3``.
-    One ``tolist`` and float arithmetic: several numpy and Pinocchio calls cheaper.
-    """
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
-    a00, a01, a02, a10, a11, a12, a20, a21, a22 = rd
-    e01 = a00 * r10 + a01 * r11 + a02 * r12  # E_ij = sum_k Rd_ik R_jk
-    e10 = a10 * r00 + a11 * r01 + a12 * r02
-    e02 = a00 * r20 + a01 * r21 + a02 * r22
-    e20 = a20 * r00 + a21 * r01 + a22 * r02
-    e12 = a10 * r20 + a11 * r21 + a12 * r22
-    e21 = a20 * r10 + a21 * r11 + a22 * r12
-    trace = (a00 * r00 + a01 * r01 + a02 * r02 + a10 * r10 + a11 * r11 + a12 * r12
-             + a20 * r20 + a21 * r21 + a22 * r22)
-    sx, sy, sz = e21 - e12, e02 - e20, e10 - e01
-    sin2 = math.sqrt(sx * sx + sy * sy + sz * sz)  # 2 sin(theta)
-    angle = math.atan2(0.5 * sin2, 0.5 * (trace - 1.0))
-    if angle < 1e-6:  # theta / (2 sin theta) = 1/2 + theta^2 / 12 + O(theta^4)
-        f = 0.5 + angle * angle / 12.0
-    elif angle < _LOG3_FLOAT_MAX:
-        f = angle / sin2
-    else:
-        return pin.log3(np.array(rd).reshape(3, 3).dot(R.T)).tolist()
-    return [f * sx, f * sy, f * sz]
+    """The world rotation vector :math:`\\log(R_d R^T)` [rad] as three Python floats
+    (``rd``: :math:`R_d` row by row, ``R``: the current rotation, (3, 3)); the shared float
+    implementation of the private fast module."""
+    return rotation_log_floats(rd, R.ravel().tolist())[0]
 
 
 def _finite(a: np.ndarray) -> bool:
