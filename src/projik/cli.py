@@ -38,7 +38,7 @@ from .loading import list_robots, load_robot
 from .objectives import OBJECTIVES, Sphere, make_objective
 from .preflight import check_steps, preflight
 from .results import write_results
-from .tracking import LEVELS, PROJECTIONS, Tracker, TrackingConfig, TrackingResult
+from .tracking import LEVELS, LIMITS, PROJECTIONS, Tracker, TrackingConfig, TrackingResult
 from .trajectories import TRAJECTORIES, Trajectory, make_trajectory, relative_trajectory
 from .waypoints import load_waypoints
 
@@ -358,6 +358,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "kd qdot [1/s]; 0 is the paper's law literally (default: 10)")
     p.add_argument("--projection", choices=PROJECTIONS, default="both",
                    help="which projections to apply after each step (default: both)")
+    p.add_argument("--limits", choices=LIMITS, default="hard",
+                   help="hard: hold every joint inside its range (a joint is stopped at its "
+                        "limit and the others do the task; the run ends with joint_limit "
+                        "when they cannot); soft: the paper's law literally, the ranges only "
+                        "in the joint-limit objective, crossings reported (default: hard)")
     p.add_argument("--dt", type=positive_number, default=1e-3,
                    help="time step [s] (default: 0.001)")
     p.add_argument("--duration", type=positive_number, default=None,
@@ -555,7 +560,7 @@ def run(args: argparse.Namespace) -> int:
         obstacles = list(DEFAULT_OBSTACLES[args.traj])
     config = TrackingConfig(task=args.task, level=args.level, weight=args.weight,
                             projection=args.projection, alpha=args.alpha, kd=args.kd,
-                            dt=args.dt, tol=args.tol)
+                            dt=args.dt, tol=args.tol, limits=args.limits)
     objective = make_objective(args.objective, robot, args.task, obstacles)
     out = args.out if args.out is not None else Path("results") / Path(args.traj).stem
     with_baseline = config.projection != "none" and not args.no_plots

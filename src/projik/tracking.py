@@ -25,7 +25,7 @@ import numpy as np
 from .errors import StepError
 from .objectives import Objective, Sphere
 from .robot import Robot
-from .step import LEVELS, PROJECTIONS, WEIGHTS, ProjectedIK, StepResult, TrackingConfig
+from .step import LEVELS, LIMITS, PROJECTIONS, WEIGHTS, ProjectedIK, StepResult, TrackingConfig
 from .targets import Path, Target, sample_targets
 
 STATUSES = ("ok", "unreachable", "diverged", "singular")
@@ -278,5 +278,5 @@ def track(robot: Robot, trajectory: Path, config: TrackingConfig | None = None,
         q_start)
 
 
-__all__ = ["LEVELS", "PROJECTIONS", "STATUSES", "WEIGHTS", "Tracker", "TrackingConfig",
+__all__ = ["LEVELS", "LIMITS", "PROJECTIONS", "STATUSES", "WEIGHTS", "Tracker", "TrackingConfig",
            "TrackingHistory", "TrackingResult", "track"]
