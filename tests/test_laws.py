@@ -247,3 +247,28 @@ def test_every_way_of_applying_the_pseudoinverse_agrees(robot):
         assert np.allclose(J @ formed.nullspace(z), 0.0, atol=1e-12)
         assert np.allclose(fresh.factor.solve_floats(y.tolist()),
                            np.linalg.solve(fresh.A, y), rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_held_metric_is_the_metric_of_the_free_joints(cobot7, weighted):
+    """With joints held, J_W^+ of held_metric solves min qdot^T W qdot s.t. J qdot = xdot and
+    qdot_held = 0, checked against the KKT system of that problem solved directly."""
+    from projik.step import held_metric
+
+    rng = np.random.default_rng(3)
+    q = cobot7.nominal + rng.uniform(-0.3, 0.3, cobot7.dof)
+    J = cobot7.jacobian(q, "position")
+    W = cobot7.mass_matrix(q) if weighted else np.eye(cobot7.dof)
+    held = [1, 4]
+    metric = held_metric(np.linalg.inv(W) if weighted else None, held, cobot7.dof)
+    xdot = rng.normal(size=3)
+    qdot = WeightedPseudoInverse(J, metric).apply(xdot)
+    # KKT: [W J^T S^T; J 0 0; S 0 0] [qdot; lambda; mu] = [0; xdot; 0], S selects the held
+    n, m, h = cobot7.dof, 3, len(held)
+    S = np.eye(n)[held]
+    K = np.block([[W, J.T, S.T], [J, np.zeros((m, m)), np.zeros((m, h))],
+                  [S, np.zeros((h, m)), np.zeros((h, h))]])
+    expected = np.linalg.solve(K, np.concatenate((np.zeros(n), xdot, np.zeros(h))))[:n]
+    np.testing.assert_allclose(qdot, expected, rtol=1e-9, atol=1e-12)
+    assert np.all(qdot[held] == 0.0)
+    np.testing.assert_allclose(J @ qdot, xdot, atol=1e-12)
