@@ -390,7 +390,7 @@ class ProjectedIK:
         held = self._held
         W_inv = self._W_inv
         metric = held_metric(W_inv, held, self.robot.dof) if held else W_inv
-        if self._coordinate:
+        if self._coordinate:  # _project's call written out: one Python call less a step
             proj = project_coordinates(self.robot, q_star, target, metric, self._tol,
                                        self._max_iterations, None, self._hessian, self.rows,
                                        self._threshold, self._damping, self._bounds)
@@ -471,9 +471,11 @@ class ProjectedIK:
                     f"best residual within the ranges is {best.position_error:.2e} m "
                     f"(joints on a limit there: {joints})", t, best,
                     names[at[0]] if at else None)
-        # why it failed: the ranges, or the target itself (the arm without its ranges)
-        free = project_coordinates(robot, q_star, target, W_inv, self._tol, iterations,
-                                   None, False, self.rows, self._threshold, self._damping)
+        # why it failed: the ranges, or the target itself (the arm without its ranges;
+        # with soft limits and nothing held, that is the projection that just failed)
+        free = proj if not (self._hold or held) else project_coordinates(
+            robot, q_star, target, W_inv, self._tol, iterations, None, False, self.rows,
+            self._threshold, self._damping)
         if held and free.converged:
             names = robot.joint_names
             joints = ", ".join(f"'{names[i]}'" for i in held)

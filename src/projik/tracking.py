@@ -28,7 +28,7 @@ from .robot import Robot
 from .step import LEVELS, LIMITS, PROJECTIONS, WEIGHTS, ProjectedIK, StepResult, TrackingConfig
 from .targets import Path, Target, sample_targets
 
-STATUSES = ("ok", "unreachable", "diverged", "singular")
+STATUSES = ("ok", "unreachable", "joint_limit", "diverged", "singular")
 
 
 @dataclass
@@ -121,7 +121,9 @@ class TrackingResult:
     Attributes:
         history: The recorded steps (all of them up to where the run stopped).
         status: ``ok``, ``unreachable`` (a projection did not converge: the run stopped),
-            ``diverged`` (without coordinate projection, the integration blew up) or
+            ``joint_limit`` (the joints left free by the ranges could not reach the
+            target: the run stopped), ``diverged`` (without coordinate projection, the
+            integration blew up) or
             ``singular`` (it finished, but the damped fallback was needed).
         message: Why the run stopped early, or ``""``.
         config: The tracking configuration.
