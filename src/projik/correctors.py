@@ -104,7 +104,7 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
             ``None``. A clipped iterate that is not on the manifold does not converge: a
             projection that converges with bounds lies inside them.
 
-    The iterates are evaluated by :meth:`Robot.frame_kinematics`; the configuration
+    The iterates are evaluated by :meth:`Robot.frame_pass`; the configuration
     returned is then completed (:meth:`Robot.complete_kinematics`), so that Pinocchio's data
     holds the full kinematics at ``q``, as after :meth:`Robot.kinematics`.
     """
@@ -113,12 +113,14 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
     floats = target._floats if rows == 6 else target._floats3
     q = q_star
     computed = state is None
-    if computed:
-        state = robot.frame_kinematics(q)
-    error, residual = error_floats(state, floats)
+    if computed:  # a state is made only for the iterate that is returned
+        T, J6 = robot.frame_pass(q)
+    else:
+        T, J6 = state.placement, state.jacobian
+    error, residual = error_floats(T, floats)
     iterations = 0
     while residual > tol and iterations < max_iterations and math.isfinite(residual):
-        J = state.jacobian if rows == 6 else state.jacobian[:3]
+        J = J6 if rows == 6 else J6[:3]
         if iterations:
             y = (np.array(error) + J.dot(q - q_star)).tolist()
         else:  # q = q*: the right-hand side is the error itself
@@ -132,10 +134,14 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
             # convergence): evaluate the iterate with everything the caller needs, in one
             # Pinocchio pass, instead of the end-effector's chain and then the rest
             state = robot.kinematics(q, True)
+            T, J6 = state.placement, state.jacobian
         else:
-            state = robot.frame_kinematics(q)
+            state = None
+            T, J6 = robot.frame_pass(q)
         computed = True
-        error, residual = error_floats(state, floats)
+        error, residual = error_floats(T, floats)
+    if state is None:
+        state = robot.frame_state(q, T, J6)
     if computed and not state.complete:
         robot.complete_kinematics(state, hessian)
     elif hessian and state.hessian_matrix is None:

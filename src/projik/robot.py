@@ -280,9 +280,11 @@ class Robot:
             pin.computeJointKinematicHessians(model, data, q)
         else:
             pin.computeJointJacobians(model, data, q)
-        T = pin.updateFramePlacement(model, data, self.ee_frame_id).homogeneous  # a copy
+        # getFrameJacobian also updates the frame's placement in the data (read here
+        # through a live view, as a copy): no updateFramePlacement call
         J = pin.getFrameJacobian(model, data, self.ee_frame_id, _LWA)
-        self.current = state = KinematicState(q, T, J, None, True)
+        self.current = state = KinematicState(q, self._ee_placement.homogeneous, J, None,
+                                              True)
         return self._attach_hessian(state) if hessian else state
 
     def frame_kinematics(self, q) -> KinematicState:
@@ -297,6 +299,21 @@ class Robot:
         """
         J = pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id, _LWA)
         self.current = state = KinematicState(q, self._ee_placement.homogeneous, J)  # a copy
+        return state
+
+    def frame_pass(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """``(placement, jacobian)`` of :meth:`frame_kinematics` without a state: for an
+        iterate that is evaluated and dropped (a state costs about 2k instructions). The
+        data then holds no state (:attr:`current` is ``None``) until :meth:`frame_state`
+        names the one it holds. Hot path: ``q`` is not validated."""
+        J = pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id, _LWA)
+        self.current = None
+        return self._ee_placement.homogeneous, J  # a copy
+
+    def frame_state(self, q, placement: np.ndarray, jacobian: np.ndarray) -> KinematicState:
+        """The state of the last :meth:`frame_pass`, made when it is kept: ``q``,
+        ``placement`` and ``jacobian`` must be that call's."""
+        self.current = state = KinematicState(q, placement, jacobian)
         return state
 
     def complete_kinematics(self, state: KinematicState,

@@ -305,6 +305,7 @@ class ProjectedIK:
         self.last: StepResult | None = None
         self._W_inv = None
         self._qddot = None
+        self._dt = self._dt_array = self._half_dt_array = None  # the last step's dt [s]
 
     # ------------------------------------------------------------------ start
     def reset(self, q0, target: Target | None = None, qdot0=None, t: float = 0.0,
@@ -379,12 +380,15 @@ class ProjectedIK:
             self._check_target(target)
         q, qdot = last[1], last[2]
         # -- integrate over dt
+        if dt != self._dt:  # numpy multiplies by a 0-d array 1.5k instructions faster
+            self._dt, self._dt_array, self._half_dt_array = (dt, np.array(dt, float),
+                                                             np.array(0.5 * dt, float))
         if self._acceleration:
-            qdot_star = qdot + dt * self._qddot
-            q_star = q + (0.5 * dt) * (qdot + qdot_star)
+            qdot_star = qdot + self._dt_array * self._qddot
+            q_star = q + self._half_dt_array * (qdot + qdot_star)
         else:
             qdot_star = None
-            q_star = q + dt * qdot
+            q_star = q + self._dt_array * qdot
         t = last[0] + dt
         # -- project onto the target, the joints held at their limits at rest
         held = self._held
@@ -408,7 +412,7 @@ class ProjectedIK:
             state = self.robot.kinematics(q_star, self._hessian)
             floats = target._floats if self.rows == 6 else target._floats3
             proj = CoordinateProjection(q_star, 0, math.nan, True, state,
-                                        error_floats(state, floats)[0])
+                                        error_floats(state.placement, floats)[0])
         self.last = self._evaluate(proj.q, proj.state, target, qdot_star, proj.iterations,
                                    proj.error, t, dt, False, held)
         return self.last
