@@ -198,12 +198,14 @@ except ImportError:  # numpy < 2
 LOG3_FLOAT_MAX = 3.0
 
 
-def error_floats(placement: np.ndarray, target_floats: tuple) -> tuple[list[float], float]:
+def error_floats(translation: np.ndarray, rotation: np.ndarray | None,
+                 target_floats: tuple) -> tuple[list[float], float]:
     """The task error :math:`x_d - f(q)` as Python floats and its norm, in one pass.
 
     Args:
-        placement: The end-effector placement, a (4, 4) homogeneous matrix (a
-            :class:`~projik.robot.KinematicState`'s ``placement``).
+        translation: The end-effector position [m], (3,) (a state's ``position``, or the
+            robot's live view of its data).
+        rotation: The end-effector rotation matrix (3, 3); read for a pose target only.
         target_floats: The target's position (3 floats) and, for a pose, its rotation
             matrix row by row (9 floats more).
 
@@ -219,14 +221,14 @@ def error_floats(placement: np.ndarray, target_floats: tuple) -> tuple[list[floa
     small).
     """
     t = target_floats
-    if len(t) == 3:  # the position column alone: 1k instructions cheaper than all 16
-        px, py, pz = placement[:3, 3].tolist()
-        dx, dy, dz = t[0] - px, t[1] - py, t[2] - pz
-        return [dx, dy, dz], math.sqrt(dx * dx + dy * dy + dz * dz)
-    # written out rather than a call of rotation_log_floats: 3k instructions less a call
-    (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz), _ = placement.tolist()
-    _, _, _, a00, a01, a02, a10, a11, a12, a20, a21, a22 = t
+    px, py, pz = translation.tolist()
     dx, dy, dz = t[0] - px, t[1] - py, t[2] - pz
+    position = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if len(t) == 3:
+        return [dx, dy, dz], position
+    # written out rather than a call of rotation_log_floats: 3k instructions less a call
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation.tolist()
+    _, _, _, a00, a01, a02, a10, a11, a12, a20, a21, a22 = t
     # E_ij = sum_k Rd_ik R_jk: its antisymmetric part and its trace
     sx = a20 * r10 + a21 * r11 + a22 * r12 - (a10 * r20 + a11 * r21 + a12 * r22)
     sy = a00 * r20 + a01 * r21 + a02 * r22 - (a20 * r00 + a21 * r01 + a22 * r02)
@@ -235,7 +237,6 @@ def error_floats(placement: np.ndarray, target_floats: tuple) -> tuple[list[floa
              + a20 * r20 + a21 * r21 + a22 * r22)
     sin2 = math.sqrt(sx * sx + sy * sy + sz * sz)  # 2 sin(theta)
     angle = math.atan2(0.5 * sin2, 0.5 * (trace - 1.0))
-    position = math.sqrt(dx * dx + dy * dy + dz * dz)
     if angle < 1e-6:  # theta / (2 sin theta) = 1/2 + theta^2 / 12 + O(theta^4)
         k = 0.5 + angle * angle / 12.0
     elif angle < LOG3_FLOAT_MAX:

@@ -112,12 +112,16 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
         rows = 3 if target.rotation is None else 6
     floats = target._floats if rows == 6 else target._floats3
     q = q_star
+    # every iterate's error is read from the data's live placement, and a state is made
+    # only for the iterate that is returned
+    live_p, live_R = robot.live_translation, robot.live_rotation
     computed = state is None
-    if computed:  # a state is made only for the iterate that is returned
-        T, J6 = robot.frame_pass(q)
+    if computed:
+        J6 = robot.frame_pass(q)
+        error, residual = error_floats(live_p, live_R, floats)
     else:
-        T, J6 = state.placement, state.jacobian
-    error, residual = error_floats(T, floats)
+        J6 = state.jacobian
+        error, residual = error_floats(state.position, state.rotation, floats)
     iterations = 0
     while residual > tol and iterations < max_iterations and math.isfinite(residual):
         J = J6 if rows == 6 else J6[:3]
@@ -134,14 +138,14 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
             # convergence): evaluate the iterate with everything the caller needs, in one
             # Pinocchio pass, instead of the end-effector's chain and then the rest
             state = robot.kinematics(q, True)
-            T, J6 = state.placement, state.jacobian
+            J6 = state.jacobian
         else:
             state = None
-            T, J6 = robot.frame_pass(q)
+            J6 = robot.frame_pass(q)
         computed = True
-        error, residual = error_floats(T, floats)
+        error, residual = error_floats(live_p, live_R, floats)
     if state is None:
-        state = robot.frame_state(q, T, J6)
+        state = robot.frame_state(q, J6)
     if computed and not state.complete:
         robot.complete_kinematics(state, hessian)
     elif hessian and state.hessian_matrix is None:

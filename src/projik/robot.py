@@ -117,6 +117,9 @@ class Robot:
         package_dirs: Where ``package://`` meshes are found (for the viewer).
 
     Attributes:
+        live_translation: The end-effector position [m] in the data, a live (3,) view: it
+            follows every kinematics pass (copy it to keep it).
+        live_rotation: The end-effector rotation in the data, a live (3, 3) view.
         base_frame: The frame the model's world is (the arm's base), when known.
         locked_joints: Joints of the original model locked out of this one, with their
             values [rad or m] (:mod:`projik.loading`).
@@ -162,6 +165,10 @@ class Robot:
         # a live view of the end-effector placement in Pinocchio's data (the vector of frame
         # placements is allocated once, with the data)
         self._ee_placement = self.data.oMf[self.ee_frame_id]
+        # live views of the end-effector's placement in the data: they change with every
+        # pass, and reading them costs a fraction of a copy of the placement
+        self.live_translation = self._ee_placement.translation
+        self.live_rotation = self._ee_placement.rotation
         # whether Pinocchio's Hessian buffer already is the (n, 6n) matrix (checked once)
         self._hessian_as_is = _hessian_layout() == "F"
         self._hessian_shape = (model.nv, 6 * model.nv)
@@ -301,19 +308,20 @@ class Robot:
         self.current = state = KinematicState(q, self._ee_placement.homogeneous, J)  # a copy
         return state
 
-    def frame_pass(self, q) -> tuple[np.ndarray, np.ndarray]:
-        """``(placement, jacobian)`` of :meth:`frame_kinematics` without a state: for an
-        iterate that is evaluated and dropped (a state costs about 2k instructions). The
-        data then holds no state (:attr:`current` is ``None``) until :meth:`frame_state`
-        names the one it holds. Hot path: ``q`` is not validated."""
-        J = pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id, _LWA)
+    def frame_pass(self, q) -> np.ndarray:
+        """The world-aligned Jacobian of :meth:`frame_kinematics`, without a state: for an
+        iterate that is evaluated and dropped (a state and its copy of the placement cost
+        about 4k instructions). Its placement is read through :attr:`live_translation` and
+        :attr:`live_rotation` until the next pass; the data holds no state
+        (:attr:`current` is ``None``) until :meth:`frame_state` names the one it holds.
+        Hot path: ``q`` is not validated."""
         self.current = None
-        return self._ee_placement.homogeneous, J  # a copy
+        return pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id, _LWA)
 
-    def frame_state(self, q, placement: np.ndarray, jacobian: np.ndarray) -> KinematicState:
-        """The state of the last :meth:`frame_pass`, made when it is kept: ``q``,
-        ``placement`` and ``jacobian`` must be that call's."""
-        self.current = state = KinematicState(q, placement, jacobian)
+    def frame_state(self, q, jacobian: np.ndarray) -> KinematicState:
+        """The state of the last :meth:`frame_pass`, made when it is kept: ``q`` and
+        ``jacobian`` must be that call's, and no pass may have come between."""
+        self.current = state = KinematicState(q, self._ee_placement.homogeneous, jacobian)
         return state
 
     def complete_kinematics(self, state: KinematicState,
