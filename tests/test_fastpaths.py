@@ -150,6 +150,29 @@ def test_frame_kinematics_returns_a_copy_of_the_placement(robot):
     np.testing.assert_array_equal(first.jacobian, J1)
 
 
+def test_frame_pass_live_views_and_frame_state(robot):
+    """The state-free pass of the projection's dropped iterates: its Jacobian and the live
+    views of the data's placement match Pinocchio on separate data; the views follow the
+    next pass (full or not); frame_state keeps a copy."""
+    q1, q2, q3 = _configs(robot, 13, 3)
+    for q in (q1, q2):
+        J = robot.frame_pass(q)
+        assert robot.current is None  # the data holds no state
+        P = _ee_placement(robot, q)
+        np.testing.assert_allclose(robot.live_translation, P[:3, 3], rtol=0, atol=EXACT)
+        np.testing.assert_allclose(robot.live_rotation, P[:3, :3], rtol=0, atol=EXACT)
+        np.testing.assert_allclose(J, robot.kinematics(q).jacobian, rtol=0, atol=EXACT)
+    J = robot.frame_pass(q3)
+    state = robot.frame_state(q3, J)
+    assert robot.current is state and not state.complete
+    P3 = _ee_placement(robot, q3)
+    np.testing.assert_allclose(state.placement, P3, rtol=0, atol=EXACT)
+    robot.kinematics(q1, hessian=True)  # the views follow it, the state's copy does not
+    np.testing.assert_allclose(robot.live_translation, _ee_placement(robot, q1)[:3, 3],
+                               rtol=0, atol=EXACT)
+    np.testing.assert_allclose(state.placement, P3, rtol=0, atol=EXACT)
+
+
 # ---------------------------------------------------------- 2. complete_kinematics
 def _reference_data(robot: Robot, q: np.ndarray):
     data = robot.model.createData()
