@@ -505,3 +505,25 @@ def test_velocity_loop_with_a_short_last_step(cobot7):
         xdot = trajectory.sample(float(h.t[k]))[1]
         assert np.linalg.norm(J @ h.qdot[k] - xdot) <= EXACT
     _check_law_rows(cobot7, trajectory, h, [0, steps - 1, steps])
+
+
+# ------------------------------------------------------------ BLAS, loaded lazily
+def test_blas_wrappers_match_numpy_and_load_scipy_on_first_call():
+    from projik import _fast
+
+    rng = np.random.default_rng(5)
+    x, y = rng.standard_normal(7), rng.standard_normal(7)
+    expected = y + 0.37 * x
+    kept = y.copy()
+    np.testing.assert_allclose(_fast.daxpy(x, y.copy(), 7, 0.37), expected, rtol=0,
+                               atol=1e-15)
+    np.testing.assert_array_equal(y, kept)  # the copy was written, not y
+    from scipy.linalg import blas
+
+    assert _fast.daxpy is blas.daxpy and _fast.dgemv is blas.dgemv  # replaced the stubs
+    J = rng.standard_normal((3, 7))
+    z, v = rng.standard_normal(7), rng.standard_normal(3)
+    np.testing.assert_allclose(_fast.dgemv(-1.0, J.T, z, 1.0, v, 0, 1, 0, 1, 1, 0),
+                               v - J @ z, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(_fast.dgemv(2.0, J.T, v, 1.0, z, 0, 1, 0, 1, 0, 0),
+                               z + 2.0 * J.T @ v, rtol=0, atol=1e-14)

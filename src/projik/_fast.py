@@ -20,6 +20,12 @@ Pinocchio):
 - :func:`error_floats`: the task error and its norm in one pass of float arithmetic,
   with the rotation vector :math:`\\log(R_d R^T)` written out (``pinocchio.log3`` plus the
   norms cost about 15k instructions more).
+- :func:`daxpy` and :func:`dgemv`: BLAS through scipy's wrappers, called with positional
+  arguments. At these sizes one call costs about half of the numpy expression it replaces:
+  ``q + dt * qdot`` 9.5k instructions, the axpy on a copy of ``q`` 4.8k; the law's
+  ``(y - J z) Pt + z`` 16.5k, two matrix-vector products 14.2k; the Hessian contraction
+  with its scale 10.6k, one scaled product 8.0k. scipy.linalg takes about 0.25 s to
+  import, so it is imported by the first call, not with projik.
 
 Nothing here is public: :mod:`projik.laws` and :mod:`projik.correctors` are the API.
 """
@@ -186,6 +192,29 @@ def newton_step(J: np.ndarray, W_inv: np.ndarray | None, y: list[float],
     from .laws import WeightedPseudoInverse  # the slow path; laws imports this module
 
     return WeightedPseudoInverse(J, W_inv, singular_threshold, damping).apply(np.array(y))
+
+
+def daxpy(*args):
+    """``daxpy(x, y, n, a)``: :math:`y + a x`, written into ``y`` (pass a copy to keep it)
+    and returned; scipy's BLAS wrapper, which replaces this function on the first call."""
+    load_blas()
+    return daxpy(*args)
+
+
+def dgemv(*args):
+    """``dgemv(alpha, a, x, beta, y, 0, 1, 0, 1, trans, overwrite_y)``:
+    :math:`\\alpha\\, op(a)\\, x + \\beta y`, ``op(a)`` = ``a`` or, with ``trans=1``,
+    :math:`a^T`. Pass ``a`` Fortran-ordered (a C-ordered matrix's ``.T``), or it is copied.
+    scipy's BLAS wrapper, which replaces this function on the first call."""
+    load_blas()
+    return dgemv(*args)
+
+
+def load_blas() -> None:
+    """Import scipy's BLAS wrappers now (the first :func:`daxpy` or :func:`dgemv` call
+    does otherwise): before anything that measures the memory or the time of a step."""
+    global daxpy, dgemv
+    from scipy.linalg.blas import daxpy, dgemv  # noqa: F811
 
 
 try:  # numpy's clip ufunc itself: np.clip and ndarray.clip wrap it in 3k-13k instructions

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import _fast
 from ._fast import SPDFactor, factor_spd
 
 #: Default threshold on the smallest singular value of J [m/rad for position rows].
@@ -113,7 +114,9 @@ class WeightedPseudoInverse:
         """:math:`J_W^+ y + (I - J_W^+ J) z = z + J_W^+ (y - J z)`."""
         if z is None:
             return y.dot(self.Pt)
-        return (y - self.J.dot(z)).dot(self.Pt) + z
+        # two BLAS products, y - J z and z + Pt^T (y - J z): cheaper than four numpy calls
+        w = _fast.dgemv(-1.0, self.J.T, z, 1.0, y, 0, 1, 0, 1, 1, 0)
+        return _fast.dgemv(1.0, self.Pt.T, w, 1.0, z, 0, 1, 0, 1, 0, 0)
 
     def matrix(self) -> np.ndarray:
         """:math:`J_W^+` as an (n, m) array."""

@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._fast import load_blas
 from .errors import PreflightError
 
 EPS = float(np.finfo(float).eps)  # 2.2e-16
@@ -207,6 +208,8 @@ def measure_row_bytes(run_steps, steps: int = PROBE_STEPS) -> float:
             :class:`PathHead` of the path.
         steps: Steps of the probe.
     """
+    # an import inside the probe would count its memory, and run 5 times slower traced
+    load_blas()
     gc.collect()
     tracing = tracemalloc.is_tracing()
     if tracing:

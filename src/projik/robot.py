@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from . import _fast
 from .description import RobotDescription, load_description
 from .errors import DimensionError, FrameNotFound, ProjikError, StateError
 from .urdf import compiled_urdf
@@ -389,10 +390,10 @@ class Robot:
             full = np.zeros((self.model.nv, 6))
             buffer = self._contraction[rows] = (full[:, :rows], full.reshape(-1))
         buffer[0][:] = G.T
-        gradient = state.hessian_matrix.dot(buffer[1])
-        if scale != 1.0:
-            gradient *= scale
-        return gradient
+        # s H b as one scaled BLAS product (H.T is Fortran-ordered: no copy), into a copy
+        # of the zeros
+        return _fast.dgemv(scale, state.hessian_matrix.T, buffer[1], 0.0, self._zero_v,
+                           0, 1, 0, 1, 1, 0)
 
     def ee_pose(self, q) -> pin.SE3:
         """End-effector placement in the world (eq. 2)."""

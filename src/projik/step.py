@@ -34,6 +34,7 @@ from operator import itemgetter as _itemgetter
 
 import numpy as np
 
+from . import _fast
 from ._fast import clip, error_floats
 from .correctors import (
     MAX_ITERATIONS,
@@ -305,7 +306,7 @@ class ProjectedIK:
         self.last: StepResult | None = None
         self._W_inv = None
         self._qddot = None
-        self._dt = self._dt_array = self._half_dt_array = None  # the last step's dt [s]
+        self._n = robot.dof
 
     # ------------------------------------------------------------------ start
     def reset(self, q0, target: Target | None = None, qdot0=None, t: float = 0.0,
@@ -379,16 +380,14 @@ class ProjectedIK:
         if target.__class__ is not Target or (self.rows == 6 and target.rotation is None):
             self._check_target(target)
         q, qdot = last[1], last[2]
-        # -- integrate over dt
-        if dt != self._dt:  # numpy multiplies by a 0-d array 1.5k instructions faster
-            self._dt, self._dt_array, self._half_dt_array = (dt, np.array(dt, float),
-                                                             np.array(0.5 * dt, float))
+        # -- integrate over dt (BLAS axpy on copies: half the cost of the numpy expression)
+        n = self._n
         if self._acceleration:
-            qdot_star = qdot + self._dt_array * self._qddot
-            q_star = q + self._half_dt_array * (qdot + qdot_star)
+            qdot_star = _fast.daxpy(self._qddot, qdot.copy(), n, dt)
+            q_star = _fast.daxpy(qdot + qdot_star, q.copy(), n, 0.5 * dt)
         else:
             qdot_star = None
-            q_star = q + self._dt_array * qdot
+            q_star = _fast.daxpy(qdot, q.copy(), n, dt)
         t = last[0] + dt
         # -- project onto the target, the joints held at their limits at rest
         held = self._held
@@ -564,7 +563,7 @@ class ProjectedIK:
             qdot = (projected_velocity(pinv, qdot_star, xdot) if self._velocity or start
                     else qdot_star)
             jdot_qdot = robot.jdot_qdot_at(state, qdot, rows)
-            z0 -= self._kd * qdot  # z0 = alpha dphi/dq - kd qdot, in place
+            z0 = _fast.daxpy(qdot, z0, self._n, -self._kd)  # z0 = alpha dphi/dq - kd qdot
             qddot = acceleration_law(
                 pinv, target._a3 if rows == 3 else target.acceleration, jdot_qdot, z0)
         else:
