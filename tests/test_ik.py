@@ -324,22 +324,49 @@ def test_float_rotation_log_matches_pinocchio():
 
 
 def test_restarts_take_each_stored_start_once_nearest_first():
-    """The first attempt's stored start is not repeated by the first restart, and the
-    restarts come in order of nearness (the table's own score)."""
+    """The first attempt's stored start is the nearest of the nearest cluster of stored
+    poses, the first restart does not repeat it, and the restarts come in order of
+    nearness (the table's own score) until the cluster is used up, then from the next
+    nearest cluster."""
     robot = make_robot("panda")
     solver = IKSolver(robot, position_tolerance=1e-5, orientation_tolerance=1e-5,
                       timeout=None, max_restarts=3)
     starts = solver._chain.starts()
+    index = starts.pose_index
     goal = robot.ee_pose([0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7])
     p, R = goal.translation.copy(), goal.rotation.copy()
     far_seed = solver._chain.lower + 1e-3  # a seed far from the goal: the table wins
     first = starts.first(far_seed, p, R)
     assert not np.array_equal(first, far_seed)
-    restarts = [starts.next(p, R) for _ in range(5)]
-    picked = [first] + restarts
-    index = [int(np.flatnonzero((starts.q == q).all(1))[0]) for q in picked]
-    assert len(set(index)) == 6
     features = np.concatenate((p, 0.3 * R.ravel(), (1.0,))).astype(np.float32)
-    scores = starts.pose_features.dot(features)
-    assert index[0] == int(scores.argmax())
-    assert all(scores[a] >= scores[b] for a, b in zip(index, index[1:], strict=False))
+    cluster = int(index.centres.dot(features).argmax())
+    a, b = index.offsets[cluster], index.offsets[cluster + 1]
+    size = b - a
+    restarts = [starts.next(p, R) for _ in range(size + 2)]  # past the end of the cluster
+    picked = [first] + restarts
+    rows = [int(np.flatnonzero((index.q == q).all(1))[0]) for q in picked]
+    assert len(set(rows)) == len(rows)
+    scores = index.features.dot(features)
+    assert rows[0] == a + int(scores[a:b].argmax())
+    inside = rows[:size]
+    assert all(a <= r < b for r in inside)
+    assert all(scores[r] >= scores[s] for r, s in zip(inside, inside[1:], strict=False))
+    assert not any(a <= r < b for r in rows[size:])  # then the next cluster
+
+
+def test_table_lookup_is_near_the_exact_nearest(panda):
+    """The clustered lookup against a pass over the whole table: over random targets, most
+    first starts are the nearest stored pose, and none is more than 2.5 times as far."""
+    solver = IKSolver(panda, position_tolerance=1e-5, orientation_tolerance=1e-5)
+    starts = solver._chain.starts()
+    stored = starts.pose_index.features[:, :12].astype(float)
+    far_seed = solver._chain.lower + 1e-3
+    exact, worst = 0, 0.0
+    for target in _random_poses(panda, 60, seed=4):
+        p, R = target.translation.copy(), target.rotation.copy()
+        got = starts.first(far_seed, p, R)
+        row = int(np.flatnonzero((starts.q == got).all(1))[0])
+        d = np.linalg.norm(stored - np.concatenate((p, 0.3 * R.ravel())), axis=1)
+        exact += row == int(d.argmin())
+        worst = max(worst, d[row] / d.min())
+    assert exact >= 30 and worst <= 2.5

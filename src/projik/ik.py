@@ -20,15 +20,18 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
   limits and solves again for the others (an active set), so a returned ``q`` is always
   inside the limits. Joints whose limits are infinite (or beyond :data:`UNBOUNDED`) are
   unbounded.
-- **Starts and restarts**: each solver keeps a table of 6000 configurations drawn within
-  the limits and their poses. The first attempt starts from the seed, or from the stored
-  configuration whose pose is nearest the target when that one is nearer than the seed's
-  (``warm_start=True``, the default). An attempt that stops making progress (its error has
-  not halved in four iterations after the fifth, or after 40 iterations) gives way to the
-  next: from the following nearest stored configurations (30 of them), then from
-  configurations drawn uniformly within the limits (``[-pi, pi]`` for an unbounded joint)
-  from ``random_state``, until the time or iteration budget is spent. A solve is therefore
-  deterministic for a given random state (bit for bit when no timeout cuts it short).
+- **Starts and restarts**: each solver keeps a table of 20000 configurations drawn within
+  the limits and their poses, grouped into clusters of nearby poses (k-means) so that the
+  nearest stored poses to a target are found in two small products (see :class:`_Index`).
+  The first attempt starts from the seed, or from the stored configuration whose pose is
+  nearest the target when that one is nearer than the seed's (``warm_start=True``, the
+  default). An attempt that stops making progress (from its third iteration on, an
+  iteration that leaves its error :math:`E` above 0.6 times the previous one, or after 40
+  iterations) gives way to the next: from the following nearest stored configurations (30
+  of them), then from configurations drawn uniformly within the limits (``[-pi, pi]`` for
+  an unbounded joint) from ``random_state``, until the time or iteration budget is spent.
+  A solve is therefore deterministic for a given random state (bit for bit when no timeout
+  cuts it short).
 - **Null-space objective** (optional, redundant arms): once a solution is found, steps of
   :math:`(I - J^+ J) z` along the gradient of an objective (eq. 9-12, or "stay close to the
   seed"), each projected back onto :math:`f(q) = x` by the same Newton iteration, improve it
@@ -69,18 +72,21 @@ TIMEOUT = 0.02
 #: Names accepted for ``objective`` besides a :class:`~projik.objectives.Objective`.
 OBJECTIVE_NAMES = ("seed",)
 
-# Tuning of the iteration, chosen on random reachable poses of the Panda, the UR5 and cobot7.
-_MU0 = 1.0             # initial damping factor (lambda = mu E + lambda_0)
+# Tuning of the iteration, chosen on random reachable poses of the Panda, the UR5 and cobot7
+# (1000 configurations uniform within the limits, random seed 12345; the benchmark uses 0).
+_MU0 = 0.1             # initial damping factor (lambda = mu E + lambda_0)
 _MU_DOWN = 0.5         # after a step that lowered E
 _MU_UP = 4.0           # after a refused step
 _LAMBDA0 = 1e-12       # floor of the damping, keeps J J^T + lambda I positive definite
 _MAX_STEP = 1.0        # largest norm of the joint step of one iteration [rad]
-_PATIENCE = 5          # iterations before the progress test applies
-_WINDOW = 4            # the error must halve over this many iterations, or restart
-_RATIO = 0.5           # ... by this factor
+_PATIENCE = 2          # iterations before the progress test applies
+_WINDOW = 1            # E must fall over this many iterations, or restart
+_RATIO = 0.6           # ... at least to this fraction
 _ATTEMPT_ITERATIONS = 40  # iterations of one attempt before a restart
 _ROTATION_WEIGHT = 0.3  # w [m/rad] of the rotation error in E (see _attempt)
-_TABLE_SIZE = 6000     # stored configurations and poses to start from (see _Starts)
+_TABLE_SIZE = 20000    # stored configurations and poses to start from (see _Starts)
+_TABLE_KMEANS_ROUNDS = 8  # rounds of k-means that group them (see _Index)
+_TABLE_CLUSTER_SIZE = 400  # ... into clusters of about this many
 _TABLE_SEED = 20261215  # random seed of that table
 _TABLE_ROTATION_WEIGHT = 0.3  # [m/rad] in the nearness of two poses
 _TABLE_RESTARTS = 30   # restarts from the table before random ones
@@ -168,6 +174,58 @@ class _Chain:
         return self._starts
 
 
+class _Index:
+    """Stored configurations grouped by the nearness of their poses' features, to find the
+    nearest ones to a target in a few small products instead of a pass over the table.
+
+    The features (see :class:`_Starts`) are clustered by a few rounds of k-means (Lloyd's
+    iteration from a fixed random choice of centres); the table is sorted by cluster. A
+    score ``g . (f, 1)`` with ``g = (f_i, -|f_i|^2 / 2)`` is larger for a nearer ``f_i``
+    (it is ``(|f|^2 - |f - f_i|^2) / 2``), so the nearest centre is one ``argmax`` over the
+    centres and the nearest stored pose of its cluster one ``argmax`` over the cluster.
+    """
+
+    __slots__ = ("q", "features", "centres", "offsets")
+
+    def __init__(self, q: np.ndarray, f: np.ndarray, clusters: int, rng: np.random.Generator):
+        size = len(f)
+        k = max(1, min(clusters, size))
+        centres = f[rng.choice(size, k, replace=False)].copy()
+        for _ in range(_TABLE_KMEANS_ROUNDS):
+            label = _nearest(f, centres)
+            count = np.bincount(label, minlength=len(centres))
+            keep = count > 0
+            sums = np.stack([np.bincount(label, weights=f[:, d], minlength=len(centres))
+                             for d in range(f.shape[1])], axis=1)
+            centres = sums[keep] / count[keep, None]
+        label = _nearest(f, centres)
+        count = np.bincount(label, minlength=len(centres))
+        keep = count > 0  # no empty cluster: the labels keep their nearest centre
+        centres, label = centres[keep], (np.cumsum(keep) - 1)[label]
+        count = count[keep]
+        order = np.argsort(label, kind="stable")
+        self.q = q[order]
+        self.features = _augment(f[order], "C")  # a cluster is a block of rows
+        self.centres = _augment(centres, "C")
+        self.offsets = np.concatenate(([0], np.cumsum(count))).tolist()
+
+    def block(self, j: int) -> tuple[int, np.ndarray]:
+        """(first row, the rows) of cluster ``j``."""
+        a, b = self.offsets[j], self.offsets[j + 1]
+        return a, self.features[a:b]
+
+
+def _nearest(f: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Index of the nearest centre of each row of ``f``."""
+    return (f.dot(centres.T) - 0.5 * (centres * centres).sum(1)).argmax(1)
+
+
+def _augment(f: np.ndarray, order: str) -> np.ndarray:
+    """``g_i = (f_i, -|f_i|^2 / 2)`` in float32 (the scores need no more)."""
+    return np.array(np.hstack((f, -0.5 * (f * f).sum(1, keepdims=True))), dtype=np.float32,
+                    order=order)
+
+
 class _Starts:
     """Configurations drawn uniformly within the limits (from a fixed random seed, so every
     process makes the same table) and their end-effector poses, to start attempts near a
@@ -175,12 +233,15 @@ class _Starts:
     when it is nearer than the seed's; the restarts from the following nearest ones.
 
     Nearness is the distance between the features ``(p, w R)`` [m] (``w`` =
-    :data:`_TABLE_ROTATION_WEIGHT` [m/rad]), found as the largest ``g_i . (f, 1)`` with
-    ``g_i = (f_i, -|f_i|^2 / 2)``: one matrix-vector product in float32.
+    :data:`_TABLE_ROTATION_WEIGHT` [m/rad]) for a pose target, ``p`` for a position target,
+    looked up through an :class:`_Index` of each: the nearest cluster of stored poses, then
+    the nearest poses in it, nearest first; when a cluster is used up, the next nearest
+    cluster. A lookup costs two products of a few hundred float32 numbers.
     """
 
-    __slots__ = ("q", "pose_features", "position_features", "model", "data", "frame",
-                 "placement", "_scores", "_target", "_seed_key", "_seed_cache")
+    __slots__ = ("pose_index", "position_index", "model", "data", "frame", "placement",
+                 "_target", "_index", "_centre_scores", "_block_start", "_block_scores",
+                 "_g", "_seed_key", "_seed_cache")
 
     def __init__(self, chain: _Chain, size: int):
         rng = np.random.default_rng(_TABLE_SEED)
@@ -190,23 +251,23 @@ class _Starts:
         f = np.empty((size, 12))
         for i, qi in enumerate(q):
             f[i] = self._features(qi)
-        self.q = q
-        self.pose_features = self._augment(f)
-        self.position_features = self._augment(f[:, :3])
-        self._scores = np.empty(size, dtype=np.float32)  # of the current target
-        self._target = None  # the target those scores belong to
+        clusters = max(1, round(size / _TABLE_CLUSTER_SIZE))
+        self.pose_index = _Index(q, f, clusters, rng)
+        self.position_index = _Index(q, f[:, :3], clusters, rng)
+        self._target = None  # the target whose scores are held
+        self._index = self._centre_scores = self._block_scores = None
+        self._block_start = 0
         self._seed_key, self._seed_cache = None, None
+
+    @property
+    def q(self) -> np.ndarray:
+        """The stored configurations [rad] (in the pose index's order)."""
+        return self.pose_index.q
 
     def _features(self, q) -> np.ndarray:
         pin.framesForwardKinematics(self.model, self.data, q)
         return np.concatenate((self.placement.translation,
                                _TABLE_ROTATION_WEIGHT * self.placement.rotation.ravel()))
-
-    @staticmethod
-    def _augment(f):
-        # column-major: the product with a vector runs several times faster on this shape
-        return np.asfortranarray(np.hstack((f, -0.5 * (f * f).sum(1, keepdims=True))),
-                                 dtype=np.float32)
 
     @staticmethod
     def _target_features(position, rotation) -> list[float]:
@@ -219,14 +280,20 @@ class _Starts:
         return f
 
     def _score(self, position, rotation, f=None):
-        """Fill the scores of every stored pose for this target (larger is nearer)."""
+        """Score the centres and the nearest cluster for this target (larger is nearer);
+        returns the cluster's scores."""
         if f is None:
             f = self._target_features(position, rotation)
         g = np.array(f + [1.0], dtype=np.float32)
-        np.dot(self.position_features if rotation is None else self.pose_features, g,
-               out=self._scores)
-        self._target = position
-        return self._scores
+        index = self.position_index if rotation is None else self.pose_index
+        centre_scores = index.centres.dot(g)
+        j = int(centre_scores.argmax())
+        centre_scores[j] = -np.inf
+        self._block_start, block = index.block(j)
+        self._block_scores = block.dot(g)
+        self._index, self._centre_scores, self._target, self._g = (
+            index, centre_scores, position, g)
+        return self._block_scores
 
     def _seed_features(self, seed) -> tuple[list[float], float]:
         """``(f_s, |f_s|^2 / 2)`` of a seed; the last one is kept (seeds often repeat)."""
@@ -250,7 +317,7 @@ class _Starts:
         seed_score = math.fsum(a * b for a, b in zip(fs, f, strict=False)) - half
         if float(scores[j]) > seed_score:
             scores[j] = -np.inf  # used: the restarts take the following ones
-            return self.q[j].copy()
+            return self._index.q[self._block_start + j].copy()
         return seed
 
     def forget(self) -> None:
@@ -259,12 +326,24 @@ class _Starts:
 
     def next(self, position, rotation):
         """The start of the next restart: the nearest stored configuration not used yet
-        for this target (one ``argmax`` over the scores of :meth:`first`, the used ones
-        masked; the nearest itself when the first attempt started from the seed)."""
-        scores = self._scores if self._target is position else self._score(position, rotation)
+        for this target in the nearest cluster not used up (the used ones masked; the
+        nearest itself when the first attempt started from the seed)."""
+        if self._target is not position:
+            self._score(position, rotation)
+        scores = self._block_scores
         j = int(scores.argmax())
+        while scores[j] == -np.inf:  # this cluster is used up: the next nearest one
+            index, centre_scores = self._index, self._centre_scores
+            c = int(centre_scores.argmax())
+            if centre_scores[c] == -np.inf:  # every stored start used: begin again
+                self._target = None
+                return self.next(position, rotation)
+            centre_scores[c] = -np.inf
+            self._block_start, block = index.block(c)
+            scores = self._block_scores = block.dot(self._g)
+            j = int(scores.argmax())
         scores[j] = -np.inf
-        return self.q[j].copy()
+        return self._index.q[self._block_start + j].copy()
 
 
 _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -341,8 +420,8 @@ class IKSolver:
         objective_iterations: Null-space steps of the objective phase.
         warm_start: Start from the stored configuration whose pose is nearest the target
             when it is nearer than the seed's, and restart from the next nearest ones before
-            random ones (a table of 6000 configurations per robot, made on first use, about
-            0.1 s). ``False``: the seed, then random restarts only. With
+            random ones (a table of 20000 configurations per robot, made on first use, about
+            0.4 s). ``False``: the seed, then random restarts only. With
             ``objective="seed"`` the first attempt always starts from the seed.
 
     Raises:
