@@ -6,7 +6,7 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
 
 - **Error**: position :math:`p_d - p(q)` [m] and, for a pose, the world-frame rotation
   vector :math:`\\log(R_d R(q)^T)` [rad] (written out on Python floats, see
-  :func:`_log3_floats`), against the world-aligned frame Jacobian (one
+  :func:`_rotation_vector`), against the world-aligned frame Jacobian (one
   ``pinocchio.computeFrameJacobian`` pass gives the Jacobian and the placement).
 - **Step**: :math:`\\Delta q = J^T (J J^T + \\lambda W^{-1})^{-1} e`, the minimizer of
   :math:`\\lVert J \\Delta q - e \\rVert_W^2 + \\lambda \\lVert \\Delta q \\rVert^2` with
@@ -43,6 +43,7 @@ A solver is not thread-safe: it writes the robot's Pinocchio data.
 from __future__ import annotations
 
 import math
+import operator
 import time
 import weakref
 from dataclasses import dataclass
@@ -55,7 +56,7 @@ from scipy.linalg.blas import dgemv as _dgemv
 from scipy.linalg.blas import dsyrk as _dsyrk
 from scipy.linalg.lapack import dposv as _dposv
 
-from ._fast import rotation_log_floats
+from ._fast import LOG3_FLOAT_MAX
 from .errors import DimensionError, InvalidParameter
 from .robot import Robot
 from .targets import Target
@@ -125,8 +126,8 @@ class _Chain:
     """What a solve needs of a robot, computed once per robot."""
 
     __slots__ = ("model", "data", "frame_id", "placement", "translation", "rotation",
-                 "lower", "upper", "lower_list", "upper_list", "bounded", "fully_bounded",
-                 "sample_low", "sample_span", "middle", "n", "_starts", "_work",
+                 "rotation_columns", "lower", "upper", "lower_list", "upper_list", "bounded",
+                 "fully_bounded", "sample_low", "sample_span", "middle", "n", "_starts", "_work",
                  "__weakref__")
 
     def __init__(self, robot: Robot):
@@ -135,6 +136,8 @@ class _Chain:
         self.placement = self.data.oMf[self.frame_id]  # live view, updated by each pass
         self.translation = self.placement.translation  # live views of its arrays too
         self.rotation = self.placement.rotation
+        # R column by column (Eigen's storage order), a live view too: no copy per read
+        self.rotation_columns = self.rotation.T.reshape(9)
         lower = np.array(model.lowerPositionLimit, dtype=float)
         upper = np.array(model.upperPositionLimit, dtype=float)
         free_low = ~(np.abs(lower) < UNBOUNDED)
@@ -314,7 +317,7 @@ class _Starts:
         if rotation is None:
             half = half_position
         # g_seed . (f, 1) = f_s . f - |f_s|^2 / 2
-        seed_score = math.fsum(a * b for a, b in zip(fs, f, strict=False)) - half
+        seed_score = sum(map(operator.mul, fs, f)) - half
         if float(scores[j]) > seed_score:
             scores[j] = -np.inf  # used: the restarts take the following ones
             return self._index.q[self._block_start + j].copy()
@@ -356,11 +359,33 @@ def _chain(robot: Robot) -> _Chain:
     return chain
 
 
-def _log3_floats(rd: list[float], R: np.ndarray) -> list[float]:
-    """The world rotation vector :math:`\\log(R_d R^T)` [rad] as three Python floats
-    (``rd``: :math:`R_d` row by row, ``R``: the current rotation, (3, 3)); the shared float
-    implementation of the private fast module."""
-    return rotation_log_floats(rd, R.ravel().tolist())[0]
+def _rotation_vector(rd: list[float], rc: list[float]) -> tuple[float, float, float]:
+    """The world rotation vector :math:`\\log(R_d R^T)` [rad] as three floats, from
+    :math:`R_d` row by row and :math:`R` column by column (the order of Pinocchio's storage,
+    read without a copy): the formula of :func:`projik._fast.rotation_log_floats`, written
+    out for that order (``pinocchio.log3`` near :math:`\\pi`)."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = rd
+    r00, r10, r20, r01, r11, r21, r02, r12, r22 = rc
+    e01 = a00 * r10 + a01 * r11 + a02 * r12
+    e10 = a10 * r00 + a11 * r01 + a12 * r02
+    e02 = a00 * r20 + a01 * r21 + a02 * r22
+    e20 = a20 * r00 + a21 * r01 + a22 * r02
+    e12 = a10 * r20 + a11 * r21 + a12 * r22
+    e21 = a20 * r10 + a21 * r11 + a22 * r12
+    trace = (a00 * r00 + a01 * r01 + a02 * r02 + a10 * r10 + a11 * r11 + a12 * r12
+             + a20 * r20 + a21 * r21 + a22 * r22)
+    sx, sy, sz = e21 - e12, e02 - e20, e10 - e01
+    sin2 = math.sqrt(sx * sx + sy * sy + sz * sz)  # 2 sin(theta)
+    angle = math.atan2(0.5 * sin2, 0.5 * (trace - 1.0))
+    if angle < 1e-6:  # theta / (2 sin theta) = 1/2 + theta^2 / 12 + O(theta^4)
+        k = 0.5 + angle * angle / 12.0
+    elif angle < LOG3_FLOAT_MAX:
+        k = angle / sin2
+    else:
+        E = np.array(rd).reshape(3, 3).dot(np.array(rc).reshape(3, 3))  # R_d (R^T)
+        wx, wy, wz = pin.log3(E).tolist()
+        return wx, wy, wz
+    return k * sx, k * sy, k * sz
 
 
 def _finite(a: np.ndarray) -> bool:
@@ -498,8 +523,11 @@ class IKSolver:
                                  f"expects ({chain.n},)")
         if not _finite(q0):
             raise InvalidParameter("seed must be finite")
-        q = np.array([lo if v < lo else (hi if v > hi else v) for v, lo, hi in
-                      zip(q0.tolist(), chain.lower_list, chain.upper_list, strict=True)])
+        q0_list = q0.tolist()
+        q = q0 if all(lo <= v <= hi for v, lo, hi in zip(q0_list, chain.lower_list,
+                                                          chain.upper_list, strict=True)) \
+            else np.array([lo if v < lo else (hi if v > hi else v) for v, lo, hi in
+                           zip(q0_list, chain.lower_list, chain.upper_list, strict=True)])
         starts = chain.starts() if self.warm_start else None
         if starts is not None:
             if isinstance(self.objective, str):  # "seed": the first attempt from the seed
@@ -576,10 +604,11 @@ class IKSolver:
         length = self._length if length is None else length
         window, ratio = self._window, self._ratio
         model, data, fid = c.model, c.data, c.frame_id
-        t_view, R_view = c.translation, c.rotation
+        t_view, rc_view = c.translation, c.rotation_columns
         lol, hil = c.lower_list, c.upper_list
         bounded = c.bounded
         cfj, dposv, perf = pin.computeFrameJacobian, _dposv, time.perf_counter
+        rotation_vector = _rotation_vector
         pose = rotation is not None
         px, py, pz = position.tolist()
         if pose:
@@ -598,8 +627,8 @@ class IKSolver:
             pe2 = ex * ex + ey * ey + ez * ez
             if not pose:
                 return [ex, ey, ez], pe2, 0.0, J[:3]
-            w = _log3_floats(rd, R_view)
-            return [ex, ey, ez] + w, pe2, w[0] * w[0] + w[1] * w[1] + w[2] * w[2], J
+            wx, wy, wz = rotation_vector(rd, rc_view.tolist())
+            return [ex, ey, ez, wx, wy, wz], pe2, wx * wx + wy * wy + wz * wz, J
 
         e, pe2, re2, J = error(cfj(model, data, q, fid, _LWA))
         E = 0.5 * (pe2 + w2 * re2)
