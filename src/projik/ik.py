@@ -159,15 +159,16 @@ class _Chain:
         self._work = {}
 
     def work(self, pose: bool, w2: float):
-        """``(A, diagonal view of A, damping)``: the arrays of one attempt's step, made once
-        per task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest)."""
+        """``(A, A.T, diagonal view of A, damping)``: the arrays of one attempt's step, made
+        once per task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest). ``A.T``
+        is ``A`` in Fortran order (``A`` is symmetric), which LAPACK overwrites in place."""
         key = (pose, w2)
         arrays = self._work.get(key)
         if arrays is None:
             m = 6 if pose else 3
             A = np.empty((m, m))
             damping = np.array((1.0, 1.0, 1.0, 1.0 / w2, 1.0 / w2, 1.0 / w2)) if pose else 1.0
-            arrays = self._work[key] = (A, A.ravel()[:: m + 1], damping)
+            arrays = self._work[key] = (A, A.T, A.ravel()[:: m + 1], damping)
         return arrays
 
     def starts(self) -> _Starts:
@@ -188,7 +189,7 @@ class _Index:
     centres and the nearest stored pose of its cluster one ``argmax`` over the cluster.
     """
 
-    __slots__ = ("q", "features", "centres", "offsets")
+    __slots__ = ("q", "features", "centres", "offsets", "blocks")
 
     def __init__(self, q: np.ndarray, f: np.ndarray, clusters: int, rng: np.random.Generator):
         size = len(f)
@@ -209,13 +210,16 @@ class _Index:
         order = np.argsort(label, kind="stable")
         self.q = q[order]
         self.features = _augment(f[order], "C")  # a cluster is a block of rows
-        self.centres = _augment(centres, "C")
+        self.centres = _augment(centres, "F")
         self.offsets = np.concatenate(([0], np.cumsum(count))).tolist()
+        # each cluster in column-major order of its own: the product with a vector runs
+        # about twice as fast on that shape
+        self.blocks = [np.asfortranarray(self.features[a:b])
+                       for a, b in zip(self.offsets, self.offsets[1:], strict=False)]
 
     def block(self, j: int) -> tuple[int, np.ndarray]:
         """(first row, the rows) of cluster ``j``."""
-        a, b = self.offsets[j], self.offsets[j + 1]
-        return a, self.features[a:b]
+        return self.offsets[j], self.blocks[j]
 
 
 def _nearest(f: np.ndarray, centres: np.ndarray) -> np.ndarray:
@@ -521,13 +525,12 @@ class IKSolver:
         if q0.shape != (chain.n,):
             raise DimensionError(f"seed has shape {q0.shape}, robot '{self.robot.name}' "
                                  f"expects ({chain.n},)")
-        if not _finite(q0):
-            raise InvalidParameter("seed must be finite")
         q0_list = q0.tolist()
-        q = q0 if all(lo <= v <= hi for v, lo, hi in zip(q0_list, chain.lower_list,
-                                                          chain.upper_list, strict=True)) \
-            else np.array([lo if v < lo else (hi if v > hi else v) for v, lo, hi in
-                           zip(q0_list, chain.lower_list, chain.upper_list, strict=True)])
+        if not all(map(math.isfinite, q0_list)):
+            raise InvalidParameter("seed must be finite")
+        clipped = [lo if v < lo else (hi if v > hi else v) for v, lo, hi in
+                   zip(q0_list, chain.lower_list, chain.upper_list, strict=True)]
+        q = q0 if clipped == q0_list else np.array(clipped)
         starts = chain.starts() if self.warm_start else None
         if starts is not None:
             if isinstance(self.objective, str):  # "seed": the first attempt from the seed
@@ -617,7 +620,7 @@ class IKSolver:
         # E = 1/2 (|e_p|^2 + w^2 |e_r|^2); the weight enters the step through the damping
         # only: (J^T W J + lambda I)^-1 J^T W e = J^T (J J^T + lambda W^-1)^-1 e
         w2 = self._w * self._w if pose else 1.0
-        A, diag, damping = c.work(pose, w2)
+        A, A_fortran, diag, damping = c.work(pose, w2)
         max_step2 = _MAX_STEP * _MAX_STEP
         capped = not c.fully_bounded
 
@@ -640,8 +643,10 @@ class IKSolver:
         while k < budget:
             k += 1
             J.dot(J.T, out=A)
-            diag += (mu * E + _LAMBDA0) * damping
-            _, y, info = dposv(A, e)
+            lam_damping = (mu * E + _LAMBDA0) * damping
+            diag += lam_damping
+            # in place on the Fortran view (no copy of A), arguments by position (cheaper)
+            _, y, info = dposv(A_fortran, e, 0, 1)
             if info != 0:  # not positive definite in floating point: damp more
                 mu *= _MU_UP
                 history.append(E)
@@ -659,6 +664,8 @@ class IKSolver:
                         out = [i for i, (v, lo, hi) in
                                enumerate(zip(qn_list, lol, hil, strict=True))
                                if v < lo or v > hi]
+                        J.dot(J.T, out=A)  # A again: the solve overwrote it
+                        diag += lam_damping
                         qn = self._limited_step(q, qn_list, out, J, e, A, max_step2)
                         break
             en, pe2n, re2n, Jn = error(cfj(model, data, qn, fid, _LWA))
