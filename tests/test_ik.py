@@ -355,19 +355,25 @@ def test_restarts_take_each_stored_start_once_nearest_first():
     assert not any(a <= r < b for r in rows[size:])  # then the next cluster
 
 
-def test_table_lookup_is_near_the_exact_nearest(panda):
+def test_table_lookup_is_near_the_exact_best(panda):
     """The clustered lookup against a pass over the whole table: over random targets, most
-    first starts are the nearest stored pose, and none is more than 2.5 times as far."""
+    first starts have the best score of the table (nearness plus the manipulability bonus),
+    and the others nearly as good (twice the score gap at most 0.15 m^2, where a random
+    stored pose is about 1 m^2 off; at most 3 times the smallest feature distance: the
+    bonus trades some nearness for manipulability)."""
     solver = IKSolver(panda, position_tolerance=1e-5, orientation_tolerance=1e-5)
     starts = solver._chain.starts()
-    stored = starts.pose_index.features[:, :12].astype(float)
+    table = starts.pose_index.features.astype(float)
     far_seed = solver._chain.lower + 1e-3
-    exact, worst = 0, 0.0
+    best, worst_gap, worst_ratio = 0, 0.0, 0.0
     for target in _random_poses(panda, 60, seed=4):
         p, R = target.translation.copy(), target.rotation.copy()
         got = starts.first(far_seed, p, R)
         row = int(np.flatnonzero((starts.q == got).all(1))[0])
-        d = np.linalg.norm(stored - np.concatenate((p, 0.3 * R.ravel())), axis=1)
-        exact += row == int(d.argmin())
-        worst = max(worst, d[row] / d.min())
-    assert exact >= 30 and worst <= 2.5
+        f = np.concatenate((p, 0.3 * R.ravel()))
+        scores = table @ np.append(f, 1.0)  # (|f|^2 - |f - f_i|^2) / 2 + bonus_i
+        best += row == int(scores.argmax())
+        worst_gap = max(worst_gap, 2 * (scores.max() - scores[row]))
+        d = np.linalg.norm(table[:, :12] - f, axis=1)
+        worst_ratio = max(worst_ratio, d[row] / d.min())
+    assert best >= 30 and worst_gap <= 0.15 and worst_ratio <= 3.0
