@@ -635,7 +635,7 @@ class IKSolver:
         lol, hil = c.lower_list, c.upper_list
         bounded = c.bounded
         cfj, dposv, perf = pin.computeFrameJacobian, _dposv, time.perf_counter
-        rotation_vector = _rotation_vector
+        rotation_vector, sub, lwa, lambda0 = _rotation_vector, operator.sub, _LWA, _LAMBDA0
         pose = rotation is not None
         px, py, pz = position.tolist()
         if pose:
@@ -648,7 +648,7 @@ class IKSolver:
         max_step2 = _MAX_STEP * _MAX_STEP
         capped = not c.fully_bounded
 
-        def error(J):
+        def error(J):  # (e, |e_p|^2, |e_r|^2, J of the task) at the placement of J's pass
             x, y, z = t_view.tolist()
             ex, ey, ez = px - x, py - y, pz - z
             pe2 = ex * ex + ey * ey + ez * ez
@@ -667,7 +667,7 @@ class IKSolver:
         while k < budget:
             k += 1
             J.dot(J.T, out=A)
-            lam_damping = (mu * E + _LAMBDA0) * damping
+            lam_damping = (mu * E + lambda0) * damping
             diag += lam_damping
             # in place on the Fortran view (no copy of A), arguments by position (cheaper)
             _, y, info = dposv(A_fortran, e, 0, 1)
@@ -683,17 +683,26 @@ class IKSolver:
             qn = q + dq
             if bounded:
                 qn_list = qn.tolist()
-                for v, lo, hi in zip(qn_list, lol, hil, strict=True):  # cheap test first
-                    if v < lo or v > hi:
-                        out = [i for i, (v, lo, hi) in
-                               enumerate(zip(qn_list, lol, hil, strict=True))
-                               if v < lo or v > hi]
-                        J.dot(J.T, out=A)  # A again: the solve overwrote it
-                        diag += lam_damping
-                        qn = self._limited_step(q, qn_list, out, J, e, A, max_step2)
-                        break
-            en, pe2n, re2n, Jn = error(cfj(model, data, qn, fid, _LWA))
-            En = 0.5 * (pe2n + w2 * re2n)
+                # any joint out of its limits (two passes in C, cheaper than a loop)
+                if min(map(sub, qn_list, lol)) < 0.0 or max(map(sub, qn_list, hil)) > 0.0:
+                    out = [i for i, (v, lo, hi) in enumerate(zip(qn_list, lol, hil,
+                                                                 strict=True))
+                           if v < lo or v > hi]
+                    J.dot(J.T, out=A)  # A again: the solve overwrote it
+                    diag += lam_damping
+                    qn = self._limited_step(q, qn_list, out, J, e, A, max_step2)
+            # error(cfj(...)) written out: the hot path saves a call
+            Jn = cfj(model, data, qn, fid, lwa)
+            x, y, z = t_view.tolist()
+            ex, ey, ez = px - x, py - y, pz - z
+            pe2n = ex * ex + ey * ey + ez * ez
+            if pose:
+                wx, wy, wz = rotation_vector(rd, rc_view.tolist())
+                re2n = wx * wx + wy * wy + wz * wz
+                en = [ex, ey, ez, wx, wy, wz]
+                En = 0.5 * (pe2n + w2 * re2n)
+            else:
+                re2n, en, Jn, En = 0.0, [ex, ey, ez], Jn[:3], 0.5 * pe2n
             if pe2n <= tp2 and re2n <= tr2:
                 return True, qn, En, pe2n, re2n, k
             if En < E:
