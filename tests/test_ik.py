@@ -358,14 +358,14 @@ def test_restarts_take_each_stored_start_once_nearest_first():
 def test_table_lookup_is_near_the_exact_best(panda):
     """The clustered lookup against a pass over the whole table: over random targets, most
     first starts have the best score of the table (nearness plus the manipulability bonus),
-    and the others nearly as good (twice the score gap at most 0.15 m^2, where a random
-    stored pose is about 1 m^2 off; at most 3 times the smallest feature distance: the
-    bonus trades some nearness for manipulability)."""
+    and the others nearly as good: twice the score gap at most 0.15 m^2, and a squared
+    feature distance at most 0.2 m^2 above the smallest one (the bonus trades up to
+    0.1 m^2 of it for manipulability), where a random stored pose is about 1 m^2 off."""
     solver = IKSolver(panda, position_tolerance=1e-5, orientation_tolerance=1e-5)
     starts = solver._chain.starts()
     table = starts.pose_index.features.astype(float)
     far_seed = solver._chain.lower + 1e-3
-    best, worst_gap, worst_ratio = 0, 0.0, 0.0
+    best, worst_gap, worst_excess = 0, 0.0, 0.0
     for target in _random_poses(panda, 60, seed=4):
         p, R = target.translation.copy(), target.rotation.copy()
         got = starts.first(far_seed, p, R)
@@ -374,6 +374,6 @@ def test_table_lookup_is_near_the_exact_best(panda):
         scores = table @ np.append(f, 1.0)  # (|f|^2 - |f - f_i|^2) / 2 + bonus_i
         best += row == int(scores.argmax())
         worst_gap = max(worst_gap, 2 * (scores.max() - scores[row]))
-        d = np.linalg.norm(table[:, :12] - f, axis=1)
-        worst_ratio = max(worst_ratio, d[row] / d.min())
-    assert best >= 30 and worst_gap <= 0.15 and worst_ratio <= 3.0
+        d2 = ((table[:, :12] - f) ** 2).sum(1)
+        worst_excess = max(worst_excess, d2[row] - d2.min())
+    assert best >= 30 and worst_gap <= 0.15 and worst_excess <= 0.2

@@ -20,7 +20,7 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
   limits and solves again for the others (an active set), so a returned ``q`` is always
   inside the limits. Joints whose limits are infinite (or beyond :data:`UNBOUNDED`) are
   unbounded.
-- **Starts and restarts**: each solver keeps a table of 20000 configurations drawn within
+- **Starts and restarts**: each solver keeps a table of 40000 configurations drawn within
   the limits and their poses, grouped into clusters of nearby poses (k-means) so that the
   nearest stored poses to a target are found in two small products (see :class:`_Index`).
   For a pose target the nearness gets a bonus of up to 0.05 m^2 for the more manipulable
@@ -87,10 +87,10 @@ _WINDOW = 1            # E must fall over this many iterations, or restart
 _RATIO = 0.6           # ... at least to this fraction
 _ATTEMPT_ITERATIONS = 40  # iterations of one attempt before a restart
 _ROTATION_WEIGHT = 0.3  # w [m/rad] of the rotation error in E (see _attempt)
-_TABLE_SIZE = 20000    # stored configurations and poses to start from (see _Starts)
+_TABLE_SIZE = 40000    # stored configurations and poses to start from (see _Starts)
 _TABLE_MANIPULABILITY = 0.05  # [m^2] bonus of the most manipulable stored start (_start_bias)
 _TABLE_KMEANS_ROUNDS = 8  # rounds of k-means that group them (see _Index)
-_TABLE_CLUSTER_SIZE = 400  # ... into clusters of about this many
+_TABLE_CLUSTER_SIZE = 800  # ... into clusters of about this many
 _TABLE_SEED = 20261215  # random seed of that table
 _TABLE_ROTATION_WEIGHT = 0.3  # [m/rad] in the nearness of two poses
 _TABLE_RESTARTS = 30   # restarts from the table before random ones
@@ -233,8 +233,9 @@ def _start_bias(jac: np.ndarray) -> np.ndarray:
     times the rank of its manipulability :math:`\\sqrt{\\det J J^T}` (eq. 10; ``jac``
     the pose Jacobians, (k, 6, n)) among the stored ones, from 0 to 1. Among stored poses
     about as near the target, an attempt from a more manipulable one fails less often
-    (measured: 71 % against 63 % of first attempts on the UR5, 82 % against 70 % on the
-    Panda)."""
+    (measured on 300 random poses: an attempt from the most manipulable of the 8 nearest
+    stored poses succeeded on 71 % of them against 63 % from the nearest on the UR5, 82 %
+    against 70 % on the Panda)."""
     det = np.linalg.det(np.einsum("kij,klj->kil", jac, jac))
     rank = np.empty(len(det))
     rank[np.argsort(det, kind="stable")] = np.arange(len(det))
@@ -242,8 +243,11 @@ def _start_bias(jac: np.ndarray) -> np.ndarray:
 
 
 def _nearest(f: np.ndarray, centres: np.ndarray) -> np.ndarray:
-    """Index of the nearest centre of each row of ``f``."""
-    return (f.dot(centres.T) - 0.5 * (centres * centres).sum(1)).argmax(1)
+    """Index of the nearest centre of each row of ``f`` (in float32: a grouping only)."""
+    c = centres.astype(np.float32)
+    scores = f.astype(np.float32).dot(c.T)
+    scores -= 0.5 * (c * c).sum(1)
+    return scores.argmax(1)
 
 
 def _augment(f: np.ndarray, order: str) -> np.ndarray:
@@ -473,8 +477,8 @@ class IKSolver:
         objective_iterations: Null-space steps of the objective phase.
         warm_start: Start from the stored configuration whose pose is nearest the target
             when it is nearer than the seed's, and restart from the next nearest ones before
-            random ones (a table of 20000 configurations per robot, made on first use, about
-            0.4 s). ``False``: the seed, then random restarts only. With
+            random ones (a table of 40000 configurations per robot, made on first use, about
+            0.7 s). ``False``: the seed, then random restarts only. With
             ``objective="seed"`` the first attempt always starts from the seed.
 
     Raises:
