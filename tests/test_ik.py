@@ -19,7 +19,7 @@ import yourdfpy
 
 from projik.batch import load_ur5, make_robot, solve_many
 from projik.errors import DimensionError, InvalidParameter, UnknownRobot
-from projik.ik import IKSolver, solve_ik
+from projik.ik import _TABLE_ROTATION_WEIGHT, IKSolver, solve_ik
 from projik.robot import Robot
 from projik.targets import Target
 
@@ -339,7 +339,8 @@ def test_restarts_take_each_stored_start_once_nearest_first():
     far_seed = solver._chain.lower + 1e-3  # a seed far from the goal: the table wins
     first = starts.first(far_seed, p, R)
     assert not np.array_equal(first, far_seed)
-    features = np.concatenate((p, 0.3 * R.ravel(), (1.0,))).astype(np.float32)
+    w = _TABLE_ROTATION_WEIGHT
+    features = np.concatenate((p, w * R.ravel(), (1.0,))).astype(np.float32)
     cluster = int(index.centres.dot(features).argmax())
     a, b = index.offsets[cluster], index.offsets[cluster + 1]
     size = b - a
@@ -370,7 +371,7 @@ def test_table_lookup_is_near_the_exact_best(panda):
         p, R = target.translation.copy(), target.rotation.copy()
         got = starts.first(far_seed, p, R)
         row = int(np.flatnonzero((starts.q == got).all(1))[0])
-        f = np.concatenate((p, 0.3 * R.ravel()))
+        f = np.concatenate((p, _TABLE_ROTATION_WEIGHT * R.ravel()))
         scores = table @ np.append(f, 1.0)  # (|f|^2 - |f - f_i|^2) / 2 + bonus_i
         best += row == int(scores.argmax())
         worst_gap = max(worst_gap, 2 * (scores.max() - scores[row]))
