@@ -29,7 +29,7 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
   seed (``warm_start=True``, the default). An attempt that stops making progress (from
   its third iteration on, an iteration that leaves its error :math:`E` above 0.6 times the
   previous one, or after 40 iterations) gives way to the next: from the following best
-  stored configurations (30 of them), then from configurations drawn uniformly within
+  stored configurations (100 of them), then from configurations drawn uniformly within
   the limits (``[-pi, pi]`` for an unbounded joint) from ``random_state``, until the time
   or iteration budget is spent.
   A solve is therefore deterministic for a given random state (bit for bit when no timeout
@@ -93,7 +93,7 @@ _TABLE_KMEANS_ROUNDS = 8  # rounds of k-means that group them (see _Index)
 _TABLE_CLUSTER_SIZE = 800  # ... into clusters of about this many
 _TABLE_SEED = 20261215  # random seed of that table
 _TABLE_ROTATION_WEIGHT = 0.2  # [m/rad] in the nearness of two poses
-_TABLE_RESTARTS = 30   # restarts from the table before random ones
+_TABLE_RESTARTS = 100  # restarts from the table before random ones
 _OBJECTIVE_STEP = 0.2     # largest joint step of one null-space step [rad]
 _OBJECTIVE_ITERATIONS = 20  # null-space steps after the first solution
 
