@@ -54,6 +54,7 @@ import numpy as np
 import pinocchio as pin
 
 # LAPACK's Cholesky solve: several times cheaper per call than numpy.linalg.solve
+from scipy.linalg.blas import daxpy as _daxpy
 from scipy.linalg.blas import dgemv as _dgemv
 from scipy.linalg.blas import dsyrk as _dsyrk
 from scipy.linalg.lapack import dposv as _dposv
@@ -162,16 +163,19 @@ class _Chain:
         self._work = {}
 
     def work(self, pose: bool, w2: float):
-        """``(A, A.T, diagonal view of A, damping)``: the arrays of one attempt's step, made
-        once per task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest). ``A.T``
-        is ``A`` in Fortran order (``A`` is symmetric), which LAPACK overwrites in place."""
+        """``(A, A.T, A flat, damping)``: the arrays of one attempt's step, made once per
+        task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest). ``A.T`` is ``A``
+        in Fortran order, which BLAS and LAPACK write in place (``A`` is symmetric; they
+        write its upper triangle only, so ``A`` itself is only whole when it is rebuilt
+        with ``numpy.dot``); ``A flat`` addresses its diagonal with a stride ``m + 1``;
+        ``damping`` is the diagonal of :math:`W^{-1}`."""
         key = (pose, w2)
         arrays = self._work.get(key)
         if arrays is None:
             m = 6 if pose else 3
             A = np.empty((m, m))
-            damping = np.array((1.0, 1.0, 1.0, 1.0 / w2, 1.0 / w2, 1.0 / w2)) if pose else 1.0
-            arrays = self._work[key] = (A, A.T, A.ravel()[:: m + 1], damping)
+            damping = np.array((1.0, 1.0, 1.0, 1.0 / w2, 1.0 / w2, 1.0 / w2)[:m])
+            arrays = self._work[key] = (A, A.T, A.ravel(), damping)
         return arrays
 
     def starts(self) -> _Starts:
@@ -625,10 +629,12 @@ class IKSolver:
         Returns ``(converged, q, E, |e_p|^2, |e_r|^2, iterations)``, where ``q`` is the
         attempt's best configuration (every taken step lowers E). This is the hot path of
         every solve. Per iteration it makes one Pinocchio pass (the world-aligned frame
-        Jacobian, which also updates the placement read through live views), one product
-        :math:`J J^T`, one Cholesky solve and one product :math:`y^T J`; the error, the
-        rotation vector, the acceptance test and the limit check are Python float
-        arithmetic, cheaper than numpy calls on arrays this small.
+        Jacobian, which also updates the placement read through live views), and four
+        BLAS/LAPACK calls in place on preallocated arrays: :math:`J J^T` (``dsyrk``), the
+        damping on its diagonal (``daxpy``), the Cholesky solve (``dposv``) and
+        :math:`q + J^T y` (``dgemv``); the error, the rotation vector, the acceptance test
+        and the limit check are Python float arithmetic, cheaper than numpy calls on arrays
+        this small.
         """
         c = self._chain
         patience = self._patience if patience is None else patience
@@ -648,7 +654,9 @@ class IKSolver:
         # E = 1/2 (|e_p|^2 + w^2 |e_r|^2); the weight enters the step through the damping
         # only: (J^T W J + lambda I)^-1 J^T W e = J^T (J J^T + lambda W^-1)^-1 e
         w2 = self._w * self._w if pose else 1.0
-        A, A_fortran, diag, damping = c.work(pose, w2)
+        A, A_fortran, A_flat, damping = c.work(pose, w2)
+        m = len(damping)
+        dsyrk, daxpy, dgemv = _dsyrk, _daxpy, _dgemv
         max_step2 = _MAX_STEP * _MAX_STEP
         capped = not c.fully_bounded
 
@@ -668,23 +676,28 @@ class IKSolver:
         mu = _MU0
         history = [E]
         k = 0
+        JT = J.T  # Fortran order: BLAS reads it without a copy
         while k < budget:
             k += 1
-            J.dot(J.T, out=A)
-            lam_damping = (mu * E + lambda0) * damping
-            diag += lam_damping
-            # in place on the Fortran view (no copy of A), arguments by position (cheaper)
+            # A = J J^T + lambda W^-1, its upper triangle in place, then the Cholesky solve
+            # in place: BLAS and LAPACK with positional arguments and no copies cost a
+            # fraction of numpy's dot and ufuncs at this size
+            dsyrk(1.0, JT, 0.0, A_fortran, 1, 0, 1)
+            lam = mu * E + lambda0
+            daxpy(damping, A_flat, m, lam, 0, 1, 0, m + 1)
             _, y, info = dposv(A_fortran, e, 0, 1)
             if info != 0:  # not positive definite in floating point: damp more
                 mu *= _MU_UP
                 history.append(E)
                 continue
-            dq = y.dot(J)
             if capped:  # with unbounded joints; the limits bound the others' steps
+                dq = y.dot(J)
                 s = dq.dot(dq)
                 if s > max_step2:
                     dq *= math.sqrt(max_step2 / s)
-            qn = q + dq
+                qn = q + dq
+            else:
+                qn = dgemv(1.0, JT, y, 1.0, q)  # q + J^T y, a new array
             if bounded:
                 qn_list = qn.tolist()
                 # any joint out of its limits (two passes in C, cheaper than a loop)
@@ -692,8 +705,8 @@ class IKSolver:
                     out = [i for i, (v, lo, hi) in enumerate(zip(qn_list, lol, hil,
                                                                  strict=True))
                            if v < lo or v > hi]
-                    J.dot(J.T, out=A)  # A again: the solve overwrote it
-                    diag += lam_damping
+                    J.dot(JT, out=A)  # A whole again: the solve overwrote it
+                    daxpy(damping, A_flat, m, lam, 0, 1, 0, m + 1)
                     qn = self._limited_step(q, qn_list, out, J, e, A, max_step2)
             # error(cfj(...)) written out: the hot path saves a call
             Jn = cfj(model, data, qn, fid, lwa)
@@ -710,7 +723,7 @@ class IKSolver:
             if pe2n <= tp2 and re2n <= tr2:
                 return True, qn, En, pe2n, re2n, k
             if En < E:
-                q, J, e, E, pe2, re2 = qn, Jn, en, En, pe2n, re2n
+                q, J, JT, e, E, pe2, re2 = qn, Jn, Jn.T, en, En, pe2n, re2n
                 mu *= _MU_DOWN
             else:
                 mu *= _MU_UP
