@@ -166,8 +166,8 @@ class _Chain:
         """``(A, A.T, A flat, damping)``: the arrays of one attempt's step, made once per
         task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest). ``A.T`` is ``A``
         in Fortran order, which BLAS and LAPACK write in place (``A`` is symmetric; they
-        write its upper triangle only, so ``A`` itself is only whole when it is rebuilt
-        with ``numpy.dot``); ``A flat`` addresses its diagonal with a stride ``m + 1``;
+        write and read its upper triangle only); ``A flat`` addresses its diagonal with a
+        stride ``m + 1``;
         ``damping`` is the diagonal of :math:`W^{-1}`."""
         key = (pose, w2)
         arrays = self._work.get(key)
@@ -654,7 +654,8 @@ class IKSolver:
         # E = 1/2 (|e_p|^2 + w^2 |e_r|^2); the weight enters the step through the damping
         # only: (J^T W J + lambda I)^-1 J^T W e = J^T (J J^T + lambda W^-1)^-1 e
         w2 = self._w * self._w if pose else 1.0
-        A, A_fortran, A_flat, damping = c.work(pose, w2)
+        work = c.work(pose, w2)
+        _, A_fortran, A_flat, damping = work
         m = len(damping)
         dsyrk, daxpy, dgemv = _dsyrk, _daxpy, _dgemv
         max_step2 = _MAX_STEP * _MAX_STEP
@@ -705,9 +706,7 @@ class IKSolver:
                     out = [i for i, (v, lo, hi) in enumerate(zip(qn_list, lol, hil,
                                                                  strict=True))
                            if v < lo or v > hi]
-                    J.dot(JT, out=A)  # A whole again: the solve overwrote it
-                    daxpy(damping, A_flat, m, lam, 0, 1, 0, m + 1)
-                    qn = self._limited_step(q, qn_list, out, J, e, A, max_step2)
+                    qn = self._limited_step(q, qn_list, out, J, JT, e, lam, work, max_step2)
             # error(cfj(...)) written out: the hot path saves a call
             Jn = cfj(model, data, qn, fid, lwa)
             x, y, z = t_view.tolist()
@@ -733,31 +732,40 @@ class IKSolver:
                 break
         return False, q, E, pe2, re2, k
 
-    def _limited_step(self, q, qn_list, out, J, e, A, max_step2):
+    def _limited_step(self, q, qn_list, out, J, JT, e, lam, work, max_step2):
         """The step when the joints ``out`` of ``qn_list`` leave the limits: those joints
         stop on their limits and the others solve for the rest of the error, with the same
-        damping (one active-set pass, ``A = J J^T + lambda W^-1`` updated by the removed
-        columns); the result is clipped into the limits. The bookkeeping of these few joints
-        is done on Python floats, cheaper than numpy calls here."""
+        damping ``lam`` (one active-set pass: :math:`(J_f J_f^T + \\lambda W^{-1}) y =
+        e - J d`, ``J_f`` the Jacobian with the stopped joints' columns zeroed, ``d`` their
+        steps onto the limits, and the free joints' step :math:`J_f^T y`); the result is
+        clipped into the limits. BLAS and LAPACK in place on the attempt's ``work``
+        arrays, the bookkeeping of these few joints on Python floats."""
         c = self._chain
         lol, hil = c.lower_list, c.upper_list
         ql = q.tolist()
         fixed = [lol[i] if qn_list[i] < lol[i] else hil[i] for i in out]
-        J_out = J[:, out[0]:out[0] + 1] if len(out) == 1 else J[:, out]  # a view for one
-        # BLAS: the upper triangle of A - J_out J_out^T (all dposv reads), e - J_out dq_out
-        _, y, info = _dposv(_dsyrk(-1.0, J_out, 1.0, A),
-                            _dgemv(-1.0, J_out, [v - ql[i] for v, i in
-                                                 zip(fixed, out, strict=True)], 1.0, e))
+        d = [0.0] * c.n
+        for i, v in zip(out, fixed, strict=True):
+            d[i] = v - ql[i]
+        _, A_fortran, A_flat, damping = work
+        m = len(damping)
+        J_free = J.copy()
+        J_free[:, out] = 0.0
+        JfT = J_free.T
+        _dsyrk(1.0, JfT, 0.0, A_fortran, 1, 0, 1)
+        _daxpy(damping, A_flat, m, lam, 0, 1, 0, m + 1)
+        rhs = _dgemv(-1.0, JT, d, 1.0, e, 0, 1, 0, 1, 1)  # e - J d
+        _, y, info = _dposv(A_fortran, rhs, 0, 1)
         if info == 0:
-            dql = y.dot(J).tolist()
-            for i in out:
-                dql[i] = 0.0
-            if not c.fully_bounded:
+            if c.fully_bounded:
+                new = _dgemv(1.0, JfT, y, 1.0, q).tolist()  # q + J_f^T y
+            else:
+                dql = _dgemv(1.0, JfT, y).tolist()
                 s = sum(x * x for x in dql)
                 if s > max_step2:
                     f = math.sqrt(max_step2 / s)
                     dql = [x * f for x in dql]
-            new = [a + b for a, b in zip(ql, dql, strict=True)]
+                new = [a + b for a, b in zip(ql, dql, strict=True)]
         else:
             new = list(qn_list)
         for i, v in zip(out, fixed, strict=True):
