@@ -358,10 +358,11 @@ def test_restarts_take_each_stored_start_once_nearest_first():
 
 def test_table_lookup_is_near_the_exact_best(panda):
     """The clustered lookup against a pass over the whole table: over random targets, most
-    first starts have the best score of the table (nearness plus the manipulability bonus),
-    and the others nearly as good: twice the score gap at most 0.15 m^2, and a squared
-    feature distance at most 0.2 m^2 above the smallest one (the bonus trades up to
-    0.1 m^2 of it for manipulability), where a random stored pose is about 1 m^2 off."""
+    first starts have the best score of the table (nearness plus the bonus for
+    manipulability and distance to the limits), and the others nearly as good: twice the
+    score gap at most 0.15 m^2, and a squared feature distance at most 0.3 m^2 above the
+    smallest one (the bonus trades up to 0.14 m^2 of it), where a random stored pose is
+    about 1 m^2 off."""
     solver = IKSolver(panda, position_tolerance=1e-5, orientation_tolerance=1e-5)
     starts = solver._chain.starts()
     table = starts.pose_index.features.astype(float)
@@ -377,4 +378,4 @@ def test_table_lookup_is_near_the_exact_best(panda):
         worst_gap = max(worst_gap, 2 * (scores.max() - scores[row]))
         d2 = ((table[:, :12] - f) ** 2).sum(1)
         worst_excess = max(worst_excess, d2[row] - d2.min())
-    assert best >= 30 and worst_gap <= 0.15 and worst_excess <= 0.2
+    assert best >= 30 and worst_gap <= 0.15 and worst_excess <= 0.3

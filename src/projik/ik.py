@@ -24,7 +24,8 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
   the limits and their poses, grouped into clusters of nearby poses (k-means) so that the
   nearest stored poses to a target are found in two small products (see :class:`_Index`).
   For a pose target the nearness gets a bonus of up to 0.05 m^2 for the more manipulable
-  stored configurations (their attempts fail less often). The first attempt starts from
+  stored configurations and up to 0.02 m^2 for those farther inside the joint ranges
+  (their attempts fail less often, and stop fewer joints on a limit). The first attempt starts from
   the seed, or from the best stored configuration when it is nearer the target than the
   seed (``warm_start=True``, the default). An attempt that stops making progress (from
   its third iteration on, an iteration that leaves its error :math:`E` above 0.6 times the
@@ -90,6 +91,7 @@ _ATTEMPT_ITERATIONS = 40  # iterations of one attempt before a restart
 _ROTATION_WEIGHT = 0.3  # w [m/rad] of the rotation error in E (see _attempt)
 _TABLE_SIZE = 40000    # stored configurations and poses to start from (see _Starts)
 _TABLE_MANIPULABILITY = 0.05  # [m^2] bonus of the most manipulable stored start (_start_bias)
+_TABLE_MARGIN = 0.02  # [m^2] bonus of the stored start farthest inside the ranges
 _TABLE_KMEANS_ROUNDS = 8  # rounds of k-means that group them (see _Index)
 _TABLE_CLUSTER_SIZE = 800  # ... into clusters of about this many
 _TABLE_SEED = 20261215  # random seed of that table
@@ -232,18 +234,31 @@ class _Index:
         return self.offsets[j], self.blocks[j]
 
 
-def _start_bias(jac: np.ndarray) -> np.ndarray:
+def _start_bias(jac: np.ndarray, q: np.ndarray, chain: _Chain) -> np.ndarray:
     """What a stored configuration adds to its score [m^2]: :data:`_TABLE_MANIPULABILITY`
     times the rank of its manipulability :math:`\\sqrt{\\det J J^T}` (eq. 10; ``jac``
-    the pose Jacobians, (k, 6, n)) among the stored ones, from 0 to 1. Among stored poses
-    about as near the target, an attempt from a more manipulable one fails less often
-    (measured on 300 random poses: an attempt from the most manipulable of the 8 nearest
-    stored poses succeeded on 71 % of them against 63 % from the nearest on the UR5, 82 %
-    against 70 % on the Panda)."""
+    the pose Jacobians, (k, 6, n)) among the stored ones, from 0 to 1, plus
+    :data:`_TABLE_MARGIN` times the rank of its smallest distance to a joint limit
+    relative to the range (unbounded joints do not count). Among stored poses about as
+    near the target, an attempt from a more manipulable one fails less often (measured on
+    300 random poses: an attempt from the most manipulable of the 8 nearest stored poses
+    succeeded on 71 % of them against 63 % from the nearest on the UR5, 82 % against 70 %
+    on the Panda), and one from farther inside the ranges stops fewer joints on a limit.
+    """
     det = np.linalg.det(np.einsum("kij,klj->kil", jac, jac))
-    rank = np.empty(len(det))
-    rank[np.argsort(det, kind="stable")] = np.arange(len(det))
-    return _TABLE_MANIPULABILITY * rank / max(1, len(det) - 1)
+    span = chain.upper - chain.lower
+    bounded = np.isfinite(span)
+    relative = np.minimum(q - chain.lower, chain.upper - q) / np.where(bounded, span, 1.0)
+    margin = np.where(bounded, relative, 0.5).min(1)
+    scale = 1.0 / max(1, len(det) - 1)
+    return (_TABLE_MANIPULABILITY * _ranks(det) + _TABLE_MARGIN * _ranks(margin)) * scale
+
+
+def _ranks(x: np.ndarray) -> np.ndarray:
+    """The rank of each entry of ``x`` (0 for the smallest)."""
+    rank = np.empty(len(x))
+    rank[np.argsort(x, kind="stable")] = np.arange(len(x))
+    return rank
 
 
 def _nearest(f: np.ndarray, centres: np.ndarray) -> np.ndarray:
@@ -290,7 +305,7 @@ class _Starts:
             f[i, :3] = self.placement.translation
             f[i, 3:] = _TABLE_ROTATION_WEIGHT * self.placement.rotation.ravel()
         clusters = max(1, round(size / _TABLE_CLUSTER_SIZE))
-        self.pose_index = _Index(q, f, clusters, rng, _start_bias(jac))
+        self.pose_index = _Index(q, f, clusters, rng, _start_bias(jac, q, chain))
         self.position_index = _Index(q, f[:, :3], clusters, rng)
         self._target = None  # the target whose scores are held
         self._index = self._centre_scores = self._block_scores = None
