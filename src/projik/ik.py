@@ -25,16 +25,15 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
   nearest stored poses to a target are found in two small products (see :class:`_Index`).
   For a pose target the nearness gets a bonus of up to 0.05 m^2 for the more manipulable
   stored configurations and up to 0.02 m^2 for those farther inside the joint ranges
-  (their attempts fail less often, and stop fewer joints on a limit). The first attempt starts from
-  the seed, or from the best stored configuration when it is nearer the target than the
-  seed (``warm_start=True``, the default). An attempt that stops making progress (from
-  its third iteration on, an iteration that leaves its error :math:`E` above 0.6 times the
-  previous one, or after 40 iterations) gives way to the next: from the following best
-  stored configurations (100 of them), then from configurations drawn uniformly within
-  the limits (``[-pi, pi]`` for an unbounded joint) from ``random_state``, until the time
-  or iteration budget is spent.
-  A solve is therefore deterministic for a given random state (bit for bit when no timeout
-  cuts it short).
+  (their attempts fail less often, and stop fewer joints on a limit). The first attempt
+  starts from the seed, or from the best stored configuration when it is nearer the
+  target than the seed (``warm_start=True``, the default). An attempt that stops making
+  progress (from its third iteration on, an iteration that leaves its error :math:`E`
+  above 0.6 times the previous one, or after 40 iterations) gives way to the next: from
+  the following best stored configurations (100 of them), then from configurations drawn
+  uniformly within the limits (``[-pi, pi]`` for an unbounded joint) from
+  ``random_state``, until the time or iteration budget is spent. A solve is therefore
+  deterministic for a given random state (bit for bit when no timeout cuts it short).
 - **Null-space objective** (optional, redundant arms): once a solution is found, steps of
   :math:`(I - J^+ J) z` along the gradient of an objective (eq. 9-12, or "stay close to the
   seed"), each projected back onto :math:`f(q) = x` by the same Newton iteration, improve it
@@ -169,8 +168,7 @@ class _Chain:
         task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest). ``A.T`` is ``A``
         in Fortran order, which BLAS and LAPACK write in place (``A`` is symmetric; they
         write and read its upper triangle only); ``A flat`` addresses its diagonal with a
-        stride ``m + 1``;
-        ``damping`` is the diagonal of :math:`W^{-1}`."""
+        stride ``m + 1``; ``damping`` is the diagonal of :math:`W^{-1}`."""
         key = (pose, w2)
         arrays = self._work.get(key)
         if arrays is None:
