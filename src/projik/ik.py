@@ -658,7 +658,8 @@ class IKSolver:
         lol, hil = c.lower_list, c.upper_list
         bounded = c.bounded
         cfj, dposv, perf = pin.computeFrameJacobian, _dposv, time.perf_counter
-        rotation_vector, sub, lwa, lambda0 = _rotation_vector, operator.sub, _LWA, _LAMBDA0
+        rotation_vector, lwa, lambda0 = _rotation_vector, _LWA, _LAMBDA0
+        lt, gt = operator.lt, operator.gt
         pose = rotation is not None
         px, py, pz = position.tolist()
         if pose:
@@ -714,8 +715,8 @@ class IKSolver:
                 qn = dgemv(1.0, JT, y, 1.0, q)  # q + J^T y, a new array
             if bounded:
                 qn_list = qn.tolist()
-                # any joint out of its limits (two passes in C, cheaper than a loop)
-                if min(map(sub, qn_list, lol)) < 0.0 or max(map(sub, qn_list, hil)) > 0.0:
+                # any joint out of its limits (comparisons in C, no float made)
+                if any(map(lt, qn_list, lol)) or any(map(gt, qn_list, hil)):
                     out = [i for i, (v, lo, hi) in enumerate(zip(qn_list, lol, hil,
                                                                  strict=True))
                            if v < lo or v > hi]
