@@ -764,7 +764,8 @@ class IKSolver:
         _, A_fortran, A_flat, damping = work
         m = len(damping)
         J_free = J.copy()
-        J_free[:, out] = 0.0
+        for i in out:  # basic indexing: several times cheaper than J_free[:, out]
+            J_free[:, i] = 0.0
         JfT = J_free.T
         _dsyrk(1.0, JfT, 0.0, A_fortran, 1, 0, 1)
         _daxpy(damping, A_flat, m, lam, 0, 1, 0, m + 1)
