@@ -535,6 +535,7 @@ class IKSolver:
                                    "projik objective (projik.objectives)")
         self.objective = objective
         self.warm_start = bool(warm_start)
+        self._last_seed = (None, None)  # (seed as floats, its clipped copy)
         self._chain = _chain(robot)
         if self.warm_start:
             self._chain.starts()  # made here, once per robot, so no solve's time includes it
@@ -571,11 +572,15 @@ class IKSolver:
             raise DimensionError(f"seed has shape {q0.shape}, robot '{self.robot.name}' "
                                  f"expects ({chain.n},)")
         q0_list = q0.tolist()
-        if not all(map(math.isfinite, q0_list)):
-            raise InvalidParameter("seed must be finite")
-        clipped = [lo if v < lo else (hi if v > hi else v) for v, lo, hi in
-                   zip(q0_list, chain.lower_list, chain.upper_list, strict=True)]
-        q = q0 if clipped == q0_list else np.array(clipped)
+        if q0_list == self._last_seed[0]:  # the same seed again (a common case): as checked
+            q = self._last_seed[1]
+        else:
+            if not all(map(math.isfinite, q0_list)):
+                raise InvalidParameter("seed must be finite")
+            clipped = [lo if v < lo else (hi if v > hi else v) for v, lo, hi in
+                       zip(q0_list, chain.lower_list, chain.upper_list, strict=True)]
+            q = np.array(clipped)  # a copy: the caller may change its seed later
+            self._last_seed = (q0_list, q)
         starts = chain.starts() if self.warm_start else None
         if starts is not None:
             if isinstance(self.objective, str):  # "seed": the first attempt from the seed
