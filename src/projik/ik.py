@@ -14,8 +14,8 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
   :math:`\\lambda = \\mu E + \\lambda_0`, :math:`E = \\tfrac12 e^T W e`. A step that lowers
   :math:`E` is taken and :math:`\\mu` halves; one that does not is refused and :math:`\\mu`
   quadruples, so the iteration damps itself near singular postures and becomes an undamped
-  Newton iteration (quadratic convergence down to ~1e-15) near a solution. The step's norm
-  is capped at 1 rad.
+  Newton iteration (quadratic convergence down to ~1e-15) near a solution. On a robot
+  with unbounded joints the step's norm is capped at 1 rad (the limits bound the others).
 - **Joint limits**: a step that would leave the limits puts the offending joints on their
   limits and solves again for the others (an active set), so a returned ``q`` is always
   inside the limits. Joints whose limits are infinite (or beyond :data:`UNBOUNDED`) are
