@@ -19,7 +19,7 @@ import yourdfpy
 
 from projik.batch import load_ur5, make_robot, solve_many
 from projik.errors import DimensionError, InvalidParameter, UnknownRobot
-from projik.ik import IKSolver, solve_ik
+from projik.ik import _TABLE_ROTATION_WEIGHT, IKSolver, solve_ik
 from projik.robot import Robot
 from projik.targets import Target
 
@@ -308,7 +308,7 @@ def test_ur5_loader_has_six_joints(ur5):
 def test_float_rotation_log_matches_pinocchio():
     """The per-iteration rotation vector on floats against pinocchio.log3, from tiny angles
     to the pinocchio.log3 fallback near pi."""
-    from projik.ik import _log3_floats
+    from projik.ik import _rotation_vector
 
     rng = np.random.default_rng(5)
     worst = 0.0
@@ -317,29 +317,65 @@ def test_float_rotation_log_matches_pinocchio():
             axis = rng.normal(size=3)
             R_d = pin.exp3(rng.normal(size=3))
             R = pin.exp3(-angle * axis / np.linalg.norm(axis)).dot(R_d)  # R_d R^T = exp(angle u)
-            got = np.array(_log3_floats(R_d.ravel().tolist(), R))
+            # R column by column, the order the solver reads it from Pinocchio
+            got = np.array(_rotation_vector(R_d.ravel().tolist(), R.T.ravel().tolist()))
             worst = max(worst, float(np.abs(got - pin.log3(R_d.dot(R.T))).max()))
             assert abs(np.linalg.norm(got) - angle) < 1e-9
     assert worst < 1e-9
 
 
 def test_restarts_take_each_stored_start_once_nearest_first():
-    """The first attempt's stored start is not repeated by the first restart, and the
-    restarts come in order of nearness (the table's own score)."""
+    """The first attempt's stored start is the nearest of the nearest cluster of stored
+    poses, the first restart does not repeat it, and the restarts come in order of
+    nearness (the table's own score) until the cluster is used up, then from the next
+    nearest cluster."""
     robot = make_robot("panda")
     solver = IKSolver(robot, position_tolerance=1e-5, orientation_tolerance=1e-5,
                       timeout=None, max_restarts=3)
     starts = solver._chain.starts()
+    index = starts.pose_index
     goal = robot.ee_pose([0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7])
     p, R = goal.translation.copy(), goal.rotation.copy()
     far_seed = solver._chain.lower + 1e-3  # a seed far from the goal: the table wins
     first = starts.first(far_seed, p, R)
     assert not np.array_equal(first, far_seed)
-    restarts = [starts.next(p, R) for _ in range(5)]
+    w = _TABLE_ROTATION_WEIGHT
+    features = np.concatenate((p, w * R.ravel(), (1.0,))).astype(np.float32)
+    cluster = int(index.centres.dot(features).argmax())
+    a, b = index.offsets[cluster], index.offsets[cluster + 1]
+    size = b - a
+    restarts = [starts.next(p, R) for _ in range(size + 2)]  # past the end of the cluster
     picked = [first] + restarts
-    index = [int(np.flatnonzero((starts.q == q).all(1))[0]) for q in picked]
-    assert len(set(index)) == 6
-    features = np.concatenate((p, 0.3 * R.ravel(), (1.0,))).astype(np.float32)
-    scores = starts.pose_features.dot(features)
-    assert index[0] == int(scores.argmax())
-    assert all(scores[a] >= scores[b] for a, b in zip(index, index[1:], strict=False))
+    rows = [int(np.flatnonzero((index.q == q).all(1))[0]) for q in picked]
+    assert len(set(rows)) == len(rows)
+    scores = index.features.dot(features)
+    assert rows[0] == a + int(scores[a:b].argmax())
+    inside = rows[:size]
+    assert all(a <= r < b for r in inside)
+    assert all(scores[r] >= scores[s] for r, s in zip(inside, inside[1:], strict=False))
+    assert not any(a <= r < b for r in rows[size:])  # then the next cluster
+
+
+def test_table_lookup_is_near_the_exact_best(panda):
+    """The clustered lookup against a pass over the whole table: over random targets, most
+    first starts have the best score of the table (nearness plus the bonus for
+    manipulability and distance to the limits), and the others nearly as good: twice the
+    score gap at most 0.15 m^2, and a squared feature distance at most 0.3 m^2 above the
+    smallest one (the bonus trades up to 0.14 m^2 of it), where a random stored pose is
+    about 1 m^2 off."""
+    solver = IKSolver(panda, position_tolerance=1e-5, orientation_tolerance=1e-5)
+    starts = solver._chain.starts()
+    table = starts.pose_index.features.astype(float)
+    far_seed = solver._chain.lower + 1e-3
+    best, worst_gap, worst_excess = 0, 0.0, 0.0
+    for target in _random_poses(panda, 60, seed=4):
+        p, R = target.translation.copy(), target.rotation.copy()
+        got = starts.first(far_seed, p, R)
+        row = int(np.flatnonzero((starts.q == got).all(1))[0])
+        f = np.concatenate((p, _TABLE_ROTATION_WEIGHT * R.ravel()))
+        scores = table @ np.append(f, 1.0)  # (|f|^2 - |f - f_i|^2) / 2 + bonus_i
+        best += row == int(scores.argmax())
+        worst_gap = max(worst_gap, 2 * (scores.max() - scores[row]))
+        d2 = ((table[:, :12] - f) ** 2).sum(1)
+        worst_excess = max(worst_excess, d2[row] - d2.min())
+    assert best >= 30 and worst_gap <= 0.15 and worst_excess <= 0.3

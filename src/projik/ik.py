@@ -6,7 +6,7 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
 
 - **Error**: position :math:`p_d - p(q)` [m] and, for a pose, the world-frame rotation
   vector :math:`\\log(R_d R(q)^T)` [rad] (written out on Python floats, see
-  :func:`_log3_floats`), against the world-aligned frame Jacobian (one
+  :func:`_rotation_vector`), against the world-aligned frame Jacobian (one
   ``pinocchio.computeFrameJacobian`` pass gives the Jacobian and the placement).
 - **Step**: :math:`\\Delta q = J^T (J J^T + \\lambda W^{-1})^{-1} e`, the minimizer of
   :math:`\\lVert J \\Delta q - e \\rVert_W^2 + \\lambda \\lVert \\Delta q \\rVert^2` with
@@ -14,20 +14,25 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
   :math:`\\lambda = \\mu E + \\lambda_0`, :math:`E = \\tfrac12 e^T W e`. A step that lowers
   :math:`E` is taken and :math:`\\mu` halves; one that does not is refused and :math:`\\mu`
   quadruples, so the iteration damps itself near singular postures and becomes an undamped
-  Newton iteration (quadratic convergence down to ~1e-15) near a solution. The step's norm
-  is capped at 1 rad.
+  Newton iteration (quadratic convergence down to ~1e-15) near a solution. On a robot
+  with unbounded joints the step's norm is capped at 1 rad (the limits bound the others).
 - **Joint limits**: a step that would leave the limits puts the offending joints on their
   limits and solves again for the others (an active set), so a returned ``q`` is always
   inside the limits. Joints whose limits are infinite (or beyond :data:`UNBOUNDED`) are
   unbounded.
-- **Starts and restarts**: each solver keeps a table of 6000 configurations drawn within
-  the limits and their poses. The first attempt starts from the seed, or from the stored
-  configuration whose pose is nearest the target when that one is nearer than the seed's
-  (``warm_start=True``, the default). An attempt that stops making progress (its error has
-  not halved in four iterations after the fifth, or after 40 iterations) gives way to the
-  next: from the following nearest stored configurations (30 of them), then from
-  configurations drawn uniformly within the limits (``[-pi, pi]`` for an unbounded joint)
-  from ``random_state``, until the time or iteration budget is spent. A solve is therefore
+- **Starts and restarts**: each solver keeps a table of 40000 configurations drawn within
+  the limits and their poses, grouped into clusters of nearby poses (k-means) so that the
+  nearest stored poses to a target are found in two small products (see :class:`_Index`).
+  For a pose target the nearness gets a bonus of up to 0.05 m^2 for the more manipulable
+  stored configurations and up to 0.02 m^2 for those farther inside the joint ranges
+  (their attempts fail less often, and stop fewer joints on a limit). The first attempt
+  starts from the seed, or from the best stored configuration when it is nearer the
+  target than the seed (``warm_start=True``, the default). An attempt that stops making
+  progress (from its third iteration on, an iteration that leaves its error :math:`E`
+  above 0.6 times the previous one, or after 40 iterations) gives way to the next: from
+  the following best stored configurations (100 of them), then from configurations drawn
+  uniformly within the limits (``[-pi, pi]`` for an unbounded joint) from
+  ``random_state``, until the time or iteration budget is spent. A solve is therefore
   deterministic for a given random state (bit for bit when no timeout cuts it short).
 - **Null-space objective** (optional, redundant arms): once a solution is found, steps of
   :math:`(I - J^+ J) z` along the gradient of an objective (eq. 9-12, or "stay close to the
@@ -40,6 +45,7 @@ A solver is not thread-safe: it writes the robot's Pinocchio data.
 from __future__ import annotations
 
 import math
+import operator
 import time
 import weakref
 from dataclasses import dataclass
@@ -48,11 +54,12 @@ import numpy as np
 import pinocchio as pin
 
 # LAPACK's Cholesky solve: several times cheaper per call than numpy.linalg.solve
+from scipy.linalg.blas import daxpy as _daxpy
 from scipy.linalg.blas import dgemv as _dgemv
 from scipy.linalg.blas import dsyrk as _dsyrk
 from scipy.linalg.lapack import dposv as _dposv
 
-from ._fast import rotation_log_floats
+from ._fast import LOG3_FLOAT_MAX
 from .errors import DimensionError, InvalidParameter
 from .robot import Robot
 from .targets import Target
@@ -69,21 +76,26 @@ TIMEOUT = 0.02
 #: Names accepted for ``objective`` besides a :class:`~projik.objectives.Objective`.
 OBJECTIVE_NAMES = ("seed",)
 
-# Tuning of the iteration, chosen on random reachable poses of the Panda, the UR5 and cobot7.
-_MU0 = 1.0             # initial damping factor (lambda = mu E + lambda_0)
+# Tuning of the iteration, chosen on random reachable poses of the Panda, the UR5 and cobot7
+# (1000 configurations uniform within the limits, random seed 12345; the benchmark uses 0).
+_MU0 = 0.1             # initial damping factor (lambda = mu E + lambda_0)
 _MU_DOWN = 0.5         # after a step that lowered E
 _MU_UP = 4.0           # after a refused step
 _LAMBDA0 = 1e-12       # floor of the damping, keeps J J^T + lambda I positive definite
 _MAX_STEP = 1.0        # largest norm of the joint step of one iteration [rad]
-_PATIENCE = 5          # iterations before the progress test applies
-_WINDOW = 4            # the error must halve over this many iterations, or restart
-_RATIO = 0.5           # ... by this factor
+_PATIENCE = 2          # iterations before the progress test applies
+_WINDOW = 1            # E must fall over this many iterations, or restart
+_RATIO = 0.6           # ... at least to this fraction
 _ATTEMPT_ITERATIONS = 40  # iterations of one attempt before a restart
 _ROTATION_WEIGHT = 0.3  # w [m/rad] of the rotation error in E (see _attempt)
-_TABLE_SIZE = 6000     # stored configurations and poses to start from (see _Starts)
+_TABLE_SIZE = 40000    # stored configurations and poses to start from (see _Starts)
+_TABLE_MANIPULABILITY = 0.05  # [m^2] bonus of the most manipulable stored start (_start_bias)
+_TABLE_MARGIN = 0.02  # [m^2] bonus of the stored start farthest inside the ranges
+_TABLE_KMEANS_ROUNDS = 8  # rounds of k-means that group them (see _Index)
+_TABLE_CLUSTER_SIZE = 800  # ... into clusters of about this many
 _TABLE_SEED = 20261215  # random seed of that table
-_TABLE_ROTATION_WEIGHT = 0.3  # [m/rad] in the nearness of two poses
-_TABLE_RESTARTS = 30   # restarts from the table before random ones
+_TABLE_ROTATION_WEIGHT = 0.2  # [m/rad] in the nearness of two poses
+_TABLE_RESTARTS = 100  # restarts from the table before random ones
 _OBJECTIVE_STEP = 0.2     # largest joint step of one null-space step [rad]
 _OBJECTIVE_ITERATIONS = 20  # null-space steps after the first solution
 
@@ -119,8 +131,8 @@ class _Chain:
     """What a solve needs of a robot, computed once per robot."""
 
     __slots__ = ("model", "data", "frame_id", "placement", "translation", "rotation",
-                 "lower", "upper", "lower_list", "upper_list", "bounded", "fully_bounded",
-                 "sample_low", "sample_span", "middle", "n", "_starts", "_work",
+                 "rotation_columns", "lower", "upper", "lower_list", "upper_list", "bounded",
+                 "fully_bounded", "sample_low", "sample_span", "middle", "n", "_starts", "_work",
                  "__weakref__")
 
     def __init__(self, robot: Robot):
@@ -129,6 +141,8 @@ class _Chain:
         self.placement = self.data.oMf[self.frame_id]  # live view, updated by each pass
         self.translation = self.placement.translation  # live views of its arrays too
         self.rotation = self.placement.rotation
+        # R column by column (Eigen's storage order), a live view too: no copy per read
+        self.rotation_columns = self.rotation.T.reshape(9)
         lower = np.array(model.lowerPositionLimit, dtype=float)
         upper = np.array(model.upperPositionLimit, dtype=float)
         free_low = ~(np.abs(lower) < UNBOUNDED)
@@ -150,15 +164,18 @@ class _Chain:
         self._work = {}
 
     def work(self, pose: bool, w2: float):
-        """``(A, diagonal view of A, damping)``: the arrays of one attempt's step, made once
-        per task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest)."""
+        """``(A, A.T, A flat, damping)``: the arrays of one attempt's step, made once per
+        task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest). ``A.T`` is ``A``
+        in Fortran order, which BLAS and LAPACK write in place (``A`` is symmetric; they
+        write and read its upper triangle only); ``A flat`` addresses its diagonal with a
+        stride ``m + 1``; ``damping`` is the diagonal of :math:`W^{-1}`."""
         key = (pose, w2)
         arrays = self._work.get(key)
         if arrays is None:
             m = 6 if pose else 3
             A = np.empty((m, m))
-            damping = np.array((1.0, 1.0, 1.0, 1.0 / w2, 1.0 / w2, 1.0 / w2)) if pose else 1.0
-            arrays = self._work[key] = (A, A.ravel()[:: m + 1], damping)
+            damping = np.array((1.0, 1.0, 1.0, 1.0 / w2, 1.0 / w2, 1.0 / w2)[:m])
+            arrays = self._work[key] = (A, A.T, A.ravel(), damping)
         return arrays
 
     def starts(self) -> _Starts:
@@ -168,6 +185,94 @@ class _Chain:
         return self._starts
 
 
+class _Index:
+    """Stored configurations grouped by the nearness of their poses' features, to find the
+    nearest ones to a target in a few small products instead of a pass over the table.
+
+    The features (see :class:`_Starts`) are clustered by a few rounds of k-means (Lloyd's
+    iteration from a fixed random choice of centres); the table is sorted by cluster. A
+    score ``g . (f, 1)`` with ``g = (f_i, -|f_i|^2 / 2)`` is larger for a nearer ``f_i``
+    (it is ``(|f|^2 - |f - f_i|^2) / 2``), so the nearest centre is one ``argmax`` over the
+    centres and the nearest stored pose of its cluster one ``argmax`` over the cluster.
+    """
+
+    __slots__ = ("q", "features", "centres", "offsets", "blocks")
+
+    def __init__(self, q: np.ndarray, f: np.ndarray, clusters: int, rng: np.random.Generator,
+                 bias: np.ndarray | None = None):
+        size = len(f)
+        k = max(1, min(clusters, size))
+        centres = f[rng.choice(size, k, replace=False)].copy()
+        for _ in range(_TABLE_KMEANS_ROUNDS):
+            label = _nearest(f, centres)
+            count = np.bincount(label, minlength=len(centres))
+            keep = count > 0
+            sums = np.stack([np.bincount(label, weights=f[:, d], minlength=len(centres))
+                             for d in range(f.shape[1])], axis=1)
+            centres = sums[keep] / count[keep, None]
+        label = _nearest(f, centres)
+        count = np.bincount(label, minlength=len(centres))
+        keep = count > 0  # no empty cluster: the labels keep their nearest centre
+        centres, label = centres[keep], (np.cumsum(keep) - 1)[label]
+        count = count[keep]
+        order = np.argsort(label, kind="stable")
+        self.q = q[order]
+        self.features = _augment(f[order], "C")  # a cluster is a block of rows
+        if bias is not None:  # added to every score of that row
+            self.features[:, -1] += bias[order].astype(np.float32)
+        self.centres = _augment(centres, "F")
+        self.offsets = np.concatenate(([0], np.cumsum(count))).tolist()
+        # each cluster in column-major order of its own: the product with a vector runs
+        # about twice as fast on that shape
+        self.blocks = [np.asfortranarray(self.features[a:b])
+                       for a, b in zip(self.offsets, self.offsets[1:], strict=False)]
+
+    def block(self, j: int) -> tuple[int, np.ndarray]:
+        """(first row, the rows) of cluster ``j``."""
+        return self.offsets[j], self.blocks[j]
+
+
+def _start_bias(jac: np.ndarray, q: np.ndarray, chain: _Chain) -> np.ndarray:
+    """What a stored configuration adds to its score [m^2]: :data:`_TABLE_MANIPULABILITY`
+    times the rank of its manipulability :math:`\\sqrt{\\det J J^T}` (eq. 10; ``jac``
+    the pose Jacobians, (k, 6, n)) among the stored ones, from 0 to 1, plus
+    :data:`_TABLE_MARGIN` times the rank of its smallest distance to a joint limit
+    relative to the range (unbounded joints do not count). Among stored poses about as
+    near the target, an attempt from a more manipulable one fails less often (measured on
+    300 random poses: an attempt from the most manipulable of the 8 nearest stored poses
+    succeeded on 71 % of them against 63 % from the nearest on the UR5, 82 % against 70 %
+    on the Panda), and one from farther inside the ranges stops fewer joints on a limit.
+    """
+    det = np.linalg.det(np.einsum("kij,klj->kil", jac, jac))
+    span = chain.upper - chain.lower
+    bounded = np.isfinite(span)
+    relative = np.minimum(q - chain.lower, chain.upper - q) / np.where(bounded, span, 1.0)
+    margin = np.where(bounded, relative, 0.5).min(1)
+    scale = 1.0 / max(1, len(det) - 1)
+    return (_TABLE_MANIPULABILITY * _ranks(det) + _TABLE_MARGIN * _ranks(margin)) * scale
+
+
+def _ranks(x: np.ndarray) -> np.ndarray:
+    """The rank of each entry of ``x`` (0 for the smallest)."""
+    rank = np.empty(len(x))
+    rank[np.argsort(x, kind="stable")] = np.arange(len(x))
+    return rank
+
+
+def _nearest(f: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Index of the nearest centre of each row of ``f`` (in float32: a grouping only)."""
+    c = centres.astype(np.float32)
+    scores = f.astype(np.float32).dot(c.T)
+    scores -= 0.5 * (c * c).sum(1)
+    return scores.argmax(1)
+
+
+def _augment(f: np.ndarray, order: str) -> np.ndarray:
+    """``g_i = (f_i, -|f_i|^2 / 2)`` in float32 (the scores need no more)."""
+    return np.array(np.hstack((f, -0.5 * (f * f).sum(1, keepdims=True))), dtype=np.float32,
+                    order=order)
+
+
 class _Starts:
     """Configurations drawn uniformly within the limits (from a fixed random seed, so every
     process makes the same table) and their end-effector poses, to start attempts near a
@@ -175,12 +280,16 @@ class _Starts:
     when it is nearer than the seed's; the restarts from the following nearest ones.
 
     Nearness is the distance between the features ``(p, w R)`` [m] (``w`` =
-    :data:`_TABLE_ROTATION_WEIGHT` [m/rad]), found as the largest ``g_i . (f, 1)`` with
-    ``g_i = (f_i, -|f_i|^2 / 2)``: one matrix-vector product in float32.
+    :data:`_TABLE_ROTATION_WEIGHT` [m/rad]) for a pose target, with the bonus of
+    :func:`_start_bias` for the more manipulable configurations, and between the positions
+    ``p`` for a position target, looked up through an :class:`_Index` of each: the nearest
+    cluster of stored poses, then the best poses in it, best first; when a cluster is used
+    up, the next nearest cluster. A lookup costs two products of a few hundred float32 numbers.
     """
 
-    __slots__ = ("q", "pose_features", "position_features", "model", "data", "frame",
-                 "placement", "_scores", "_target", "_seed_key", "_seed_cache")
+    __slots__ = ("pose_index", "position_index", "model", "data", "frame", "placement",
+                 "_target", "_index", "_centre_scores", "_block_start", "_block_scores",
+                 "_g", "_seed_key", "_seed_cache")
 
     def __init__(self, chain: _Chain, size: int):
         rng = np.random.default_rng(_TABLE_SEED)
@@ -188,25 +297,28 @@ class _Starts:
         self.model, self.data, self.frame = chain.model, chain.model.createData(), chain.frame_id
         self.placement = self.data.oMf[self.frame]
         f = np.empty((size, 12))
+        jac = np.empty((size, 6, chain.n))
         for i, qi in enumerate(q):
-            f[i] = self._features(qi)
-        self.q = q
-        self.pose_features = self._augment(f)
-        self.position_features = self._augment(f[:, :3])
-        self._scores = np.empty(size, dtype=np.float32)  # of the current target
-        self._target = None  # the target those scores belong to
+            jac[i] = pin.computeFrameJacobian(self.model, self.data, qi, self.frame, _LWA)
+            f[i, :3] = self.placement.translation
+            f[i, 3:] = _TABLE_ROTATION_WEIGHT * self.placement.rotation.ravel()
+        clusters = max(1, round(size / _TABLE_CLUSTER_SIZE))
+        self.pose_index = _Index(q, f, clusters, rng, _start_bias(jac, q, chain))
+        self.position_index = _Index(q, f[:, :3], clusters, rng)
+        self._target = None  # the target whose scores are held
+        self._index = self._centre_scores = self._block_scores = None
+        self._block_start = 0
         self._seed_key, self._seed_cache = None, None
+
+    @property
+    def q(self) -> np.ndarray:
+        """The stored configurations [rad] (in the pose index's order)."""
+        return self.pose_index.q
 
     def _features(self, q) -> np.ndarray:
         pin.framesForwardKinematics(self.model, self.data, q)
         return np.concatenate((self.placement.translation,
                                _TABLE_ROTATION_WEIGHT * self.placement.rotation.ravel()))
-
-    @staticmethod
-    def _augment(f):
-        # column-major: the product with a vector runs several times faster on this shape
-        return np.asfortranarray(np.hstack((f, -0.5 * (f * f).sum(1, keepdims=True))),
-                                 dtype=np.float32)
 
     @staticmethod
     def _target_features(position, rotation) -> list[float]:
@@ -219,14 +331,20 @@ class _Starts:
         return f
 
     def _score(self, position, rotation, f=None):
-        """Fill the scores of every stored pose for this target (larger is nearer)."""
+        """Score the centres and the nearest cluster for this target (larger is nearer);
+        returns the cluster's scores."""
         if f is None:
             f = self._target_features(position, rotation)
         g = np.array(f + [1.0], dtype=np.float32)
-        np.dot(self.position_features if rotation is None else self.pose_features, g,
-               out=self._scores)
-        self._target = position
-        return self._scores
+        index = self.position_index if rotation is None else self.pose_index
+        centre_scores = index.centres.dot(g)
+        j = int(centre_scores.argmax())
+        centre_scores[j] = -np.inf
+        self._block_start, block = index.block(j)
+        self._block_scores = block.dot(g)
+        self._index, self._centre_scores, self._target, self._g = (
+            index, centre_scores, position, g)
+        return self._block_scores
 
     def _seed_features(self, seed) -> tuple[list[float], float]:
         """``(f_s, |f_s|^2 / 2)`` of a seed; the last one is kept (seeds often repeat)."""
@@ -239,7 +357,8 @@ class _Starts:
         return self._seed_cache
 
     def first(self, seed, position, rotation):
-        """Whichever of ``seed`` and the nearest stored configuration is nearer the target."""
+        """Whichever of ``seed`` and the best stored configuration is nearer the target
+        (by the score, bonus included)."""
         f = self._target_features(position, rotation)
         scores = self._score(position, rotation, f)
         j = int(scores.argmax())
@@ -247,10 +366,10 @@ class _Starts:
         if rotation is None:
             half = half_position
         # g_seed . (f, 1) = f_s . f - |f_s|^2 / 2
-        seed_score = math.fsum(a * b for a, b in zip(fs, f, strict=False)) - half
+        seed_score = sum(map(operator.mul, fs, f)) - half
         if float(scores[j]) > seed_score:
             scores[j] = -np.inf  # used: the restarts take the following ones
-            return self.q[j].copy()
+            return self._index.q[self._block_start + j].copy()
         return seed
 
     def forget(self) -> None:
@@ -259,12 +378,24 @@ class _Starts:
 
     def next(self, position, rotation):
         """The start of the next restart: the nearest stored configuration not used yet
-        for this target (one ``argmax`` over the scores of :meth:`first`, the used ones
-        masked; the nearest itself when the first attempt started from the seed)."""
-        scores = self._scores if self._target is position else self._score(position, rotation)
+        for this target in the nearest cluster not used up (the used ones masked; the
+        nearest itself when the first attempt started from the seed)."""
+        if self._target is not position:
+            self._score(position, rotation)
+        scores = self._block_scores
         j = int(scores.argmax())
+        while scores[j] == -np.inf:  # this cluster is used up: the next nearest one
+            index, centre_scores = self._index, self._centre_scores
+            c = int(centre_scores.argmax())
+            if centre_scores[c] == -np.inf:  # every stored start used: begin again
+                self._target = None
+                return self.next(position, rotation)
+            centre_scores[c] = -np.inf
+            self._block_start, block = index.block(c)
+            scores = self._block_scores = block.dot(self._g)
+            j = int(scores.argmax())
         scores[j] = -np.inf
-        return self.q[j].copy()
+        return self._index.q[self._block_start + j].copy()
 
 
 _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -277,11 +408,33 @@ def _chain(robot: Robot) -> _Chain:
     return chain
 
 
-def _log3_floats(rd: list[float], R: np.ndarray) -> list[float]:
-    """The world rotation vector :math:`\\log(R_d R^T)` [rad] as three Python floats
-    (``rd``: :math:`R_d` row by row, ``R``: the current rotation, (3, 3)); the shared float
-    implementation of the private fast module."""
-    return rotation_log_floats(rd, R.ravel().tolist())[0]
+def _rotation_vector(rd: list[float], rc: list[float]) -> tuple[float, float, float]:
+    """The world rotation vector :math:`\\log(R_d R^T)` [rad] as three floats, from
+    :math:`R_d` row by row and :math:`R` column by column (the order of Pinocchio's storage,
+    read without a copy): the formula of :func:`projik._fast.rotation_log_floats`, written
+    out for that order (``pinocchio.log3`` near :math:`\\pi`)."""
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = rd
+    r00, r10, r20, r01, r11, r21, r02, r12, r22 = rc
+    e01 = a00 * r10 + a01 * r11 + a02 * r12
+    e10 = a10 * r00 + a11 * r01 + a12 * r02
+    e02 = a00 * r20 + a01 * r21 + a02 * r22
+    e20 = a20 * r00 + a21 * r01 + a22 * r02
+    e12 = a10 * r20 + a11 * r21 + a12 * r22
+    e21 = a20 * r10 + a21 * r11 + a22 * r12
+    trace = (a00 * r00 + a01 * r01 + a02 * r02 + a10 * r10 + a11 * r11 + a12 * r12
+             + a20 * r20 + a21 * r21 + a22 * r22)
+    sx, sy, sz = e21 - e12, e02 - e20, e10 - e01
+    sin2 = math.sqrt(sx * sx + sy * sy + sz * sz)  # 2 sin(theta)
+    angle = math.atan2(0.5 * sin2, 0.5 * (trace - 1.0))
+    if angle < 1e-6:  # theta / (2 sin theta) = 1/2 + theta^2 / 12 + O(theta^4)
+        k = 0.5 + angle * angle / 12.0
+    elif angle < LOG3_FLOAT_MAX:
+        k = angle / sin2
+    else:
+        E = np.array(rd).reshape(3, 3).dot(np.array(rc).reshape(3, 3))  # R_d (R^T)
+        wx, wy, wz = pin.log3(E).tolist()
+        return wx, wy, wz
+    return k * sx, k * sy, k * sz
 
 
 def _finite(a: np.ndarray) -> bool:
@@ -341,8 +494,8 @@ class IKSolver:
         objective_iterations: Null-space steps of the objective phase.
         warm_start: Start from the stored configuration whose pose is nearest the target
             when it is nearer than the seed's, and restart from the next nearest ones before
-            random ones (a table of 6000 configurations per robot, made on first use, about
-            0.1 s). ``False``: the seed, then random restarts only. With
+            random ones (a table of 40000 configurations per robot, made on first use, about
+            0.7 s). ``False``: the seed, then random restarts only. With
             ``objective="seed"`` the first attempt always starts from the seed.
 
     Raises:
@@ -382,6 +535,7 @@ class IKSolver:
                                    "projik objective (projik.objectives)")
         self.objective = objective
         self.warm_start = bool(warm_start)
+        self._last_seed = (None, None)  # (seed as floats, its clipped copy)
         self._chain = _chain(robot)
         if self.warm_start:
             self._chain.starts()  # made here, once per robot, so no solve's time includes it
@@ -417,10 +571,16 @@ class IKSolver:
         if q0.shape != (chain.n,):
             raise DimensionError(f"seed has shape {q0.shape}, robot '{self.robot.name}' "
                                  f"expects ({chain.n},)")
-        if not _finite(q0):
-            raise InvalidParameter("seed must be finite")
-        q = np.array([lo if v < lo else (hi if v > hi else v) for v, lo, hi in
-                      zip(q0.tolist(), chain.lower_list, chain.upper_list, strict=True)])
+        q0_list = q0.tolist()
+        if q0_list == self._last_seed[0]:  # the same seed again (a common case): as checked
+            q = self._last_seed[1]
+        else:
+            if not all(map(math.isfinite, q0_list)):
+                raise InvalidParameter("seed must be finite")
+            clipped = [lo if v < lo else (hi if v > hi else v) for v, lo, hi in
+                       zip(q0_list, chain.lower_list, chain.upper_list, strict=True)]
+            q = np.array(clipped)  # a copy: the caller may change its seed later
+            self._last_seed = (q0_list, q)
         starts = chain.starts() if self.warm_start else None
         if starts is not None:
             if isinstance(self.objective, str):  # "seed": the first attempt from the seed
@@ -487,20 +647,24 @@ class IKSolver:
         Returns ``(converged, q, E, |e_p|^2, |e_r|^2, iterations)``, where ``q`` is the
         attempt's best configuration (every taken step lowers E). This is the hot path of
         every solve. Per iteration it makes one Pinocchio pass (the world-aligned frame
-        Jacobian, which also updates the placement read through live views), one product
-        :math:`J J^T`, one Cholesky solve and one product :math:`y^T J`; the error, the
-        rotation vector, the acceptance test and the limit check are Python float
-        arithmetic, cheaper than numpy calls on arrays this small.
+        Jacobian, which also updates the placement read through live views), and four
+        BLAS/LAPACK calls in place on preallocated arrays: :math:`J J^T` (``dsyrk``), the
+        damping on its diagonal (``daxpy``), the Cholesky solve (``dposv``) and
+        :math:`q + J^T y` (``dgemv``); the error, the rotation vector, the acceptance test
+        and the limit check are Python float arithmetic, cheaper than numpy calls on arrays
+        this small.
         """
         c = self._chain
         patience = self._patience if patience is None else patience
         length = self._length if length is None else length
         window, ratio = self._window, self._ratio
         model, data, fid = c.model, c.data, c.frame_id
-        t_view, R_view = c.translation, c.rotation
+        t_view, rc_view = c.translation, c.rotation_columns
         lol, hil = c.lower_list, c.upper_list
         bounded = c.bounded
         cfj, dposv, perf = pin.computeFrameJacobian, _dposv, time.perf_counter
+        rotation_vector, lwa, lambda0 = _rotation_vector, _LWA, _LAMBDA0
+        lt, gt = operator.lt, operator.gt
         pose = rotation is not None
         px, py, pz = position.tolist()
         if pose:
@@ -509,18 +673,21 @@ class IKSolver:
         # E = 1/2 (|e_p|^2 + w^2 |e_r|^2); the weight enters the step through the damping
         # only: (J^T W J + lambda I)^-1 J^T W e = J^T (J J^T + lambda W^-1)^-1 e
         w2 = self._w * self._w if pose else 1.0
-        A, diag, damping = c.work(pose, w2)
+        work = c.work(pose, w2)
+        _, A_fortran, A_flat, damping = work
+        m = len(damping)
+        dsyrk, daxpy, dgemv = _dsyrk, _daxpy, _dgemv
         max_step2 = _MAX_STEP * _MAX_STEP
         capped = not c.fully_bounded
 
-        def error(J):
+        def error(J):  # (e, |e_p|^2, |e_r|^2, J of the task) at the placement of J's pass
             x, y, z = t_view.tolist()
             ex, ey, ez = px - x, py - y, pz - z
             pe2 = ex * ex + ey * ey + ez * ez
             if not pose:
                 return [ex, ey, ez], pe2, 0.0, J[:3]
-            w = _log3_floats(rd, R_view)
-            return [ex, ey, ez] + w, pe2, w[0] * w[0] + w[1] * w[1] + w[2] * w[2], J
+            wx, wy, wz = rotation_vector(rd, rc_view.tolist())
+            return [ex, ey, ez, wx, wy, wz], pe2, wx * wx + wy * wy + wz * wz, J
 
         e, pe2, re2, J = error(cfj(model, data, q, fid, _LWA))
         E = 0.5 * (pe2 + w2 * re2)
@@ -529,36 +696,52 @@ class IKSolver:
         mu = _MU0
         history = [E]
         k = 0
+        JT = J.T  # Fortran order: BLAS reads it without a copy
         while k < budget:
             k += 1
-            J.dot(J.T, out=A)
-            diag += (mu * E + _LAMBDA0) * damping
-            _, y, info = dposv(A, e)
+            # A = J J^T + lambda W^-1, its upper triangle in place, then the Cholesky solve
+            # in place: BLAS and LAPACK with positional arguments and no copies cost a
+            # fraction of numpy's dot and ufuncs at this size
+            dsyrk(1.0, JT, 0.0, A_fortran, 1, 0, 1)
+            lam = mu * E + lambda0
+            daxpy(damping, A_flat, m, lam, 0, 1, 0, m + 1)
+            _, y, info = dposv(A_fortran, e, 0, 1)
             if info != 0:  # not positive definite in floating point: damp more
                 mu *= _MU_UP
                 history.append(E)
                 continue
-            dq = y.dot(J)
             if capped:  # with unbounded joints; the limits bound the others' steps
+                dq = y.dot(J)
                 s = dq.dot(dq)
                 if s > max_step2:
                     dq *= math.sqrt(max_step2 / s)
-            qn = q + dq
+                qn = q + dq
+            else:
+                qn = dgemv(1.0, JT, y, 1.0, q)  # q + J^T y, a new array
             if bounded:
                 qn_list = qn.tolist()
-                for v, lo, hi in zip(qn_list, lol, hil, strict=True):  # cheap test first
-                    if v < lo or v > hi:
-                        out = [i for i, (v, lo, hi) in
-                               enumerate(zip(qn_list, lol, hil, strict=True))
-                               if v < lo or v > hi]
-                        qn = self._limited_step(q, qn_list, out, J, e, A, max_step2)
-                        break
-            en, pe2n, re2n, Jn = error(cfj(model, data, qn, fid, _LWA))
-            En = 0.5 * (pe2n + w2 * re2n)
+                # any joint out of its limits (comparisons in C, no float made)
+                if any(map(lt, qn_list, lol)) or any(map(gt, qn_list, hil)):
+                    out = [i for i, (v, lo, hi) in enumerate(zip(qn_list, lol, hil,
+                                                                 strict=True))
+                           if v < lo or v > hi]
+                    qn = self._limited_step(q, qn_list, out, J, JT, e, lam, work, max_step2)
+            # error(cfj(...)) written out: the hot path saves a call
+            Jn = cfj(model, data, qn, fid, lwa)
+            x, y, z = t_view.tolist()
+            ex, ey, ez = px - x, py - y, pz - z
+            pe2n = ex * ex + ey * ey + ez * ez
+            if pose:
+                wx, wy, wz = rotation_vector(rd, rc_view.tolist())
+                re2n = wx * wx + wy * wy + wz * wz
+                en = [ex, ey, ez, wx, wy, wz]
+                En = 0.5 * (pe2n + w2 * re2n)
+            else:
+                re2n, en, Jn, En = 0.0, [ex, ey, ez], Jn[:3], 0.5 * pe2n
             if pe2n <= tp2 and re2n <= tr2:
                 return True, qn, En, pe2n, re2n, k
             if En < E:
-                q, J, e, E, pe2, re2 = qn, Jn, en, En, pe2n, re2n
+                q, J, JT, e, E, pe2, re2 = qn, Jn, Jn.T, en, En, pe2n, re2n
                 mu *= _MU_DOWN
             else:
                 mu *= _MU_UP
@@ -568,31 +751,41 @@ class IKSolver:
                 break
         return False, q, E, pe2, re2, k
 
-    def _limited_step(self, q, qn_list, out, J, e, A, max_step2):
+    def _limited_step(self, q, qn_list, out, J, JT, e, lam, work, max_step2):
         """The step when the joints ``out`` of ``qn_list`` leave the limits: those joints
         stop on their limits and the others solve for the rest of the error, with the same
-        damping (one active-set pass, ``A = J J^T + lambda W^-1`` updated by the removed
-        columns); the result is clipped into the limits. The bookkeeping of these few joints
-        is done on Python floats, cheaper than numpy calls here."""
+        damping ``lam`` (one active-set pass: :math:`(J_f J_f^T + \\lambda W^{-1}) y =
+        e - J d`, ``J_f`` the Jacobian with the stopped joints' columns zeroed, ``d`` their
+        steps onto the limits, and the free joints' step :math:`J_f^T y`); the result is
+        clipped into the limits. BLAS and LAPACK in place on the attempt's ``work``
+        arrays, the bookkeeping of these few joints on Python floats."""
         c = self._chain
         lol, hil = c.lower_list, c.upper_list
         ql = q.tolist()
         fixed = [lol[i] if qn_list[i] < lol[i] else hil[i] for i in out]
-        J_out = J[:, out[0]:out[0] + 1] if len(out) == 1 else J[:, out]  # a view for one
-        # BLAS: the upper triangle of A - J_out J_out^T (all dposv reads), e - J_out dq_out
-        _, y, info = _dposv(_dsyrk(-1.0, J_out, 1.0, A),
-                            _dgemv(-1.0, J_out, [v - ql[i] for v, i in
-                                                 zip(fixed, out, strict=True)], 1.0, e))
+        d = [0.0] * c.n
+        for i, v in zip(out, fixed, strict=True):
+            d[i] = v - ql[i]
+        _, A_fortran, A_flat, damping = work
+        m = len(damping)
+        J_free = J.copy()
+        for i in out:  # basic indexing: several times cheaper than J_free[:, out]
+            J_free[:, i] = 0.0
+        JfT = J_free.T
+        _dsyrk(1.0, JfT, 0.0, A_fortran, 1, 0, 1)
+        _daxpy(damping, A_flat, m, lam, 0, 1, 0, m + 1)
+        rhs = _dgemv(-1.0, JT, d, 1.0, e, 0, 1, 0, 1, 1)  # e - J d
+        _, y, info = _dposv(A_fortran, rhs, 0, 1)
         if info == 0:
-            dql = y.dot(J).tolist()
-            for i in out:
-                dql[i] = 0.0
-            if not c.fully_bounded:
+            if c.fully_bounded:
+                new = _dgemv(1.0, JfT, y, 1.0, q).tolist()  # q + J_f^T y
+            else:
+                dql = _dgemv(1.0, JfT, y).tolist()
                 s = sum(x * x for x in dql)
                 if s > max_step2:
                     f = math.sqrt(max_step2 / s)
                     dql = [x * f for x in dql]
-            new = [a + b for a, b in zip(ql, dql, strict=True)]
+                new = [a + b for a, b in zip(ql, dql, strict=True)]
         else:
             new = list(qn_list)
         for i, v in zip(out, fixed, strict=True):
