@@ -308,7 +308,7 @@ def test_ur5_loader_has_six_joints(ur5):
 def test_float_rotation_log_matches_pinocchio():
     """The per-iteration rotation vector on floats against pinocchio.log3, from tiny angles
     to the pinocchio.log3 fallback near pi."""
-    from projik.ik import _rotation_vector
+    from projik._fast import rotation_log_floats
 
     rng = np.random.default_rng(5)
     worst = 0.0
@@ -318,7 +318,9 @@ def test_float_rotation_log_matches_pinocchio():
             R_d = pin.exp3(rng.normal(size=3))
             R = pin.exp3(-angle * axis / np.linalg.norm(axis)).dot(R_d)  # R_d R^T = exp(angle u)
             # R column by column, the order the solver reads it from Pinocchio
-            got = np.array(_rotation_vector(R_d.ravel().tolist(), R.T.ravel().tolist()))
+            wx, wy, wz, found = rotation_log_floats(R_d.ravel().tolist(), R.T.ravel().tolist())
+            got = np.array((wx, wy, wz))
+            assert abs(found - angle) < 1e-9
             worst = max(worst, float(np.abs(got - pin.log3(R_d.dot(R.T))).max()))
             assert abs(np.linalg.norm(got) - angle) < 1e-9
     assert worst < 1e-9

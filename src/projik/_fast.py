@@ -227,27 +227,23 @@ except ImportError:  # numpy < 2
 LOG3_FLOAT_MAX = 3.0
 
 
-def error_floats(translation: np.ndarray, rotation: np.ndarray | None,
+def error_floats(translation: np.ndarray, rotation_columns: np.ndarray | None,
                  target_floats: tuple) -> tuple[list[float], float]:
     """The task error :math:`x_d - f(q)` as Python floats and its norm, in one pass.
 
     Args:
         translation: The end-effector position [m], (3,) (a state's ``position``, or the
-            robot's live view of its data).
-        rotation: The end-effector rotation matrix (3, 3); read for a pose target only.
+            robot's live view :attr:`~projik.robot.Robot.live_translation`).
+        rotation_columns: The end-effector rotation matrix column by column, (9,) (the
+            robot's live view :attr:`~projik.robot.Robot.live_rotation_columns`, or
+            ``R.T.ravel()``); read for a pose target only.
         target_floats: The target's position (3 floats) and, for a pose, its rotation
             matrix row by row (9 floats more).
 
     Returns:
         ``(error, norm)``: the position error [m] (3 floats) and, for a pose, the world
-        rotation vector :math:`\\log(R_d R^T)` [rad] (3 more); ``norm`` is the position
-        error norm, or the largest of it and the rotation angle.
-
-    Rotation: with :math:`E = R_d R^T` and :math:`s = (E - E^T)^\\vee = 2 \\sin\\theta\\, u`,
-    :math:`\\theta = \\operatorname{atan2}(\\lVert s\\rVert / 2, (\\operatorname{tr} E - 1)
-    / 2)`, accurate over :math:`[0, \\pi]`, and :math:`\\log E = \\theta / (2 \\sin\\theta)\\, s`
-    below :data:`LOG3_FLOAT_MAX` (``pinocchio.log3`` above, where :math:`\\sin\\theta` is
-    small).
+        rotation vector :math:`\\log(R_d R^T)` [rad] (3 more, :func:`rotation_log_floats`);
+        ``norm`` is the position error norm, or the largest of it and the rotation angle.
     """
     t = target_floats
     px, py, pz = translation.tolist()
@@ -255,9 +251,23 @@ def error_floats(translation: np.ndarray, rotation: np.ndarray | None,
     position = math.sqrt(dx * dx + dy * dy + dz * dz)
     if len(t) == 3:
         return [dx, dy, dz], position
-    # written out rather than a call of rotation_log_floats: 3k instructions less a call
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rotation.tolist()
-    _, _, _, a00, a01, a02, a10, a11, a12, a20, a21, a22 = t
+    wx, wy, wz, angle = rotation_log_floats(t[3:], rotation_columns.tolist())
+    return [dx, dy, dz, wx, wy, wz], angle if angle > position else position
+
+
+def rotation_log_floats(rd, rc) -> tuple[float, float, float, float]:
+    """The world rotation vector :math:`\\log(R_d R^T)` [rad] (3 floats) and its angle
+    [rad], from :math:`R_d` row by row and :math:`R` column by column (the order of
+    Pinocchio's storage, read without a copy), 9 Python floats each.
+
+    With :math:`E = R_d R^T` and :math:`s = (E - E^T)^\\vee = 2 \\sin\\theta\\, u`,
+    :math:`\\theta = \\operatorname{atan2}(\\lVert s\\rVert / 2, (\\operatorname{tr} E - 1)
+    / 2)`, accurate over :math:`[0, \\pi]`, and :math:`\\log E = \\theta / (2
+    \\sin\\theta)\\, s` below :data:`LOG3_FLOAT_MAX` (``pinocchio.log3`` above, where
+    :math:`\\sin\\theta` is small).
+    """
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = rd
+    r00, r10, r20, r01, r11, r21, r02, r12, r22 = rc
     # E_ij = sum_k Rd_ik R_jk: its antisymmetric part and its trace
     sx = a20 * r10 + a21 * r11 + a22 * r12 - (a10 * r20 + a11 * r21 + a12 * r22)
     sy = a00 * r20 + a01 * r21 + a02 * r22 - (a20 * r00 + a21 * r01 + a22 * r02)
@@ -270,41 +280,9 @@ def error_floats(translation: np.ndarray, rotation: np.ndarray | None,
         k = 0.5 + angle * angle / 12.0
     elif angle < LOG3_FLOAT_MAX:
         k = angle / sin2
-    else:
-        w, angle = rotation_log_floats(t[3:], (r00, r01, r02, r10, r11, r12, r20, r21, r22))
-        return [dx, dy, dz] + w, max(position, angle)
-    return [dx, dy, dz, k * sx, k * sy, k * sz], max(position, angle)
+    else:  # R_d (R^T): the columns of R, read row by row, are the rows of R^T
+        wx, wy, wz = pin.log3(np.array(rd).reshape(3, 3).dot(np.array(rc).reshape(3, 3)))
+        return wx, wy, wz, angle
+    return k * sx, k * sy, k * sz, angle
 
 
-def rotation_log_floats(rd: tuple | list, r: tuple | list) -> tuple[list[float], float]:
-    """The world rotation vector :math:`\\log(R_d R^T)` [rad] (3 floats) and its angle
-    [rad], from :math:`R_d` and :math:`R` given row by row as 9 Python floats each.
-
-    With :math:`E = R_d R^T` and :math:`s = (E - E^T)^\\vee = 2 \\sin\\theta\\, u`,
-    :math:`\\theta = \\operatorname{atan2}(\\lVert s\\rVert / 2, (\\operatorname{tr} E - 1)
-    / 2)`, accurate over :math:`[0, \\pi]`, and :math:`\\log E = \\theta / (2
-    \\sin\\theta)\\, s` below :data:`LOG3_FLOAT_MAX` (``pinocchio.log3`` above, where
-    :math:`\\sin\\theta` is small).
-    """
-    a00, a01, a02, a10, a11, a12, a20, a21, a22 = rd
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
-    # E_ij = sum_k Rd_ik R_jk
-    e01 = a00 * r10 + a01 * r11 + a02 * r12
-    e10 = a10 * r00 + a11 * r01 + a12 * r02
-    e02 = a00 * r20 + a01 * r21 + a02 * r22
-    e20 = a20 * r00 + a21 * r01 + a22 * r02
-    e12 = a10 * r20 + a11 * r21 + a12 * r22
-    e21 = a20 * r10 + a21 * r11 + a22 * r12
-    trace = (a00 * r00 + a01 * r01 + a02 * r02 + a10 * r10 + a11 * r11 + a12 * r12
-             + a20 * r20 + a21 * r21 + a22 * r22)
-    sx, sy, sz = e21 - e12, e02 - e20, e10 - e01
-    sin2 = math.sqrt(sx * sx + sy * sy + sz * sz)  # 2 sin(theta)
-    angle = math.atan2(0.5 * sin2, 0.5 * (trace - 1.0))
-    if angle < 1e-6:  # theta / (2 sin theta) = 1/2 + theta^2 / 12 + O(theta^4)
-        k = 0.5 + angle * angle / 12.0
-    elif angle < LOG3_FLOAT_MAX:
-        k = angle / sin2
-    else:
-        E = np.array(rd).reshape(3, 3).dot(np.array(r).reshape(3, 3).T)
-        return pin.log3(E).tolist(), angle
-    return [k * sx, k * sy, k * sz], angle

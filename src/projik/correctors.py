@@ -114,14 +114,14 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
     q = q_star
     # every iterate's error is read from the data's live placement, and a state is made
     # only for the iterate that is returned
-    live_p, live_R = robot.live_translation, robot.live_rotation
+    live_p, live_R = robot.live_translation, robot.live_rotation_columns
     computed = state is None
     if computed:
         J6 = robot.frame_pass(q)
         error, residual = error_floats(live_p, live_R, floats)
     else:
         J6 = state.jacobian
-        error, residual = error_floats(state.position, state.rotation, floats)
+        error, residual = error_floats(state.position, state.rotation.T.ravel(), floats)
     iterations = 0
     while residual > tol and iterations < max_iterations and math.isfinite(residual):
         J = J6 if rows == 6 else J6[:3]

@@ -6,7 +6,7 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
 
 - **Error**: position :math:`p_d - p(q)` [m] and, for a pose, the world-frame rotation
   vector :math:`\\log(R_d R(q)^T)` [rad] (written out on Python floats, see
-  :func:`_rotation_vector`), against the world-aligned frame Jacobian (one
+  :func:`projik._fast.rotation_log_floats`), against the world-aligned frame Jacobian (one
   ``pinocchio.computeFrameJacobian`` pass gives the Jacobian and the placement).
 - **Step**: :math:`\\Delta q = J^T (J J^T + \\lambda W^{-1})^{-1} e`, the minimizer of
   :math:`\\lVert J \\Delta q - e \\rVert_W^2 + \\lambda \\lVert \\Delta q \\rVert^2` with
@@ -59,7 +59,7 @@ from scipy.linalg.blas import dgemv as _dgemv
 from scipy.linalg.blas import dsyrk as _dsyrk
 from scipy.linalg.lapack import dposv as _dposv
 
-from ._fast import LOG3_FLOAT_MAX
+from ._fast import rotation_log_floats
 from .errors import DimensionError, InvalidParameter
 from .robot import Robot
 from .targets import Target
@@ -408,35 +408,6 @@ def _chain(robot: Robot) -> _Chain:
     return chain
 
 
-def _rotation_vector(rd: list[float], rc: list[float]) -> tuple[float, float, float]:
-    """The world rotation vector :math:`\\log(R_d R^T)` [rad] as three floats, from
-    :math:`R_d` row by row and :math:`R` column by column (the order of Pinocchio's storage,
-    read without a copy): the formula of :func:`projik._fast.rotation_log_floats`, written
-    out for that order (``pinocchio.log3`` near :math:`\\pi`)."""
-    a00, a01, a02, a10, a11, a12, a20, a21, a22 = rd
-    r00, r10, r20, r01, r11, r21, r02, r12, r22 = rc
-    e01 = a00 * r10 + a01 * r11 + a02 * r12
-    e10 = a10 * r00 + a11 * r01 + a12 * r02
-    e02 = a00 * r20 + a01 * r21 + a02 * r22
-    e20 = a20 * r00 + a21 * r01 + a22 * r02
-    e12 = a10 * r20 + a11 * r21 + a12 * r22
-    e21 = a20 * r10 + a21 * r11 + a22 * r12
-    trace = (a00 * r00 + a01 * r01 + a02 * r02 + a10 * r10 + a11 * r11 + a12 * r12
-             + a20 * r20 + a21 * r21 + a22 * r22)
-    sx, sy, sz = e21 - e12, e02 - e20, e10 - e01
-    sin2 = math.sqrt(sx * sx + sy * sy + sz * sz)  # 2 sin(theta)
-    angle = math.atan2(0.5 * sin2, 0.5 * (trace - 1.0))
-    if angle < 1e-6:  # theta / (2 sin theta) = 1/2 + theta^2 / 12 + O(theta^4)
-        k = 0.5 + angle * angle / 12.0
-    elif angle < LOG3_FLOAT_MAX:
-        k = angle / sin2
-    else:
-        E = np.array(rd).reshape(3, 3).dot(np.array(rc).reshape(3, 3))  # R_d (R^T)
-        wx, wy, wz = pin.log3(E).tolist()
-        return wx, wy, wz
-    return k * sx, k * sy, k * sz
-
-
 def _finite(a: np.ndarray) -> bool:
     """Whether every entry of a small array is finite (cheaper than ``np.isfinite().all()``
     at these sizes)."""
@@ -663,7 +634,7 @@ class IKSolver:
         lol, hil = c.lower_list, c.upper_list
         bounded = c.bounded
         cfj, dposv, perf = pin.computeFrameJacobian, _dposv, time.perf_counter
-        rotation_vector, lwa, lambda0 = _rotation_vector, _LWA, _LAMBDA0
+        rotation_vector, lwa, lambda0 = rotation_log_floats, _LWA, _LAMBDA0
         lt, gt = operator.lt, operator.gt
         pose = rotation is not None
         px, py, pz = position.tolist()
@@ -686,7 +657,7 @@ class IKSolver:
             pe2 = ex * ex + ey * ey + ez * ez
             if not pose:
                 return [ex, ey, ez], pe2, 0.0, J[:3]
-            wx, wy, wz = rotation_vector(rd, rc_view.tolist())
+            wx, wy, wz, _ = rotation_vector(rd, rc_view.tolist())
             return [ex, ey, ez, wx, wy, wz], pe2, wx * wx + wy * wy + wz * wz, J
 
         e, pe2, re2, J = error(cfj(model, data, q, fid, _LWA))
@@ -732,7 +703,7 @@ class IKSolver:
             ex, ey, ez = px - x, py - y, pz - z
             pe2n = ex * ex + ey * ey + ez * ez
             if pose:
-                wx, wy, wz = rotation_vector(rd, rc_view.tolist())
+                wx, wy, wz, _ = rotation_vector(rd, rc_view.tolist())
                 re2n = wx * wx + wy * wy + wz * wz
                 en = [ex, ey, ez, wx, wy, wz]
                 En = 0.5 * (pe2n + w2 * re2n)

@@ -121,6 +121,7 @@ class Robot:
         live_translation: The end-effector position [m] in the data, a live (3,) view: it
             follows every kinematics pass (copy it to keep it).
         live_rotation: The end-effector rotation in the data, a live (3, 3) view.
+        live_rotation_columns: The same, column by column, a live (9,) view.
         base_frame: The frame the model's world is (the arm's base), when known.
         locked_joints: Joints of the original model locked out of this one, with their
             values [rad or m] (:mod:`projik.loading`).
@@ -170,6 +171,7 @@ class Robot:
         # pass, and reading them costs a fraction of a copy of the placement
         self.live_translation = self._ee_placement.translation
         self.live_rotation = self._ee_placement.rotation
+        self.live_rotation_columns = self.live_rotation.T.reshape(9)  # a view too
         # whether Pinocchio's Hessian buffer already is the (n, 6n) matrix (checked once)
         self._hessian_as_is = _hessian_layout() == "F"
         self._hessian_shape = (model.nv, 6 * model.nv)

@@ -411,8 +411,8 @@ class ProjectedIK:
             state = self.robot.kinematics(q_star, self._hessian)
             floats = target._floats if self.rows == 6 else target._floats3
             proj = CoordinateProjection(q_star, 0, math.nan, True, state,
-                                        error_floats(state.position, state.rotation,
-                                                     floats)[0])
+                                        error_floats(state.position,
+                                                     state.rotation.T.ravel(), floats)[0])
         self.last = self._evaluate(proj.q, proj.state, target, qdot_star, proj.iterations,
                                    proj.error, t, dt, False, held)
         return self.last
