@@ -201,6 +201,26 @@ def test_seed_outside_the_limits_is_clipped(cobot7):
     assert sol.success and np.all(sol.q <= cobot7.upper)
 
 
+@pytest.mark.parametrize("name", ["panda", "cobot7", "ur5"])
+def test_a_seed_near_the_solution_is_tried_first(name, request):
+    """With the table of stored starts on, a seed at the target's solution (or a hair
+    from it) starts the first attempt, however manipulable the stored poses are: an exact
+    seed takes no iteration and comes back unchanged, a near one a few Newton steps."""
+    robot = request.getfixturevalue(name)
+    rng = np.random.default_rng(11)
+    solver = IKSolver(robot, position_tolerance=1e-10, orientation_tolerance=1e-10,
+                      timeout=None, max_iterations=200)
+    for _ in range(10):
+        q = robot.lower + (robot.upper - robot.lower) * rng.uniform(0.1, 0.9, robot.dof)
+        goal = robot.ee_pose(q)
+        exact = solver.solve(goal, q)
+        assert exact.success and exact.iterations == 0 and exact.restarts == 0
+        np.testing.assert_array_equal(exact.q, q)
+        near = solver.solve(goal, q + 1e-3)
+        assert near.success and near.restarts == 0 and near.iterations <= 4
+        assert np.linalg.norm(near.q - q) < 1e-2  # the seed's solution, not another one
+
+
 def test_objective_seed_gives_the_solution_nearest_the_seed(cobot7):
     """Nearest: the displacement from the seed has no component left in the null space
     (first-order optimality of min |q - seed| on f(q) = x), and it is no longer."""

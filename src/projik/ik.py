@@ -27,7 +27,8 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
   stored configurations and up to 0.02 m^2 for those farther inside the joint ranges
   (their attempts fail less often, and stop fewer joints on a limit). The first attempt
   starts from the seed, or from the best stored configuration when it is nearer the
-  target than the seed (``warm_start=True``, the default). An attempt that stops making
+  target than the seed (``warm_start=True``, the default; the seed counts with the largest
+  bonus, so a seed at least as near as every stored pose is always tried first). An attempt that stops making
   progress (from its third iteration on, an iteration that leaves its error :math:`E`
   above 0.6 times the previous one, or after 40 iterations) gives way to the next: from
   the following best stored configurations (100 of them), then from configurations drawn
@@ -358,13 +359,16 @@ class _Starts:
 
     def first(self, seed, position, rotation):
         """Whichever of ``seed`` and the best stored configuration is nearer the target
-        (by the score, bonus included)."""
+        (by the score: the seed counts with the largest bonus a stored pose can have, so a
+        seed at least as near as the best stored pose is always tried first)."""
         f = self._target_features(position, rotation)
         scores = self._score(position, rotation, f)
         j = int(scores.argmax())
         fs, half, half_position = self._seed_features(seed)
-        if rotation is None:
+        if rotation is None:  # the position index has no bonus
             half = half_position
+        else:
+            half -= _TABLE_MANIPULABILITY + _TABLE_MARGIN
         # g_seed . (f, 1) = f_s . f - |f_s|^2 / 2
         seed_score = sum(map(operator.mul, fs, f)) - half
         if float(scores[j]) > seed_score:
