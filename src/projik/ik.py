@@ -28,9 +28,10 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
   (their attempts fail less often, and stop fewer joints on a limit). The first attempt
   starts from the seed, or from the best stored configuration when it is nearer the
   target than the seed (``warm_start=True``, the default; the seed counts with the largest
-  bonus, so a seed at least as near as every stored pose is always tried first). An attempt that stops making
-  progress (from its third iteration on, an iteration that leaves its error :math:`E`
-  above 0.6 times the previous one, or after 40 iterations) gives way to the next: from
+  bonus, so a seed at least as near as every stored pose is always tried first). An
+  attempt that stops making progress (from its third iteration on, an iteration that
+  leaves its error :math:`E` above 0.6 times the previous one, or after 40 iterations)
+  gives way to the next: from
   the following best stored configurations (100 of them), then from configurations drawn
   uniformly within the limits (``[-pi, pi]`` for an unbounded joint) from
   ``random_state``, until the time or iteration budget is spent. A solve is therefore
