@@ -31,11 +31,11 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
   bonus, so a seed at least as near as every stored pose is always tried first). An
   attempt that stops making progress (from its third iteration on, an iteration that
   leaves its error :math:`E` above 0.6 times the previous one, or after 40 iterations)
-  gives way to the next: from
-  the following best stored configurations (100 of them), then from configurations drawn
-  uniformly within the limits (``[-pi, pi]`` for an unbounded joint) from
-  ``random_state``, until the time or iteration budget is spent. A solve is therefore
-  deterministic for a given random state (bit for bit when no timeout cuts it short).
+  gives way to the next: from the following best stored configurations (100 of them),
+  then from configurations drawn uniformly within the limits (``[-pi, pi]`` for an
+  unbounded joint) from ``random_state``, until the time or iteration budget is spent. A
+  solve is therefore deterministic for a given random state (bit for bit when no timeout
+  cuts it short).
 - **Null-space objective** (optional, redundant arms): once a solution is found, steps of
   :math:`(I - J^+ J) z` along the gradient of an objective (eq. 9-12, or "stay close to the
   seed"), each projected back onto :math:`f(q) = x` by the same Newton iteration, improve it
