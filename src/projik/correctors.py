@@ -121,7 +121,8 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
         error, residual = error_floats(live_p, live_R, floats)
     else:
         J6 = state.jacobian
-        error, residual = error_floats(state.position, state.rotation.T.ravel(), floats)
+        R = state.rotation.T.ravel() if rows == 6 else None  # read for a pose only
+        error, residual = error_floats(state.position, R, floats)
     iterations = 0
     while residual > tol and iterations < max_iterations and math.isfinite(residual):
         J = J6 if rows == 6 else J6[:3]

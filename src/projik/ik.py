@@ -63,6 +63,7 @@ from scipy.linalg.lapack import dposv as _dposv
 
 from ._fast import rotation_log_floats
 from .errors import DimensionError, InvalidParameter
+from .laws import WeightedPseudoInverse
 from .robot import Robot
 from .targets import Target
 
@@ -786,12 +787,10 @@ class IKSolver:
             if time.perf_counter() >= deadline or k >= budget or gain < 1e-3:
                 break
             J = pin.computeFrameJacobian(c.model, c.data, q, c.frame_id, _LWA)[:m]
-            JJt = J.dot(J.T)
-            try:
-                z = grad - J.T.dot(np.linalg.solve(JJt, J.dot(grad)))
-            except np.linalg.LinAlgError:
+            pinv = WeightedPseudoInverse(J)
+            if pinv.singular:  # no reliable null space here: keep the solution found
                 break
-            dq = gain * z
+            dq = gain * pinv.nullspace(grad)
             s = float(np.abs(dq).max()) if dq.size else 0.0
             if s < 1e-12:
                 break

@@ -307,15 +307,13 @@ class Robot:
         (:meth:`add_hessian`, :meth:`point_jacobian`, the obstacle scene). Hot path: ``q``
         is not validated.
         """
-        J = pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id, _LWA)
-        self.current = state = KinematicState(q, self._ee_placement.homogeneous, J)  # a copy
-        return state
+        return self.frame_state(q, self.frame_pass(q))
 
     def frame_pass(self, q) -> np.ndarray:
         """The world-aligned Jacobian of :meth:`frame_kinematics`, without a state: for an
         iterate that is evaluated and dropped (a state and its copy of the placement cost
         about 4k instructions). Its placement is read through :attr:`live_translation` and
-        :attr:`live_rotation` until the next pass; the data holds no state
+        :attr:`live_rotation_columns` until the next pass; the data holds no state
         (:attr:`current` is ``None``) until :meth:`frame_state` names the one it holds.
         Hot path: ``q`` is not validated."""
         self.current = None
@@ -323,7 +321,8 @@ class Robot:
 
     def frame_state(self, q, jacobian: np.ndarray) -> KinematicState:
         """The state of the last :meth:`frame_pass`, made when it is kept: ``q`` and
-        ``jacobian`` must be that call's, and no pass may have come between."""
+        ``jacobian`` must be that call's, and no pass may have come between (the placement
+        is copied from the data)."""
         self.current = state = KinematicState(q, self._ee_placement.homogeneous, jacobian)
         return state
 

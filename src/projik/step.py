@@ -409,10 +409,12 @@ class ProjectedIK:
                     q_star = clip(q_star, self._bounds[0], self._bounds[1])
                     held = tuple(sorted(set(held) | set(out)))
             state = self.robot.kinematics(q_star, self._hessian)
-            floats = target._floats if self.rows == 6 else target._floats3
+            if self.rows == 6:
+                floats, R = target._floats, state.rotation.T.ravel()
+            else:  # the rotation is not read
+                floats, R = target._floats3, None
             proj = CoordinateProjection(q_star, 0, math.nan, True, state,
-                                        error_floats(state.position,
-                                                     state.rotation.T.ravel(), floats)[0])
+                                        error_floats(state.position, R, floats)[0])
         self.last = self._evaluate(proj.q, proj.state, target, qdot_star, proj.iterations,
                                    proj.error, t, dt, False, held)
         return self.last
