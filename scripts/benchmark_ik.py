@@ -16,7 +16,15 @@ kinematics (a separate ``pinocchio.Data``) ``|p_d - p(q)| <= tol`` [m] and the r
 angle of ``R_d R(q)^T`` ``<= tol`` [rad]. Times are wall times of the Python call
 (``time.perf_counter``), failures included; mean, median and 99th percentile are given.
 
-Solvers, on the same targets and seed, interleaved target by target:
+Solvers, on the same targets and seed, in turn by blocks of ``--block`` consecutive targets
+(100 by default; the order of the solvers rotates from one block to the next, so a drift of
+the machine's speed falls on all of them alike). Target by target (``--block 1``) would
+charge the solver that runs after TRAC-IK for TRAC-IK's threads: each TRAC-IK solve starts
+two threads and waits for them, so the calling thread often wakes on the other core, whose
+caches hold none of the next solver's code and data (measured on a 2-core machine: projik's
+median time on the UR5 rose from 0.045 to 0.11 ms after a TRAC-IK solve, and to 0.061 ms
+with the process pinned to one core; ``ik_LM``'s from 0.060 to 0.083 ms). The solvers
+are:
 
 - ``projik``: :class:`projik.ik.IKSolver` at tol = 1e-5 and at projik's own 1e-12;
   ``projik-cold`` the same with ``warm_start=False`` (the seed, then random restarts only,
@@ -118,6 +126,9 @@ def build_parser():
                    help="Panda poses of the batch-throughput measurement (default 4000)")
     p.add_argument("--no-batch", action="store_true", help="skip the batch throughput")
     p.add_argument("--no-peers", action="store_true", help="only projik")
+    p.add_argument("--block", type=_positive_int, default=100,
+                   help="consecutive targets each solver solves in its turn (default 100; "
+                        "1 interleaves the solvers target by target)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the targets")
     p.add_argument("--out", type=Path, default=Path("results/bench_ik"),
                    help="output folder (default results/bench_ik/)")
@@ -271,32 +282,34 @@ class RtbSolver:
 
 
 # ----------------------------------------------------------------------------- running
-def run_robot(name, poses, seed_q, solvers, verifier, tol, timeout):
-    """Every solver on every target, interleaved; returns one record per solver."""
+def _verify(rec, residuals, tol, in_time):
+    """Count one claimed solution: outside the limits, verified (in time or late), or not."""
+    dp, dr, inside = residuals
+    rec["claimed"] += 1
+    if not inside:
+        rec["outside_limits"] += 1
+    elif dp <= tol and dr <= tol:
+        rec["verified"] += 1
+        rec["successes" if in_time else "verified_late"] += 1
+
+
+def run_robot(name, poses, seed_q, solvers, verifier, tol, timeout, block=100):
+    """Every solver on every target, in turn by blocks of ``block`` targets (the order of
+    the solvers rotating from block to block); returns one record per solver."""
     records = {s.name: {"times": [], "claimed": 0, "verified": 0, "successes": 0,
                         "outside_limits": 0, "verified_late": 0} for s in solvers}
     perf = time.perf_counter
-    for i, target in enumerate(poses):
-        order = solvers[i % len(solvers):] + solvers[:i % len(solvers)]
-        for solver in order:
+    for b, first in enumerate(range(0, len(poses), block)):
+        k = b % len(solvers)
+        for solver in solvers[k:] + solvers[:k]:
             rec = records[solver.name]
-            t0 = perf()
-            claimed, q = solver.solve(target, seed_q)
-            elapsed = perf() - t0
-            rec["times"].append(elapsed)
-            if not claimed:
-                continue
-            rec["claimed"] += 1
-            dp, dr, inside = verifier.residuals(q, target)
-            if not inside:
-                rec["outside_limits"] += 1
-                continue
-            if dp <= tol and dr <= tol:
-                rec["verified"] += 1
-                if elapsed <= timeout:
-                    rec["successes"] += 1
-                else:
-                    rec["verified_late"] += 1
+            for target in poses[first:first + block]:
+                t0 = perf()
+                claimed, q = solver.solve(target, seed_q)
+                elapsed = perf() - t0
+                rec["times"].append(elapsed)
+                if claimed:
+                    _verify(rec, verifier.residuals(q, target), tol, elapsed <= timeout)
     out = []
     n = len(poses)
     for solver in solvers:
@@ -385,7 +398,8 @@ def main(argv=None) -> int:
                 for s in solvers:  # warm-up: first calls load code and caches
                     for target in poses[:5]:
                         s.solve(target, mid)
-                rows += run_robot(name, poses, mid, solvers, verifier, tol, args.timeout)
+                rows += run_robot(name, poses, mid, solvers, verifier, tol, args.timeout,
+                                  args.block)
                 print(table([r for r in rows if r["robot"] == name and r["tolerance"] == tol]),
                       flush=True)
     batch = [] if args.no_batch else batch_throughput(batch_n, args.timeout, args.seed)
@@ -401,6 +415,7 @@ def main(argv=None) -> int:
     except Exception:  # noqa: BLE001 - versions are informative only
         versions = {}
     result = {"protocol": {"poses": poses_n, "timeout_s": args.timeout, "seed": args.seed,
+                           "block": args.block,
                            "seed_configuration": "middle of the joint ranges",
                            "success": "verified by Pinocchio FK at tol (m, rad), inside "
                                       "the URDF limits, returned within the budget"},

@@ -44,3 +44,43 @@ def test_bad_argument_is_one_error_line():
                        text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.startswith("error: ") and \
         len(r.stderr.strip().splitlines()) == 1
+
+
+def _load_script():
+    spec = importlib.util.spec_from_file_location("benchmark_ik", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_solvers_take_turns_by_blocks_and_every_claim_is_verified():
+    bench = _load_script()
+    calls = []
+
+    class Fake:
+        def __init__(self, name, good):
+            self.name, self.good = name, good
+            self.settings, self.limits = {}, {}
+
+        def solve(self, target, seed):
+            calls.append((self.name, target))
+            return True, self.good(target)
+
+    class Check:  # residuals of a "configuration": (dp, dr, inside)
+        def residuals(self, q, target):
+            return q
+
+    solvers = [Fake("a", lambda t: (0.0, 0.0, True)),
+               Fake("b", lambda t: (1.0, 0.0, True) if t == 4 else (0.0, 0.0, True)),
+               Fake("c", lambda t: (0.0, 0.0, t != 0))]
+    rows = bench.run_robot("x", list(range(7)), None, solvers, Check(), 1e-5, 1.0, block=3)
+    expected = ([("a", t) for t in (0, 1, 2)] + [("b", t) for t in (0, 1, 2)]
+                + [("c", t) for t in (0, 1, 2)] + [("b", t) for t in (3, 4, 5)]
+                + [("c", t) for t in (3, 4, 5)] + [("a", t) for t in (3, 4, 5)]
+                + [("c", 6), ("a", 6), ("b", 6)])
+    assert calls == expected
+    by = {r["solver"]: r for r in rows}
+    assert [by[n]["claimed"] for n in "abc"] == [7, 7, 7]
+    assert [by[n]["successes"] for n in "abc"] == [7, 6, 6]
+    assert by["c"]["outside_limits"] == 1 and by["b"]["verified"] == 6
+    assert all(by[n]["poses"] == 7 for n in "abc")
