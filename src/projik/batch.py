@@ -29,7 +29,7 @@ import numpy as np
 
 from .errors import InvalidParameter, UnknownRobot
 from .ik import IKSolution, IKSolver, _as_target
-from .robot import Robot, example_robot_data_dir, load_robot
+from .robot import Robot, load_robot
 
 BACKENDS = ("loky", "ray")
 #: Robot names :func:`make_robot` knows besides :func:`~projik.robot.load_robot`'s.
@@ -37,16 +37,9 @@ EXTRA_ROBOTS = ("ur5",)
 
 
 def load_ur5() -> Robot:
-    """Universal Robots UR5 from example-robot-data, end effector ``tool0``.
-
-    The one place that loads the UR5 here; :func:`projik.robot.load_robot` will take
-    ``"ur5"`` itself (then this becomes ``load_robot("ur5")``).
-    """
-    robots = example_robot_data_dir()
-    urdf = robots / "ur_description" / "urdf" / "ur5_robot.urdf"
-    # The folder above example-robot-data/ resolves package://example-robot-data/... meshes.
-    return Robot.from_urdf(urdf, "tool0", package_dirs=[str(robots.parent.parent)],
-                           name="ur5")
+    """Universal Robots UR5 from example-robot-data, end effector ``tool0``: the same as
+    ``load_robot("ur5")``."""
+    return load_robot("ur5")
 
 
 def make_robot(spec, ee_frame: str | None = None) -> Robot:
