@@ -19,7 +19,7 @@ import yourdfpy
 
 from projik.batch import load_ur5, make_robot, solve_many
 from projik.errors import DimensionError, InvalidParameter, UnknownRobot
-from projik.ik import _TABLE_ROTATION_WEIGHT, IKSolver, solve_ik
+from projik.ik import _TABLE_ROTATION_WEIGHT, IKSolver, _pose_vector, _position_vector, solve_ik
 from projik.robot import Robot
 from projik.targets import Target
 
@@ -363,7 +363,8 @@ def test_restarts_take_each_stored_start_once_nearest_first():
     assert not np.array_equal(first, far_seed)
     w = _TABLE_ROTATION_WEIGHT
     features = np.concatenate((p, w * R.ravel(), (1.0,))).astype(np.float32)
-    cluster = int(index.centres.dot(features).argmax())
+    # the centres' layout: their products with the target's homogeneous matrix
+    cluster = int(index.centres.dot(goal.homogeneous.ravel().astype(np.float32)).argmax())
     a, b = index.offsets[cluster], index.offsets[cluster + 1]
     size = b - a
     restarts = [starts.next(p, R) for _ in range(size + 2)]  # past the end of the cluster
@@ -401,3 +402,31 @@ def test_table_lookup_is_near_the_exact_best(panda):
         d2 = ((table[:, :12] - f) ** 2).sum(1)
         worst_excess = max(worst_excess, d2[row] - d2.min())
     assert best >= 30 and worst_gap <= 0.15 and worst_excess <= 0.3
+
+
+def test_table_scores_in_the_target_layout_equal_the_feature_scores(panda):
+    """The stored rows are rearranged so that a score is a product with the target's
+    homogeneous matrix as it comes: the same scores as g_i . (p, w R, 1) on the features,
+    and the same vector from a placement's matrix as from its position and rotation."""
+    starts = IKSolver(panda)._chain.starts()
+    w = _TABLE_ROTATION_WEIGHT
+    for target in _random_poses(panda, 5, seed=8):
+        p, R = target.translation.copy(), target.rotation.copy()
+        v = _pose_vector(p, R)
+        assert np.array_equal(v, target.homogeneous.ravel().astype(np.float32))
+        f = np.concatenate((p, w * R.ravel(), (1.0,)))
+        for index, vector, plain in ((starts.pose_index, v, f),
+                                     (starts.position_index, _position_vector(p),
+                                      np.append(p, 1.0))):
+            table = index.features.astype(float)
+            for j in (0, len(index.blocks) - 1):
+                a, block = index.block(j)
+                expected = table[a:a + len(block)] @ plain
+                got = block.astype(float) @ vector.astype(float)
+                assert np.abs(got - expected).max() < 1e-5
+        # an SE3 target and the same Target solve to the same bits
+        solver = IKSolver(panda, position_tolerance=1e-5, orientation_tolerance=1e-5,
+                          timeout=None, max_iterations=200)
+        a = solver.solve(target, random_state=3)
+        b = solver.solve(Target(p, R), random_state=3)
+        assert a.success and np.array_equal(a.q, b.q) and a.iterations == b.iterations

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 import operator
+import struct
 import time
 import weakref
 from dataclasses import dataclass
@@ -103,9 +104,11 @@ _OBJECTIVE_STEP = 0.2     # largest joint step of one null-space step [rad]
 _OBJECTIVE_ITERATIONS = 20  # null-space steps after the first solution
 
 
-@dataclass(frozen=True, slots=True, eq=False)
+# Not frozen: a frozen dataclass sets each field through object.__setattr__, which costs
+# about 10,000 instructions per solution here, 3 % of a typical solve.
+@dataclass(slots=True, eq=False)
 class IKSolution:
-    """The outcome of :func:`solve_ik`.
+    """The outcome of :func:`solve_ik`, a plain record.
 
     Attributes:
         q: The configuration [rad] (the best one found when ``success`` is false), always
@@ -197,12 +200,14 @@ class _Index:
     score ``g . (f, 1)`` with ``g = (f_i, -|f_i|^2 / 2)`` is larger for a nearer ``f_i``
     (it is ``(|f|^2 - |f - f_i|^2) / 2``), so the nearest centre is one ``argmax`` over the
     centres and the nearest stored pose of its cluster one ``argmax`` over the cluster.
+    ``layout`` (a matrix) rearranges and scales the entries of each ``g`` so that the
+    scores are products with a target's own vector as it comes (see :func:`_pose_layout`).
     """
 
-    __slots__ = ("q", "features", "centres", "offsets", "blocks")
+    __slots__ = ("q", "features", "centres", "offsets", "blocks", "layout")
 
     def __init__(self, q: np.ndarray, f: np.ndarray, clusters: int, rng: np.random.Generator,
-                 bias: np.ndarray | None = None):
+                 bias: np.ndarray | None = None, layout: np.ndarray | None = None):
         size = len(f)
         k = max(1, min(clusters, size))
         centres = f[rng.choice(size, k, replace=False)].copy()
@@ -220,14 +225,20 @@ class _Index:
         count = count[keep]
         order = np.argsort(label, kind="stable")
         self.q = q[order]
-        self.features = _augment(f[order], "C")  # a cluster is a block of rows
+        g = _augment(f[order])  # a cluster is a block of rows
         if bias is not None:  # added to every score of that row
-            self.features[:, -1] += bias[order].astype(np.float32)
-        self.centres = _augment(centres, "F")
+            g[:, -1] += bias[order]
+        self.features = g.astype(np.float32)  # the g_i, row by row (float32: scores only)
+        self.layout = layout
+        if layout is not None:
+            g = g.dot(layout)
+        centres = _augment(centres)
+        self.centres = np.asfortranarray(centres if layout is None else centres.dot(layout),
+                                         dtype=np.float32)
         self.offsets = np.concatenate(([0], np.cumsum(count))).tolist()
         # each cluster in column-major order of its own: the product with a vector runs
         # about twice as fast on that shape
-        self.blocks = [np.asfortranarray(self.features[a:b])
+        self.blocks = [np.asfortranarray(g[a:b], dtype=np.float32)
                        for a, b in zip(self.offsets, self.offsets[1:], strict=False)]
 
     def block(self, j: int) -> tuple[int, np.ndarray]:
@@ -270,10 +281,45 @@ def _nearest(f: np.ndarray, centres: np.ndarray) -> np.ndarray:
     return scores.argmax(1)
 
 
-def _augment(f: np.ndarray, order: str) -> np.ndarray:
-    """``g_i = (f_i, -|f_i|^2 / 2)`` in float32 (the scores need no more)."""
-    return np.array(np.hstack((f, -0.5 * (f * f).sum(1, keepdims=True))), dtype=np.float32,
-                    order=order)
+def _augment(f: np.ndarray) -> np.ndarray:
+    """``g_i = (f_i, -|f_i|^2 / 2)``, row by row."""
+    return np.hstack((f, -0.5 * (f * f).sum(1, keepdims=True)))
+
+
+def _pose_layout() -> np.ndarray:
+    """The (13, 16) matrix that takes ``g_i = (p_i, w R_i, c_i)`` (``R_i`` row by row) to
+    the order of a homogeneous matrix's entries row by row, ``(w^2 R_i row 0, p_ix, w^2
+    R_i row 1, p_iy, w^2 R_i row 2, p_iz, 0, 0, 0, c_i)``: its product with a target's
+    homogeneous matrix read row by row, ``(R row 0, p_x, ..., p_z, 0, 0, 0, 1)``, is the
+    score ``g_i . (p, w R, 1)``, so the target's vector is a plain float32 copy of it."""
+    layout = np.zeros((13, 16))
+    w = _TABLE_ROTATION_WEIGHT
+    for r in range(3):
+        layout[r, 4 * r + 3] = 1.0
+        for c in range(3):
+            layout[3 + 3 * r + c, 4 * r + c] = w
+    layout[12, 15] = 1.0
+    return layout
+
+
+_PACK_POSE = struct.Struct("16f").pack
+_PACK_POSITION = struct.Struct("4f").pack
+
+
+def _pose_vector(position, rotation) -> np.ndarray:
+    """A pose target's vector ``(R row 0, p_x, R row 1, p_y, R row 2, p_z, 0, 0, 0, 1)`` in
+    float32 (see :func:`_pose_layout`; packed by struct, several times cheaper than
+    ``np.array(..., dtype=np.float32)``)."""
+    x, y, z = position.tolist()
+    (a, b, c), (d, e, f), (g, h, i) = rotation.tolist()
+    return np.frombuffer(_PACK_POSE(a, b, c, x, d, e, f, y, g, h, i, z, 0.0, 0.0, 0.0, 1.0),
+                         dtype=np.float32)
+
+
+def _position_vector(position) -> np.ndarray:
+    """A position target's vector ``(p, 1)`` in float32."""
+    x, y, z = position.tolist()
+    return np.frombuffer(_PACK_POSITION(x, y, z, 1.0), dtype=np.float32)
 
 
 class _Starts:
@@ -306,7 +352,8 @@ class _Starts:
             f[i, :3] = self.placement.translation
             f[i, 3:] = _TABLE_ROTATION_WEIGHT * self.placement.rotation.ravel()
         clusters = max(1, round(size / _TABLE_CLUSTER_SIZE))
-        self.pose_index = _Index(q, f, clusters, rng, _start_bias(jac, q, chain))
+        self.pose_index = _Index(q, f, clusters, rng, _start_bias(jac, q, chain),
+                                 _pose_layout())
         self.position_index = _Index(q, f[:, :3], clusters, rng)
         self._target = None  # the target whose scores are held
         self._index = self._centre_scores = self._block_scores = None
@@ -323,56 +370,51 @@ class _Starts:
         return np.concatenate((self.placement.translation,
                                _TABLE_ROTATION_WEIGHT * self.placement.rotation.ravel()))
 
-    @staticmethod
-    def _target_features(position, rotation) -> list[float]:
-        """The features ``(p, w R)`` of a target as floats (``p`` only without rotation)."""
-        f = position.tolist()
-        if rotation is not None:
-            w = _TABLE_ROTATION_WEIGHT
-            for row in rotation.tolist():
-                f += [w * row[0], w * row[1], w * row[2]]
-        return f
-
-    def _score(self, position, rotation, f=None):
+    def _score(self, position, rotation, v=None):
         """Score the centres and the nearest cluster for this target (larger is nearer);
-        returns the cluster's scores."""
-        if f is None:
-            f = self._target_features(position, rotation)
-        g = np.array(f + [1.0], dtype=np.float32)
-        index = self.position_index if rotation is None else self.pose_index
-        centre_scores = index.centres.dot(g)
+        returns the cluster's scores. ``v``: the target's vector, if the caller has it."""
+        if rotation is None:
+            index = self.position_index
+            if v is None:
+                v = _position_vector(position)
+        else:
+            index = self.pose_index
+            if v is None:
+                v = _pose_vector(position, rotation)
+        centre_scores = index.centres.dot(v)
         j = int(centre_scores.argmax())
         centre_scores[j] = -np.inf
         self._block_start, block = index.block(j)
-        self._block_scores = block.dot(g)
+        self._block_scores = block.dot(v)
         self._index, self._centre_scores, self._target, self._g = (
-            index, centre_scores, position, g)
+            index, centre_scores, position, v)
         return self._block_scores
 
-    def _seed_features(self, seed) -> tuple[list[float], float]:
-        """``(f_s, |f_s|^2 / 2)`` of a seed; the last one is kept (seeds often repeat)."""
+    def _seed_vectors(self, seed) -> tuple[list[float], list[float]]:
+        """A seed's ``g`` in the layouts of the pose and the position index, as floats (the
+        pose one with the largest bonus); the last one is kept (seeds often repeat)."""
         key = seed.tobytes()
         if key != self._seed_key:
-            fs = self._features(seed).tolist()
+            f = self._features(seed)
+            pose = np.append(f, -0.5 * f.dot(f) + _TABLE_MANIPULABILITY + _TABLE_MARGIN)
+            p = f[:3]
             self._seed_key = key
-            self._seed_cache = (fs, 0.5 * math.fsum(x * x for x in fs),
-                                0.5 * math.fsum(x * x for x in fs[:3]))
+            self._seed_cache = (pose.dot(self.pose_index.layout).tolist(),
+                                [*p.tolist(), -0.5 * float(p.dot(p))])
         return self._seed_cache
 
-    def first(self, seed, position, rotation):
+    def first(self, seed, position, rotation, homogeneous=None):
         """Whichever of ``seed`` and the best stored configuration is nearer the target
         (by the score: the seed counts with the largest bonus a stored pose can have, so a
-        seed at least as near as the best stored pose is always tried first)."""
-        f = self._target_features(position, rotation)
-        scores = self._score(position, rotation, f)
+        seed at least as near as the best stored pose is always tried first).
+        ``homogeneous``: the pose target's (4, 4) matrix, if the caller has it (its float32
+        copy is the target's vector)."""
+        v = None if homogeneous is None else homogeneous.astype(np.float32).reshape(16)
+        scores = self._score(position, rotation, v)
         j = int(scores.argmax())
-        fs, half, half_position = self._seed_features(seed)
-        if rotation is None:  # the position index has no bonus
-            half = half_position
-        else:
-            half -= _TABLE_MANIPULABILITY + _TABLE_MARGIN
-        # g_seed . (f, 1) = f_s . f - |f_s|^2 / 2
-        seed_score = sum(map(operator.mul, fs, f)) - half
+        pose, position_only = self._seed_vectors(seed)
+        seed_score = sum(map(operator.mul, position_only if rotation is None else pose,
+                             self._g.tolist()))
         if float(scores[j]) > seed_score:
             scores[j] = -np.inf  # used: the restarts take the following ones
             return self._index.q[self._block_start + j].copy()
@@ -420,16 +462,22 @@ def _finite(a: np.ndarray) -> bool:
     return all(map(math.isfinite, a.ravel().tolist()))
 
 
+def _se3_matrix(target: pin.SE3) -> np.ndarray:
+    """The homogeneous matrix of a placement (one copy), checked finite."""
+    H = target.homogeneous
+    if not _finite(H):
+        raise InvalidParameter("target placement must be finite")
+    return H
+
+
 def _as_target(target) -> tuple[np.ndarray, np.ndarray | None]:
     """(position (3,), rotation (3, 3) or None) of a Target, an SE3, a (4, 4) homogeneous
     matrix or a 3-vector."""
     if isinstance(target, Target):
         return target.position, target.rotation
     if isinstance(target, pin.SE3):
-        p, R = target.translation, target.rotation  # copies
-        if not (_finite(p) and _finite(R)):
-            raise InvalidParameter("target placement must be finite")
-        return p, R
+        H = _se3_matrix(target)  # position and rotation are views of it
+        return H[:3, 3], H[:3, :3]
     arr = np.asarray(target, dtype=float)
     if arr.shape == (4, 4):
         return Target(arr[:3, 3], arr[:3, :3]).position, np.array(arr[:3, :3])
@@ -534,11 +582,16 @@ class IKSolver:
             The :class:`IKSolution`.
         """
         start = time.perf_counter()
+        if isinstance(target, pin.SE3):  # _as_target's views, and the matrix for the table
+            H = _se3_matrix(target)
+            return self._solve(H[:3, 3], H[:3, :3], seed, random_state, start, H)
         position, rotation = _as_target(target)
         return self._solve(position, rotation, seed, random_state, start)
 
-    def _solve(self, position, rotation, seed, random_state, start=None) -> IKSolution:
-        """:meth:`solve` of a validated target: position (3,) [m], rotation (3, 3) or None."""
+    def _solve(self, position, rotation, seed, random_state, start=None,
+               homogeneous=None) -> IKSolution:
+        """:meth:`solve` of a validated target: position (3,) [m], rotation (3, 3) or None
+        (and its (4, 4) matrix, if the caller has it)."""
         if start is None:
             start = time.perf_counter()
         chain = self._chain
@@ -563,7 +616,7 @@ class IKSolver:
             if isinstance(self.objective, str):  # "seed": the first attempt from the seed
                 starts.forget()
             else:
-                q = starts.first(q, position, rotation)
+                q = starts.first(q, position, rotation, homogeneous)
         rng = random_state if isinstance(random_state, np.random.Generator) else None
         deadline = math.inf if self.timeout is None else start + self.timeout
         max_it = math.inf if self.max_iterations is None else self.max_iterations
