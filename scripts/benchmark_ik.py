@@ -22,9 +22,9 @@ the machine's speed falls on all of them alike). Target by target (``--block 1``
 charge the solver that runs after TRAC-IK for TRAC-IK's threads: each TRAC-IK solve starts
 two threads and waits for them, so the calling thread often wakes on the other core, whose
 caches hold none of the next solver's code and data (measured on a 2-core machine: projik's
-median time on the UR5 rose from 0.045 to 0.11 ms after a TRAC-IK solve, and to 0.061 ms
-with the process pinned to one core; ``ik_LM``'s from 0.060 to 0.083 ms). The solvers
-are:
+median time on the UR5 rose from 0.044 to 0.12 ms after a TRAC-IK solve, and from 0.045 to
+0.061 ms with the process pinned to one core; ``ik_LM``'s from 0.059 to 0.082 ms). The
+solvers are:
 
 - ``projik``: :class:`projik.ik.IKSolver` at tol = 1e-5 and at projik's own 1e-12;
   ``projik-cold`` the same with ``warm_start=False`` (the seed, then random restarts only,
