@@ -136,19 +136,18 @@ class IKSolution:
 class _Chain:
     """What a solve needs of a robot, computed once per robot."""
 
-    __slots__ = ("model", "data", "frame_id", "placement", "translation", "rotation",
-                 "rotation_columns", "lower", "upper", "lower_list", "upper_list", "bounded",
+    __slots__ = ("model", "data", "frame_id", "translation", "rotation", "rotation_columns",
+                 "lower", "upper", "lower_list", "upper_list", "bounded",
                  "fully_bounded", "sample_low", "sample_span", "middle", "n", "_starts", "_work",
                  "__weakref__")
 
     def __init__(self, robot: Robot):
         model = robot.model
         self.model, self.data, self.frame_id = model, robot.data, robot.ee_frame_id
-        self.placement = self.data.oMf[self.frame_id]  # live view, updated by each pass
-        self.translation = self.placement.translation  # live views of its arrays too
-        self.rotation = self.placement.rotation
-        # R column by column (Eigen's storage order), a live view too: no copy per read
-        self.rotation_columns = self.rotation.T.reshape(9)
+        # the robot's live views of the end-effector placement, updated by each pass (R
+        # column by column too, Eigen's storage order: no copy per read)
+        self.translation, self.rotation = robot.live_translation, robot.live_rotation
+        self.rotation_columns = robot.live_rotation_columns
         lower = np.array(model.lowerPositionLimit, dtype=float)
         upper = np.array(model.upperPositionLimit, dtype=float)
         free_low = ~(np.abs(lower) < UNBOUNDED)
@@ -349,8 +348,7 @@ class _Starts:
         jac = np.empty((size, 6, chain.n))
         for i, qi in enumerate(q):
             jac[i] = pin.computeFrameJacobian(self.model, self.data, qi, self.frame, _LWA)
-            f[i, :3] = self.placement.translation
-            f[i, 3:] = _TABLE_ROTATION_WEIGHT * self.placement.rotation.ravel()
+            f[i] = self._placement_features()
         clusters = max(1, round(size / _TABLE_CLUSTER_SIZE))
         self.pose_index = _Index(q, f, clusters, rng, _start_bias(jac, q, chain),
                                  _pose_layout())
@@ -365,10 +363,14 @@ class _Starts:
         """The stored configurations [rad] (in the pose index's order)."""
         return self.pose_index.q
 
-    def _features(self, q) -> np.ndarray:
-        pin.framesForwardKinematics(self.model, self.data, q)
+    def _placement_features(self) -> np.ndarray:
+        """The features ``(p, w R)`` of the placement in the table's own data."""
         return np.concatenate((self.placement.translation,
                                _TABLE_ROTATION_WEIGHT * self.placement.rotation.ravel()))
+
+    def _features(self, q) -> np.ndarray:
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self._placement_features()
 
     def _score(self, position, rotation, v=None):
         """Score the centres and the nearest cluster for this target (larger is nearer);
@@ -520,7 +522,7 @@ class IKSolver:
         warm_start: Start from the stored configuration whose pose is nearest the target
             when it is nearer than the seed's, and restart from the next nearest ones before
             random ones (a table of 40000 configurations per robot, made on first use, about
-            0.7 s). ``False``: the seed, then random restarts only. With
+            0.4-0.5 s). ``False``: the seed, then random restarts only. With
             ``objective="seed"`` the first attempt always starts from the seed.
 
     Raises:
@@ -881,11 +883,11 @@ class IKSolver:
     def _residuals(self, q, position, rotation) -> tuple[float, float]:
         c = self._chain
         pin.computeFrameJacobian(c.model, c.data, q, c.frame_id, _LWA)
-        dp = position - c.placement.translation
+        dp = position - c.translation
         pe2 = float(dp @ dp)
         if rotation is None:
             return pe2, 0.0
-        w = pin.log3(rotation.dot(c.placement.rotation.T))
+        w = pin.log3(rotation.dot(c.rotation.T))
         return pe2, float(w @ w)
 
 
