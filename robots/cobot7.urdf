@@ -1,5 +1,5 @@
 <?xml version='1.0' encoding='utf-8'?>
-<!-- compiled by projik.urdf from the DH table of 'cobot7'; digest fb3c7efd057c91497c04a0850a5d9f3ca8daf141dd506f1664101888fc5940de -->
+<!-- compiled by projik.model.urdf from the DH table of 'cobot7'; digest f7326a2d09ccd2d809b4d9c1208ed0ddbbf441a3c94e78ccde59aa95cc717012 -->
 <robot name="cobot7">
   <link name="base_link">
     <visual name="base_link_joint">

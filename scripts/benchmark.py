@@ -14,7 +14,7 @@ Prints a table and writes ``bench.json`` (machine facts and one record per row) 
 Rows, all measured by one run on one machine, dt = 1 ms:
 
 - ``projik``: velocity law (6) / acceleration law (8) x W = I / M(q) x projection both /
-  none, manipulability objective (10), through :class:`projik.tracking.Tracker`. cobot7 on
+  none, manipulability objective (10), through :class:`projik.solve.tracking.Tracker`. cobot7 on
   the paper's line A->B (task ``position``); the Panda on a line from its end-effector
   position at the nominal posture, +0.25 m along y and z, orientation held (task ``pose``).
 - ``numpy-reference``: the paper's velocity law written the straightforward way: each step
@@ -61,7 +61,7 @@ timed on its own with :func:`time.perf_counter_ns`:
 - the step-API row: the two stamps wrap the ``ik.step`` call; keeping its result and the
   loop itself are outside them;
 - projik: the loop is ``Tracker.run`` itself, unchanged. The objective handed to it is a
-  subclass of :class:`~projik.objectives.Manipulability` that stamps the clock each time the
+  subclass of :class:`~projik.solve.objectives.Manipulability` that stamps the clock each time the
   loop evaluates it. The law needs one gradient per step, so the gap between two stamps is
   one full step: objective, law, integration, both projections, what the loop records.
   Work done once per run before or after the loop (sampling the path ahead, assembling the
@@ -120,14 +120,14 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 import projik  # noqa: E402
-from projik.description import RobotDescription, load_description  # noqa: E402
 from projik.errors import ProjikError, StepError  # noqa: E402
-from projik.loading import bundled_robot_file, load_robot  # noqa: E402
-from projik.objectives import Manipulability, Sphere  # noqa: E402
-from projik.robot import Robot  # noqa: E402
-from projik.step import ProjectedIK  # noqa: E402
-from projik.tracking import Tracker, TrackingConfig  # noqa: E402
-from projik.trajectories import POINT_A, POINT_B, Trajectory, make_trajectory  # noqa: E402
+from projik.model.description import RobotDescription, load_description  # noqa: E402
+from projik.model.loading import bundled_robot_file, load_robot  # noqa: E402
+from projik.model.robot import Robot  # noqa: E402
+from projik.paths.trajectories import POINT_A, POINT_B, Trajectory, make_trajectory  # noqa: E402
+from projik.solve.objectives import Manipulability, Sphere  # noqa: E402
+from projik.solve.step import ProjectedIK  # noqa: E402
+from projik.solve.tracking import Tracker, TrackingConfig  # noqa: E402
 
 DT = 1e-3                       # s, every row
 FULL_STEPS = 5000               # the paper's 5 s path at 1 ms

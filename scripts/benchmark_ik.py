@@ -26,7 +26,7 @@ median time on the UR5 rose from 0.044 to 0.12 ms after a TRAC-IK solve, and fro
 0.061 ms with the process pinned to one core; ``ik_LM``'s from 0.059 to 0.082 ms). The
 solvers are:
 
-- ``projik``: :class:`projik.ik.IKSolver` at tol = 1e-5 and at projik's own 1e-12;
+- ``projik``: :class:`projik.solve.ik.IKSolver` at tol = 1e-5 and at projik's own 1e-12;
   ``projik-cold`` the same with ``warm_start=False`` (the seed, then random restarts only,
   no table of stored poses).
 - ``trac-ik``: ``pytracik`` (the ``bench`` extra), solve type Speed, its own 5 ms timeout
@@ -40,7 +40,7 @@ solvers are:
   counts are written). Its limits, as read from the URDF, are reported.
 
 Peers that are not installed are skipped. Batch throughput: solves per second of
-:func:`projik.batch.solve_many` on 1 and 2 worker processes (``--batch`` poses of the
+:func:`projik.solve.batch.solve_many` on 1 and 2 worker processes (``--batch`` poses of the
 Panda, after a warm-up that starts the workers).
 
 Writes ``bench_ik.json`` to ``--out`` (default ``results/bench_ik/``) and prints a table.
@@ -68,9 +68,9 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
-from projik.batch import make_robot, solve_many  # noqa: E402
 from projik.errors import ProjikError  # noqa: E402
-from projik.ik import IKSolver  # noqa: E402
+from projik.solve.batch import make_robot, solve_many  # noqa: E402
+from projik.solve.ik import IKSolver  # noqa: E402
 
 ROBOTS = ("panda", "ur5", "cobot7")
 TOLERANCES = (1e-5, 1e-12)

@@ -16,9 +16,9 @@ import argparse
 import sys
 from pathlib import Path
 
-from projik.description import load_description
 from projik.errors import ProjikError
-from projik.urdf import write_urdf
+from projik.model.description import load_description
+from projik.model.urdf import write_urdf
 
 EXIT_ERROR = 2
 

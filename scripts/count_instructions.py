@@ -7,7 +7,7 @@ instructions executed does not. This script runs each configuration under
 (through a three-line C helper that it compiles with the valgrind client-request header),
 and prints instructions per step:
 
-- the ``Tracker`` cases: :meth:`projik.tracking.Tracker.run` itself, unchanged. Collection
+- the ``Tracker`` cases: :meth:`projik.solve.tracking.Tracker.run` itself, unchanged. Collection
   starts when its ``ik.reset`` (the start projection) returns and stops at the clock
   reading that ends its loop (``loop_time``); the work done once per run (sampling the
   path, the start projection, the history) is not counted. The script checks that the
@@ -93,11 +93,11 @@ def _child(name: str, steps: int, helper: str) -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import benchmark as bench
 
-    import projik.tracking as tracking
+    import projik.solve.tracking as tracking
     from projik import load_robot
-    from projik.objectives import Manipulability
-    from projik.step import ProjectedIK
-    from projik.tracking import Tracker, TrackingConfig
+    from projik.solve.objectives import Manipulability
+    from projik.solve.step import ProjectedIK
+    from projik.solve.tracking import Tracker, TrackingConfig
 
     toggle = ctypes.CDLL(helper).projik_toggle_collect
     case = CASES[name]

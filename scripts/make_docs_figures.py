@@ -18,8 +18,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from projik.cli import main as run_trajectory
-from projik.plots import FIGURES
+from projik.cli.run_trajectory import main as run_trajectory
+from projik.report.plots import FIGURES
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 #: The run the figures show, as run_trajectory.py's arguments.

@@ -12,7 +12,7 @@ Examples::
 
 import sys
 
-from projik.reachability import main
+from projik.cli.reachability import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -8,7 +8,7 @@ options. Exit codes: 0 done, 1 the run stopped (e.g. unreachable target), 2 bad 
 
 import sys
 
-from projik.cli import main
+from projik.cli.run_trajectory import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -13,7 +13,7 @@ a batch writes every row), 2 bad input (one ``error:`` line).
 
 import sys
 
-from projik.cli_ik import main
+from projik.cli.solve_ik import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -5,8 +5,8 @@ Tests only read them (Pinocchio's data is scratch space that every call overwrit
 
 import pytest
 
-from projik.loading import load_robot
-from projik.robot import Robot
+from projik.model.loading import load_robot
+from projik.model.robot import Robot
 
 
 @pytest.fixture(scope="session")

@@ -1,9 +1,9 @@
 """Tiny in-memory robots for the tests, and DH maths written independently of projik.
 
 A robot file is built as TOML text from plain dicts (so a test can drop a key, add one or
-give it a wrong type), then parsed with :func:`projik.description.parse_text`.
+give it a wrong type), then parsed with :func:`projik.model.description.parse_text`.
 
-The DH transforms here do not use :func:`projik.description.dh_transform`: the standard one
+The DH transforms here do not use :func:`projik.model.description.dh_transform`: the standard one
 is the matrix printed in ``shared/paper/NOTES.md`` (the paper's eq. 1), the modified one
 (Craig) is composed from elementary rotations and translations.
 """

@@ -22,10 +22,10 @@ import pytest
 import umsgpack
 
 from projik.errors import ProjikError
-from projik.loading import ARMS, example_robot_data_dir, load_robot
-from projik.objectives import make_objective
-from projik.tracking import TrackingConfig, track
-from projik.trajectories import POINT_A, POINT_B, relative_trajectory
+from projik.model.loading import ARMS, example_robot_data_dir, load_robot
+from projik.paths.trajectories import POINT_A, POINT_B, relative_trajectory
+from projik.solve.objectives import make_objective
+from projik.solve.tracking import TrackingConfig, track
 
 REPO = Path(__file__).resolve().parents[1]
 RUN = REPO / "scripts" / "run_trajectory.py"

@@ -18,8 +18,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from projik import cli
-from projik.cli import Progress, build_parser, split_negative_values, value_flags
+from projik.cli import parsing
+from projik.cli import run_trajectory as cli
+from projik.cli.parsing import split_negative_values, value_flags
+from projik.cli.run_trajectory import Progress, build_parser
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "scripts" / "run_trajectory.py"
@@ -31,27 +33,27 @@ SHORT = ["--duration", "1.5", "--dt", "0.05"]
 
 # ----------------------------------------------------- value parsers shared by the scripts
 @pytest.mark.parametrize(("parse", "text", "value"), [
-    (cli.vector_type(3, "p"), "-1,2.5,1e-3", (-1.0, 2.5, 1e-3)),
-    (cli.vector_type(None, "q"), "0.5", (0.5,)),
-    (cli.finite_number, "-2", -2.0),
-    (cli.positive_number, "1e-12", 1e-12),
-    (cli.integer_at_least(2), "2", 2),
+    (parsing.vector_type(3, "p"), "-1,2.5,1e-3", (-1.0, 2.5, 1e-3)),
+    (parsing.vector_type(None, "q"), "0.5", (0.5,)),
+    (parsing.finite_number, "-2", -2.0),
+    (parsing.positive_number, "1e-12", 1e-12),
+    (parsing.integer_at_least(2), "2", 2),
 ])
 def test_value_parsers_accept(parse, text, value):
     assert parse(text) == value
 
 
 @pytest.mark.parametrize(("parse", "text", "message"), [
-    (cli.vector_type(3, "p"), "1,2", "p must be 3 finite comma-separated numbers, got '1,2'"),
-    (cli.vector_type(3, "p"), "1,x,2", "p must be 3 comma-separated numbers, got '1,x,2'"),
-    (cli.vector_type(None, "q"), "1,nan", "q must be finite comma-separated numbers"),
-    (cli.finite_number, "inf", "expected a finite number, got 'inf'"),
-    (cli.finite_number, "a", "expected a number, got 'a'"),
-    (cli.positive_number, "0", "expected a positive number, got '0'"),
-    (cli.positive_number, "inf", "expected a positive number, got 'inf'"),
-    (cli.positive_number, "a", "expected a positive number, got 'a'"),
-    (cli.integer_at_least(1), "0", "expected a positive integer, got '0'"),
-    (cli.integer_at_least(2), "1.5", "expected an integer >= 2, got '1.5'"),
+    (parsing.vector_type(3, "p"), "1,2", "p must be 3 finite comma-separated numbers, got '1,2'"),
+    (parsing.vector_type(3, "p"), "1,x,2", "p must be 3 comma-separated numbers, got '1,x,2'"),
+    (parsing.vector_type(None, "q"), "1,nan", "q must be finite comma-separated numbers"),
+    (parsing.finite_number, "inf", "expected a finite number, got 'inf'"),
+    (parsing.finite_number, "a", "expected a number, got 'a'"),
+    (parsing.positive_number, "0", "expected a positive number, got '0'"),
+    (parsing.positive_number, "inf", "expected a positive number, got 'inf'"),
+    (parsing.positive_number, "a", "expected a positive number, got 'a'"),
+    (parsing.integer_at_least(1), "0", "expected a positive integer, got '0'"),
+    (parsing.integer_at_least(2), "1.5", "expected an integer >= 2, got '1.5'"),
 ])
 def test_value_parsers_refuse_with_the_reason(parse, text, message):
     with pytest.raises(argparse.ArgumentTypeError, match=re.escape(message)):
@@ -166,15 +168,15 @@ def _main_in_process(argv) -> int:
 def test_a_slow_stage_of_the_run_prints_one_line(monkeypatch, tmp_path, parallel):
     """In-process run on a (fake) terminal: figures made slow on purpose are announced,
     the fast tracking and results are not; with two processes or one."""
-    import projik.plots
+    import projik.report.plots
 
-    write_figures = projik.plots.write_figures
+    write_figures = projik.report.plots.write_figures
 
     def slow_figures(*args, **kwargs):
         time.sleep(1.0)
         return write_figures(*args, **kwargs)
 
-    monkeypatch.setattr(projik.plots, "write_figures", slow_figures)
+    monkeypatch.setattr(projik.report.plots, "write_figures", slow_figures)
     monkeypatch.setattr(cli.PROGRESS, "after", 0.5)
     monkeypatch.setattr(cli, "_stderr_is_terminal", lambda: True)
     if not parallel:
@@ -201,9 +203,9 @@ def _no_child_left() -> bool:
 def test_an_error_in_the_figure_process_is_one_line(monkeypatch, tmp_path, capsys):
     """The figure process fails (a ProjikError while drawing): one error line, exit 2, and
     what this process wrote is there."""
-    import projik.plots
+    import projik.report.plots
 
-    write_figures = projik.plots.write_figures
+    write_figures = projik.report.plots.write_figures
     here = os.getpid()
 
     def failing_in_the_worker(*args, **kwargs):
@@ -211,7 +213,7 @@ def test_an_error_in_the_figure_process_is_one_line(monkeypatch, tmp_path, capsy
             raise cli.ProjikError("cannot draw the arm")
         return write_figures(*args, **kwargs)
 
-    monkeypatch.setattr(projik.plots, "write_figures", failing_in_the_worker)
+    monkeypatch.setattr(projik.report.plots, "write_figures", failing_in_the_worker)
     monkeypatch.setattr(cli, "_can_fork", lambda: True)
     assert _main_in_process([*SHORT, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
@@ -224,12 +226,12 @@ def test_an_error_in_the_figure_process_is_one_line(monkeypatch, tmp_path, capsy
 
 
 def test_an_error_in_the_first_process_ends_the_second(monkeypatch, tmp_path, capsys):
-    import projik.viewer
+    import projik.report.viewer
 
     def failing_page(*args, **kwargs):
         raise cli.ProjikError("cannot write the page")
 
-    monkeypatch.setattr(projik.viewer, "write_animation_html", failing_page)
+    monkeypatch.setattr(projik.report.viewer, "write_animation_html", failing_page)
     monkeypatch.setattr(cli, "_can_fork", lambda: True)
     assert _main_in_process([*SHORT, "--out", str(tmp_path)]) == 2
     assert capsys.readouterr().err == "error: cannot write the page\n"
@@ -241,12 +243,12 @@ def test_an_error_in_the_first_process_ends_the_second(monkeypatch, tmp_path, ca
 def test_warnings_come_before_the_one_error_line(monkeypatch, tmp_path, capsys):
     """A run above the velocity limits that then fails: its warning, then one error line
     last (the limits are reported before the page is written)."""
-    import projik.viewer
+    import projik.report.viewer
 
     def failing_page(*args, **kwargs):
         raise cli.ProjikError("cannot write the page")
 
-    monkeypatch.setattr(projik.viewer, "write_animation_html", failing_page)
+    monkeypatch.setattr(projik.report.viewer, "write_animation_html", failing_page)
     assert _main_in_process(["--duration", "0.3", "--dt", "0.01", "--no-plots", "--out",
                              str(tmp_path)]) == 2
     lines = capsys.readouterr().err.splitlines()

@@ -12,7 +12,9 @@ import pinocchio as pin
 import pytest
 
 from projik._fast import error_floats
-from projik.correctors import (
+from projik.model.robot import Robot
+from projik.paths.targets import Target
+from projik.solve.correctors import (
     MAX_ITERATIONS,
     TOLERANCE,
     CoordinateProjection,
@@ -22,9 +24,7 @@ from projik.correctors import (
     project_velocity,
     task_error,
 )
-from projik.laws import WeightedPseudoInverse
-from projik.robot import Robot
-from projik.targets import Target
+from projik.solve.laws import WeightedPseudoInverse
 
 SCALES = (1e-3, 1e-2, 1e-1)  # norm of the perturbation of q* off the manifold [rad]
 N_CONFIGS = 4

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from dh_models import COBOT7_TOML, COBOT7_URDF, joint_row, robot_header, robot_toml, three_rows
 
-from projik.description import load_description, parse_text
 from projik.errors import FrameNotFound, RobotFileError, UnknownRobot
-from projik.loading import load_robot
-from projik.robot import Robot
+from projik.model.description import load_description, parse_text
+from projik.model.loading import load_robot, load_urdf
+from projik.model.robot import Robot
 
 
 # ------------------------------------------------------------------------- valid files
@@ -210,7 +210,7 @@ def test_robot_from_malformed_toml_raises_robot_file_error(tmp_path):
 # ----------------------------------------------------------------- frames and robot names
 def test_urdf_with_unknown_ee_frame_lists_the_frames():
     with pytest.raises(FrameNotFound) as info:
-        Robot.from_urdf(COBOT7_URDF, "nope")
+        load_urdf(COBOT7_URDF, "nope")
     exc = info.value
     assert exc.frame == "nope"
     expected = {"base_link", "ee", "ee_fixed"} | {f"joint{i}" for i in range(1, 8)} | {

@@ -15,14 +15,13 @@ import pinocchio as pin
 import pytest
 
 from projik._fast import cofactors3 as _cofactors3
-from projik._fast import newton_step
-from projik.correctors import project_coordinates
-from projik.laws import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse
-from projik.objectives import Manipulability
-from projik.robot import Robot
-from projik.targets import Target
-from projik.tracking import Tracker, TrackingConfig
-from projik.trajectories import POINT_A, LinearTrajectory
+from projik.model.robot import Robot
+from projik.paths.targets import Target
+from projik.paths.trajectories import POINT_A, LinearTrajectory
+from projik.solve.correctors import project_coordinates
+from projik.solve.laws import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse, newton_step
+from projik.solve.objectives import Manipulability
+from projik.solve.tracking import Tracker, TrackingConfig
 
 
 def apply_pseudoinverse(J, W_inv, y, singular_threshold=SINGULAR_THRESHOLD, damping=DAMPING):

@@ -1,4 +1,4 @@
-"""Single-pose IK (projik.ik) and batches (projik.batch).
+"""Single-pose IK (projik.solve.ik) and batches (projik.solve.batch).
 
 Every returned configuration is checked against the URDF limits and against an independent
 forward kinematics: yourdfpy's, which reads the URDF itself (no Pinocchio). The solves that
@@ -17,11 +17,17 @@ import pinocchio as pin
 import pytest
 import yourdfpy
 
-from projik.batch import load_ur5, make_robot, solve_many
 from projik.errors import DimensionError, InvalidParameter, UnknownRobot
-from projik.ik import _TABLE_ROTATION_WEIGHT, IKSolver, _pose_vector, _position_vector, solve_ik
-from projik.robot import Robot
-from projik.targets import Target
+from projik.model.robot import Robot
+from projik.paths.targets import Target
+from projik.solve.batch import load_ur5, make_robot, solve_many
+from projik.solve.ik import (
+    _TABLE_ROTATION_WEIGHT,
+    IKSolver,
+    _pose_vector,
+    _position_vector,
+    solve_ik,
+)
 
 TOL = 1e-12
 BUDGET = dict(timeout=None, max_iterations=3000)
@@ -240,7 +246,7 @@ def test_objective_seed_gives_the_solution_nearest_the_seed(cobot7):
 
 
 def test_projik_objective_is_increased(cobot7):
-    from projik.objectives import JointLimitDistance
+    from projik.solve.objectives import JointLimitDistance
 
     objective = JointLimitDistance(cobot7.lower, cobot7.upper)
     target = cobot7.ee_position(cobot7.nominal + 0.4)

@@ -10,16 +10,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from projik._fast import newton_step
-from projik.laws import (
+from projik.model.robot import Robot
+from projik.solve.laws import (
     DAMPING,
     SINGULAR_THRESHOLD,
     WeightedPseudoInverse,
     acceleration_law,
+    newton_step,
     velocity_law,
     weighted_pseudoinverse,
 )
-from projik.robot import Robot
 
 N_CONFIGS = 6
 TASK_ROWS = {"position": 3, "pose": 6}
@@ -253,7 +253,7 @@ def test_every_way_of_applying_the_pseudoinverse_agrees(robot):
 def test_held_metric_is_the_metric_of_the_free_joints(cobot7, weighted):
     """With joints held, J_W^+ of held_metric solves min qdot^T W qdot s.t. J qdot = xdot and
     qdot_held = 0, checked against the KKT system of that problem solved directly."""
-    from projik.step import held_metric
+    from projik.solve.step import held_metric
 
     rng = np.random.default_rng(3)
     q = cobot7.nominal + rng.uniform(-0.3, 0.3, cobot7.dof)

@@ -1,4 +1,4 @@
-"""The limit reports of projik.limits against hand-made histories (numbers worked out by
+"""The limit reports of projik.report.limits against hand-made histories (numbers worked out by
 hand), a URDF without velocity limits, a real collision checked pair by pair with coal, and
 the stop reasons."""
 
@@ -14,7 +14,11 @@ import pytest
 from script_helpers import run_trajectory
 
 from projik.errors import ProjikError, RetimingError
-from projik.limits import (
+from projik.model.loading import load_urdf
+from projik.model.robot import Robot
+from projik.paths.retiming import retime_and_track
+from projik.paths.trajectories import LinearTrajectory
+from projik.report.limits import (
     STOP_REASONS,
     collision_report,
     limit_summary,
@@ -23,11 +27,8 @@ from projik.limits import (
     stop_report,
     velocity_report,
 )
-from projik.objectives import Sphere, make_objective
-from projik.retiming import retime_and_track
-from projik.robot import Robot
-from projik.tracking import TrackingConfig, track
-from projik.trajectories import LinearTrajectory
+from projik.solve.objectives import Sphere, make_objective
+from projik.solve.tracking import TrackingConfig, track
 
 #: A sphere beside cobot7's elbow on the paper's line, 1 cm bigger than the default scene's:
 #: under the manipulability objective the arm passes 0.5 mm from the 5 cm one.
@@ -128,7 +129,7 @@ TINY_URDF = """<robot name="tiny">
 def tiny(tmp_path_factory) -> Robot:
     path = tmp_path_factory.mktemp("tiny") / "tiny.urdf"
     path.write_text(TINY_URDF)
-    return Robot.from_urdf(path, "tip", nominal=[0.0, 0.5, 1.0])
+    return load_urdf(path, "tip", q0=[0.0, 0.5, 1.0])
 
 
 def test_a_urdf_without_velocity_limits_reports_none(tiny):
@@ -154,7 +155,7 @@ def test_a_urdf_limit_without_the_velocity_attribute_is_a_projik_error(tmp_path)
     path = tmp_path / "bad.urdf"
     path.write_text(TINY_URDF.replace(' velocity="0"', "", 1))
     with pytest.raises(ProjikError, match="cannot load this URDF"):
-        Robot.from_urdf(path, "tip")
+        load_urdf(path, "tip")
 
 
 # ------------------------------------------------------------------------------ stops
@@ -260,8 +261,8 @@ def test_cli_names_the_colliding_link(tmp_path):
 
 
 def test_the_table_flags_what_crossed_a_limit(cobot7, tmp_path):
-    from projik.cli import _table
-    from projik.results import write_results
+    from projik.cli.run_trajectory import _table
+    from projik.report.results import write_results
 
     path = LinearTrajectory(duration=2.0)  # slow enough for the velocity limits
     result = track(cobot7, path, TrackingConfig(dt=0.05))

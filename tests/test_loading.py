@@ -1,4 +1,4 @@
-"""projik.loading: package:// resolution, continuous and prismatic joints, sub-chains, missing
+"""projik.model.loading: package:// resolution, continuous and prismatic joints, sub-chains, missing
 meshes, default postures, the catalogue, and the command-line flags that reach them.
 
 Every kinematic check compares with Pinocchio's own model of the unmodified URDF."""
@@ -15,20 +15,22 @@ import pinocchio as pin
 import pytest
 from script_helpers import error_line
 
-from projik import cli, errors
-from projik.loading import (
+from projik import errors
+from projik.cli import run_trajectory as cli
+from projik.model.loading import (
     ARMS,
     default_posture,
     example_robot_data_dir,
     list_robots,
     load_robot,
+    load_urdf,
     package_search_path,
     prepare_urdf,
     resolve_mesh,
 )
-from projik.objectives import Sphere, make_objective
-from projik.results import csv_header
-from projik.robot import Robot
+from projik.model.robot import Robot
+from projik.report.results import csv_header
+from projik.solve.objectives import Sphere, make_objective
 
 ROBOTS = example_robot_data_dir()
 UR5 = ROBOTS / "ur_description" / "urdf" / "ur5_robot.urdf"
@@ -208,8 +210,8 @@ def test_chain_errors_name_the_valid_choices():
         load_robot(str(UR5), "base_link", geometry=False)
 
 
-def test_robot_from_urdf_uses_the_same_loader():
-    robot = Robot.from_urdf(UR5, "tool0", locked_joints={"wrist_3_joint": 0.5})
+def test_load_urdf_locks_the_joints_it_is_given():
+    robot = load_urdf(UR5, "tool0", locked={"wrist_3_joint": 0.5})
     assert robot.dof == 5 and robot.locked_joints == {"wrist_3_joint": 0.5}
     q = np.full(5, 0.1)
     values = {**dict(zip(robot.joint_names, q, strict=True)), "wrist_3_joint": 0.5}
@@ -217,16 +219,15 @@ def test_robot_from_urdf_uses_the_same_loader():
                                _full_placement(UR5, "tool0", values).homogeneous, atol=1e-12)
 
 
-def test_the_moved_loaders_are_still_importable_from_robot():
+def test_the_loaders_live_in_loading_only():
     import projik
-    import projik.loading as loading
-    import projik.robot as robot_module
+    import projik.model.loading as loading
+    import projik.model.robot as robot_module
 
     for name in ("load_robot", "load_panda", "example_robot_data_dir", "bundled_robot_file"):
-        assert getattr(robot_module, name) is getattr(loading, name)
+        assert callable(getattr(loading, name))
+        assert not hasattr(robot_module, name)
     assert projik.load_robot is loading.load_robot
-    with pytest.raises(AttributeError):
-        robot_module.no_such_name  # noqa: B018
 
 
 def test_a_joint_named_like_a_link_is_renamed():

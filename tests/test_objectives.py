@@ -11,8 +11,9 @@ import pinocchio as pin
 import pytest
 
 from projik.errors import InvalidParameter
-from projik.laws import WeightedPseudoInverse
-from projik.objectives import (
+from projik.model.robot import Robot
+from projik.solve.laws import WeightedPseudoInverse
+from projik.solve.objectives import (
     JointLimitDistance,
     Manipulability,
     ObstacleDistance,
@@ -21,7 +22,6 @@ from projik.objectives import (
     make_objective,
     manipulability,
 )
-from projik.robot import Robot
 
 H = 1e-6  # central-difference step [rad]
 GRAD_RTOL = 1e-6  # |grad - grad_fd| <= GRAD_RTOL * max(|grad|, 1)

@@ -12,8 +12,13 @@ import pinocchio as pin
 import pytest
 
 from projik.errors import InvalidParameter
-from projik.targets import Path, Target, anchor, sample_targets
-from projik.trajectories import AnchoredPath, CircleTrajectory, LinearTrajectory, make_trajectory
+from projik.paths.targets import Path, Target, anchor, sample_targets
+from projik.paths.trajectories import (
+    AnchoredPath,
+    CircleTrajectory,
+    LinearTrajectory,
+    make_trajectory,
+)
 
 H = 1e-5  # central-difference step [s]
 R_START = pin.exp3(np.array([0.3, -1.1, 0.7]))  # an arbitrary start orientation

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from projik.objectives import Sphere, make_objective
-from projik.plots import (
+from projik.paths.trajectories import make_trajectory
+from projik.report.plots import (
     DPI,
     ERROR_FLOOR,
     FIGURES,
@@ -25,8 +25,8 @@ from projik.plots import (
     objective_label,
     write_figures,
 )
-from projik.tracking import TrackingConfig, track
-from projik.trajectories import make_trajectory
+from projik.solve.objectives import Sphere, make_objective
+from projik.solve.tracking import TrackingConfig, track
 
 OBSTACLE = Sphere((0.40, 0.0, 0.52), 0.06)
 TITLE = "cobot7, linear path, velocity level, W = I"

@@ -1,4 +1,4 @@
-"""The checks before a run (projik.preflight): the tolerance floor against runs that do and
+"""The checks before a run (projik.cli.preflight): the tolerance floor against runs that do and
 do not reach it, the memory estimate against tracemalloc, the output folder, obstacles on
 the desired path, and each edge through run_trajectory.py (exit code, one line, nothing
 written)."""
@@ -15,9 +15,7 @@ import numpy as np
 import pytest
 from script_helpers import run_trajectory
 
-from projik.errors import PreflightError
-from projik.objectives import Sphere, make_objective
-from projik.preflight import (
+from projik.cli.preflight import (
     EPS,
     MEMORY_LIMIT_BYTES,
     PathHead,
@@ -34,8 +32,10 @@ from projik.preflight import (
     step_count,
     tolerance_floor,
 )
-from projik.tracking import TrackingConfig, track
-from projik.trajectories import POINT_A, POINT_B, LinearTrajectory, MotionLaw, make_trajectory
+from projik.errors import PreflightError
+from projik.paths.trajectories import POINT_A, POINT_B, LinearTrajectory, MotionLaw, make_trajectory
+from projik.solve.objectives import Sphere, make_objective
+from projik.solve.tracking import TrackingConfig, track
 
 
 # -------------------------------------------------------------------------- tolerance

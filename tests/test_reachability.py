@@ -1,4 +1,4 @@
-"""scripts/reachability.py and projik.reachability: the grid, its checks, the figure."""
+"""scripts/reachability.py and projik.cli.reachability: the grid, its checks, the figure."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 from script_helpers import error_line
 
-from projik.reachability import main, reachability_grid
+from projik.cli.reachability import main, reachability_grid
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "reachability.py"
 

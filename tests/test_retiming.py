@@ -1,4 +1,4 @@
-"""Retiming (projik.retiming): the time warp by hand, the retimed path's derivatives against
+"""Retiming (projik.paths.retiming): the time warp by hand, the retimed path's derivatives against
 finite differences (Trajectory and Path interfaces, linear and angular parts), toppra's
 timing of the paper's line in 0.4 s within the velocity (and acceleration) limits, and
 ``--retime`` through run_trajectory.py."""
@@ -16,11 +16,11 @@ import pytest
 from scipy.interpolate import CubicSpline
 from script_helpers import REPO, run_trajectory
 
-from projik.description import load_description
 from projik.errors import RetimingError
-from projik.limits import velocity_report
-from projik.objectives import make_objective
-from projik.retiming import (
+from projik.model.description import load_description
+from projik.model.loading import bundled_robot_file
+from projik.model.robot import Robot
+from projik.paths.retiming import (
     RATIO_TOLERANCE,
     RetimedPath,
     TimeWarp,
@@ -28,10 +28,11 @@ from projik.retiming import (
     retime_and_track,
     warp_from_parameterization,
 )
-from projik.robot import Robot, bundled_robot_file
-from projik.targets import Target
-from projik.tracking import TrackingConfig, track
-from projik.trajectories import CircleTrajectory, LinearTrajectory
+from projik.paths.targets import Target
+from projik.paths.trajectories import CircleTrajectory, LinearTrajectory
+from projik.report.limits import velocity_report
+from projik.solve.objectives import make_objective
+from projik.solve.tracking import TrackingConfig, track
 
 EXACT = 1e-12
 

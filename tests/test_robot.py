@@ -9,8 +9,8 @@ import pytest
 from dh_models import COBOT7_TOML, COBOT7_URDF
 
 from projik.errors import DimensionError, ProjikError
-from projik.loading import load_robot
-from projik.robot import KinematicState, Robot
+from projik.model.loading import load_robot
+from projik.model.robot import KinematicState, Robot
 
 H = 1e-6  # central-difference step [rad]
 FD_TOL = 1e-6

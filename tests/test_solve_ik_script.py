@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 from script_helpers import error_line
 
-from projik.cli_ik import build_parser, main
+from projik.cli.solve_ik import build_parser, main
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "solve_ik.py"
 

@@ -9,17 +9,17 @@ import math
 import numpy as np
 import pytest
 
-from projik.cli import DEFAULT_OBSTACLES
+from projik.cli.run_trajectory import DEFAULT_OBSTACLES
 from projik.errors import InvalidParameter
-from projik.objectives import make_objective
-from projik.tracking import (
+from projik.paths.trajectories import LinearTrajectory, make_trajectory
+from projik.solve.objectives import make_objective
+from projik.solve.tracking import (
     Tracker,
     TrackingConfig,
     TrackingHistory,
     TrackingResult,
     track,
 )
-from projik.trajectories import LinearTrajectory, make_trajectory
 
 DT = 0.01
 EXACT = 1e-12  # [m], [m/s], [rad]: what the projections must hold

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from projik.errors import InvalidParameter
-from projik.trajectories import (
+from projik.paths.trajectories import (
     CURVE_RADIUS,
     DURATION,
     POINT_A,

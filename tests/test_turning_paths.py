@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 import projik
-from projik.trajectories import make_trajectory
+from projik.paths.trajectories import make_trajectory
 
 EXACT = 1e-12
 PATHS = {"linear": (0.0, 0.0, 1.0), "curve": (0.5, 0.0, 0.0)}

@@ -29,9 +29,9 @@ from dh_models import (
     trans,
 )
 
-from projik.description import dh_transform, load_description, parse_text
-from projik.robot import Robot
-from projik.urdf import (
+from projik.model.description import dh_transform, load_description, parse_text
+from projik.model.robot import Robot
+from projik.model.urdf import (
     compiled_urdf,
     description_digest,
     link_name,
@@ -206,7 +206,7 @@ def test_committed_urdf_is_up_to_date():
 def test_bundled_cobot7_loads_from_its_urdf_without_compiling():
     """The committed URDF is up to date, so loading cobot7 reads it and never imports
     yourdfpy (nor trimesh, about 1.5 s)."""
-    code = ("import sys; from projik.robot import load_robot; r = load_robot('cobot7'); "
+    code = ("import sys; from projik.model.loading import load_robot; r = load_robot('cobot7'); "
             "print(r.dof, 'yourdfpy' in sys.modules, 'trimesh' in sys.modules, "
             "r.urdf == open(sys.argv[1]).read())")
     proc = subprocess.run([sys.executable, "-c", code, str(COBOT7_URDF)], capture_output=True,

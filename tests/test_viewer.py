@@ -22,17 +22,17 @@ import umsgpack
 from matplotlib.image import imread
 
 from projik.errors import ProjikError
-from projik.loading import load_robot
-from projik.objectives import Sphere, make_objective
-from projik.tracking import TrackingConfig, track
-from projik.trajectories import make_trajectory
-from projik.viewer import (
+from projik.model.loading import load_robot
+from projik.paths.trajectories import make_trajectory
+from projik.report.viewer import (
     LIVE_FPS,
     LiveViewer,
     moving_visual_nodes,
     sample_indices,
     write_animation_html,
 )
+from projik.solve.objectives import Sphere, make_objective
+from projik.solve.tracking import TrackingConfig, track
 
 DURATION = 1.0  # [s] a short run keeps the set fast
 DT = 0.01

@@ -16,10 +16,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from projik.cli import main
+from projik.cli.run_trajectory import main
 from projik.errors import InvalidParameter, PathFileError
-from projik.targets import Path as PathProtocol
-from projik.waypoints import DEFAULT_ANGULAR_SPEED_LIMIT, WaypointPath, load_waypoints
+from projik.paths.targets import Path as PathProtocol
+from projik.paths.waypoints import DEFAULT_ANGULAR_SPEED_LIMIT, WaypointPath, load_waypoints
 
 REPO = Path(__file__).resolve().parents[1]
 SEAM = REPO / "examples" / "seam.csv"

@@ -16,7 +16,6 @@ What a user needs::
     ik = projik.ProjectedIK(robot, projik.TrackingConfig())   # one step per control cycle
 """
 
-from .description import DHJoint, RobotDescription, load_description
 from .errors import (
     DimensionError,
     DivergenceError,
@@ -33,9 +32,14 @@ from .errors import (
     StepError,
     UnknownRobot,
 )
-from .laws import WeightedPseudoInverse, acceleration_law, velocity_law
-from .loading import list_robots, load_robot
-from .objectives import (
+from .model.description import DHJoint, RobotDescription, load_description
+from .model.loading import list_robots, load_robot
+from .model.robot import KinematicState, Robot
+from .paths.targets import Path, Target
+from .paths.trajectories import CircleTrajectory, LinearTrajectory, MotionLaw, make_trajectory
+from .paths.waypoints import WaypointPath, load_waypoints
+from .solve.laws import WeightedPseudoInverse, acceleration_law, velocity_law
+from .solve.objectives import (
     JointLimitDistance,
     Manipulability,
     NoObjective,
@@ -44,12 +48,8 @@ from .objectives import (
     Sphere,
     make_objective,
 )
-from .robot import KinematicState, Robot
-from .step import ProjectedIK, StepResult, TrackingConfig
-from .targets import Path, Target
-from .tracking import Tracker, TrackingHistory, TrackingResult, track
-from .trajectories import CircleTrajectory, LinearTrajectory, MotionLaw, make_trajectory
-from .waypoints import WaypointPath, load_waypoints
+from .solve.step import ProjectedIK, StepResult, TrackingConfig
+from .solve.tracking import Tracker, TrackingHistory, TrackingResult, track
 
 __version__ = "0.2.0"
 

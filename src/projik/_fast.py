@@ -12,9 +12,6 @@ Pinocchio):
   multiplications, no LAPACK call; several times cheaper than ``np.linalg.solve``); other
   sizes use Eigen's :math:`LDL^T` through eigenpy (a few times cheaper than LAPACK). Both
   give a free lower bound on :math:`\\lambda_{min}(A)` for the singularity test.
-- :func:`newton_step`: :math:`J_W^+ y` for one task vector ``y`` without building a
-  :class:`~projik.laws.WeightedPseudoInverse` (the coordinate projection's Newton step;
-  about 4k instructions cheaper than the object).
 - :func:`clip`: numpy's clip ufunc called directly (``np.clip`` costs four times more);
   it keeps the projection's iterates inside the joint ranges.
 - :func:`error_floats`: the task error and its norm in one pass of float arithmetic,
@@ -27,7 +24,7 @@ Pinocchio):
   with its scale 10.6k, one scaled product 8.0k. scipy.linalg takes about 0.25 s to
   import, so it is imported by the first call, not with projik.
 
-Nothing here is public: :mod:`projik.laws` and :mod:`projik.correctors` are the API.
+Nothing here is public: :mod:`projik.solve.laws` and :mod:`projik.solve.correctors` are the API.
 """
 
 from __future__ import annotations
@@ -167,33 +164,6 @@ def apply_factor(factor: SPDFactor, JW: np.ndarray, y: list[float]) -> np.ndarra
     return factor.solve(np.array(y)).dot(JW)
 
 
-def newton_step(J: np.ndarray, W_inv: np.ndarray | None, y: list[float],
-                singular_threshold: float, damping: float) -> np.ndarray:
-    """:math:`J_W^+ y` (13) for one task vector ``y`` (Python floats).
-
-    :math:`A = J W^{-1} J^T` is factorized and, when it passes the free singularity test
-    of :class:`~projik.laws.WeightedPseudoInverse` (the lower bound on
-    :math:`\\lambda_{min}(A)`), solved once. A Jacobian that fails it goes through
-    :class:`~projik.laws.WeightedPseudoInverse` (exact test, damped fallback): rare, near
-    singularities only.
-    """
-    JW = J if W_inv is None else J.dot(W_inv)
-    A = JW.dot(J.T)
-    if len(A) == 3:  # no SPDFactor object for one solve: about 2k instructions
-        cofactors = cofactors3(A)
-        if cofactors is not None:
-            det, adj = cofactors
-            if det / (adj[0] + adj[3] + adj[5]) >= singular_threshold**2:  # the free bound
-                return np.array(solve3(adj, 1.0 / det, y)).dot(JW)
-    else:
-        factor = factor_spd(A)
-        if factor is not None and factor.lambda_min_bound >= singular_threshold**2:
-            return apply_factor(factor, JW, y)
-    from .laws import WeightedPseudoInverse  # the slow path; laws imports this module
-
-    return WeightedPseudoInverse(J, W_inv, singular_threshold, damping).apply(np.array(y))
-
-
 def daxpy(*args):
     """``daxpy(x, y, n, a)``: :math:`y + a x`, written into ``y`` (pass a copy to keep it)
     and returned; scipy's BLAS wrapper, which replaces this function on the first call."""
@@ -233,9 +203,9 @@ def error_floats(translation: np.ndarray, rotation_columns: np.ndarray | None,
 
     Args:
         translation: The end-effector position [m], (3,) (a state's ``position``, or the
-            robot's live view :attr:`~projik.robot.Robot.live_translation`).
+            robot's live view :attr:`~projik.model.robot.Robot.live_translation`).
         rotation_columns: The end-effector rotation matrix column by column, (9,) (the
-            robot's live view :attr:`~projik.robot.Robot.live_rotation_columns`, or
+            robot's live view :attr:`~projik.model.robot.Robot.live_rotation_columns`, or
             ``R.T.ravel()``); read for a pose target only.
         target_floats: The target's position (3 floats) and, for a pose, its rotation
             matrix row by row (9 floats more).

@@ -4,26 +4,25 @@ Every trajectory answers :meth:`Trajectory.sample` with the desired position
 :math:`x_d(t)` [m], velocity :math:`\\dot x_d(t)` [m/s] and acceleration
 :math:`\\ddot x_d(t)` [m/s^2], exactly (analytic derivatives, no finite differences).
 
-Every trajectory is also a :class:`~projik.targets.Path`: :meth:`Trajectory.target` and
-:meth:`Trajectory.targets` give :class:`~projik.targets.Target` objects. The line and the
+Every trajectory is also a :class:`~projik.paths.targets.Path`: :meth:`Trajectory.target` and
+:meth:`Trajectory.targets` give :class:`~projik.paths.targets.Target` objects. The line and the
 circle can turn the tool (``rotate``, a rotation vector [rad] in world axes applied with
 the same law (17)); since the turn starts from the tool's orientation at the start posture,
 which only the tracker knows, such a path gives its rotations once anchored:
 ``path.anchored(R_start)`` (see :class:`AnchoredPath`). Waypoint files are in
-:mod:`projik.waypoints`.
+:mod:`projik.paths.waypoints`.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from itertools import repeat
 
 import numpy as np
 import pinocchio as pin
 
-from .errors import InvalidParameter
-from .targets import Target, _rotation
+from ..errors import InvalidParameter
+from .targets import Target, as_rotation, make_targets, skew
 
 TRAJECTORIES = ("linear", "curve")
 
@@ -111,18 +110,13 @@ _ZERO3 = np.zeros(3)
 _ZERO3.flags.writeable = False
 
 
-def _hat(v: np.ndarray) -> np.ndarray:
-    """The skew matrix of ``v``: ``_hat(v) @ w == cross(v, w)``."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
 def _turn_many(rotation: np.ndarray, rotate: np.ndarray, s: np.ndarray) -> np.ndarray:
     """``Exp(s_k rotate) @ rotation`` for every ``s_k`` of ``s`` (N,): (N, 3, 3), by
     Rodrigues' formula about the fixed axis of ``rotate`` [rad]."""
     theta = float(np.linalg.norm(rotate))
     if theta == 0.0:
         return np.repeat(rotation[None], len(s), axis=0)
-    K = _hat(rotate / theta)
+    K = skew(rotate / theta)
     KR = K @ rotation
     K2R = K @ KR
     angle = np.asarray(s, dtype=float) * theta
@@ -140,34 +134,6 @@ def _one_target(x, rotation, v6, a6) -> Target:
     for arr in arrays:
         arr.flags.writeable = False
     return Target._from_arrays(arrays[0], rotation, v6, a6)
-
-
-def _make_targets(x, rotations, v, w, a, alpha) -> list[Target]:
-    """Targets from (N, 3) positions, velocities, accelerations, optional (N, 3) angular
-    velocities and accelerations, and rotations: ``None``, one (3, 3) for every target, or
-    (N, 3, 3). The arrays are made read-only and every target holds views of them."""
-    n = len(x)
-    v6 = np.empty((n, 6))
-    a6 = np.empty((n, 6))
-    v6[:, :3] = v
-    a6[:, :3] = a
-    if w is None:
-        v6[:, 3:] = 0.0
-        a6[:, 3:] = 0.0
-    else:
-        v6[:, 3:] = w
-        a6[:, 3:] = alpha
-    x = np.array(x, dtype=float)
-    for arr in (x, v6, a6):
-        arr.flags.writeable = False
-    make = Target._from_arrays
-    if rotations is None:
-        return list(map(make, x, repeat(None), v6, a6))
-    rotations = np.array(rotations, dtype=float)
-    rotations.flags.writeable = False
-    if rotations.ndim == 2:
-        return list(map(make, x, repeat(rotations), v6, a6))
-    return list(map(make, x, rotations, v6, a6))
 
 
 class Trajectory:
@@ -204,7 +170,7 @@ class Trajectory:
     def targets(self, times) -> list[Target]:
         """:meth:`target` at every time of ``times`` [s], vectorized (a few µs a target)."""
         x, v, a = self.sample_many(np.asarray(times, dtype=float))
-        return _make_targets(x, None, v, None, a, None)
+        return make_targets(x, None, v, None, a, None)
 
     def anchored(self, rotation) -> AnchoredPath:
         """This path with rotations, starting from ``rotation`` (3, 3), the tool's
@@ -323,7 +289,7 @@ class AnchoredPath(Trajectory):
 
     def __init__(self, path: Trajectory, rotation, rotate=None):
         self.path = path
-        self.rotation = _rotation(rotation).copy()
+        self.rotation = as_rotation(rotation).copy()
         self.rotation.flags.writeable = False
         self.rotate = _rotate(rotate)
         self.duration = path.duration
@@ -356,10 +322,10 @@ class AnchoredPath(Trajectory):
         times = np.asarray(times, dtype=float)
         x, v, a = self.path.sample_many(times)
         if self.rotate is None:
-            return _make_targets(x, self.rotation, v, None, a, None)
+            return make_targets(x, self.rotation, v, None, a, None)
         s, sdot, sddot = self._law.many(times)
         rotations = _turn_many(self.rotation, self.rotate, s)
-        return _make_targets(x, rotations, v, sdot[:, None] * self.rotate, a,
+        return make_targets(x, rotations, v, sdot[:, None] * self.rotate, a,
                              sddot[:, None] * self.rotate)
 
     def anchored(self, rotation) -> AnchoredPath:

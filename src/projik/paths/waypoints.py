@@ -44,8 +44,8 @@ Timing (``times``, or the ``t`` column of a file):
   ``duration`` [s], if given, stretches these times by one factor so that the whole path
   takes ``duration``; it cannot be shorter than what the limits allow.
 
-A waypoint path is a :class:`~projik.targets.Path` and a
-:class:`~projik.trajectories.Trajectory` (``sample``, ``sample_many``, ``points``).
+A waypoint path is a :class:`~projik.paths.targets.Path` and a
+:class:`~projik.paths.trajectories.Trajectory` (``sample``, ``sample_many``, ``points``).
 
 The file format (:func:`load_waypoints`)::
 
@@ -67,9 +67,9 @@ from pathlib import Path as _FilePath
 import numpy as np
 import pinocchio as pin
 
-from .errors import InvalidParameter, PathFileError
-from .targets import Target
-from .trajectories import AnchoredPath, MotionLaw, Trajectory, _hat, _make_targets
+from ..errors import InvalidParameter, PathFileError
+from .targets import Target, make_targets, skew
+from .trajectories import AnchoredPath, MotionLaw, Trajectory
 
 #: Angular speed limit [rad/s] of a waypoint path without ``t`` when none is given.
 DEFAULT_ANGULAR_SPEED_LIMIT = 0.5
@@ -472,7 +472,7 @@ class WaypointPath(Trajectory):
             theta = np.linalg.norm(world, axis=1)
             axis = np.divide(world, theta[:, None], out=np.zeros_like(world),
                              where=theta[:, None] > 0.0)
-            K = np.array([_hat(a) for a in axis])
+            K = np.array([skew(a) for a in axis])
             self._turn = world
             self._turn_angle = theta
             self._KR = K @ R
@@ -588,7 +588,7 @@ class WaypointPath(Trajectory):
     def targets(self, times) -> list[Target]:
         """:meth:`target` at every time of ``times`` [s], vectorized."""
         x, v, a, R, w, alpha = self._evaluate(times)
-        return _make_targets(x, R, v, w, a, alpha)
+        return make_targets(x, R, v, w, a, alpha)
 
     def anchored(self, rotation):
         """Itself when the waypoints have orientations (absolute); else the same path
@@ -606,7 +606,7 @@ def load_waypoints(path, *, speed_limit=None, angular_speed_limit=None, blend: b
     The header names the columns: ``x,y,z`` [m] and optionally ``qw,qx,qy,qz`` (a unit
     quaternion, all four) and ``t`` [s], in any order, with spaces around the names and
     cells allowed (names are case-insensitive). Blank lines and lines that start with ``#``
-    are skipped. See :mod:`projik.waypoints` for the curves and the timing.
+    are skipped. See :mod:`projik.paths.waypoints` for the curves and the timing.
 
     Args:
         path: The CSV file.

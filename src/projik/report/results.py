@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..solve.tracking import TrackingResult
 from .limits import limit_summary
-from .tracking import TrackingResult
 
 
 def csv_header(dof: int, joint_units: list[str] | None = None) -> list[str]:
@@ -75,7 +75,7 @@ def write_results(out: Path, result: TrackingResult, meta: dict, joint_names: li
         baseline: The same run without projection; its max error joins the summary.
         joint_units: ``rad`` or ``m`` per joint (``Robot.joint_units``), for the CSV header.
         robot: The robot of the run: its limits give the fields of
-            :func:`~projik.limits.limit_summary` (velocity ratio, range crossings,
+            :func:`~projik.report.limits.limit_summary` (velocity ratio, range crossings,
             collision, ``stop_reason``). obstacles: The obstacle spheres, for the
             collision. duration: The path's duration [s], to tell a finished run.
     """

@@ -20,27 +20,32 @@ import contextlib
 import math
 import os
 import pickle
-import re
 import signal
 import sys
 import tempfile
 import threading
 import traceback
 import warnings
-from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from .errors import ProjikError, ProjikWarning
-from .limits import limit_warnings
-from .loading import list_robots, load_robot
-from .objectives import OBJECTIVES, Sphere, make_objective
+from ..errors import ProjikError, ProjikWarning
+from ..model.loading import list_robots, load_robot
+from ..paths.trajectories import TRAJECTORIES, Trajectory, make_trajectory, relative_trajectory
+from ..paths.waypoints import load_waypoints
+from ..report.limits import limit_warnings
+from ..report.results import write_results
+from ..solve.objectives import OBJECTIVES, Sphere, make_objective
+from ..solve.tracking import LEVELS, LIMITS, PROJECTIONS, Tracker, TrackingConfig, TrackingResult
+from .parsing import (
+    Parser,
+    finite_number,
+    number_vector,
+    positive_number,
+    vector_type,
+)
 from .preflight import check_steps, preflight
-from .results import write_results
-from .tracking import LEVELS, LIMITS, PROJECTIONS, Tracker, TrackingConfig, TrackingResult
-from .trajectories import TRAJECTORIES, Trajectory, make_trajectory, relative_trajectory
-from .waypoints import load_waypoints
 
 #: Default obstacle scene of ``--objective obstacle`` on the linear path (documented in the
 #: README): a sphere of radius 5 cm beside the elbow's sweep along the straight line A->B.
@@ -51,47 +56,6 @@ DEFAULT_OBSTACLES = {"linear": [Sphere((0.25, 0.25, 0.20), 0.05)]}
 
 #: A part of the run that lasts longer than this [s] is announced on a terminal's stderr.
 PROGRESS_AFTER_S = 1.0
-# A value that starts with a minus sign but is no flag: -1, -.5, -1e-3, -0.1,0,0.9, -inf
-_NEGATIVE_VALUE = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)
-
-
-def split_negative_values(argv: Sequence[str], flags: Iterable[str]) -> list[str]:
-    """Join ``--flag -1,2,3`` into ``--flag=-1,2,3`` for the given value-taking flags.
-
-    argparse reads a token that starts with ``-`` as a flag unless it is a plain negative
-    number, so ``--end -0.1,0,0.9`` fails with "expected one argument". This pre-pass
-    rewrites such pairs (only when the value looks like a number: a digit, ``.digit``,
-    ``inf`` or ``nan`` after the minus sign) and leaves everything after ``--`` alone.
-
-    Args:
-        argv: The arguments, without the program name.
-        flags: Option strings that take one value (e.g. :func:`value_flags` of a parser).
-
-    Returns:
-        A new argument list.
-    """
-    flags = set(flags)
-    out: list[str] = []
-    i = 0
-    while i < len(argv):
-        token = argv[i]
-        if token == "--":
-            out.extend(argv[i:])
-            break
-        if (token in flags and i + 1 < len(argv)
-                and _NEGATIVE_VALUE.match(argv[i + 1]) is not None):
-            out.append(f"{token}={argv[i + 1]}")
-            i += 2
-            continue
-        out.append(token)
-        i += 1
-    return out
-
-
-def value_flags(parser: argparse.ArgumentParser) -> list[str]:
-    """The option strings of ``parser`` that take exactly one value."""
-    return [flag for action in parser._actions if action.nargs is None
-            for flag in action.option_strings]
 
 
 def _stderr_is_terminal() -> bool:
@@ -150,57 +114,6 @@ class Progress:
 PROGRESS = Progress()
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line, and whose value-taking flags accept
-    values that start with a minus sign (``--q0 -0.5,1,0``, see :func:`split_negative_values`)."""
-
-    def parse_known_args(self, args=None, namespace=None):
-        # parse_args goes through here too, so every caller gets the negative values joined
-        args = sys.argv[1:] if args is None else list(args)
-        return super().parse_known_args(split_negative_values(args, value_flags(self)),
-                                        namespace)
-
-    def error(self, message):  # one line, exit 2, no usage dump
-        sys.stderr.write(f"error: {message}\n")
-        raise SystemExit(2)
-
-
-def number_vector(text: str, size: int | None, name: str) -> tuple[float, ...]:
-    """Parse a command-line value of comma-separated finite numbers.
-
-    Shared by the scripts' parsers (run_trajectory.py, solve_ik.py, reachability.py).
-
-    Args:
-        text: The value as given, e.g. ``"0.5,-0.1,0.3"``.
-        size: How many numbers it must hold; ``None`` for any number.
-        name: What the value is, for the message (e.g. ``"a point x,y,z [m]"``).
-
-    Returns:
-        The numbers (units as the option says).
-
-    Raises:
-        argparse.ArgumentTypeError: A part is not a number, there are not ``size`` of
-            them, or one is not finite.
-    """
-    count = "" if size is None else f"{size} "
-    try:
-        values = tuple(float(p) for p in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{name} must be {count}comma-separated numbers, "
-                                         f"got {text!r}") from None
-    if (size is not None and len(values) != size) or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"{name} must be {count}finite comma-separated "
-                                         f"numbers, got {text!r}")
-    return values
-
-
-def vector_type(size: int | None, name: str):
-    """An argparse ``type`` that parses :func:`number_vector` ``(text, size, name)``."""
-    def parse(text):
-        return number_vector(text, size, name)
-    return parse
-
-
 _point = vector_type(3, "a point x,y,z [m]")
 _rotation_vector = vector_type(3, "a rotation vector rx,ry,rz [rad]")
 
@@ -248,43 +161,6 @@ def _lock(text):
     return name, number
 
 
-def finite_number(text: str) -> float:
-    """An argparse ``type``: one finite number."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return value
-
-
-def positive_number(text: str) -> float:
-    """An argparse ``type``: one finite number > 0."""
-    try:
-        value = finite_number(text)
-    except argparse.ArgumentTypeError:
-        value = math.nan
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
-
-
-def integer_at_least(minimum: int):
-    """An argparse ``type``: an integer >= ``minimum`` (e.g. 1 for a count of workers)."""
-    what = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
-
-    def parse(text):
-        try:
-            value = int(text)
-        except ValueError:
-            value = minimum - 1
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
-        return value
-    return parse
-
-
 def _non_negative(text):
     value = finite_number(text)
     if value < 0:
@@ -293,7 +169,7 @@ def _non_negative(text):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = Parser(
         prog="run_trajectory.py",
         description="Track a desired end-effector path with the paper's IK (velocity or "
                     "acceleration law, null-space objective, coordinate and velocity "
@@ -565,7 +441,7 @@ def run(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path("results") / Path(args.traj).stem
     with_baseline = config.projection != "none" and not args.no_plots
     if args.retime:
-        from .retiming import require_velocity_limits
+        from ..paths.retiming import require_velocity_limits
         require_velocity_limits(robot)
     # refuse what cannot succeed before anything is computed or written
     def probe(path):  # a short run of the same configuration, for its memory per step
@@ -625,7 +501,7 @@ def _retimed(args, robot, trajectory, config, obstacles, with_baseline, row_byte
 
     Returns ``(path, result, retimed)``; when the geometric pass stopped early, that pass
     and ``retimed = False`` (there is no path the arm can follow to retime)."""
-    from .retiming import retime_and_track
+    from ..paths.retiming import retime_and_track
 
     rows = 3 if args.task == "position" else 6
 
@@ -786,7 +662,7 @@ def _start_figure_worker(args) -> _Worker | None:
         return None
 
     def task(receive):
-        from . import plots  # matplotlib: 0.3 to 0.4 s, while the parent tracks
+        from ..report import plots  # matplotlib: 0.3 to 0.4 s, while the parent tracks
 
         try:
             robot, failure = load_robot(args.robot, args.ee), None
@@ -843,11 +719,11 @@ class _Visuals:
     def finish(self) -> None:
         if self.plots and self.worker is None:
             PROGRESS.stage("writing figures")
-            from .plots import write_figures
+            from ..report.plots import write_figures
             write_figures(self.robot, self.result, self.out, **self.figure_args)
         if self.html:
             PROGRESS.stage("writing animation.html")
-            from .viewer import write_animation_html
+            from ..report.viewer import write_animation_html
             write_animation_html(self.robot, self.result, self.out / "animation.html",
                                  trajectory_points=self.points, obstacles=self.obstacles)
         if self.worker is not None:
@@ -866,7 +742,7 @@ def _live_view(args, robot, trajectory, result, obstacles):
     """``--viz``: play the run in a live Meshcat viewer."""
     points = trajectory.points(200)
     PROGRESS.stage("starting the Meshcat server")
-    from .viewer import LiveViewer
+    from ..report.viewer import LiveViewer
     viewer = LiveViewer(robot)
     PROGRESS.done()
     print(f"meshcat: {viewer.url}", flush=True)

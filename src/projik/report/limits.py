@@ -18,7 +18,7 @@ in silence:
 - :func:`limit_summary`: all of the above as the JSON-ready fields of ``summary.json``.
 
 The robot is anything with ``lower``, ``upper`` [rad or m], ``velocity_limit`` [rad/s or m/s]
-and ``joint_names`` (a :class:`~projik.robot.Robot`).
+and ``joint_names`` (a :class:`~projik.model.robot.Robot`).
 """
 
 from __future__ import annotations
@@ -26,15 +26,14 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
+import pinocchio as pin
 
-from .errors import DimensionError
+from ..errors import DimensionError
+from ..model.limits import UNLIMITED_POSITION, velocity_limits, velocity_ratios
+from ..solve.objectives import ObstacleScene
 
 #: Why a run can stop before the end of its path (``stop_reason`` in ``summary.json``).
 STOP_REASONS = ("unreachable", "joint_limit", "singular", "diverged")
-#: A velocity limit above this [rad/s or m/s] is no limit (some URDFs write 1e30 or 1e9).
-UNLIMITED_VELOCITY = 1e6
-#: A position limit whose magnitude is above this [rad or m] is no limit.
-UNLIMITED_POSITION = 1e3
 
 
 @dataclass(frozen=True)
@@ -184,12 +183,6 @@ class VelocityReport:
         return not self.exceeding
 
 
-def velocity_limits(robot) -> np.ndarray:
-    """The robot's velocity limits [rad/s or m/s], NaN where a joint has none."""
-    v = np.asarray(robot.velocity_limit, dtype=float).reshape(-1)
-    return np.where(np.isfinite(v) & (v > 0.0) & (v < UNLIMITED_VELOCITY), v, np.nan)
-
-
 def velocity_report(t, qdot, robot) -> VelocityReport:
     """The largest ratio of joint speed to velocity limit, and every joint above 1.
 
@@ -209,9 +202,7 @@ def velocity_report(t, qdot, robot) -> VelocityReport:
     unlimited = tuple(names[j] for j in range(limit.size) if not has[j])
     if not has.any() or t.size == 0:
         return VelocityReport(None, None, None, None, None, (), unlimited)
-    ratio = np.full(qdot.shape, -np.inf)
-    ratio[:, has] = np.abs(qdot[:, has]) / limit[has]
-    ratio = np.where(np.isfinite(ratio) | (ratio == np.inf), ratio, -np.inf)  # NaN rows out
+    ratio = velocity_ratios(qdot, limit)
     if not (ratio > -np.inf).any():
         return VelocityReport(None, None, None, None, None, (), unlimited)
     k, i = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
@@ -263,15 +254,13 @@ def closest_link(robot, scene, q) -> tuple[float, str, str, int]:
 
     Args:
         robot: The robot (its Pinocchio data is overwritten).
-        scene: An :class:`~projik.objectives.ObstacleScene` of that robot.
+        scene: An :class:`~projik.solve.objectives.ObstacleScene` of that robot.
         q: Joint positions [rad], (n,).
 
     Returns:
         ``(distance [m], link, geometry, obstacle index)``; the link is the body (frame)
         that carries the collision geometry.
     """
-    import pinocchio as pin
-
     robot.kinematics(np.asarray(q, dtype=float))
     gm, gd = scene.geometry_model, scene.geometry_data
     pin.updateGeometryPlacements(robot.model, robot.data, gm, gd)
@@ -292,8 +281,8 @@ def collision_report(t, q, clearance, robot, obstacles, scene=None) -> Collision
         t: Times [s], (N,). q: Joint positions [rad], (N, n).
         clearance: Recorded distance to the nearest obstacle [m], (N,) (NaN without one).
         robot: The robot. obstacles: The obstacle spheres
-            (:class:`~projik.objectives.Sphere`).
-        scene: The run's :class:`~projik.objectives.ObstacleScene` (built when omitted).
+            (:class:`~projik.solve.objectives.Sphere`).
+        scene: The run's :class:`~projik.solve.objectives.ObstacleScene` (built when omitted).
 
     Returns:
         ``None`` when the clearance never goes below zero, else the :class:`Collision`; the
@@ -305,7 +294,6 @@ def collision_report(t, q, clearance, robot, obstacles, scene=None) -> Collision
     if not obstacles or not inside.any():
         return None
     if scene is None:
-        from .objectives import ObstacleScene
         scene = ObstacleScene(robot, list(obstacles))
     first = int(np.argmax(inside))
     worst = int(np.nanargmin(np.where(inside, clearance, np.nan)))
@@ -345,7 +333,7 @@ def stop_report(result, duration: float | None = None) -> StopReport:
     loop's) is taken at its word.
 
     Args:
-        result: A :class:`~projik.tracking.TrackingResult`.
+        result: A :class:`~projik.solve.tracking.TrackingResult`.
         duration: The path's duration [s], to tell a finished run from a stopped one when
             the status alone cannot (optional).
     """
@@ -387,7 +375,7 @@ def limit_summary(result, robot, obstacles=None, duration: float | None = None,
     """The limit fields of ``summary.json`` for one run (JSON-ready).
 
     Args:
-        result: A :class:`~projik.tracking.TrackingResult`.
+        result: A :class:`~projik.solve.tracking.TrackingResult`.
         robot: The robot of the run.
         obstacles: The obstacle spheres, for the collision report (optional).
         duration: The path's duration [s], for :func:`stop_report` (optional).
@@ -456,7 +444,7 @@ def limit_warnings(summary: dict) -> list[str]:
     return lines
 
 
-__all__ = ["STOP_REASONS", "UNLIMITED_VELOCITY", "Collision", "RangeCrossing", "RangeReport",
+__all__ = ["STOP_REASONS", "Collision", "RangeCrossing", "RangeReport",
            "StopReport", "VelocityExcess", "VelocityReport", "closest_link",
            "collision_report", "limit_summary", "limit_warnings", "range_report",
-           "stop_report", "velocity_limits", "velocity_report"]
+           "stop_report", "velocity_report"]

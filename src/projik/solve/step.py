@@ -34,21 +34,23 @@ from operator import itemgetter as _itemgetter
 
 import numpy as np
 
-from . import _fast
-from ._fast import clip, error_floats
+from .. import _fast
+from .._fast import clip, error_floats
+from ..errors import (
+    DimensionError,
+    DivergenceError,
+    InvalidParameter,
+    JointLimitError,
+    ProjectionError,
+)
+from ..model.robot import TASKS, KinematicState, Robot
+from ..paths.targets import Target
 from .correctors import (
     MAX_ITERATIONS,
     TOLERANCE,
     CoordinateProjection,
     project_coordinates,
     projected_velocity,
-)
-from .errors import (
-    DimensionError,
-    DivergenceError,
-    InvalidParameter,
-    JointLimitError,
-    ProjectionError,
 )
 from .laws import (
     DAMPING,
@@ -58,8 +60,6 @@ from .laws import (
     velocity_law,
 )
 from .objectives import NoObjective, Objective, ObstacleDistance, ObstacleScene, Sphere
-from .robot import TASKS, KinematicState, Robot
-from .targets import Target
 
 LEVELS = ("velocity", "acceleration")
 WEIGHTS = ("identity", "mass")
@@ -506,7 +506,7 @@ class ProjectedIK:
     def _start_from_solver(self, q0: np.ndarray, target: Target,
                            iterations: int):
         """A start posture inside the joint ranges when the projection of ``q0`` finds
-        none: the single-pose solver (:func:`projik.ik.solve_ik`) from ``q0``, the solution
+        none: the single-pose solver (:func:`projik.solve.ik.solve_ik`) from ``q0``, the solution
         nearest to it, then the projection of that solution (to the tracker's tolerance,
         with the state it needs). Deterministic (an iteration budget, not a time budget).
         Returns ``(projection or None, the solver's solution)``."""

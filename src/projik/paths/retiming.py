@@ -19,8 +19,8 @@ motion of the objective, which the geometric pass ran at the old timing.
 :math:`x(\\tau(t))`, velocity :math:`\\dot x(\\tau)\\dot\\tau`, acceleration
 :math:`\\ddot x(\\tau)\\dot\\tau^2 + \\dot x(\\tau)\\ddot\\tau`, and the same for the angular
 parts (:math:`\\omega\\dot\\tau`, :math:`\\alpha\\dot\\tau^2 + \\omega\\ddot\\tau`). It answers
-both the :class:`~projik.trajectories.Trajectory` interface (``sample``, ``sample_many``,
-``points``, ``duration``) and the :class:`~projik.targets.Path` protocol (``target``,
+both the :class:`~projik.paths.trajectories.Trajectory` interface (``sample``, ``sample_many``,
+``points``, ``duration``) and the :class:`~projik.paths.targets.Path` protocol (``target``,
 ``targets``).
 
 The rest-to-rest ends. Law (17) starts and stops at rest, so :math:`q'(\\tau) = 0` at both
@@ -48,8 +48,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import RetimingError
-from .limits import velocity_limits, velocity_report
+from ..errors import RetimingError
+from ..model.limits import peak_velocity_ratio, velocity_limits
 from .targets import Target, sample_targets
 from .trajectories import Trajectory
 
@@ -116,8 +116,8 @@ class RetimedPath(Trajectory):
     """A path run along a time warp :math:`\\tau(t)`: the same geometry, a new timing.
 
     Args:
-        path: The original path (a :class:`~projik.trajectories.Trajectory`, or any
-            :class:`~projik.targets.Path` with ``target``).
+        path: The original path (a :class:`~projik.paths.trajectories.Trajectory`, or any
+            :class:`~projik.paths.targets.Path` with ``target``).
         warp: The :class:`TimeWarp` from the new time ``t`` [s] to the path's own time.
 
     Attributes:
@@ -172,7 +172,7 @@ class RetimedPath(Trajectory):
         return [Target(xi, None, vi, ai) for xi, vi, ai in zip(x, v, a, strict=True)]
 
     def target(self, t: float) -> Target:
-        """The :class:`~projik.targets.Target` at ``t`` [s]: position (and rotation) at
+        """The :class:`~projik.paths.targets.Target` at ``t`` [s]: position (and rotation) at
         :math:`\\tau(t)`, twist times :math:`\\dot\\tau`, acceleration
         :math:`a\\dot\\tau^2 + v\\ddot\\tau`."""
         return self.targets([t])[0]
@@ -370,8 +370,7 @@ def retime_and_track(robot, path, track_path, *, margins=MARGINS,
         retimed = retime(robot, path, h.t, h.q, margin=m, max_path_speed=max_path_speed,
                          acceleration_limit=acceleration_limit)
         result = track_path(retimed)
-        ratio = velocity_report(result.history.t, result.history.qdot,
-                                robot).max_joint_velocity_ratio
+        ratio = peak_velocity_ratio(result.history.qdot, robot)
         finished = len(result.history) and float(result.history.t[-1]) >= (
             retimed.duration - 1e-9 * max(1.0, retimed.duration))
         if finished and (ratio is None or ratio <= 1.0 + RATIO_TOLERANCE):

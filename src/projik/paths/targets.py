@@ -7,20 +7,21 @@ acceleration [m/s^2], angular acceleration [rad/s^2]). Missing derivatives are z
 
 A *path* is any object with a ``duration`` [s] and a ``target(t)`` method that returns
 the :class:`Target` at time ``t`` [s] (see :class:`Path`); the line and the circle of
-:mod:`projik.trajectories` and the waypoint paths of :mod:`projik.waypoints` are paths, and
-so is any user class with those two members.
+:mod:`projik.paths.trajectories` and the waypoint paths of :mod:`projik.paths.waypoints` are
+paths, and so is any user class with those two members.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from itertools import repeat
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 import pinocchio as pin
 
-from .errors import InvalidParameter
+from ..errors import InvalidParameter
 
 _ZERO6 = np.zeros(6)
 _ZERO6.flags.writeable = False
@@ -33,7 +34,10 @@ def _vector(value, size: int, name: str, unit: str) -> np.ndarray:
     return v
 
 
-def _rotation(value) -> np.ndarray:
+def as_rotation(value) -> np.ndarray:
+    """``value`` as a (3, 3) float array, checked to be a finite proper rotation matrix
+    (:math:`R^T R = I`, :math:`\\det R = +1`); :class:`~projik.errors.InvalidParameter`
+    otherwise."""
     R = np.array(value, dtype=float)
     if R.shape != (3, 3) or not np.all(np.isfinite(R)):
         raise InvalidParameter(f"rotation must be a finite 3x3 matrix, got shape {R.shape}")
@@ -85,7 +89,7 @@ class Target:
 
     def __post_init__(self):
         p = _vector(self.position, 3, "position", "[m]")
-        R = None if self.rotation is None else _rotation(self.rotation)
+        R = None if self.rotation is None else as_rotation(self.rotation)
         v = _twist(self.velocity, "velocity", "[m/s, rad/s]")
         a = _twist(self.acceleration, "acceleration", "[m/s^2, rad/s^2]")
         for arr in (p, v, a) + ((R,) if R is not None else ()):
@@ -233,4 +237,37 @@ def anchor(path: Path, rotation) -> Path:
     return path if anchored is None else anchored(rotation)
 
 
-__all__ = ["Path", "Target", "anchor", "sample_targets"]
+def skew(v: np.ndarray) -> np.ndarray:
+    """The skew matrix of the 3-vector ``v``: ``skew(v) @ w == cross(v, w)``."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def make_targets(x, rotations, v, w, a, alpha) -> list[Target]:
+    """Targets from (N, 3) positions, velocities, accelerations, optional (N, 3) angular
+    velocities and accelerations, and rotations: ``None``, one (3, 3) for every target, or
+    (N, 3, 3). The arrays are made read-only and every target holds views of them."""
+    n = len(x)
+    v6 = np.empty((n, 6))
+    a6 = np.empty((n, 6))
+    v6[:, :3] = v
+    a6[:, :3] = a
+    if w is None:
+        v6[:, 3:] = 0.0
+        a6[:, 3:] = 0.0
+    else:
+        v6[:, 3:] = w
+        a6[:, 3:] = alpha
+    x = np.array(x, dtype=float)
+    for arr in (x, v6, a6):
+        arr.flags.writeable = False
+    make = Target._from_arrays
+    if rotations is None:
+        return list(map(make, x, repeat(None), v6, a6))
+    rotations = np.array(rotations, dtype=float)
+    rotations.flags.writeable = False
+    if rotations.ndim == 2:
+        return list(map(make, x, repeat(rotations), v6, a6))
+    return list(map(make, x, rotations, v6, a6))
+
+
+__all__ = ["Path", "Target", "anchor", "as_rotation", "make_targets", "sample_targets", "skew"]

@@ -1,6 +1,6 @@
 """Reachability maps: which points of a plane the end effector reaches, and how well.
 
-:func:`reachability_grid` solves the IK (:func:`projik.batch.solve_many`) at every point of
+:func:`reachability_grid` solves the IK (:func:`projik.solve.batch.solve_many`) at every point of
 a regular grid on an axis-aligned plane, as a position target or with a fixed orientation,
 and records at each solution the manipulability :math:`\\sqrt{\\det(J J^T)}` (10) of the
 task Jacobian (3 or 6 rows). :func:`plot_reachability` draws both as a two-panel figure
@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .batch import make_robot, solve_many
-from .cli import _Parser, finite_number, integer_at_least, positive_number, vector_type
-from .errors import InvalidParameter, ProjikError
-from .targets import Target
+from ..errors import InvalidParameter, ProjikError
+from ..paths.targets import Target
+from ..solve.batch import make_robot, solve_many
+from .parsing import Parser, finite_number, integer_at_least, positive_number, vector_type
 
 PLANES = {"xy": (0, 1, 2), "xz": (0, 2, 1), "yz": (1, 2, 0)}
 
@@ -77,7 +77,7 @@ def reachability_grid(robot_spec, plane: str = "xz", offset: float = 0.0,
     """Solve the IK on a ``resolution x resolution`` grid of a plane.
 
     Args:
-        robot_spec: A robot spec of :func:`projik.batch.make_robot` (a name, a file, ...).
+        robot_spec: A robot spec of :func:`projik.solve.batch.make_robot` (a name, a file, ...).
         plane: ``"xy"``, ``"xz"`` or ``"yz"``.
         offset: Coordinate of the plane along the remaining axis [m].
         centre: Centre of the grid in the plane's coordinates [m].
@@ -85,8 +85,8 @@ def reachability_grid(robot_spec, plane: str = "xz", offset: float = 0.0,
         resolution: Points per side.
         rotation: ``None`` (position targets, 3 rows) or a (3, 3) orientation held at every
             point (6 rows).
-        workers, backend: As in :func:`projik.batch.solve_many`.
-        **solver_options: Options of :class:`projik.ik.IKSolver`.
+        workers, backend: As in :func:`projik.solve.batch.solve_many`.
+        **solver_options: Options of :class:`projik.solve.ik.IKSolver`.
     """
     if plane not in PLANES:
         raise InvalidParameter(f"unknown plane {plane!r}; choose one of {', '.join(PLANES)}")
@@ -173,7 +173,7 @@ def write_grid_csv(grid: ReachabilityGrid, path: Path, joint_names: list[str]) -
 
 # ---------------------------------------------------------------------- command line
 def build_parser():
-    p = _Parser(prog="reachability.py",
+    p = Parser(prog="reachability.py",
                 description="Reachability map: solve the IK on a grid of a plane and draw "
                             "success and manipulability (PNG, plus a CSV of the grid).")
     p.add_argument("--robot", default="cobot7",

@@ -35,10 +35,11 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, NullFormatter
 
-from .errors import InvalidParameter
-from .objectives import Sphere
-from .robot import Robot
-from .tracking import TrackingResult
+from ..errors import InvalidParameter
+from ..model.limits import UNLIMITED_POSITION, velocity_limits
+from ..model.robot import Robot
+from ..solve.objectives import Sphere
+from ..solve.tracking import TrackingResult
 
 #: Errors are drawn on a log axis: exact zeros are raised to this floor [m].
 ERROR_FLOOR = 1e-18
@@ -48,8 +49,6 @@ FIGSIZE_TALL = (8.0, 6.0)
 #: How many instants ``configuration.png`` draws the arm at.
 INSTANTS = 7
 FIGURES = ("configuration", "error", "joints", "objective")
-#: Limits beyond this size [rad] are "unlimited" (URDF continuous joints) and not drawn.
-_UNLIMITED = 1e3
 #: Fixed margins of each figure, as fractions of its width and height (room for the
 #: suptitle, the axes titles and the tick and axis labels at :data:`DPI`).
 MARGINS = {
@@ -272,7 +271,7 @@ def joints_figure(robot: Robot, result: TrackingResult, *, title: str = "") -> F
         column = column[np.isfinite(column)]
         values = [float(column.min()), float(column.max())] if len(column) else []
         for limit in (lower[i], upper[i]):
-            if np.isfinite(limit) and abs(limit) < _UNLIMITED:
+            if np.isfinite(limit) and abs(limit) < UNLIMITED_POSITION:
                 ax.axhline(limit, color="tab:red", ls="--", lw=1.0, label="joint limits")
                 values.append(float(limit))
         if values:
@@ -297,7 +296,6 @@ def velocity_panel(ax, robot: Robot, result: TrackingResult) -> None:
     """Joint velocities [rad/s] against time, one colour per joint, each with its velocity
     limits :math:`\\pm\\dot q_{i,\\max}` dashed in the same colour (joints without a limit
     draw none)."""
-    from .limits import velocity_limits
 
     h = result.history
     limits = velocity_limits(robot)

@@ -41,10 +41,10 @@ import numpy as np
 import pinocchio as pin
 import umsgpack
 
-from .errors import ProjikError
-from .objectives import Sphere
-from .robot import Robot
-from .tracking import TrackingResult
+from ..errors import ProjikError
+from ..model.robot import Robot
+from ..solve.objectives import Sphere
+from ..solve.tracking import TrackingResult
 
 if TYPE_CHECKING:  # imported by the live viewer only: meshcat and Pinocchio's visualizer
     import meshcat  # pulls zmq, tornado and IPython
@@ -409,7 +409,7 @@ def scene_bounds(robot, configurations, extra_points=(), obstacles=()
     """Centre [m] and radius [m] of a sphere around the joint origins at ``configurations``,
     the ``extra_points`` and the ``obstacles`` (plus 6 cm for the link radii).
 
-    ``robot`` is anything with a Pinocchio ``model`` (a :class:`~projik.robot.Robot`)."""
+    ``robot`` is anything with a Pinocchio ``model`` (a :class:`~projik.model.robot.Robot`)."""
     model = robot.model
     data = model.createData()
     points = [np.zeros((1, 3))]
@@ -534,7 +534,7 @@ def _stop(viz: MeshcatVisualizer, timeout: float = 5.0) -> None:
 # ------------------------------------------------------------------------- animation
 def moving_visual_nodes(source) -> dict[int, str]:
     """Geometry index -> meshcat node name (without ``/meshcat/``) of every visual geometry
-    on a moving body of ``source`` (a :class:`~projik.robot.Robot` or a visualizer: anything
+    on a moving body of ``source`` (a :class:`~projik.model.robot.Robot` or a visualizer: anything
     with a ``visual_model``)."""
     return {i: visual_node(g).removeprefix("/meshcat/")
             for i, g in enumerate(source.visual_model.geometryObjects) if g.parentJoint != 0}

@@ -40,8 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ._fast import load_blas
-from .errors import PreflightError
+from .._fast import load_blas
+from ..errors import PreflightError
 
 EPS = float(np.finfo(float).eps)  # 2.2e-16
 #: The tolerance floor is this many eps times the path's largest distance from the origin.
@@ -83,12 +83,13 @@ class PreflightReport:
 def sample_path(path, count: int = PATH_SAMPLES) -> tuple[np.ndarray, np.ndarray]:
     """``count`` times [s] from 0 to the path's duration and the desired positions [m]
     there, (count,) and (count, 3): from ``sample_many`` (a
-    :class:`~projik.trajectories.Trajectory`) or ``target`` (a :class:`~projik.targets.Path`)."""
+    :class:`~projik.paths.trajectories.Trajectory`) or ``target`` (a
+    :class:`~projik.paths.targets.Path`)."""
     times = np.linspace(0.0, float(path.duration), int(count))
     if hasattr(path, "sample_many"):
         x = np.asarray(path.sample_many(times)[0], float).reshape(-1, 3)
     else:
-        from .targets import sample_targets
+        from ..paths.targets import sample_targets
         x = np.array([t.position for t in sample_targets(path, times)], float).reshape(-1, 3)
     return times, x
 
@@ -128,7 +129,7 @@ def step_count(duration: float, dt: float) -> int:
 
 
 def history_row_bytes(dof: int) -> int:
-    """Bytes of one row of :class:`~projik.tracking.TrackingHistory`: float64 ``t``,
+    """Bytes of one row of :class:`~projik.solve.tracking.TrackingHistory`: float64 ``t``,
     ``q``, ``qdot``, ``qddot`` (n each), ``x``, ``x_desired``, ``error`` (3 each),
     ``orientation_error``, ``velocity_residual``, ``phi``, ``manipulability``,
     ``clearance``; bool ``singular``; int64 ``projection_iterations``."""
@@ -204,7 +205,7 @@ def measure_row_bytes(run_steps, steps: int = PROBE_STEPS) -> float:
 
     Args:
         run_steps: ``run_steps(steps)`` makes (and drops) a run of about ``steps`` steps of
-            the real configuration, e.g. a :class:`~projik.tracking.Tracker` on a
+            the real configuration, e.g. a :class:`~projik.solve.tracking.Tracker` on a
             :class:`PathHead` of the path.
         steps: Steps of the probe.
     """
@@ -288,7 +289,7 @@ def path_obstacle_warnings(times, points, obstacles) -> list[str]:
 
     Args:
         times: Sample times [s], (K,). points: Desired positions there [m], (K, 3).
-        obstacles: :class:`~projik.objectives.Sphere` list.
+        obstacles: :class:`~projik.solve.objectives.Sphere` list.
     """
     lines = []
     p = np.asarray(points, float).reshape(-1, 3)

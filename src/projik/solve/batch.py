@@ -1,12 +1,12 @@
 """Many IK solves at once, on one process, several (joblib) or a Ray cluster.
 
-:func:`solve_many` solves a list of targets and returns the :class:`~projik.ik.IKSolution`
+:func:`solve_many` solves a list of targets and returns the :class:`~projik.solve.ik.IKSolution`
 of each, in the order of the targets, whatever the number of workers. Pinocchio objects do
 not travel well between processes, so the robot is given as a *spec* that each worker loads
 itself (once per process): a bundled robot name (``"cobot7"``, ``"panda"``, ``"ur5"``), a
 robot file (``.toml``), a ``(urdf_path, ee_frame)`` pair, a dict of
-:func:`~projik.robot.load_robot` arguments, or any picklable zero-argument callable that
-returns a :class:`~projik.robot.Robot` (e.g. a ``functools.partial`` or a module-level
+:func:`~projik.model.loading.load_robot` arguments, or any picklable zero-argument callable that
+returns a :class:`~projik.model.robot.Robot` (e.g. a ``functools.partial`` or a module-level
 function).
 
 Backends: ``"loky"`` (joblib's default process pool) and ``"ray"`` (joblib's Ray backend,
@@ -27,12 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InvalidParameter, UnknownRobot
-from .ik import IKSolution, IKSolver, _as_target
-from .robot import Robot, load_robot
+from ..errors import InvalidParameter, UnknownRobot
+from ..model.loading import load_robot
+from ..model.robot import Robot
+from .ik import IKSolution, IKSolver, pose_arrays
 
 BACKENDS = ("loky", "ray")
-#: Robot names :func:`make_robot` knows besides :func:`~projik.robot.load_robot`'s.
+#: Robot names :func:`make_robot` knows besides :func:`~projik.model.loading.load_robot`'s.
 EXTRA_ROBOTS = ("ur5",)
 
 
@@ -43,7 +44,7 @@ def load_ur5() -> Robot:
 
 
 def make_robot(spec, ee_frame: str | None = None) -> Robot:
-    """A :class:`~projik.robot.Robot` from a spec (see the module docstring).
+    """A :class:`~projik.model.robot.Robot` from a spec (see the module docstring).
 
     Raises:
         UnknownRobot: for a spec that names no robot.
@@ -89,7 +90,7 @@ def _process_robot(spec) -> Robot:
 
 def _plain_targets(targets) -> list[tuple[np.ndarray, np.ndarray | None]]:
     """Targets as picklable (position, rotation or None) pairs, validated."""
-    return [_as_target(t) for t in targets]
+    return [pose_arrays(t) for t in targets]
 
 
 def _seeds(seeds, count: int, n: int | None) -> list:
@@ -129,9 +130,9 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
     """Solve every target; the solutions come back in the order of ``targets``.
 
     Args:
-        robot: A robot spec (see the module docstring); a :class:`~projik.robot.Robot`
+        robot: A robot spec (see the module docstring); a :class:`~projik.model.robot.Robot`
             instance only with ``workers=1``.
-        targets: Targets as :func:`~projik.ik.solve_ik` takes them.
+        targets: Targets as :func:`~projik.solve.ik.solve_ik` takes them.
         seeds: ``None`` (each robot's nominal posture), one configuration [rad] for all,
             or one per target, shape (len(targets), n).
         workers: Number of processes (1: in this process, no joblib).
@@ -142,7 +143,7 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
             first_index + i))``.
         first_index: Index of the first target in a longer batch solved piece by piece.
         progress: Called as ``progress(done, total)`` after each finished chunk.
-        **solver_options: Options of :class:`~projik.ik.IKSolver` (tolerances, timeout,
+        **solver_options: Options of :class:`~projik.solve.ik.IKSolver` (tolerances, timeout,
             budgets, objective).
 
     Raises:

@@ -41,8 +41,8 @@ _COLORS = {
 }
 _MIN_LENGTH = 1e-9  # [m] below this a segment counts as zero-length
 #: First comment of every compiled URDF; ``{digest}`` is :func:`description_digest`.
-STAMP = "<!-- compiled by projik.urdf from the DH table of '{name}'; digest {digest} -->"
-_STAMP = re.compile(r"<!-- compiled by projik\.urdf from the DH table of '[^']*'; "
+STAMP = "<!-- compiled by projik.model.urdf from the DH table of '{name}'; digest {digest} -->"
+_STAMP = re.compile(r"<!-- compiled by projik\.(?:model\.)?urdf from the DH table of '[^']*'; "
                     r"digest (?P<digest>[0-9a-f]{64}) -->")
 
 

@@ -5,7 +5,7 @@ history and summary.
 last step shortened so that the run ends at the path's duration), starts with
 :meth:`ProjectedIK.reset` (the coordinate projection of the start posture onto the first
 target) and then calls :meth:`ProjectedIK.step` once per target, as a control loop would.
-The history is assembled from the typed :class:`~projik.step.StepResult` of every step.
+The history is assembled from the typed :class:`~projik.solve.step.StepResult` of every step.
 A step that cannot be taken ends the run with its status (``unreachable``, ``diverged``)
 and the history so far.
 
@@ -22,11 +22,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import StepError
+from ..errors import StepError
+from ..model.robot import Robot
+from ..paths.targets import Path, Target, sample_targets
 from .objectives import Objective, Sphere
-from .robot import Robot
 from .step import LEVELS, LIMITS, PROJECTIONS, WEIGHTS, ProjectedIK, StepResult, TrackingConfig
-from .targets import Path, Target, sample_targets
 
 STATUSES = ("ok", "unreachable", "joint_limit", "diverged", "singular")
 
@@ -222,8 +222,8 @@ class Tracker:
 
     Args:
         robot: The robot.
-        trajectory: Desired end-effector path (any :class:`~projik.targets.Path`, or a
-            position trajectory of :mod:`projik.trajectories`).
+        trajectory: Desired end-effector path (any :class:`~projik.paths.targets.Path`, or a
+            position trajectory of :mod:`projik.paths.trajectories`).
         config: Tracking options.
         objective: Null-space objective (default: none).
         obstacles: Obstacle spheres; their clearance is recorded whatever the objective.

@@ -47,7 +47,7 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .errors import (
+from ..errors import (
     DimensionError,
     FrameNotFound,
     InvalidParameter,

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import RobotFileError
+from ..errors import RobotFileError
 
 if sys.version_info >= (3, 11):
     import tomllib

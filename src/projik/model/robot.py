@@ -19,10 +19,8 @@ data holds (:attr:`Robot.current`), and every method that reads the data checks 
 holds the state it is given (:class:`~projik.errors.StateError` otherwise).
 
 Loaders: :meth:`Robot.from_description` (a DH table, compiled to URDF in memory),
-:meth:`Robot.from_toml` and :meth:`Robot.from_urdf`. :func:`projik.loading.load_robot` also
-takes the names of the bundled robots and arms inside bigger models; ``load_robot``,
-``load_panda``, ``example_robot_data_dir`` and ``bundled_robot_file`` are still importable
-from this module (they live in :mod:`projik.loading`).
+:meth:`Robot.from_toml`; :mod:`projik.model.loading` loads URDFs, the bundled robots and
+arms inside bigger models (:func:`~projik.model.loading.load_robot`).
 """
 
 from __future__ import annotations
@@ -33,16 +31,15 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from . import _fast
+from .. import _fast
+from ..errors import DimensionError, FrameNotFound, ProjikError, StateError
 from .description import RobotDescription, load_description
-from .errors import DimensionError, FrameNotFound, ProjikError, StateError
 from .urdf import compiled_urdf
 
 TASKS = ("position", "pose")
 BUNDLED = ("cobot7", "panda")
-#: Names that moved to :mod:`projik.loading`, still importable from here (lazily: loading
+#: Names that moved to :mod:`projik.model.loading`, still importable from here (lazily: loading
 #: imports this module).
-_MOVED = ("load_robot", "load_panda", "example_robot_data_dir", "bundled_robot_file")
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _WORLD = pin.ReferenceFrame.WORLD
 
@@ -124,12 +121,12 @@ class Robot:
         live_rotation_columns: The same, column by column, a live (9,) view.
         base_frame: The frame the model's world is (the arm's base), when known.
         locked_joints: Joints of the original model locked out of this one, with their
-            values [rad or m] (:mod:`projik.loading`).
+            values [rad or m] (:mod:`projik.model.loading`).
 
     Raises:
         FrameNotFound: when ``ee_frame`` is not a frame of ``model``.
         ProjikError: when a joint has more coordinates than velocities (Pinocchio's
-            continuous or floating joints; :func:`projik.loading.load_robot` converts or
+            continuous or floating joints; :func:`projik.model.loading.load_robot` converts or
             locks them).
     """
 
@@ -144,7 +141,7 @@ class Robot:
                    for j in range(1, model.njoints) if model.joints[j].nq != model.joints[j].nv]
             raise ProjikError(f"robot '{name}' has nq={model.nq} != nv={model.nv} (joints "
                               f"{', '.join(odd)}); only revolute/prismatic chains are "
-                              "supported: load URDFs with projik.loading.load_robot, which "
+                              "supported: load URDFs with projik.model.loading.load_robot, which "
                               "makes continuous joints unbounded revolute ones and locks "
                               "floating bases")
         self.model = model
@@ -189,7 +186,7 @@ class Robot:
         """Compile a DH description to URDF and load it.
 
         The URDF beside the robot file is read instead when it was compiled from this very
-        table (:func:`~projik.urdf.compiled_urdf`); otherwise it is compiled in memory.
+        table (:func:`~projik.model.urdf.compiled_urdf`); otherwise it is compiled in memory.
         """
         xml = compiled_urdf(description)
         model = pin.buildModelFromXML(xml)
@@ -203,31 +200,6 @@ class Robot:
     def from_toml(cls, path: str | Path) -> Robot:
         """Load a robot file (``.toml``); raises :class:`~projik.errors.RobotFileError`."""
         return cls.from_description(load_description(path))
-
-    @classmethod
-    def from_urdf(cls, path: str | Path, ee_frame: str, nominal=None,
-                  package_dirs: list[str] | None = None,
-                  locked_joints: dict[str, float] | None = None,
-                  name: str | None = None, base_frame: str | None = None) -> Robot:
-        """Load a URDF file (see :func:`projik.loading.load_urdf`).
-
-        Args:
-            path: The ``.urdf`` file.
-            ee_frame: Name of the end-effector frame (a link or joint of the URDF).
-            nominal: Starting posture of the unlocked joints [rad or m]; default: the
-                middle of the joint ranges (0 for unbounded joints).
-            package_dirs: Folders searched first for the ``package://`` packages of the
-                meshes (then ``ROS_PACKAGE_PATH``, the URDF's ancestor folders and
-                example-robot-data).
-            locked_joints: Joints to remove from the model, with the value they are locked
-                at [rad or m]; joints off the chain to ``ee_frame`` are locked at neutral.
-            name: Robot name (defaults to the URDF's).
-            base_frame: Base frame of the arm (default: the URDF's root).
-        """
-        from .loading import load_urdf  # loading imports this module
-
-        return load_urdf(path, ee_frame, base=base_frame, package_dirs=package_dirs,
-                         locked=locked_joints, q0=nominal, name=name)
 
     # --------------------------------------------------------------- properties
     @property
@@ -541,12 +513,3 @@ def _skew(v) -> np.ndarray:
 def _check_task(task: str) -> None:
     if task not in TASKS:
         raise ProjikError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
-
-
-def __getattr__(name: str):
-    """The loaders that moved to :mod:`projik.loading`, imported on first use."""
-    if name in _MOVED:
-        from . import loading
-
-        return getattr(loading, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

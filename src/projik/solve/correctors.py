@@ -14,10 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ._fast import clip, error_floats, newton_step
-from .laws import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse
-from .robot import KinematicState, Robot
-from .targets import Target
+from .._fast import clip, error_floats
+from ..model.robot import KinematicState, Robot
+from ..paths.targets import Target
+from .laws import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse, newton_step
 
 #: Default tolerance of the coordinate projection on the task error [m] (and [rad]).
 TOLERANCE = 1e-13
@@ -99,7 +99,7 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
             manipulability gradient), in the same Pinocchio pass that completes it.
         rows: 3 (position) or 6 (pose); by default 6 when the target has a rotation.
         singular_threshold, damping: Of the Newton step's pseudo-inverse near a
-            singularity (see :class:`~projik.laws.WeightedPseudoInverse`).
+            singularity (see :class:`~projik.solve.laws.WeightedPseudoInverse`).
         bounds: ``(lower, upper)`` joint ranges [rad] that every iterate is clipped to, or
             ``None``. A clipped iterate that is not on the manifold does not converge: a
             projection that converges with bounds lies inside them.

@@ -13,9 +13,9 @@ so each objective is a quantity to *increase*:
   geometry model; its gradient is :math:`n^T J_{p}`, the witness point's Jacobian along the
   unit normal from the obstacle to the robot.
 
-Every objective reads the :class:`~projik.robot.KinematicState` of the current
+Every objective reads the :class:`~projik.model.robot.KinematicState` of the current
 configuration (and, for the obstacle distance, the Pinocchio data it was computed with,
-which :meth:`~projik.robot.Robot.require` checks). The task an objective serves is the
+which :meth:`~projik.model.robot.Robot.require` checks). The task an objective serves is the
 tracker's: :meth:`Objective.for_task` binds it once, when the step is built.
 """
 
@@ -28,9 +28,9 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .errors import InvalidParameter
+from ..errors import InvalidParameter
+from ..model.robot import KinematicState, Robot
 from .laws import WeightedPseudoInverse
-from .robot import KinematicState, Robot
 
 OBJECTIVES = ("manipulability", "joint-limits", "obstacle", "none")
 

@@ -62,11 +62,11 @@ from scipy.linalg.blas import dgemv as _dgemv
 from scipy.linalg.blas import dsyrk as _dsyrk
 from scipy.linalg.lapack import dposv as _dposv
 
-from ._fast import rotation_log_floats
-from .errors import DimensionError, InvalidParameter
+from .._fast import rotation_log_floats
+from ..errors import DimensionError, InvalidParameter
+from ..model.robot import Robot
+from ..paths.targets import Target
 from .laws import WeightedPseudoInverse
-from .robot import Robot
-from .targets import Target
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -77,7 +77,7 @@ POSITION_TOLERANCE = 1e-12
 ORIENTATION_TOLERANCE = 1e-12
 #: Default time budget of one solve [s].
 TIMEOUT = 0.02
-#: Names accepted for ``objective`` besides a :class:`~projik.objectives.Objective`.
+#: Names accepted for ``objective`` besides a :class:`~projik.solve.objectives.Objective`.
 OBJECTIVE_NAMES = ("seed",)
 
 # Tuning of the iteration, chosen on random reachable poses of the Panda, the UR5 and cobot7
@@ -472,7 +472,7 @@ def _se3_matrix(target: pin.SE3) -> np.ndarray:
     return H
 
 
-def _as_target(target) -> tuple[np.ndarray, np.ndarray | None]:
+def pose_arrays(target) -> tuple[np.ndarray, np.ndarray | None]:
     """(position (3,), rotation (3, 3) or None) of a Target, an SE3, a (4, 4) homogeneous
     matrix or a 3-vector."""
     if isinstance(target, Target):
@@ -516,7 +516,7 @@ class IKSolver:
         max_restarts: Largest number of random restarts, or ``None``.
         objective: ``None``; ``"seed"`` (among the solutions, stay close to the seed: the
             objective :math:`-\\tfrac12 \\lVert q - q_{seed} \\rVert^2`); or a
-            :class:`~projik.objectives.Objective` to increase (eq. 10-12) in the null space
+            :class:`~projik.solve.objectives.Objective` to increase (eq. 10-12) in the null space
             of the task once a solution is found. Only a redundant task has a null space.
         objective_iterations: Null-space steps of the objective phase.
         warm_start: Start from the stored configuration whose pose is nearest the target
@@ -559,7 +559,7 @@ class IKSolver:
                 objective, str) else hasattr(objective, "evaluate")):
             raise InvalidParameter(f"unknown objective {objective!r}; choose None, "
                                    f"{', '.join(repr(n) for n in OBJECTIVE_NAMES)} or a "
-                                   "projik objective (projik.objectives)")
+                                   "projik objective (projik.solve.objectives)")
         self.objective = objective
         self.warm_start = bool(warm_start)
         self._last_seed = (None, None)  # (seed as floats, its clipped copy)
@@ -572,7 +572,7 @@ class IKSolver:
         """Solve for one target.
 
         Args:
-            target: A :class:`~projik.targets.Target` (a position-only target is the 3-row
+            target: A :class:`~projik.paths.targets.Target` (a position-only target is the 3-row
                 position task), a ``pinocchio.SE3``, a (4, 4) homogeneous matrix, or a
                 position (3,) [m].
             seed: First configuration tried [rad]; the robot's nominal posture if omitted.
@@ -584,10 +584,10 @@ class IKSolver:
             The :class:`IKSolution`.
         """
         start = time.perf_counter()
-        if isinstance(target, pin.SE3):  # _as_target's views, and the matrix for the table
+        if isinstance(target, pin.SE3):  # pose_arrays' views, and the matrix for the table
             H = _se3_matrix(target)
             return self._solve(H[:3, 3], H[:3, :3], seed, random_state, start, H)
-        position, rotation = _as_target(target)
+        position, rotation = pose_arrays(target)
         return self._solve(position, rotation, seed, random_state, start)
 
     def _solve(self, position, rotation, seed, random_state, start=None,
@@ -900,7 +900,7 @@ def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POS
 
     Args:
         robot: The robot (its end-effector frame is placed on the target).
-        target: A :class:`~projik.targets.Target` (without rotation: the 3-row position
+        target: A :class:`~projik.paths.targets.Target` (without rotation: the 3-row position
             task), a ``pinocchio.SE3``, a (4, 4) homogeneous matrix or a position (3,) [m].
         seed: First configuration tried [rad] (default: the robot's nominal posture),
             clipped into the limits.
@@ -920,7 +920,7 @@ def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POS
         is the configuration with the smallest residual found.
 
     Example:
-        >>> from projik.robot import load_robot
+        >>> from projik.model.robot import load_robot
         >>> robot = load_robot("panda")
         >>> goal = robot.ee_pose([0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7])
         >>> solve_ik(robot, goal).success
@@ -933,4 +933,4 @@ def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POS
     return solver.solve(target, seed, random_state)
 
 
-__all__ = ["IKSolution", "IKSolver", "solve_ik"]
+__all__ = ["IKSolution", "IKSolver", "pose_arrays", "solve_ik"]

@@ -29,11 +29,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .batch import BACKENDS, make_robot, solve_many
-from .cli import _Parser, integer_at_least, number_vector, positive_number, vector_type
-from .errors import InvalidParameter, ProjikError
-from .ik import IKSolution, IKSolver
-from .targets import Target
+from ..errors import InvalidParameter, ProjikError
+from ..paths.targets import Target
+from ..solve.batch import BACKENDS, make_robot, solve_many
+from ..solve.ik import IKSolution, IKSolver
+from .parsing import Parser, integer_at_least, number_vector, positive_number, vector_type
 
 #: A batch at least this long shows a progress bar on stderr.
 PROGRESS_MIN = 50
@@ -54,10 +54,10 @@ def _seed_q(text):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = Parser(
         prog="solve_ik.py",
         description="Joint angles that put the end effector on a pose (or a position): "
-                    "damped Gauss-Newton with joint limits and restarts (projik.ik). One "
+                    "damped Gauss-Newton with joint limits and restarts (projik.solve.ik). One "
                     "target from the flags, or a batch from a CSV file.",
         epilog="Vectors may start with a minus sign: --position -0.1,0,0.5. Exit codes: 0 "
                "solved, 1 not solved (best residual reported), 2 bad input.")

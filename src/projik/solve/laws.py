@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import _fast
-from ._fast import SPDFactor, factor_spd
+from .. import _fast
+from .._fast import SPDFactor, factor_spd
 
 #: Default threshold on the smallest singular value of J [m/rad for position rows].
 SINGULAR_THRESHOLD = 1e-3
@@ -125,6 +125,31 @@ class WeightedPseudoInverse:
     def nullspace_projector(self) -> np.ndarray:
         """:math:`N = I - J_W^+ J` as an (n, n) array (``J N = 0``, ``N N = N``)."""
         return np.eye(self.J.shape[1]) - self.P @ self.J
+
+
+def newton_step(J: np.ndarray, W_inv: np.ndarray | None, y: list[float],
+                singular_threshold: float, damping: float) -> np.ndarray:
+    """:math:`J_W^+ y` (13) for one task vector ``y`` (Python floats).
+
+    :math:`A = J W^{-1} J^T` is factorized and, when it passes the free singularity test
+    of :class:`WeightedPseudoInverse` (the lower bound on
+    :math:`\\lambda_{min}(A)`), solved once. A Jacobian that fails it goes through
+    :class:`WeightedPseudoInverse` (exact test, damped fallback): rare, near
+    singularities only.
+    """
+    JW = J if W_inv is None else J.dot(W_inv)
+    A = JW.dot(J.T)
+    if len(A) == 3:  # no SPDFactor object for one solve: about 2k instructions
+        cofactors = _fast.cofactors3(A)
+        if cofactors is not None:
+            det, adj = cofactors
+            if det / (adj[0] + adj[3] + adj[5]) >= singular_threshold**2:  # the free bound
+                return np.array(_fast.solve3(adj, 1.0 / det, y)).dot(JW)
+    else:
+        factor = _fast.factor_spd(A)
+        if factor is not None and factor.lambda_min_bound >= singular_threshold**2:
+            return _fast.apply_factor(factor, JW, y)
+    return WeightedPseudoInverse(J, W_inv, singular_threshold, damping).apply(np.array(y))
 
 
 def weighted_pseudoinverse(J: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:

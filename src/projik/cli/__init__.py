@@ -1,0 +1,8 @@
+"""The three commands behind ``scripts/``: ``run_trajectory.py``, ``solve_ik.py`` and
+``reachability.py``, with their shared argument parsing and the checks before a run.
+
+- :mod:`~projik.cli.parsing`: the argument parser and value types they share.
+- :mod:`~projik.cli.preflight`: what a run will cost, checked before it starts.
+- :mod:`~projik.cli.run_trajectory`, :mod:`~projik.cli.solve_ik`,
+  :mod:`~projik.cli.reachability`: the commands.
+"""

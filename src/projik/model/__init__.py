@@ -1,0 +1,9 @@
+"""The robot: its description, its URDF, and the Pinocchio model that gives its kinematics.
+
+- :mod:`~projik.model.description`: the DH table of a robot file (TOML) and its checks.
+- :mod:`~projik.model.urdf`: the DH table compiled to a URDF (the paper's Table 1 to a model).
+- :mod:`~projik.model.robot`: :class:`~projik.model.robot.Robot`, the Pinocchio model with the
+  frame kinematics, J, J̇ and the mass matrix M(q), and the kinematic state it computes.
+- :mod:`~projik.model.loading`: robots by name (bundled, example-robot-data) or by URDF path.
+- :mod:`~projik.model.limits`: the joint limits, read one way for every part of projik.
+"""

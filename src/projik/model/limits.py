@@ -1,0 +1,64 @@
+"""The robot's joint limits, read one way for every part of projik.
+
+A URDF writes "no limit" in several ways: a velocity of 0 (urdfdom refuses a revolute joint
+without the attribute, and Pinocchio reads 0), infinity, or a huge number such as 1e30. Here
+each of them reads as no limit (NaN), so that no caller divides by zero or by 1e30.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: A velocity limit above this [rad/s or m/s] is no limit (some URDFs write 1e30 or 1e9).
+UNLIMITED_VELOCITY = 1e6
+#: A position limit whose magnitude is above this [rad or m] is no limit.
+UNLIMITED_POSITION = 1e3
+
+
+def velocity_limits(robot) -> np.ndarray:
+    """The robot's velocity limits [rad/s or m/s], (n,), NaN where a joint has none.
+
+    Args:
+        robot: Anything with ``velocity_limit`` (n,) [rad/s or m/s], such as a
+            :class:`~projik.model.robot.Robot`.
+    """
+    v = np.asarray(robot.velocity_limit, dtype=float).reshape(-1)
+    return np.where(np.isfinite(v) & (v > 0.0) & (v < UNLIMITED_VELOCITY), v, np.nan)
+
+
+def velocity_ratios(qdot, limit) -> np.ndarray:
+    """:math:`|\\dot q_{k,i}| / \\dot q_{i,\\max}` for every sample and joint (unitless).
+
+    Args:
+        qdot: Joint velocities [rad/s or m/s], (N, n).
+        limit: The limits of :func:`velocity_limits` [rad/s or m/s], (n,).
+
+    Returns:
+        (N, n): the ratio, ``-inf`` for a joint without a limit and for a NaN velocity
+        (an infinite velocity gives ``inf``).
+    """
+    qdot = np.asarray(qdot, dtype=float)
+    has = np.isfinite(limit)
+    ratio = np.full(qdot.shape, -np.inf)
+    ratio[:, has] = np.abs(qdot[:, has]) / limit[has]
+    return np.where(np.isfinite(ratio) | (ratio == np.inf), ratio, -np.inf)
+
+
+def peak_velocity_ratio(qdot, robot) -> float | None:
+    """The largest :func:`velocity_ratios` entry (unitless), ``None`` when the robot has no
+    velocity limit or no sample has a finite one.
+
+    Args:
+        qdot: Joint velocities [rad/s or m/s], (N, n).
+        robot: Has ``velocity_limit`` (n,).
+    """
+    limit = velocity_limits(robot)
+    qdot = np.asarray(qdot, dtype=float).reshape(-1, limit.size)
+    if not np.isfinite(limit).any() or qdot.shape[0] == 0:
+        return None
+    peak = float(velocity_ratios(qdot, limit).max())
+    return None if peak == -np.inf else peak
+
+
+__all__ = ["UNLIMITED_POSITION", "UNLIMITED_VELOCITY", "peak_velocity_ratio", "velocity_limits",
+           "velocity_ratios"]
