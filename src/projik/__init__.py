@@ -6,7 +6,9 @@ pseudo-inverse (13), pulled back onto the task manifold by coordinate (14) and v
 Using Coordinate and Velocity Projection Methods* (the project's reading of it is in
 ``docs/paper-notes.md``).
 
-What a user needs::
+The names here are what a user calls; everything else lives in its subpackage
+(:mod:`projik.model`, :mod:`projik.paths`, :mod:`projik.solve`, :mod:`projik.report`,
+:mod:`projik.cli`), for example the laws in :mod:`projik.solve.laws`::
 
     import projik
 
@@ -14,7 +16,12 @@ What a user needs::
     path = projik.LinearTrajectory(start=(0.52, -0.26, 0.28), end=(0.52, 0.26, 0.478))
     result = projik.track(robot, path, projik.TrackingConfig(), projik.Manipulability())
     ik = projik.ProjectedIK(robot, projik.TrackingConfig())   # one step per control cycle
+    sol = projik.solve_ik(robot, [0.4, 0.0, 0.5])              # one pose from any seed
 """
+
+from __future__ import annotations
+
+import importlib
 
 from .errors import (
     DimensionError,
@@ -32,13 +39,16 @@ from .errors import (
     StepError,
     UnknownRobot,
 )
-from .model.description import DHJoint, RobotDescription, load_description
 from .model.loading import list_robots, load_robot
-from .model.robot import KinematicState, Robot
 from .paths.targets import Path, Target
-from .paths.trajectories import CircleTrajectory, LinearTrajectory, MotionLaw, make_trajectory
+from .paths.trajectories import (
+    CircleTrajectory,
+    LinearTrajectory,
+    MotionLaw,
+    make_trajectory,
+    relative_trajectory,
+)
 from .paths.waypoints import WaypointPath, load_waypoints
-from .solve.laws import WeightedPseudoInverse, acceleration_law, velocity_law
 from .solve.objectives import (
     JointLimitDistance,
     Manipulability,
@@ -49,55 +59,81 @@ from .solve.objectives import (
     make_objective,
 )
 from .solve.step import ProjectedIK, StepResult, TrackingConfig
-from .solve.tracking import Tracker, TrackingHistory, TrackingResult, track
+from .solve.tracking import Tracker, TrackingResult, track
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
+
+#: The single-pose solver and the batches, imported on first use: the single-pose solver
+#: imports scipy.linalg (0.2 s), which the main command must not pay before its first step.
+_LAZY = {
+    "IKSolution": "projik.solve.ik",
+    "IKSolver": "projik.solve.ik",
+    "solve_ik": "projik.solve.ik",
+    "solve_many": "projik.solve.batch",
+}
+
+
+def __getattr__(name: str):
+    """The lazily imported names of :data:`_LAZY` (PEP 562)."""
+    if name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'projik' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    """The module's names, the lazily imported ones included."""
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
+    # robots
+    "list_robots",
+    "load_robot",
+    # paths
     "CircleTrajectory",
-    "DHJoint",
+    "LinearTrajectory",
+    "MotionLaw",
+    "Path",
+    "Target",
+    "WaypointPath",
+    "load_waypoints",
+    "make_trajectory",
+    "relative_trajectory",
+    # objectives
+    "JointLimitDistance",
+    "Manipulability",
+    "NoObjective",
+    "Objective",
+    "ObstacleDistance",
+    "Sphere",
+    "make_objective",
+    # tracking a path
+    "ProjectedIK",
+    "StepResult",
+    "Tracker",
+    "TrackingConfig",
+    "TrackingResult",
+    "track",
+    # one pose, many poses
+    "IKSolution",
+    "IKSolver",
+    "solve_ik",
+    "solve_many",
+    # errors
     "DimensionError",
     "DivergenceError",
     "FrameNotFound",
     "InvalidParameter",
-    "JointLimitDistance",
     "JointLimitError",
-    "KinematicState",
-    "LinearTrajectory",
-    "Manipulability",
-    "MotionLaw",
-    "NoObjective",
-    "Objective",
-    "ObstacleDistance",
-    "Path",
     "PathFileError",
     "PreflightError",
-    "ProjectedIK",
     "ProjectionError",
     "ProjikError",
     "RetimingError",
-    "Robot",
-    "RobotDescription",
     "RobotFileError",
-    "Sphere",
     "StateError",
     "StepError",
-    "StepResult",
-    "Target",
-    "Tracker",
-    "TrackingConfig",
-    "TrackingHistory",
-    "TrackingResult",
     "UnknownRobot",
-    "WaypointPath",
-    "WeightedPseudoInverse",
-    "acceleration_law",
-    "list_robots",
-    "load_description",
-    "load_robot",
-    "load_waypoints",
-    "make_objective",
-    "make_trajectory",
-    "track",
-    "velocity_law",
 ]

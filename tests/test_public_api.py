@@ -1,0 +1,78 @@
+"""The public face: ``projik.__all__`` is what a user calls, each name with a docstring, and
+the names that left it are still importable from their modules."""
+
+from __future__ import annotations
+
+import inspect
+import subprocess
+import sys
+from pathlib import Path
+
+import projik
+
+#: What ``import projik`` offers: robots, paths, objectives, tracking, single-pose IK and
+#: batches, errors.
+PUBLIC = {
+    # robots
+    "load_robot", "list_robots",
+    # paths and waypoints
+    "Target", "Path", "LinearTrajectory", "CircleTrajectory", "MotionLaw", "WaypointPath",
+    "load_waypoints", "make_trajectory", "relative_trajectory",
+    # objectives (10)-(12)
+    "Objective", "NoObjective", "Manipulability", "JointLimitDistance", "ObstacleDistance",
+    "Sphere", "make_objective",
+    # tracking a path
+    "TrackingConfig", "ProjectedIK", "StepResult", "track", "Tracker", "TrackingResult",
+    # one pose, many poses
+    "solve_ik", "IKSolver", "IKSolution", "solve_many",
+    # errors
+    "ProjikError", "DimensionError", "DivergenceError", "FrameNotFound", "InvalidParameter",
+    "JointLimitError", "PathFileError", "PreflightError", "ProjectionError", "RetimingError",
+    "RobotFileError", "StateError", "StepError", "UnknownRobot",
+}
+
+
+def test_all_is_exactly_the_public_face():
+    assert len(projik.__all__) == len(set(projik.__all__)), "a name is listed twice"
+    assert set(projik.__all__) == PUBLIC
+
+
+def test_every_public_name_is_there_and_documented():
+    for name in projik.__all__:
+        obj = getattr(projik, name)
+        doc = inspect.getdoc(obj)
+        assert doc and doc.strip(), f"projik.{name} has no docstring"
+        assert not doc.startswith(("Create and return a new object", "Initialize self")), name
+
+
+def test_star_import_gives_the_public_face():
+    namespace: dict = {}
+    exec("from projik import *", namespace)
+    assert PUBLIC <= set(namespace)
+    assert "velocity_law" not in namespace
+
+
+def test_the_laws_live_in_their_module():
+    from projik.solve.laws import WeightedPseudoInverse, acceleration_law, velocity_law
+
+    assert callable(velocity_law) and callable(acceleration_law)
+    assert inspect.isclass(WeightedPseudoInverse)
+    for name in ("velocity_law", "acceleration_law", "WeightedPseudoInverse", "Robot"):
+        assert name not in projik.__all__
+
+
+def test_version_is_the_package_version():
+    text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text("utf-8")
+    assert f'\nversion = "{projik.__version__}"\n' in text
+    assert projik.__version__ == "0.3.0"
+
+
+def test_import_projik_does_not_load_the_single_pose_solver():
+    """The solver (and scipy.linalg with it) is imported on first use, not by ``import
+    projik``: the main command starts faster."""
+    code = ("import sys, projik; assert 'projik.solve.ik' not in sys.modules; "
+            "projik.solve_ik; assert 'projik.solve.ik' in sys.modules; "
+            "assert 'solve_ik' in dir(projik)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
