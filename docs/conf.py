@@ -1,0 +1,78 @@
+"""Sphinx configuration of projik's manual: the pages of docs/ (Markdown, through
+myst-parser) and the API reference generated from the docstrings (autodoc, napoleon for
+their Google style).
+
+Build: ``sphinx-build -W --keep-going -b html docs docs/_build/html`` (``pip install
+".[docs]"`` first).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+# A checkout without an install still documents its own source.
+try:
+    import projik
+except ImportError:  # pragma: no cover
+    sys.path.insert(0, str(HERE.parent / "src"))
+    import projik
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+project = "projik"
+author = "The projik authors"
+copyright = "2026, The projik authors"
+release = projik.__version__
+version = ".".join(release.split(".")[:2])
+
+extensions = [
+    "sphinx.ext.autodoc",
+    "sphinx.ext.napoleon",
+    "sphinx.ext.mathjax",
+    "myst_parser",
+]
+
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+root_doc = "index"
+exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"]
+
+# Markdown: ``$...$`` maths, and headings as link targets (``page.md#a-heading``).
+myst_enable_extensions = ["dollarmath", "colon_fence"]
+myst_heading_anchors = 3
+
+# Docstrings: Google style ("Args:", "Returns:", "Raises:", "Attributes:").
+napoleon_google_docstring = True
+napoleon_numpy_docstring = False
+napoleon_use_rtype = False
+napoleon_attr_annotations = True
+
+autodoc_default_options = {
+    "members": True,
+    "show-inheritance": True,
+    "member-order": "bysource",
+}
+autodoc_typehints = "description"
+autodoc_typehints_format = "short"
+autodoc_preserve_defaults = True
+autodoc_class_signature = "mixed"
+
+html_theme = "alabaster"
+html_title = f"projik {release}"
+html_static_path: list[str] = []
+
+
+def _skip_field_properties(app, what, name, obj, skip, options):
+    """Skip the properties whose docstring says "See the class.": the fields of a record
+    (``StepResult``) that its class docstring already describes under "Attributes:"."""
+    doc = getattr(obj, "__doc__", None)
+    if isinstance(obj, property) and doc == "See the class.":
+        return True
+    return None
+
+
+def setup(app):
+    """Sphinx hook: register :func:`_skip_field_properties`."""
+    app.connect("autodoc-skip-member", _skip_field_properties)
