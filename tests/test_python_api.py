@@ -34,6 +34,8 @@ def test_readme_python_example_runs(capsys):
     step = namespace["step"]
     assert isinstance(step, projik.StepResult)
     assert step.position_error <= 1e-12 and step.t == pytest.approx(0.001)
+    sol = namespace["sol"]  # the single-pose solver, from the top of the package
+    assert sol.success and sol.position_error <= 1e-12
 
 
 def test_closed_loop_example():
