@@ -1,10 +1,15 @@
-"""What users read points only inside the project: the README, docs/*.md, the robot files,
-the scripts (source and --help) and the package's modules never name a file outside the
-repository (the paper's reading lives in docs/paper-notes.md) nor an issue tracker number;
-the links of the README and of docs/*.md resolve; the project carries its license."""
+"""What users read points only inside the project: the README, the CHANGELOG, docs/*.md,
+the robot files, the scripts (source and --help) and the package's modules never name a file
+outside the repository (the paper's reading lives in docs/paper-notes.md) nor an issue
+tracker number; the manual reads as a manual, not a lab notebook (no commits, sessions or
+numbered runs); the links resolve; the README is a short front door whose two commands set
+up a fresh machine; the docs' Python examples run; every module has its API page and the
+Sphinx site builds with warnings as errors; the project carries its license."""
 
 from __future__ import annotations
 
+import importlib.util
+import os
 import re
 import subprocess
 import sys
@@ -19,6 +24,14 @@ else:  # pragma: no cover
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPTS = sorted((REPO / "scripts").glob("*.py"))
+PAGES = [REPO / "README.md", REPO / "CHANGELOG.md", *sorted((REPO / "docs").glob("*.md"))]
+README_MAX_LINES = 250
+#: The two commands of the README's Quickstart: a fresh machine runs the main job, then the tests.
+QUICKSTART = [
+    "python3 -m venv .venv && .venv/bin/pip install . && "
+    ".venv/bin/python scripts/run_trajectory.py --traj linear",
+    '.venv/bin/pip install ".[dev]" && .venv/bin/python -m pytest -q',
+]
 #: Text that points outside the repository or to an issue tracker.
 FORBIDDEN = {
     "NOTES.md": re.compile(r"(?<![\w-])NOTES\.md"),
@@ -26,20 +39,29 @@ FORBIDDEN = {
     "seed-paper.md": re.compile(r"seed-paper\.md"),
     "issue N": re.compile(r"\bissues? #?\d", re.IGNORECASE),
 }
+#: What a lab notebook says and a manual does not (the README, the CHANGELOG, docs/*.md and
+#: the scripts' --help).
+NOTEBOOK = {
+    "commit": re.compile(r"\bcommit", re.IGNORECASE),
+    "session": re.compile(r"\bsessions?\b", re.IGNORECASE),
+    "numbered run": re.compile(r"\bruns? (?:\d|#)|\b(?:the|a|an) (?:run|code) before\b",
+                               re.IGNORECASE),
+    "hash": re.compile(r"\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*\d)[0-9a-f]{7,40}\b"),
+}
 
 
-def _offences(name: str, text: str) -> list[str]:
+def _offences(name: str, text: str, patterns: dict = FORBIDDEN) -> list[str]:
     found = []
     for number, line in enumerate(text.splitlines(), start=1):
-        for what, pattern in FORBIDDEN.items():
+        for what, pattern in patterns.items():
             if pattern.search(line):
                 found.append(f"{name}:{number}: {what}: {line.strip()[:100]}")
     return found
 
 
 def _files() -> list[Path]:
-    files = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md")),
-             *sorted((REPO / "src" / "projik").glob("*.py")),
+    files = [*PAGES, REPO / "docs" / "conf.py", *sorted((REPO / "docs" / "api").glob("*.rst")),
+             *sorted((REPO / "src" / "projik").rglob("*.py")),
              *sorted((REPO / "robots").glob("*.toml")), *SCRIPTS]
     assert len(files) > 10
     return files
@@ -50,6 +72,16 @@ def test_the_patterns_catch_what_they_must():
             "docs/paper-notes.md is fine\na shared machine is fine\nissues are fine\n")
     assert [line.split(": ")[1] for line in _offences("x", text)] == [
         "NOTES.md", "shared/", "issue N", "issue N"]
+    text = ("measured at commit 38b9558\nin this session\nruns 1 and 3\nthe run before gave\n"
+            "a shared VM, 2 cores, 5000 steps, 19 runs\ndecade 1234567 cafe\n")
+    assert [line.split(": ")[1] for line in _offences("x", text, NOTEBOOK)] == [
+        "commit", "hash", "session", "numbered run", "numbered run"]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_the_manual_is_no_lab_notebook(page):
+    offences = _offences(page.name, page.read_text("utf-8"), NOTEBOOK)
+    assert not offences, "say what holds, not when it was measured:\n" + "\n".join(offences)
 
 
 def test_no_reference_outside_the_project_in_files():
@@ -64,15 +96,16 @@ def test_no_reference_outside_the_project_in_help(script):
                           text=True, timeout=120, cwd=REPO)
     assert proc.returncode == 0, proc.stderr
     assert "usage" in proc.stdout.lower()
-    offences = _offences(f"{script.name} --help", proc.stdout + proc.stderr)
+    text = proc.stdout + proc.stderr
+    offences = (_offences(f"{script.name} --help", text)
+                + _offences(f"{script.name} --help", text, NOTEBOOK))
     assert not offences, "\n".join(offences)
 
 
 _LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
 
 
-@pytest.mark.parametrize("page", [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))],
-                         ids=lambda p: p.name)
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
 def test_relative_links_resolve(page):
     text = page.read_text("utf-8")
     for target in _LINK.findall(text):
@@ -89,6 +122,63 @@ def test_the_paper_notes_cover_the_project_choices():
         assert topic in notes, topic
     readme = (REPO / "README.md").read_text("utf-8")
     assert "docs/paper-notes.md" in readme and "docs/performance.md" in readme
+
+
+def test_the_readme_is_a_front_door():
+    text = (REPO / "README.md").read_text("utf-8")
+    assert len(text.splitlines()) <= README_MAX_LINES
+    quickstart = text.split("## Quickstart", 1)[1]
+    commands = re.search(r"```bash\n(.*?)```", quickstart, re.S).group(1).strip().splitlines()
+    assert commands == QUICKSTART
+    for page in ("paths", "robots", "limits", "ik", "performance", "paper-notes",
+                 "architecture", "command-line"):
+        assert f"(docs/{page}.md)" in text, page
+    assert "(CHANGELOG.md)" in text
+
+
+def _python_blocks(page: Path) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", page.read_text("utf-8"), re.S)
+
+
+@pytest.mark.parametrize("page", [p for p in sorted((REPO / "docs").glob("*.md"))
+                                  if _python_blocks(p)], ids=lambda p: p.name)
+def test_the_docs_python_examples_run(page):
+    """Every Python block of a page runs as printed, from the checkout's top folder."""
+    code = "\n".join(_python_blocks(page))
+    proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
+                          text=True, timeout=300, env={**os.environ, "MPLBACKEND": "Agg"})
+    assert proc.returncode == 0, proc.stderr
+
+
+def _package_modules() -> set[str]:
+    src = REPO / "src" / "projik"
+    names = set()
+    for path in src.rglob("*.py"):
+        parts = path.relative_to(src.parent).with_suffix("").parts
+        names.add(".".join(parts[:-1] if parts[-1] == "__init__" else parts))
+    return names
+
+
+def test_every_module_has_its_api_page():
+    documented = set()
+    for page in (REPO / "docs" / "api").glob("*.rst"):
+        documented |= set(re.findall(r"^\.\. automodule:: (\S+)$", page.read_text("utf-8"),
+                                     re.M))
+    assert documented == _package_modules()
+
+
+@pytest.mark.skipif(importlib.util.find_spec("sphinx") is None
+                    or importlib.util.find_spec("myst_parser") is None,
+                    reason='sphinx or myst-parser is not installed (pip install ".[docs]")')
+def test_the_docs_build_without_warnings(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b",
+                           "html", str(REPO / "docs"), str(tmp_path / "html")],
+                          capture_output=True, text=True, timeout=600,
+                          env={**os.environ, "MPLBACKEND": "Agg"})
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    for page in ("index", "paths", "robots", "limits", "ik", "performance", "architecture",
+                 "changelog", "api/solve", "api/model"):
+        assert (tmp_path / "html" / f"{page}.html").is_file(), page
 
 
 def test_license_is_apache_2_and_declared():
