@@ -4,6 +4,7 @@ the names that left it are still importable from their modules."""
 from __future__ import annotations
 
 import inspect
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -43,6 +44,15 @@ def test_every_public_name_is_there_and_documented():
         doc = inspect.getdoc(obj)
         assert doc and doc.strip(), f"projik.{name} has no docstring"
         assert not doc.startswith(("Create and return a new object", "Initialize self")), name
+
+
+def test_the_api_reference_lists_the_public_face():
+    page = (Path(__file__).resolve().parents[1] / "docs" / "api" / "index.rst").read_text("utf-8")
+    listed = set(re.findall(r"`projik\.(\w+) <projik\.[\w.]+>`", page))
+    assert listed == PUBLIC
+    for name in PUBLIC:  # each points to where the name is defined
+        module = getattr(projik, name).__module__
+        assert f"`projik.{name} <{module}.{name}>`" in page, name
 
 
 def test_star_import_gives_the_public_face():
