@@ -8,9 +8,16 @@ Build: ``sphinx-build -W --keep-going -b html docs docs/_build/html`` (``pip ins
 
 from __future__ import annotations
 
+import importlib
 import os
+import pkgutil
 import sys
 from pathlib import Path
+
+from docutils import nodes
+from docutils.parsers.rst import Directive
+from docutils.statemachine import StringList
+from sphinx.util.nodes import nested_parse_with_titles
 
 HERE = Path(__file__).resolve().parent
 # A checkout without an install still documents its own source.
@@ -64,6 +71,45 @@ html_title = f"projik {release}"
 html_static_path: list[str] = []
 
 
+#: The modules of each subpackage in the order of the data flow; a module not listed here
+#: (a new one) follows them in alphabetical order.
+MODULE_ORDER = {
+    "projik.cli": ["run_trajectory", "solve_ik", "reachability", "parsing", "preflight"],
+    "projik.report": ["limits", "results", "plots", "viewer"],
+    "projik.solve": ["laws", "correctors", "objectives", "step", "tracking", "ik", "batch"],
+    "projik.paths": ["targets", "trajectories", "waypoints", "retiming"],
+    "projik.model": ["description", "urdf", "robot", "loading", "limits"],
+}
+
+
+def package_modules(package: str) -> list[str]:
+    """The modules of a subpackage of projik (``projik.solve`` ...), in the order of
+    :data:`MODULE_ORDER`, new ones last."""
+    found = [m.name for m in pkgutil.iter_modules(importlib.import_module(package).__path__)
+             if not m.ispkg]
+    order = MODULE_ORDER.get(package, [])
+    known = [m for m in order if m in found]
+    return [f"{package}.{m}" for m in known + sorted(set(found) - set(order))]
+
+
+class ModulesDirective(Directive):
+    """``.. projik-modules:: projik.solve``: one section and one ``automodule`` for every
+    module of the subpackage, so that a new module gets its API page without an edit."""
+
+    required_arguments = 1
+
+    def run(self):
+        """The sections, parsed as if they were written in the page."""
+        lines = StringList()
+        for name in package_modules(self.arguments[0]):
+            for line in (name, "-" * len(name), "", f".. automodule:: {name}", ""):
+                lines.append(line, "<projik-modules>")
+        node = nodes.section()
+        node.document = self.state.document
+        nested_parse_with_titles(self.state, lines, node)
+        return node.children
+
+
 def _skip_field_properties(app, what, name, obj, skip, options):
     """Skip the properties whose docstring says "See the class.": the fields of a record
     (``StepResult``) that its class docstring already describes under "Attributes:"."""
@@ -74,5 +120,6 @@ def _skip_field_properties(app, what, name, obj, skip, options):
 
 
 def setup(app):
-    """Sphinx hook: register :func:`_skip_field_properties`."""
+    """Sphinx hook: register :func:`_skip_field_properties` and :class:`ModulesDirective`."""
     app.connect("autodoc-skip-member", _skip_field_properties)
+    app.add_directive("projik-modules", ModulesDirective)

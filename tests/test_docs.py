@@ -159,12 +159,22 @@ def _package_modules() -> set[str]:
     return names
 
 
-def test_every_module_has_its_api_page():
+def _api_pages_modules() -> set[str]:
+    """The modules the API pages document: each ``automodule``, and every module of the
+    subpackage named by a ``projik-modules`` directive (docs/conf.py)."""
     documented = set()
     for page in (REPO / "docs" / "api").glob("*.rst"):
-        documented |= set(re.findall(r"^\.\. automodule:: (\S+)$", page.read_text("utf-8"),
-                                     re.M))
-    assert documented == _package_modules()
+        text = page.read_text("utf-8")
+        documented |= set(re.findall(r"^\.\. automodule:: (\S+)$", text, re.M))
+        for package in re.findall(r"^\.\. projik-modules:: (\S+)$", text, re.M):
+            folder = REPO / "src" / Path(*package.split("."))
+            documented |= {f"{package}.{p.stem}" for p in folder.glob("*.py")
+                           if p.stem != "__init__"}
+    return documented
+
+
+def test_every_module_has_its_api_page():
+    assert _api_pages_modules() == _package_modules()
 
 
 @pytest.mark.skipif(importlib.util.find_spec("sphinx") is None
@@ -179,6 +189,9 @@ def test_the_docs_build_without_warnings(tmp_path):
     for page in ("index", "paths", "robots", "limits", "ik", "performance", "architecture",
                  "changelog", "api/solve", "api/model"):
         assert (tmp_path / "html" / f"{page}.html").is_file(), page
+    built = "".join(p.read_text("utf-8") for p in (tmp_path / "html" / "api").glob("*.html"))
+    for module in sorted(_package_modules()):
+        assert f'id="module-{module}"' in built, module
 
 
 def test_license_is_apache_2_and_declared():
