@@ -111,10 +111,13 @@ class ModulesDirective(Directive):
 
 
 def _skip_field_properties(app, what, name, obj, skip, options):
-    """Skip the properties whose docstring says "See the class.": the fields of a record
-    (``StepResult``) that its class docstring already describes under "Attributes:"."""
-    doc = getattr(obj, "__doc__", None)
+    """Skip the fields of a record that its class docstring already describes under
+    "Attributes:": the properties whose docstring says "See the class." (``StepResult``)
+    and the fields of a named tuple ("Alias for field number N")."""
+    doc = getattr(obj, "__doc__", None) or ""
     if isinstance(obj, property) and doc == "See the class.":
+        return True
+    if what == "class" and doc.startswith("Alias for field number"):
         return True
     return None
 
