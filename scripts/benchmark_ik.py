@@ -69,7 +69,8 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 from projik.errors import ProjikError  # noqa: E402
-from projik.solve.batch import make_robot, solve_many  # noqa: E402
+from projik.model.loading import load_robot  # noqa: E402
+from projik.solve.batch import solve_many  # noqa: E402
 from projik.solve.ik import IKSolver  # noqa: E402
 
 ROBOTS = ("panda", "ur5", "cobot7")
@@ -324,7 +325,7 @@ def run_robot(name, poses, seed_q, solvers, verifier, tol, timeout, block=100):
 
 
 def batch_throughput(count, timeout, seed):
-    robot = make_robot("panda")
+    robot = load_robot("panda")
     qs, poses = make_targets(robot, count, seed + 7)
     mid = 0.5 * (robot.model.lowerPositionLimit + robot.model.upperPositionLimit)
     out = []
@@ -380,7 +381,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.robots:
             try:
-                robot = make_robot(name)
+                robot = load_robot(name)
                 urdf = kinematic_urdf(robot, Path(tmp))
             except (ProjikError, OSError, ET.ParseError) as exc:
                 sys.stderr.write(f"error: cannot set up {name}: {exc}\n")

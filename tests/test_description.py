@@ -226,7 +226,7 @@ def test_load_robot_urdf_with_unknown_ee_frame(tmp_path):
     path = tmp_path / "copy.urdf"
     shutil.copy(COBOT7_URDF, path)
     with pytest.raises(FrameNotFound, match="available frames: .*joint1_link"):
-        load_robot(str(path), ee_frame="nope")
+        load_robot(str(path), "nope")
 
 
 def test_robot_with_unknown_ee_frame_is_refused():
@@ -248,7 +248,7 @@ def test_load_robot_missing_files(tmp_path):
     with pytest.raises(UnknownRobot, match="not found"):
         load_robot(str(tmp_path / "absent.toml"))
     with pytest.raises(UnknownRobot, match="not found"):
-        load_robot(str(tmp_path / "absent.urdf"), ee_frame="ee")
+        load_robot(str(tmp_path / "absent.urdf"), "ee")
 
 
 def test_load_robot_urdf_needs_an_ee_frame():

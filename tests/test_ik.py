@@ -20,14 +20,10 @@ import yourdfpy
 from projik.errors import DimensionError, InvalidParameter, UnknownRobot
 from projik.model.robot import Robot
 from projik.paths.targets import Target
-from projik.solve.batch import load_ur5, make_robot, solve_many
-from projik.solve.ik import (
-    _TABLE_ROTATION_WEIGHT,
-    IKSolver,
-    _pose_vector,
-    _position_vector,
-    solve_ik,
-)
+from projik.model.loading import load_robot
+from projik.solve.batch import solve_many
+from projik.solve.ik import IKSolver, solve_ik
+from projik.solve.starts import TABLE_ROTATION_WEIGHT, pose_vector, position_vector
 
 TOL = 1e-12
 BUDGET = dict(timeout=None, max_iterations=3000)
@@ -35,7 +31,7 @@ BUDGET = dict(timeout=None, max_iterations=3000)
 
 @pytest.fixture(scope="module")
 def ur5() -> Robot:
-    return load_ur5()
+    return load_robot("ur5")
 
 
 def _urdf_file(robot: Robot, folder: Path) -> Path:
@@ -309,7 +305,7 @@ def test_batch_refuses_a_robot_object_on_workers(cobot7):
     with pytest.raises(InvalidParameter, match="loky"):
         solve_many("cobot7", [np.zeros(3)], backend="dask")
     with pytest.raises(UnknownRobot, match="ur5"):
-        make_robot("nope")
+        load_robot("nope")
 
 
 def test_ray_backend_when_installed(panda):
@@ -357,17 +353,17 @@ def test_restarts_take_each_stored_start_once_nearest_first():
     poses, the first restart does not repeat it, and the restarts come in order of
     nearness (the table's own score) until the cluster is used up, then from the next
     nearest cluster."""
-    robot = make_robot("panda")
+    robot = load_robot("panda")
     solver = IKSolver(robot, position_tolerance=1e-5, orientation_tolerance=1e-5,
                       timeout=None, max_restarts=3)
-    starts = solver._chain.starts()
+    starts = solver.chain.starts()
     index = starts.pose_index
     goal = robot.ee_pose([0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7])
     p, R = goal.translation.copy(), goal.rotation.copy()
-    far_seed = solver._chain.lower + 1e-3  # a seed far from the goal: the table wins
+    far_seed = solver.chain.lower + 1e-3  # a seed far from the goal: the table wins
     first = starts.first(far_seed, p, R)
     assert not np.array_equal(first, far_seed)
-    w = _TABLE_ROTATION_WEIGHT
+    w = TABLE_ROTATION_WEIGHT
     features = np.concatenate((p, w * R.ravel(), (1.0,))).astype(np.float32)
     # the centres' layout: their products with the target's homogeneous matrix
     cluster = int(index.centres.dot(goal.homogeneous.ravel().astype(np.float32)).argmax())
@@ -393,15 +389,15 @@ def test_table_lookup_is_near_the_exact_best(panda):
     smallest one (the bonus trades up to 0.14 m^2 of it), where a random stored pose is
     about 1 m^2 off."""
     solver = IKSolver(panda, position_tolerance=1e-5, orientation_tolerance=1e-5)
-    starts = solver._chain.starts()
+    starts = solver.chain.starts()
     table = starts.pose_index.features.astype(float)
-    far_seed = solver._chain.lower + 1e-3
+    far_seed = solver.chain.lower + 1e-3
     best, worst_gap, worst_excess = 0, 0.0, 0.0
     for target in _random_poses(panda, 60, seed=4):
         p, R = target.translation.copy(), target.rotation.copy()
         got = starts.first(far_seed, p, R)
         row = int(np.flatnonzero((starts.q == got).all(1))[0])
-        f = np.concatenate((p, _TABLE_ROTATION_WEIGHT * R.ravel()))
+        f = np.concatenate((p, TABLE_ROTATION_WEIGHT * R.ravel()))
         scores = table @ np.append(f, 1.0)  # (|f|^2 - |f - f_i|^2) / 2 + bonus_i
         best += row == int(scores.argmax())
         worst_gap = max(worst_gap, 2 * (scores.max() - scores[row]))
@@ -414,15 +410,15 @@ def test_table_scores_in_the_target_layout_equal_the_feature_scores(panda):
     """The stored rows are rearranged so that a score is a product with the target's
     homogeneous matrix as it comes: the same scores as g_i . (p, w R, 1) on the features,
     and the same vector from a placement's matrix as from its position and rotation."""
-    starts = IKSolver(panda)._chain.starts()
-    w = _TABLE_ROTATION_WEIGHT
+    starts = IKSolver(panda).chain.starts()
+    w = TABLE_ROTATION_WEIGHT
     for target in _random_poses(panda, 5, seed=8):
         p, R = target.translation.copy(), target.rotation.copy()
-        v = _pose_vector(p, R)
+        v = pose_vector(p, R)
         assert np.array_equal(v, target.homogeneous.ravel().astype(np.float32))
         f = np.concatenate((p, w * R.ravel(), (1.0,)))
         for index, vector, plain in ((starts.pose_index, v, f),
-                                     (starts.position_index, _position_vector(p),
+                                     (starts.position_index, position_vector(p),
                                       np.append(p, 1.0))):
             table = index.features.astype(float)
             for j in (0, len(index.blocks) - 1):

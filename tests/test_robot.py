@@ -189,7 +189,7 @@ def test_wrong_nominal_length_raises_dimension_error(cobot7):
 # -------------------------------------------------------------------------- loaders
 def test_toml_and_urdf_loaders_give_the_same_fk(cobot7):
     from_toml = load_robot(str(COBOT7_TOML))
-    from_urdf = load_robot(str(COBOT7_URDF), ee_frame="ee")
+    from_urdf = load_robot(str(COBOT7_URDF), "ee")
     assert from_toml.dof == from_urdf.dof == 7
     np.testing.assert_array_equal(from_urdf.lower, cobot7.lower)
     np.testing.assert_array_equal(from_urdf.upper, cobot7.upper)

@@ -187,6 +187,53 @@ def load_blas() -> None:
     from scipy.linalg.blas import daxpy, dgemv  # noqa: F811
 
 
+# ----- the damped normal-equation solve of the single-pose solver (projik.solve.attempt)
+_dsyrk = _daxpy = _dposv = None
+
+
+def damped_solve(JT, e, lam, work):
+    """:math:`y = (J J^T + \\lambda W^{-1})^{-1} e`, the linear algebra of one damped
+    Levenberg-Marquardt iteration (the joint step is then :math:`J^T y`), or ``None`` when
+    the matrix is not positive definite in floating point.
+
+    Args:
+        JT: :math:`J^T`, (n, m), Fortran-ordered (a C-ordered Jacobian's ``.T``).
+        e: The task error, m floats (a list or an array) [m, rad].
+        lam: The damping :math:`\\lambda` [m^2].
+        work: ``(A, A.T, A flat, damping)`` of :meth:`projik.solve.starts.Chain.work`:
+            :math:`A` is written in place, ``damping`` is the diagonal of :math:`W^{-1}`.
+
+    scipy's BLAS and LAPACK in place (``dsyrk``, ``daxpy`` on the diagonal, the Cholesky
+    solve ``dposv``): at this size a call costs a fraction of numpy's. The first call
+    imports them (:func:`load_lapack`) and replaces this function.
+    """
+    load_lapack()
+    return damped_solve(JT, e, lam, work)
+
+
+def _damped_solve(JT, e, lam, work):
+    """:func:`damped_solve` once scipy's BLAS and LAPACK are loaded."""
+    _, A_fortran, A_flat, damping = work
+    m = len(damping)
+    _dsyrk(1.0, JT, 0.0, A_fortran, 1, 0, 1)  # A = J J^T, its upper triangle
+    _daxpy(damping, A_flat, m, lam, 0, 1, 0, m + 1)  # + lambda W^-1 on the diagonal
+    _, y, info = _dposv(A_fortran, e, 0, 1)
+    return y if info == 0 else None
+
+
+def load_lapack() -> None:
+    """Import the BLAS and LAPACK routines of :func:`damped_solve` (and :func:`load_blas`'s)
+    now; the first :func:`damped_solve` call does otherwise."""
+    global damped_solve, _dsyrk, _daxpy, _dposv
+    if _dposv is not None:  # loaded already
+        return
+    load_blas()
+    from scipy.linalg.blas import daxpy as _daxpy  # noqa: F811
+    from scipy.linalg.blas import dsyrk as _dsyrk  # noqa: F811
+    from scipy.linalg.lapack import dposv as _dposv  # noqa: F811
+    damped_solve = _damped_solve
+
+
 try:  # numpy's clip ufunc itself: np.clip and ndarray.clip wrap it in 3k-13k instructions
     from numpy._core.umath import clip
 except ImportError:  # numpy < 2

@@ -20,8 +20,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidParameter, ProjikError
+from ..model.loading import load_robot
 from ..paths.targets import Target
-from ..solve.batch import make_robot, solve_many
+from ..solve.batch import solve_many
 from .parsing import Parser, finite_number, integer_at_least, positive_number, vector_type
 
 PLANES = {"xy": (0, 1, 2), "xz": (0, 2, 1), "yz": (1, 2, 0)}
@@ -77,7 +78,7 @@ def reachability_grid(robot_spec, plane: str = "xz", offset: float = 0.0,
     """Solve the IK on a ``resolution x resolution`` grid of a plane.
 
     Args:
-        robot_spec: A robot spec of :func:`projik.solve.batch.make_robot` (a name, a file, ...).
+        robot_spec: A robot spec of :func:`projik.model.loading.load_robot` (a name, a file, ...).
         plane: ``"xy"``, ``"xz"`` or ``"yz"``.
         offset: Coordinate of the plane along the remaining axis [m].
         centre: Centre of the grid in the plane's coordinates [m].
@@ -103,7 +104,7 @@ def reachability_grid(robot_spec, plane: str = "xz", offset: float = 0.0,
     points[..., c] = offset
     flat = points.reshape(-1, 3)
     targets = [Target(p, rotation) for p in flat]
-    robot = make_robot(robot_spec)
+    robot = load_robot(robot_spec)
     sols = solve_many(robot if workers == 1 else robot_spec, targets, None, workers=workers,
                       backend=backend, **solver_options)
     rows = 3 if rotation is None else 6
@@ -227,7 +228,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         spec = args.robot if args.ee is None else (args.robot, args.ee)
-        robot = make_robot(spec)
+        robot = load_robot(spec)
         reach, height = _reach(robot)
         half = args.half_width or 1.15 * reach
         centre = args.centre or ((0.0, height) if args.plane != "xy" else (0.0, 0.0))

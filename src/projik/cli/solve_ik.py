@@ -30,8 +30,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidParameter, ProjikError
+from ..model.loading import load_robot
 from ..paths.targets import Target
-from ..solve.batch import BACKENDS, make_robot, solve_many
+from ..solve.batch import BACKENDS, solve_many
 from ..solve.ik import IKSolution, IKSolver
 from .parsing import Parser, integer_at_least, number_vector, positive_number, vector_type
 
@@ -318,7 +319,7 @@ def run(args) -> int:
     if args.targets is not None and not args.targets.is_file():
         raise InvalidParameter(f"targets file not found: {args.targets}")
     spec = args.robot if args.ee is None else (args.robot, args.ee)
-    robot = make_robot(spec)
+    robot = load_robot(spec)
     options = dict(position_tolerance=args.tol, orientation_tolerance=args.tol,
                    timeout=args.timeout, objective=None if args.objective == "none"
                    else args.objective)

@@ -566,11 +566,7 @@ def load_urdf(path: str | Path, ee: str, *, base: str | None = None, package_dir
     if geometry:
         _warn_missing(path, prepared)
     _rename_duplicate_frames(model)
-    for joint in prepared.continuous:
-        if model.existJointName(joint):
-            idx = model.joints[model.getJointId(joint)].idx_q
-            model.lowerPositionLimit[idx] = -np.inf
-            model.upperPositionLimit[idx] = np.inf
+    _unbound(model, prepared.continuous)
     source = f"URDF {path.name}"
     lock_ids, q_ref = select_chain(model, ee, base, locked, source)
     locked_values = {model.names[j]: float(q_ref[model.joints[j].idx_q])
@@ -590,6 +586,15 @@ def load_urdf(path: str | Path, ee: str, *, base: str | None = None, package_dir
     return robot
 
 
+def _unbound(model: pin.Model, joints: list[str]) -> None:
+    """Give the (once continuous) ``joints`` an unbounded range: -inf to +inf [rad]."""
+    for joint in joints:
+        if model.existJointName(joint):
+            idx = model.joints[model.getJointId(joint)].idx_q
+            model.lowerPositionLimit[idx] = -np.inf
+            model.upperPositionLimit[idx] = np.inf
+
+
 def load_panda(**kwargs) -> Robot:
     """Franka Panda from example-robot-data, fingers locked, end effector ``panda_hand_tcp``."""
     return load_robot("panda", **kwargs)
@@ -602,14 +607,19 @@ def _parse_locked(locked) -> dict[str, float]:
     return {str(k): float(v) for k, v in items}
 
 
-def load_robot(spec: str, ee: str | None = None, *, base: str | None = None,
-               package_dirs=None, locked=None, q0=None, geometry: bool = True,
-               ee_frame: str | None = None) -> Robot:
-    """Load a robot by name, from a robot file (``.toml``) or from a URDF.
+def load_robot(spec, ee: str | None = None, *, base: str | None = None, package_dirs=None,
+               locked=None, q0=None, geometry: bool = True) -> Robot:
+    """Load a robot by name, from a robot file (``.toml``) or from a URDF: the one resolver
+    of robot specs (the command lines and :func:`~projik.solve.batch.solve_many`'s workers
+    resolve theirs here).
 
     Args:
         spec: ``cobot7``, a name of :data:`ARMS` (``panda``, ``ur5``, ...; see
-            :func:`list_robots`), a ``.toml`` robot file or a ``.urdf`` file.
+            :func:`list_robots`), a ``.toml`` robot file or a ``.urdf`` file (a ``str`` or a
+            ``Path``). Also, as a spec a worker process can load: a ``(spec, ee)`` pair, a
+            dict of this function's arguments (``{"spec": ..., "ee": ...}``), a picklable
+            zero-argument callable that returns a :class:`~projik.model.robot.Robot`, or a
+            Robot itself (returned as it is).
         ee: End-effector frame: required for a ``.urdf`` file; for a bundled arm it
             replaces the catalogue's tool frame.
         base: Base frame (see :func:`load_urdf`); for a bundled arm it replaces the
@@ -618,51 +628,81 @@ def load_robot(spec: str, ee: str | None = None, *, base: str | None = None,
         locked: ``{joint: value}`` (or ``(joint, value)`` pairs) of joints to lock [rad or m].
         q0: Starting posture [rad or m] (the robot's ``nominal``).
         geometry: ``False`` skips the meshes (see :func:`load_urdf`).
-        ee_frame: Older name of ``ee``.
 
     Raises:
-        UnknownRobot: for an unknown name or a missing file (the message lists the names).
+        UnknownRobot: for an unknown name, a missing file (the message lists the names), or
+            a spec that names no robot.
         RobotFileError: for a malformed robot file.
         FrameNotFound: for a frame that is not in the model.
     """
-    ee = ee if ee is not None else ee_frame
-    locked = _parse_locked(locked)
+    options = dict(base=base, package_dirs=package_dirs, locked=locked, q0=q0,
+                   geometry=geometry)
+    if isinstance(spec, Robot):
+        return spec
+    if isinstance(spec, dict):
+        return load_robot(**spec)
+    if isinstance(spec, (tuple, list)) and len(spec) == 2:
+        return load_robot(spec[0], spec[1], **options)
+    if callable(spec):
+        return _from_factory(spec)
+    if not isinstance(spec, (str, Path)):
+        raise UnknownRobot(f"cannot make a robot from {spec!r}; give a name (cobot7, panda, "
+                           "ur5, ...), a .toml or .urdf file, a (file, ee) pair or a factory")
+    spec = str(spec)
     if spec == "cobot7" or Path(spec).suffix == ".toml":
-        path = bundled_robot_file("cobot7") if spec == "cobot7" else Path(spec)
-        if not path.is_file():
-            raise UnknownRobot(f"robot file not found: {path}")
-        if base is not None or locked:
-            raise ProjikError("--base and --lock apply to URDF robots; a robot file is "
-                              "already one chain")
-        robot = Robot.from_toml(path)
-        if ee is not None and ee != robot.ee_frame:
-            robot = Robot(robot.model, robot.collision_model, robot.visual_model, ee,
-                          robot.nominal, robot.name, description=robot.description,
-                          urdf=robot.urdf)
-        if q0 is not None:
-            robot.nominal = check_posture(robot.model, q0, f"robot '{robot.name}'")
-        return robot
+        return _load_robot_file(spec, ee, base, _parse_locked(locked), q0)
     if spec in ARMS:
-        entry = ARMS[spec]
-        path = example_robot_data_dir() / entry.urdf
-        lock = {**dict(entry.locked), **locked}
-        tool = ee if ee is not None else entry.tool
-        start = base if base is not None else entry.base
-        robot = load_urdf(path, tool, base=start, package_dirs=package_dirs, locked=lock,
-                          q0=q0, name=entry.name, geometry=geometry)
-        # the entry's posture, unless the chain changed (other frames, a chain joint locked)
-        if q0 is None and entry.q0 is not None and ee is None and base is None \
-                and len(entry.q0) == robot.dof:
-            robot.nominal = check_posture(robot.model, entry.q0, f"robot '{entry.name}'")
-        return robot
+        return _load_arm(ARMS[spec], ee, **options)
     path = Path(spec)
     if path.suffix == ".urdf":
         if ee is None:
             raise UnknownRobot(f"{path}: a URDF needs the end-effector frame name (--ee FRAME)")
-        return load_urdf(path, ee, base=base, package_dirs=package_dirs, locked=locked,
-                         q0=q0, geometry=geometry)
+        options["locked"] = _parse_locked(locked)
+        return load_urdf(path, ee, **options)
     raise UnknownRobot(f"unknown robot {spec!r}; choose one of cobot7, "
                        f"{', '.join(ARMS)}, or give a .toml or .urdf file")
+
+
+def _from_factory(factory) -> Robot:
+    """The robot a zero-argument callable returns, checked."""
+    robot = factory()
+    if not isinstance(robot, Robot):
+        raise UnknownRobot(f"robot factory {factory!r} returned {type(robot).__name__}, "
+                           "not a projik Robot")
+    return robot
+
+
+def _load_robot_file(spec: str, ee, base, locked: dict, q0) -> Robot:
+    """:func:`load_robot` of ``cobot7`` or a ``.toml`` robot file."""
+    path = bundled_robot_file("cobot7") if spec == "cobot7" else Path(spec)
+    if not path.is_file():
+        raise UnknownRobot(f"robot file not found: {path}")
+    if base is not None or locked:
+        raise ProjikError("--base and --lock apply to URDF robots; a robot file is "
+                          "already one chain")
+    robot = Robot.from_toml(path)
+    if ee is not None and ee != robot.ee_frame:
+        robot = Robot(robot.model, robot.collision_model, robot.visual_model, ee,
+                      robot.nominal, robot.name, description=robot.description,
+                      urdf=robot.urdf)
+    if q0 is not None:
+        robot.nominal = check_posture(robot.model, q0, f"robot '{robot.name}'")
+    return robot
+
+
+def _load_arm(entry: ArmEntry, ee, *, base, package_dirs, locked, q0, geometry) -> Robot:
+    """:func:`load_robot` of a bundled arm of :data:`ARMS`."""
+    path = example_robot_data_dir() / entry.urdf
+    lock = {**dict(entry.locked), **_parse_locked(locked)}
+    tool = ee if ee is not None else entry.tool
+    start = base if base is not None else entry.base
+    robot = load_urdf(path, tool, base=start, package_dirs=package_dirs, locked=lock,
+                      q0=q0, name=entry.name, geometry=geometry)
+    # the entry's posture, unless the chain changed (other frames, a chain joint locked)
+    if q0 is None and entry.q0 is not None and ee is None and base is None \
+            and len(entry.q0) == robot.dof:
+        robot.nominal = check_posture(robot.model, entry.q0, f"robot '{entry.name}'")
+    return robot
 
 
 __all__ = [

@@ -4,10 +4,10 @@
 of each, in the order of the targets, whatever the number of workers. Pinocchio objects do
 not travel well between processes, so the robot is given as a *spec* that each worker loads
 itself (once per process): a bundled robot name (``"cobot7"``, ``"panda"``, ``"ur5"``), a
-robot file (``.toml``), a ``(urdf_path, ee_frame)`` pair, a dict of
+robot file (``.toml``), a ``(urdf_path, ee)`` pair, a dict of
 :func:`~projik.model.loading.load_robot` arguments, or any picklable zero-argument callable that
 returns a :class:`~projik.model.robot.Robot` (e.g. a ``functools.partial`` or a module-level
-function).
+function): whatever :func:`~projik.model.loading.load_robot` resolves.
 
 Backends: ``"loky"`` (joblib's default process pool) and ``"ray"`` (joblib's Ray backend,
 the optional ``ray`` extra: ``pip install "projik[ray]"``; it connects to the cluster that
@@ -23,58 +23,16 @@ from __future__ import annotations
 import math
 import pickle
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 
-from ..errors import InvalidParameter, UnknownRobot
+from ..errors import InvalidParameter
 from ..model.loading import load_robot
 from ..model.robot import Robot
 from .ik import IKSolution, IKSolver, pose_arrays
 
+#: The joblib backends :func:`solve_many` runs on besides one process.
 BACKENDS = ("loky", "ray")
-#: Robot names :func:`make_robot` knows besides :func:`~projik.model.loading.load_robot`'s.
-EXTRA_ROBOTS = ("ur5",)
-
-
-def load_ur5() -> Robot:
-    """Universal Robots UR5 from example-robot-data, end effector ``tool0``: the same as
-    ``load_robot("ur5")``."""
-    return load_robot("ur5")
-
-
-def make_robot(spec, ee_frame: str | None = None) -> Robot:
-    """A :class:`~projik.model.robot.Robot` from a spec (see the module docstring).
-
-    Raises:
-        UnknownRobot: for a spec that names no robot.
-    """
-    if isinstance(spec, Robot):
-        return spec
-    if callable(spec):
-        robot = spec()
-        if not isinstance(robot, Robot):
-            raise UnknownRobot(f"robot factory {spec!r} returned {type(robot).__name__}, "
-                               "not a projik Robot")
-        return robot
-    if isinstance(spec, dict):
-        return make_robot(spec.get("spec", spec.get("name")), spec.get("ee_frame"))
-    if isinstance(spec, (tuple, list)) and len(spec) == 2:
-        return make_robot(spec[0], spec[1])
-    if isinstance(spec, (str, Path)):
-        if str(spec) == "ur5":
-            return load_ur5()
-        try:
-            return load_robot(str(spec), ee_frame)
-        except UnknownRobot as exc:
-            if Path(str(spec)).suffix:
-                raise
-            raise UnknownRobot(f"unknown robot {str(spec)!r}; choose one of cobot7, panda, "
-                               f"{', '.join(EXTRA_ROBOTS)}, or give a .toml or .urdf "
-                               "file") from exc
-    raise UnknownRobot(f"cannot make a robot from {spec!r}; give a name (cobot7, panda, ur5), "
-                       "a .toml file, a (urdf, ee_frame) pair or a factory")
-
 
 _PROCESS_ROBOTS: dict[bytes, Robot] = {}
 
@@ -84,7 +42,7 @@ def _process_robot(spec) -> Robot:
     key = pickle.dumps(spec)
     robot = _PROCESS_ROBOTS.get(key)
     if robot is None:
-        robot = _PROCESS_ROBOTS[key] = make_robot(spec)
+        robot = _PROCESS_ROBOTS[key] = load_robot(spec)
     return robot
 
 
@@ -112,7 +70,7 @@ def _solve_chunk(spec, items, options: dict, start: int, random_state) -> list[I
     solver = IKSolver(robot, **options)
     out = []
     for i, ((position, rotation), seed) in enumerate(items):
-        out.append(solver._solve(position, rotation, seed,
+        out.append(solver.solve_arrays(position, rotation, seed,
                                  _child_state(random_state, start + i)))
     return out
 
@@ -161,49 +119,59 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
     if total == 0:
         return []
     if workers == 1:
-        robot_obj = make_robot(robot)
+        robot_obj = load_robot(robot)
         IKSolver(robot_obj, **solver_options)  # validate the options before the first solve
         size = chunk_size or max(1, min(total, 256))
-        results: list[IKSolution] = []
-        for start in range(0, total, size):
-            results += _solve_chunk(robot_obj, items[start:start + size], solver_options,
-                                    first_index + start, random_state)
-            if progress is not None:
-                progress(len(results), total)
-        return results
+        chunks = (_solve_chunk(robot_obj, items[s:s + size], solver_options, first_index + s,
+                               random_state) for s in range(0, total, size))
+        return _gather(chunks, total, progress)
+    _check_spec(robot)
+    IKSolver(load_robot(robot), **solver_options)  # fail here, not in a worker
+    size = chunk_size or max(1, math.ceil(total / (4 * workers)))
+    return _gather(_on_workers(robot, items, size, solver_options, first_index, random_state,
+                               workers, backend), total, progress)
+
+
+def _gather(chunks, total: int, progress) -> list[IKSolution]:
+    """The solutions of the ``chunks`` in order, ``progress(done, total)`` after each."""
+    results: list[IKSolution] = []
+    for chunk in chunks:
+        results += chunk
+        if progress is not None:
+            progress(len(results), total)
+    return results
+
+
+def _check_spec(robot) -> None:
+    """Refuse a robot spec that worker processes cannot receive."""
     if isinstance(robot, Robot):
         raise InvalidParameter("with several workers, give the robot as a spec (a name, a "
-                               "file, a (urdf, ee_frame) pair or a picklable factory) so that "
+                               "file, a (urdf, ee) pair or a picklable factory) so that "
                                "each worker loads its own")
     try:
         pickle.dumps(robot)
     except Exception as exc:  # noqa: BLE001 - any pickling failure means the same thing
         raise InvalidParameter(f"the robot spec {robot!r} cannot be sent to worker processes "
                                f"({exc}); use a name, a file or a module-level factory") from None
-    IKSolver(make_robot(robot), **solver_options)  # fail here, not in a worker
-    size = chunk_size or max(1, math.ceil(total / (4 * workers)))
-    starts = list(range(0, total, size))
-    import joblib
 
-    calls = (joblib.delayed(_solve_chunk)(robot, items[s:s + size], solver_options,
-                                          first_index + s, random_state) for s in starts)
-    results = []
+
+def _on_workers(robot, items, size, options, first_index, random_state, workers, backend):
+    """The chunks of ``size`` items solved by joblib's ``backend`` on ``workers`` processes,
+    in order (loky hands them back one by one; Ray's backend only returns the whole list)."""
+    import joblib  # imported when workers are asked for: most runs need none
+
+    calls = (joblib.delayed(_solve_chunk)(robot, items[s:s + size], options, first_index + s,
+                                          random_state) for s in range(0, len(items), size))
     if backend == "ray":
         try:
-            from ray.util.joblib import register_ray
+            from ray.util.joblib import register_ray  # the optional ray extra
         except ImportError:
             raise InvalidParameter("backend 'ray' needs Ray: pip install \"projik[ray]\"") \
                 from None
         register_ray()
-    # loky hands the chunks back one by one, in order (progress after each); Ray's backend
-    # only returns the whole list
     return_as = "list" if backend == "ray" else "generator"
     with joblib.parallel_config(backend=backend, n_jobs=workers):
-        for chunk in joblib.Parallel(return_as=return_as)(calls):
-            results += chunk
-            if progress is not None:
-                progress(len(results), total)
-    return results
+        yield from joblib.Parallel(return_as=return_as)(calls)
 
 
-__all__ = ["BACKENDS", "load_ur5", "make_robot", "solve_many"]
+__all__ = ["BACKENDS", "solve_many"]
