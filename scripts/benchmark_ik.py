@@ -361,21 +361,42 @@ def table(rows) -> str:
     return "\n".join(lines)
 
 
+def peers() -> dict[str, bool]:
+    """Which peer solvers are installed, by label."""
+    available = {}
+    for module, label in (("pytracik", "trac-ik"), ("roboticstoolbox", "rtb-ik_LM")):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                __import__(module)
+            available[label] = True
+        except ImportError:
+            available[label] = False
+    return available
+
+
+def package_versions() -> dict:
+    """The versions of the packages measured (``None``: not installed)."""
+    try:
+        import importlib.metadata as md
+
+        versions = {p: md.version(p) for p in ("pin", "numpy", "scipy", "joblib")}
+        for p in ("pytracik", "roboticstoolbox-python"):
+            try:
+                versions[p] = md.version(p)
+            except md.PackageNotFoundError:
+                versions[p] = None
+    except Exception:  # noqa: BLE001 - versions are informative only
+        versions = {}
+    return versions
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     poses_n = 100 if args.quick else args.poses
     batch_n = 100 if args.quick else args.batch
     warnings.filterwarnings("ignore", category=UserWarning)
-    peers_available = {}
-    if not args.no_peers:
-        for module, label in (("pytracik", "trac-ik"), ("roboticstoolbox", "rtb-ik_LM")):
-            try:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    __import__(module)
-                peers_available[label] = True
-            except ImportError:
-                peers_available[label] = False
+    peers_available = {} if args.no_peers else peers()
     rows = []
     started = time.time()
     with tempfile.TemporaryDirectory() as tmp:
@@ -404,17 +425,7 @@ def main(argv=None) -> int:
                 print(table([r for r in rows if r["robot"] == name and r["tolerance"] == tol]),
                       flush=True)
     batch = [] if args.no_batch else batch_throughput(batch_n, args.timeout, args.seed)
-    try:
-        import importlib.metadata as md
-
-        versions = {p: md.version(p) for p in ("pin", "numpy", "scipy", "joblib")}
-        for p in ("pytracik", "roboticstoolbox-python"):
-            try:
-                versions[p] = md.version(p)
-            except md.PackageNotFoundError:
-                versions[p] = None
-    except Exception:  # noqa: BLE001 - versions are informative only
-        versions = {}
+    versions = package_versions()
     result = {"protocol": {"poses": poses_n, "timeout_s": args.timeout, "seed": args.seed,
                            "block": args.block,
                            "seed_configuration": "middle of the joint ranges",

@@ -18,9 +18,9 @@ import pytest
 import yourdfpy
 
 from projik.errors import DimensionError, InvalidParameter, UnknownRobot
+from projik.model.loading import load_robot
 from projik.model.robot import Robot
 from projik.paths.targets import Target
-from projik.model.loading import load_robot
 from projik.solve.batch import solve_many
 from projik.solve.ik import IKSolver, solve_ik
 from projik.solve.starts import TABLE_ROTATION_WEIGHT, pose_vector, position_vector
@@ -325,6 +325,26 @@ def test_ray_backend_when_installed(panda):
 def test_ur5_loader_has_six_joints(ur5):
     assert ur5.dof == 6 and ur5.ee_frame == "tool0"
     assert math.isclose(float(ur5.upper[0]), 2 * math.pi, rel_tol=1e-6)
+
+
+def test_damped_solve_kernel_against_numpy():
+    """The damped normal-equation solve of an iteration: (J J^T + lambda W^-1) y = e, as
+    numpy solves it, on the arrays the solver gives it; None when not positive definite."""
+    from projik import _fast
+    from projik.solve.starts import Chain
+
+    rng = np.random.default_rng(3)
+    chain = Chain(load_robot("panda", geometry=False))
+    for pose, w2 in ((True, 0.09), (False, 1.0)):
+        work = chain.work(pose, w2)
+        m = len(work[3])
+        J = rng.normal(size=(m, 7))
+        e = rng.normal(size=m).tolist()
+        y = _fast.damped_solve(J.T, e, 1e-3, work)
+        expected = np.linalg.solve(J @ J.T + 1e-3 * np.diag(work[3]), e)
+        assert np.allclose(y, expected, rtol=1e-12, atol=1e-12)
+    singular = np.zeros((3, 7))
+    assert _fast.damped_solve(singular.T, [1.0, 0.0, 0.0], 0.0, chain.work(False, 1.0)) is None
 
 
 def test_float_rotation_log_matches_pinocchio():

@@ -210,6 +210,31 @@ def test_chain_errors_name_the_valid_choices():
         load_robot(str(UR5), "base_link", geometry=False)
 
 
+def test_load_robot_resolves_every_spec_form():
+    """One resolver: a name, a path, a (file, ee) pair, a dict of the arguments, a factory
+    and a Robot all come to the same robot; anything else names the accepted forms."""
+    by_name = load_robot("ur5", geometry=False)
+    assert by_name.ee_frame == "tool0" and by_name.dof == 6
+    pair = load_robot((UR5, "wrist_3_link"), geometry=False)
+    assert pair.ee_frame == "wrist_3_link" and pair.dof == 6
+    as_dict = load_robot({"spec": str(UR5), "ee": "tool0", "geometry": False})
+    assert as_dict.ee_frame == "tool0"
+    factory = load_robot(functools.partial(load_robot, "cobot7"))
+    assert factory.name == load_robot("cobot7").name
+    assert load_robot(by_name) is by_name
+    q = np.linspace(-0.5, 0.5, 6)
+    for other in (pair, as_dict):
+        assert np.allclose(load_robot(str(UR5), "tool0", geometry=False).ee_pose(q).homogeneous,
+                           as_dict.ee_pose(q).homogeneous)
+        assert other.dof == 6
+    with pytest.raises(errors.UnknownRobot, match="returned int"):
+        load_robot(lambda: 3)
+    with pytest.raises(errors.UnknownRobot, match="cannot make a robot from 3.5"):
+        load_robot(3.5)
+    with pytest.raises(TypeError, match="ee_frame"):
+        load_robot("cobot7", ee_frame="ee")  # the older keyword name is gone
+
+
 def test_load_urdf_locks_the_joints_it_is_given():
     robot = load_urdf(UR5, "tool0", locked={"wrist_3_joint": 0.5})
     assert robot.dof == 5 and robot.locked_joints == {"wrist_3_joint": 0.5}

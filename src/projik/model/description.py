@@ -191,6 +191,24 @@ def parse_description(data: dict, source: str = "<string>") -> RobotDescription:
         RobotFileError: naming ``source``, the joint and the field at fault.
     """
     path = source
+    robot = _robot_table(data, path)
+    rows = data["joints"]
+    if not isinstance(rows, list) or not rows:
+        raise RobotFileError(path, "joints", "expected at least one [[joints]] table")
+    joints: list[DHJoint] = []
+    seen: set[str] = set()
+    for index, row in enumerate(rows):
+        joints.append(_joint(row, index, path, seen))
+    nominal_values = _nominal(robot["nominal"], joints, path)
+    if robot["ee_frame"] in seen:
+        raise RobotFileError(path, "robot.ee_frame", f"{robot['ee_frame']!r} is also a joint name")
+    return RobotDescription(name=robot["name"], convention=robot["convention"],
+                            ee_frame=robot["ee_frame"], nominal=nominal_values,
+                            joints=tuple(joints), source=path)
+
+
+def _robot_table(data, path: str) -> dict:
+    """The ``[robot]`` table of a robot file's data, checked (and the top-level keys)."""
     if not isinstance(data, dict):
         raise RobotFileError(path, "<root>", "expected a table")
     unknown = set(data) - {"robot", "joints"}
@@ -218,49 +236,49 @@ def parse_description(data: dict, source: str = "<string>") -> RobotDescription:
     if robot["convention"] not in CONVENTIONS:
         raise RobotFileError(path, "robot.convention", f"unknown convention "
                              f"{robot['convention']!r}; choose one of {', '.join(CONVENTIONS)}")
+    return robot
 
-    rows = data["joints"]
-    if not isinstance(rows, list) or not rows:
-        raise RobotFileError(path, "joints", "expected at least one [[joints]] table")
-    joints: list[DHJoint] = []
-    seen: set[str] = set()
-    for index, row in enumerate(rows):
-        if not isinstance(row, dict):
-            raise RobotFileError(path, f"joints[{index}]", "expected a table")
-        name = row.get("name")
-        if not isinstance(name, str) or not name:
-            raise RobotFileError(path, f"joints[{index}].name", f"expected a non-empty string, "
-                                 f"got {name!r}")
-        if name in seen:
-            raise RobotFileError(path, "name", "duplicate joint name", name)
-        seen.add(name)
-        for key in row:
-            if key not in _JOINT_KEYS:
-                raise RobotFileError(path, key, "unknown key; expected one of "
-                                     + ", ".join(_JOINT_KEYS), name)
-        values = {}
-        for key in _JOINT_KEYS[1:]:
-            if key not in row:
-                if key in _JOINT_OPTIONAL:
-                    values[key] = _JOINT_OPTIONAL[key]
-                    continue
-                raise RobotFileError(path, key, "missing", name)
-            values[key] = _number(row[key], path, key, name)
-            if abs(values[key]) > MAX_MAGNITUDE[key]:
-                raise RobotFileError(path, key, f"{values[key]:g} is beyond the largest "
-                                     f"accepted magnitude {MAX_MAGNITUDE[key]:g}", name)
-        if values["lower"] > values["upper"]:
-            raise RobotFileError(path, "lower", f"lower limit {values['lower']} is above the "
-                                 f"upper limit {values['upper']}", name)
-        for key in ("velocity", "mass", "radius", "effort", "acceleration"):
-            if values[key] <= 0.0:
-                raise RobotFileError(path, key, f"must be positive, got {values[key]}", name)
-        if values["armature"] < 0.0:
-            raise RobotFileError(path, "armature", f"must be non-negative, got "
-                                 f"{values['armature']}", name)
-        joints.append(DHJoint(name=name, **values))
 
-    nominal = robot["nominal"]
+def _joint(row, index: int, path: str, seen: set[str]) -> DHJoint:
+    """One ``[[joints]]`` table, checked; its name is added to ``seen``."""
+    if not isinstance(row, dict):
+        raise RobotFileError(path, f"joints[{index}]", "expected a table")
+    name = row.get("name")
+    if not isinstance(name, str) or not name:
+        raise RobotFileError(path, f"joints[{index}].name", f"expected a non-empty string, "
+                             f"got {name!r}")
+    if name in seen:
+        raise RobotFileError(path, "name", "duplicate joint name", name)
+    seen.add(name)
+    for key in row:
+        if key not in _JOINT_KEYS:
+            raise RobotFileError(path, key, "unknown key; expected one of "
+                                 + ", ".join(_JOINT_KEYS), name)
+    values = {}
+    for key in _JOINT_KEYS[1:]:
+        if key not in row:
+            if key in _JOINT_OPTIONAL:
+                values[key] = _JOINT_OPTIONAL[key]
+                continue
+            raise RobotFileError(path, key, "missing", name)
+        values[key] = _number(row[key], path, key, name)
+        if abs(values[key]) > MAX_MAGNITUDE[key]:
+            raise RobotFileError(path, key, f"{values[key]:g} is beyond the largest "
+                                 f"accepted magnitude {MAX_MAGNITUDE[key]:g}", name)
+    if values["lower"] > values["upper"]:
+        raise RobotFileError(path, "lower", f"lower limit {values['lower']} is above the "
+                             f"upper limit {values['upper']}", name)
+    for key in ("velocity", "mass", "radius", "effort", "acceleration"):
+        if values[key] <= 0.0:
+            raise RobotFileError(path, key, f"must be positive, got {values[key]}", name)
+    if values["armature"] < 0.0:
+        raise RobotFileError(path, "armature", f"must be non-negative, got "
+                             f"{values['armature']}", name)
+    return DHJoint(name=name, **values)
+
+
+def _nominal(nominal, joints: list[DHJoint], path: str) -> tuple[float, ...]:
+    """The ``robot.nominal`` posture [rad or m], checked against the joints' limits."""
     if not isinstance(nominal, list):
         raise RobotFileError(path, "robot.nominal", "expected a list of numbers")
     if len(nominal) != len(joints):
@@ -271,11 +289,7 @@ def parse_description(data: dict, source: str = "<string>") -> RobotDescription:
         if not joint.lower <= value <= joint.upper:
             raise RobotFileError(path, "robot.nominal", f"{value} is outside the limits "
                                  f"[{joint.lower}, {joint.upper}]", joint.name)
-    if robot["ee_frame"] in seen:
-        raise RobotFileError(path, "robot.ee_frame", f"{robot['ee_frame']!r} is also a joint name")
-    return RobotDescription(name=robot["name"], convention=robot["convention"],
-                            ee_frame=robot["ee_frame"], nominal=nominal_values,
-                            joints=tuple(joints), source=path)
+    return nominal_values
 
 
 def load_description(path: str | Path) -> RobotDescription:
