@@ -337,11 +337,11 @@ def test_damped_solve_kernel_against_numpy():
     chain = Chain(load_robot("panda", geometry=False))
     for pose, w2 in ((True, 0.09), (False, 1.0)):
         work = chain.work(pose, w2)
-        m = len(work[3])
+        m = work[3]
         J = rng.normal(size=(m, 7))
         e = rng.normal(size=m).tolist()
         y = _fast.damped_solve(J.T, e, 1e-3, work)
-        expected = np.linalg.solve(J @ J.T + 1e-3 * np.diag(work[3]), e)
+        expected = np.linalg.solve(J @ J.T + 1e-3 * np.diag(work[2]), e)
         assert np.allclose(y, expected, rtol=1e-12, atol=1e-12)
     singular = np.zeros((3, 7))
     assert _fast.damped_solve(singular.T, [1.0, 0.0, 0.0], 0.0, chain.work(False, 1.0)) is None

@@ -200,8 +200,9 @@ def damped_solve(JT, e, lam, work):
         JT: :math:`J^T`, (n, m), Fortran-ordered (a C-ordered Jacobian's ``.T``).
         e: The task error, m floats (a list or an array) [m, rad].
         lam: The damping :math:`\\lambda` [m^2].
-        work: ``(A, A.T, A flat, damping)`` of :meth:`projik.solve.starts.Chain.work`:
-            :math:`A` is written in place, ``damping`` is the diagonal of :math:`W^{-1}`.
+        work: ``(A.T, A flat, damping, m, m + 1)`` of
+            :meth:`projik.solve.starts.Chain.work`: :math:`A` (m, m) is written in place,
+            ``damping`` is the diagonal of :math:`W^{-1}`.
 
     scipy's BLAS and LAPACK in place (``dsyrk``, ``daxpy`` on the diagonal, the Cholesky
     solve ``dposv``): at this size a call costs a fraction of numpy's. The first call
@@ -213,10 +214,9 @@ def damped_solve(JT, e, lam, work):
 
 def _damped_solve(JT, e, lam, work):
     """:func:`damped_solve` once scipy's BLAS and LAPACK are loaded."""
-    _, A_fortran, A_flat, damping = work
-    m = len(damping)
+    A_fortran, A_flat, damping, m, stride = work
     _dsyrk(1.0, JT, 0.0, A_fortran, 1, 0, 1)  # A = J J^T, its upper triangle
-    _daxpy(damping, A_flat, m, lam, 0, 1, 0, m + 1)  # + lambda W^-1 on the diagonal
+    _daxpy(damping, A_flat, m, lam, 0, 1, 0, stride)  # + lambda W^-1 on the diagonal
     _, y, info = _dposv(A_fortran, e, 0, 1)
     return y if info == 0 else None
 

@@ -218,7 +218,6 @@ class IKSolver:
             self.chain.starts()  # made here, once per robot, so no solve's time includes it
         _fast.load_lapack()  # scipy's import (a quarter second) is no solve's time either
 
-
     # ----------------------------------------------------------------- public
     def solve(self, target, seed=None, random_state=0) -> IKSolution:
         """Solve for one target.

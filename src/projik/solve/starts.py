@@ -95,19 +95,19 @@ class Chain:
         self._work = {}
 
     def work(self, pose: bool, w2: float):
-        """``(A, A.T, A flat, damping)``: the arrays of one attempt's step, made once per
-        task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest), as
-        :func:`projik._fast.damped_solve` takes them. ``A.T`` is ``A`` in Fortran order,
-        which BLAS and LAPACK write in place (``A`` is symmetric; they write and read its
-        upper triangle only); ``A flat`` addresses its diagonal with a stride ``m + 1``;
-        ``damping`` is the diagonal of :math:`W^{-1}`."""
+        """``(A.T, A flat, damping, m, m + 1)``: the arrays of one attempt's step, made once
+        per task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest), as
+        :func:`projik._fast.damped_solve` takes them. ``A.T`` is the (m, m) matrix ``A`` in
+        Fortran order, which BLAS and LAPACK write in place (``A`` is symmetric; they write
+        and read its upper triangle only); ``A flat`` addresses its diagonal with a stride
+        ``m + 1``; ``damping`` is the diagonal of :math:`W^{-1}`."""
         key = (pose, w2)
         arrays = self._work.get(key)
         if arrays is None:
             m = 6 if pose else 3
             A = np.empty((m, m))
             damping = np.array((1.0, 1.0, 1.0, 1.0 / w2, 1.0 / w2, 1.0 / w2)[:m])
-            arrays = self._work[key] = (A, A.T, A.ravel(), damping)
+            arrays = self._work[key] = (A.T, A.ravel(), damping, m, m + 1)
         return arrays
 
     def starts(self) -> StartTable:
@@ -261,6 +261,15 @@ class StartTable:
     ``p`` for a position target, looked up through an :class:`_Index` of each: the nearest
     cluster of stored poses, then the best poses in it, best first; when a cluster is used
     up, the next nearest cluster. A lookup costs two products of a few hundred float32 numbers.
+
+    Args:
+        chain: The robot's :class:`Chain`. size: Number of stored configurations.
+
+    Attributes:
+        pose_index, position_index: The clustered tables of the pose and of the position
+            features (their ``q``, ``features``, ``centres``, ``offsets`` and ``blocks``).
+        model, data, frame, placement: The robot's model, the table's own data, the
+            end-effector frame id and its placement in that data.
     """
 
     __slots__ = ("pose_index", "position_index", "model", "data", "frame", "placement",
