@@ -379,7 +379,7 @@ def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POS
         is the configuration with the smallest residual found.
 
     Example:
-        >>> from projik.model.robot import load_robot
+        >>> from projik.model.loading import load_robot
         >>> robot = load_robot("panda")
         >>> goal = robot.ee_pose([0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7])
         >>> solve_ik(robot, goal).success
