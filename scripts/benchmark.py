@@ -18,7 +18,8 @@ Rows, all measured by one run on one machine, dt = 1 ms:
   the paper's line A->B (task ``position``); the Panda on a line from its end-effector
   position at the nominal posture, +0.25 m along y and z, orientation held (task ``pose``).
 - ``numpy-reference``: the paper's velocity law written the straightforward way: each step
-  ``J = robot.jacobian(q, task)``, ``np.linalg.pinv(J)`` (SVD), the manipulability gradient
+  ``J = robot.kinematics(q).task_jacobian(task)``, ``np.linalg.pinv(J)`` (SVD), the
+  manipulability gradient
   by forward differences (one extra Jacobian per joint, step 1e-6 rad),
   :math:`\\dot q = J^+\\dot x_d + (I - J^+J)\\,\\alpha\\nabla\\phi`, Euler, no projection.
 - ``dls-reference``: closed-loop damped least squares, the common practice,
@@ -256,7 +257,7 @@ def obstacle_spheres(count: int) -> list[Sphere]:
 
 def _from_nominal(label: str, robot: Robot, task: str, offset, steps: int,
                   rotate=None) -> Case:
-    start = robot.ee_position(robot.nominal)
+    start = robot.ee_pose(robot.nominal).translation
     return Case(label, robot, task, _line(start, start + np.asarray(offset), steps, rotate),
                 steps)
 
@@ -404,14 +405,15 @@ class NumpyReference:
         if self.rows == 6:
             xdot = np.concatenate((xdot, np.zeros(3)))
         q = self.q
-        J = self.robot.jacobian(q, self.task)
+        J = self.robot.kinematics(q).task_jacobian(self.task)
         J_pinv = np.linalg.pinv(J)
         phi = self._manipulability(J)
         grad = np.empty(q.size)
         for i in range(q.size):
             q_step = q.copy()
             q_step[i] += FD_STEP
-            grad[i] = (self._manipulability(self.robot.jacobian(q_step, self.task)) - phi) / FD_STEP
+            J_step = self.robot.kinematics(q_step).task_jacobian(self.task)
+            grad[i] = (self._manipulability(J_step) - phi) / FD_STEP
         qdot = J_pinv @ xdot + (self.eye - J_pinv @ J) @ (ALPHA * grad)
         self.q = q + DT * qdot
 
@@ -495,7 +497,8 @@ def time_loop(solver, case: Case, q0: np.ndarray, repeats: int):
         errors = np.empty(steps + 1)
         for k in range(steps + 1):
             t = k * DT
-            errors[k] = np.linalg.norm(trajectory.sample(t)[0] - robot.ee_position(solver.q))
+            errors[k] = np.linalg.norm(trajectory.sample(t)[0]
+                                       - robot.ee_pose(solver.q).translation)
             if k == steps:
                 break
             start = time.perf_counter_ns()

@@ -50,7 +50,7 @@ def _robot(name: str):
 
 
 def _path(robot, path: str):
-    return relative_trajectory(path, robot.ee_position(robot.nominal), DURATION)
+    return relative_trajectory(path, robot.ee_pose(robot.nominal).translation, DURATION)
 
 
 def _run(robot, path: str, level: str, task: str = "position", objective="manipulability"):
@@ -69,7 +69,7 @@ def test_every_arm_tracks_the_paths_where_its_tool_is(name, path, level):
     # displacement, or the circle's radius
     trajectory = _path(robot, path)
     start = trajectory.sample(0.0)[0]
-    np.testing.assert_allclose(start, robot.ee_position(robot.nominal), atol=1e-15)
+    np.testing.assert_allclose(start, robot.ee_pose(robot.nominal).translation, atol=1e-15)
     if path == "linear":
         np.testing.assert_allclose(trajectory.sample(DURATION)[0] - start,
                                    np.subtract(POINT_B, POINT_A), atol=1e-12)
@@ -122,12 +122,12 @@ def test_ur5_pose_task_has_no_null_space():
     q0 = robot.nominal
 
     def phi(q):
-        return abs(np.linalg.det(robot.jacobian(q, "pose")))
+        return abs(np.linalg.det(robot.kinematics(q).task_jacobian("pose")))
 
     h = 1e-6
     grad = np.array([(phi(q0 + h * e) - phi(q0 - h * e)) / (2 * h) for e in np.eye(6)])
     assert np.linalg.norm(grad) > 1e-3
-    J = robot.jacobian(q0, "pose")
+    J = robot.kinematics(q0).task_jacobian("pose")
     null = np.eye(6) - np.linalg.pinv(J) @ J
     assert np.linalg.norm(null @ grad) < 1e-12
 

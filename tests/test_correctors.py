@@ -46,7 +46,7 @@ def _metric(robot: Robot, q: np.ndarray, metric: str):
     """(P, P_inv): identity, or the mass matrix at q (P_inv from Pinocchio's Minverse)."""
     if metric == "identity":
         return np.eye(robot.dof), None
-    return robot.mass_matrix(q), robot.inverse_mass_matrix(q)
+    return robot.mass_matrix(robot.kinematics(q)), robot.inverse_mass_matrix(robot.kinematics(q))
 
 
 def _projection_cases(robot: Robot, seed: int):
@@ -86,7 +86,7 @@ def test_coordinate_projection_lands_on_the_manifold(robot):
 def test_coordinate_projection_is_the_nearest_point_in_the_metric(robot):
     for task, target, q_star, P, P_inv in _projection_cases(robot, 2):
         result = project_coordinates(robot, q_star, target, P_inv)
-        J = robot.jacobian(result.q, task)
+        J = robot.kinematics(result.q).task_jacobian(task)
         v = P @ (result.q - q_star)
         # optimality of (14): P (q - q*) is in range(J(q)^T)
         lam = np.linalg.lstsq(J.T, v, rcond=None)[0]
@@ -101,9 +101,9 @@ def test_coordinate_projection_metric_matters(cobot7):
     q_on = _configs(cobot7, 3, 1)[0]
     target = _target(cobot7, q_on, "position")
     q_star = q_on + 0.05 * np.random.default_rng(3).standard_normal(cobot7.dof)
-    M = cobot7.mass_matrix(q_star)
+    M = cobot7.mass_matrix(cobot7.kinematics(q_star))
     wrong = project_coordinates(cobot7, q_star, target, None)  # P = I, judged with P = M
-    J = cobot7.jacobian(wrong.q, "position")
+    J = cobot7.kinematics(wrong.q).task_jacobian("position")
     v = M @ (wrong.q - q_star)
     lam = np.linalg.lstsq(J.T, v, rcond=None)[0]
     assert np.linalg.norm(J.T @ lam - v) / np.linalg.norm(v) > 1e-2
@@ -149,7 +149,7 @@ def _velocity_cases(robot: Robot, seed: int):
     rng = np.random.default_rng(seed)
     for q in _configs(robot, seed):
         for task in ("position", "pose"):
-            J = robot.jacobian(q, task)
+            J = robot.kinematics(q).task_jacobian(task)
             for metric in ("identity", "mass"):
                 Q, Q_inv = _metric(robot, q, metric)
                 xdot = rng.uniform(-0.3, 0.3, J.shape[0])

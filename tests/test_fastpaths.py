@@ -19,14 +19,14 @@ from projik.model.robot import Robot
 from projik.paths.targets import Target
 from projik.paths.trajectories import POINT_A, LinearTrajectory
 from projik.solve.correctors import project_coordinates
-from projik.solve.laws import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse, newton_step
 from projik.solve.objectives import Manipulability
+from projik.solve.pinv import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse
 from projik.solve.tracking import Tracker, TrackingConfig
 
 
 def apply_pseudoinverse(J, W_inv, y, singular_threshold=SINGULAR_THRESHOLD, damping=DAMPING):
-    """The Newton step of the private fast module, with the defaults of the laws."""
-    return newton_step(J, W_inv, y, singular_threshold, damping)
+    """The Newton step (the pseudo-inverse applied once), with the defaults of the laws."""
+    return WeightedPseudoInverse.apply_once(J, W_inv, y, singular_threshold, damping)
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 EXACT = 1e-12
@@ -116,13 +116,14 @@ def _weight(robot: Robot, q: np.ndarray, weight: str):
     """(W_inv passed to the code, W^-1 for the reference: numpy's inverse of M(q))."""
     if weight == "identity":
         return None, None
-    return robot.inverse_mass_matrix(q), np.linalg.inv(robot.mass_matrix(q))
+    state = robot.kinematics(q)
+    return robot.inverse_mass_matrix(state), np.linalg.inv(robot.mass_matrix(state))
 
 
-# ------------------------------------------------------------- 1. frame_kinematics
-def test_frame_kinematics_matches_kinematics(robot):
+# ------------------------------------------------------ 1. kinematics along the chain
+def test_chain_kinematics_matches_kinematics(robot):
     for q in _configs(robot, 11):
-        fast = robot.frame_kinematics(q)
+        fast = robot.kinematics(q, chain=True)
         P_fast, J_fast = fast.placement.copy(), fast.jacobian.copy()
         full = robot.kinematics(q)
         np.testing.assert_allclose(P_fast, full.placement, rtol=0, atol=EXACT)
@@ -134,11 +135,11 @@ def test_frame_kinematics_matches_kinematics(robot):
         np.testing.assert_allclose(fast.rotation, P_fast[:3, :3], rtol=0, atol=0)
 
 
-def test_frame_kinematics_returns_a_copy_of_the_placement(robot):
+def test_chain_kinematics_returns_a_copy_of_the_placement(robot):
     q1, q2 = _configs(robot, 12, 2)
-    first = robot.frame_kinematics(q1)
+    first = robot.kinematics(q1, chain=True)
     P1, J1 = first.placement.copy(), first.jacobian.copy()
-    second = robot.frame_kinematics(q2)
+    second = robot.kinematics(q2, chain=True)
     assert not np.allclose(second.placement, P1)  # the two configurations differ
     assert not np.shares_memory(first.placement, second.placement)
     np.testing.assert_array_equal(first.placement, P1)
@@ -149,30 +150,41 @@ def test_frame_kinematics_returns_a_copy_of_the_placement(robot):
     np.testing.assert_array_equal(first.jacobian, J1)
 
 
-def test_frame_pass_live_views_and_frame_state(robot):
-    """The state-free pass of the projection's dropped iterates: its Jacobian and the live
-    views of the data's placement match Pinocchio on separate data; the views follow the
-    next pass (full or not); frame_state keeps a copy."""
+def test_chain_pass_error_and_state_of_pass(robot):
+    """The state-free pass of the projection's dropped iterates: its Jacobian and the task
+    error read from the data's placement match Pinocchio on separate data; the error
+    follows the next pass (full or not); state_of_pass keeps a copy."""
     q1, q2, q3 = _configs(robot, 13, 3)
-    for q in (q1, q2):
-        J = robot.frame_pass(q)
-        assert robot.current is None  # the data holds no state
+    target = (0.3, -0.2, 0.5, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0)
+
+    def expected_error(q):
         P = _ee_placement(robot, q)
-        np.testing.assert_allclose(robot.live_translation, P[:3, 3], rtol=0, atol=EXACT)
-        np.testing.assert_allclose(robot.live_rotation, P[:3, :3], rtol=0, atol=EXACT)
+        dp = np.array(target[:3]) - P[:3, 3]
+        w = pin.log3(np.array(target[3:]).reshape(3, 3) @ P[:3, :3].T)
+        return np.concatenate((dp, w)), max(np.linalg.norm(dp), np.linalg.norm(w))
+
+    for q in (q1, q2):
+        J = robot.chain_pass(q)
+        assert robot.current is None  # the data holds no state
+        error, norm = robot.ee_error(target)
+        e_ref, norm_ref = expected_error(q)
+        np.testing.assert_allclose(error, e_ref, rtol=0, atol=1e-10)
+        assert norm == pytest.approx(norm_ref, abs=1e-10)
+        position_error, position_norm = robot.ee_error(target[:3])
+        np.testing.assert_allclose(position_error, e_ref[:3], rtol=0, atol=EXACT)
         np.testing.assert_allclose(J, robot.kinematics(q).jacobian, rtol=0, atol=EXACT)
-    J = robot.frame_pass(q3)
-    state = robot.frame_state(q3, J)
+    J = robot.chain_pass(q3)
+    state = robot.state_of_pass(q3, J)
     assert robot.current is state and not state.complete
     P3 = _ee_placement(robot, q3)
     np.testing.assert_allclose(state.placement, P3, rtol=0, atol=EXACT)
-    robot.kinematics(q1, hessian=True)  # the views follow it, the state's copy does not
-    np.testing.assert_allclose(robot.live_translation, _ee_placement(robot, q1)[:3, 3],
-                               rtol=0, atol=EXACT)
+    np.testing.assert_allclose(state.error(target)[0], expected_error(q3)[0], atol=1e-10)
+    robot.kinematics(q1, hessian=True)  # the data's error follows it, the state does not
+    np.testing.assert_allclose(robot.ee_error(target)[0], expected_error(q1)[0], atol=1e-10)
     np.testing.assert_allclose(state.placement, P3, rtol=0, atol=EXACT)
 
 
-# ---------------------------------------------------------- 2. complete_kinematics
+# --------------------------------------------------------------------- 2. complete
 def _reference_data(robot: Robot, q: np.ndarray):
     data = robot.model.createData()
     pin.computeJointJacobians(robot.model, data, q)
@@ -187,13 +199,13 @@ def _assert_data_matches(robot: Robot, reference) -> None:
 
 
 @pytest.mark.parametrize("hessian", [False, True])
-def test_complete_kinematics_restores_the_full_data(robot, hessian):
+def test_complete_restores_the_full_data(robot, hessian):
     configs = _configs(robot, 21, 6)
     for q1, q2 in zip(configs[::2], configs[1::2], strict=True):
         robot.kinematics(q1)
-        state = robot.frame_kinematics(q2)
+        state = robot.kinematics(q2, chain=True)
         P, J = state.placement.copy(), state.jacobian.copy()
-        assert robot.complete_kinematics(state, hessian) is state
+        assert robot.complete(state, hessian) is state
         reference = _reference_data(robot, q2)
         assert not np.allclose(_reference_data(robot, q1).J, reference.J)
         _assert_data_matches(robot, reference)
@@ -234,12 +246,12 @@ def _fd_point_jacobian(robot: Robot, q: np.ndarray, joint_id: int, point) -> np.
 
 
 @pytest.mark.parametrize("hessian", [False, True])
-def test_point_jacobian_after_complete_kinematics(robot, hessian):
+def test_point_jacobian_after_complete(robot, hessian):
     rng = np.random.default_rng(22)
     q1, q2 = _configs(robot, 23, 2)
     robot.kinematics(q1)
-    state = robot.frame_kinematics(q2)
-    robot.complete_kinematics(state, hessian)
+    state = robot.kinematics(q2, chain=True)
+    robot.complete(state, hessian)
     points = _points(robot, rng)
     after_complete = [robot.point_jacobian(state, j, p) for j, p in points]
     fresh = robot.kinematics(q2)
@@ -418,7 +430,8 @@ def test_projection_attaches_the_hessian_of_its_result(robot, task, metric):
         target = Target(P_on[:3, 3], P_on[:3, :3] if task == "pose" else None)
         direction = rng.standard_normal(robot.dof)
         q_star = q_on + 0.05 * direction / np.linalg.norm(direction)
-        P_inv = None if metric == "identity" else robot.inverse_mass_matrix(q_star)
+        P_inv = (None if metric == "identity"
+                 else robot.inverse_mass_matrix(robot.kinematics(q_star)))
         result = project_coordinates(robot, q_star, target, P_inv, tol, max_it, None, True)
         assert result.converged and result.iterations >= 1
         assert result.residual <= tol

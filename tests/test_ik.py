@@ -134,11 +134,11 @@ def test_unreachable_target_reports_the_best_residual(cobot7):
     far = np.array([3.0, 0.0, 0.3])
     sol = solve_ik(cobot7, far, timeout=None, max_iterations=400)
     assert not sol.success
-    reach = max(np.linalg.norm(cobot7.ee_position(q))
+    reach = max(np.linalg.norm(cobot7.ee_pose(q).translation)
                 for q in np.random.default_rng(0).uniform(cobot7.lower, cobot7.upper, (500, 7)))
     # the best residual is about the distance beyond the reach (the base is at the origin)
     assert np.linalg.norm(far) - reach - 0.05 <= sol.position_error <= np.linalg.norm(far)
-    assert abs(sol.position_error - np.linalg.norm(cobot7.ee_position(sol.q) - far)) < 1e-12
+    assert abs(sol.position_error - np.linalg.norm(cobot7.ee_pose(sol.q).translation - far)) < 1e-12
     assert np.all(sol.q >= cobot7.lower) and np.all(sol.q <= cobot7.upper)
     assert "best residual" in sol.message and sol.restarts > 0
 
@@ -231,13 +231,14 @@ def test_objective_seed_gives_the_solution_nearest_the_seed(cobot7):
     """Nearest: the displacement from the seed has no component left in the null space
     (first-order optimality of min |q - seed| on f(q) = x), and it is no longer."""
     seed = cobot7.nominal + 0.3
-    target = cobot7.ee_position(cobot7.nominal + np.array([0.5, -0.4, 0.6, 0.2, -0.5, 0.3, 0.1]))
+    target = cobot7.ee_pose(
+        cobot7.nominal + np.array([0.5, -0.4, 0.6, 0.2, -0.5, 0.3, 0.1])).translation
     plain = solve_ik(cobot7, target, seed, warm_start=False, **BUDGET)
     near = solve_ik(cobot7, target, seed, objective="seed", **BUDGET)
     assert plain.success and near.success and near.position_error <= TOL
 
     def null_part(q):
-        J = cobot7.jacobian(q, "position")
+        J = cobot7.kinematics(q).task_jacobian("position")
         return np.linalg.norm((np.eye(7) - np.linalg.pinv(J) @ J) @ (q - seed))
 
     assert null_part(plain.q) > 1e-2
@@ -249,7 +250,7 @@ def test_projik_objective_is_increased(cobot7):
     from projik.solve.objectives import JointLimitDistance
 
     objective = JointLimitDistance(cobot7.lower, cobot7.upper)
-    target = cobot7.ee_position(cobot7.nominal + 0.4)
+    target = cobot7.ee_pose(cobot7.nominal + 0.4).translation
     plain = solve_ik(cobot7, target, cobot7.nominal, **BUDGET)
     better = solve_ik(cobot7, target, cobot7.nominal, objective=objective, **BUDGET)
     phi = [objective.value(cobot7, cobot7.kinematics(s.q)) for s in (plain, better)]

@@ -16,7 +16,6 @@ from projik.solve.laws import (
     SINGULAR_THRESHOLD,
     WeightedPseudoInverse,
     acceleration_law,
-    newton_step,
     velocity_law,
     weighted_pseudoinverse,
 )
@@ -32,7 +31,7 @@ def _configs(robot: Robot, seed: int, n: int = N_CONFIGS) -> np.ndarray:
     out = []
     while len(out) < n:
         q = rng.uniform(robot.lower + margin, robot.upper - margin)
-        if np.linalg.svd(robot.jacobian(q), compute_uv=False)[-1] > 0.05:
+        if np.linalg.svd(robot.kinematics(q).jacobian, compute_uv=False)[-1] > 0.05:
             out.append(q)
     return np.array(out)
 
@@ -41,13 +40,13 @@ def _weights(robot: Robot, q: np.ndarray, weight: str):
     """(W, W_inv) with W_inv from Pinocchio's Cholesky of M(q), or (I, None)."""
     if weight == "identity":
         return np.eye(robot.dof), None
-    return robot.mass_matrix(q), robot.inverse_mass_matrix(q)
+    return robot.mass_matrix(robot.kinematics(q)), robot.inverse_mass_matrix(robot.kinematics(q))
 
 
 def _cases(robot: Robot, seed: int):
     for q in _configs(robot, seed):
         for task, rows in TASK_ROWS.items():
-            J = robot.jacobian(q, task)
+            J = robot.kinematics(q).task_jacobian(task)
             assert J.shape == (rows, robot.dof)
             for weight in ("identity", "mass"):
                 W, W_inv = _weights(robot, q, weight)
@@ -97,8 +96,9 @@ def test_pseudoinverse_matches_independent_formula(robot):
 def test_mass_weight_differs_from_identity(cobot7):
     # guards the test above against W = M(q) silently being treated as I
     q = _configs(cobot7, 3, 1)[0]
-    J = cobot7.jacobian(q, "position")
-    difference = np.abs(WeightedPseudoInverse(J, cobot7.inverse_mass_matrix(q)).matrix()
+    J = cobot7.kinematics(q).task_jacobian("position")
+    M_inv = cobot7.inverse_mass_matrix(cobot7.kinematics(q))
+    difference = np.abs(WeightedPseudoInverse(J, M_inv).matrix()
                         - WeightedPseudoInverse(J).matrix()).max()
     assert difference > 1e-2
 
@@ -140,10 +140,10 @@ def test_velocity_law_satisfies_the_velocity_constraint(robot):
 
 def test_acceleration_law_satisfies_the_acceleration_constraint(robot):
     rng = np.random.default_rng(6)
-    for q, task, J, _, W_inv in _cases(robot, 6):
+    for q, _, J, _, W_inv in _cases(robot, 6):
         pinv = WeightedPseudoInverse(J, W_inv)
         qdot = rng.uniform(-0.5, 0.5, robot.dof) * robot.velocity_limit
-        jdot_qdot = robot.jdot_qdot(q, qdot, task)
+        jdot_qdot = robot.jdot_qdot(robot.kinematics(q), qdot, J.shape[0])
         assert jdot_qdot.shape == (J.shape[0],)
         assert np.linalg.norm(jdot_qdot) > 1e-3  # the drift term is not negligible here
         xddot = rng.uniform(-1.0, 1.0, J.shape[0])
@@ -164,7 +164,7 @@ def _singular_configuration(robot: Robot) -> np.ndarray:
 
 def test_q_zero_is_singular_for_cobot7(cobot7):
     q = _singular_configuration(cobot7)
-    sigma = np.linalg.svd(cobot7.jacobian(q, "position"), compute_uv=False)
+    sigma = np.linalg.svd(cobot7.kinematics(q).task_jacobian("position"), compute_uv=False)
     assert sigma[0] > 0.5
     assert sigma[-1] < 1e-12  # the smallest singular value vanishes (rank 1 in fact)
     assert sigma[1] < 1e-12
@@ -176,7 +176,7 @@ def test_q_zero_is_singular_for_cobot7(cobot7):
 def test_near_singularity_is_flagged_and_stays_finite(cobot7, task, weight, offset):
     rng = np.random.default_rng(7)
     q = _singular_configuration(cobot7) + offset * rng.standard_normal(cobot7.dof)
-    J = cobot7.jacobian(q, task)
+    J = cobot7.kinematics(q).task_jacobian(task)
     assert np.linalg.svd(J, compute_uv=False)[-1] < SINGULAR_THRESHOLD
     _, W_inv = _weights(cobot7, q, weight)
     pinv = WeightedPseudoInverse(J, W_inv)
@@ -197,7 +197,7 @@ def test_near_singularity_is_flagged_and_stays_finite(cobot7, task, weight, offs
 def test_far_from_singularity_is_not_flagged(robot):
     for q in [robot.nominal, *_configs(robot, 8)]:
         for task in TASK_ROWS:
-            J = robot.jacobian(q, task)
+            J = robot.kinematics(q).task_jacobian(task)
             assert np.linalg.svd(J, compute_uv=False)[-1] > 10 * SINGULAR_THRESHOLD
             for weight in ("identity", "mass"):
                 W_inv = _weights(robot, q, weight)[1]
@@ -214,7 +214,7 @@ def test_far_from_singularity_is_not_flagged(robot):
 def test_threshold_decides_the_fallback(cobot7):
     # the same Jacobian, flagged or not depending on the threshold around its sigma_min
     q = _configs(cobot7, 9, 1)[0]
-    J = cobot7.jacobian(q, "position")
+    J = cobot7.kinematics(q).task_jacobian("position")
     sigma_min = np.linalg.svd(J, compute_uv=False)[-1]
     below = WeightedPseudoInverse(J, singular_threshold=0.9 * sigma_min)
     above = WeightedPseudoInverse(J, singular_threshold=1.1 * sigma_min)
@@ -227,8 +227,8 @@ def test_threshold_decides_the_fallback(cobot7):
 
 
 def test_every_way_of_applying_the_pseudoinverse_agrees(robot):
-    """apply (with and without J_W^+ formed), the Newton step of the private fast module
-    (Python floats for 3 rows), solve, nullspace and the explicit matrix give the same
+    """apply (with and without J_W^+ formed), apply_once (the Newton step: Python floats
+    for 3 rows), solve, nullspace and the explicit matrix give the same
     numbers, W = I and W = M."""
     rng = np.random.default_rng(11)
     for _, _, J, _, W_inv in _cases(robot, seed=11):
@@ -238,31 +238,36 @@ def test_every_way_of_applying_the_pseudoinverse_agrees(robot):
         exact = reference @ J.T @ np.linalg.solve(J @ reference @ J.T, y)
         fresh = WeightedPseudoInverse(J, W_inv)
         first = fresh.apply(y)  # J_W^+ not formed yet
-        floats = newton_step(J, W_inv, y.tolist(), 1e-3, 1e-2)
+        floats = WeightedPseudoInverse.apply_once(J, W_inv, y.tolist(), 1e-3, 1e-2)
         formed = WeightedPseudoInverse(J, W_inv)
         matrix = formed.matrix()
         for value in (first, floats, formed.apply(y), matrix @ y, formed.solve(y)):
             assert np.allclose(value, exact, rtol=1e-10, atol=1e-12)
         assert np.allclose(formed.solve(y, z), exact + formed.nullspace(z), atol=1e-12)
         assert np.allclose(J @ formed.nullspace(z), 0.0, atol=1e-12)
-        assert np.allclose(fresh.factor.solve_floats(y.tolist()),
-                           np.linalg.solve(fresh.A, y), rtol=1e-10, atol=1e-12)
+        assert np.allclose(fresh.factor.solve(y), np.linalg.solve(fresh.A, y), rtol=1e-10,
+                           atol=1e-12)
 
 
 @pytest.mark.parametrize("weighted", [False, True])
-def test_held_metric_is_the_metric_of_the_free_joints(cobot7, weighted):
-    """With joints held, J_W^+ of held_metric solves min qdot^T W qdot s.t. J qdot = xdot and
-    qdot_held = 0, checked against the KKT system of that problem solved directly."""
-    from projik.solve.step import held_metric
+def test_held_rows_give_the_metric_of_the_free_joints(cobot7, weighted):
+    """With joints held (active rows e_i^T), J_W^+ solves min qdot^T W qdot s.t.
+    J qdot = xdot and qdot_held = 0, checked against the KKT system of that problem solved
+    directly, both through the constrained metric and through the active rows."""
+    from projik.solve.pinv import ActiveSet
 
     rng = np.random.default_rng(3)
     q = cobot7.nominal + rng.uniform(-0.3, 0.3, cobot7.dof)
-    J = cobot7.jacobian(q, "position")
-    W = cobot7.mass_matrix(q) if weighted else np.eye(cobot7.dof)
+    J = cobot7.kinematics(q).task_jacobian("position")
+    W = cobot7.mass_matrix(cobot7.kinematics(q)) if weighted else np.eye(cobot7.dof)
     held = [1, 4]
-    metric = held_metric(np.linalg.inv(W) if weighted else None, held, cobot7.dof)
+    W_inv = np.linalg.inv(W) if weighted else None
+    metric = ActiveSet(tuple(held)).metric(W_inv, cobot7.dof)
     xdot = rng.normal(size=3)
     qdot = WeightedPseudoInverse(J, metric).apply(xdot)
+    np.testing.assert_allclose(
+        WeightedPseudoInverse(J, W_inv, active=ActiveSet(tuple(held))).apply(xdot), qdot,
+        rtol=0, atol=1e-13)
     # KKT: [W J^T S^T; J 0 0; S 0 0] [qdot; lambda; mu] = [0; xdot; 0], S selects the held
     n, m, h = cobot7.dof, 3, len(held)
     S = np.eye(n)[held]

@@ -175,12 +175,12 @@ def test_an_arm_taken_out_of_a_humanoid_is_the_full_models_arm():
         tool = _full_placement(TALOS, WRIST, values)
         np.testing.assert_allclose(robot.ee_pose(q).homogeneous,
                                    (base.inverse() * tool).homogeneous, rtol=0, atol=1e-12)
-        J = robot.jacobian(q, "position")
+        J = robot.kinematics(q).task_jacobian("position")
         h = 1e-6
         for k in range(robot.dof):
             dq = np.zeros(robot.dof)
             dq[k] = h
-            fd = (robot.ee_position(q + dq) - robot.ee_position(q - dq)) / (2 * h)
+            fd = (robot.ee_pose(q + dq).translation - robot.ee_pose(q - dq).translation) / (2 * h)
             np.testing.assert_allclose(J[:, k], fd, atol=1e-8)
 
 
@@ -261,7 +261,8 @@ def test_missing_meshes_warn_once_and_the_model_still_loads(meshless_urdf):
     # the dynamics come from the URDF's inertias: the same M(q) as with the meshes
     with_meshes = load_robot(str(UR5), "tool0", geometry=False)
     q = np.array([0.1, -0.7, 1.2, -0.4, 0.9, 0.3])
-    np.testing.assert_allclose(robot.mass_matrix(q), with_meshes.mass_matrix(q), atol=1e-14)
+    np.testing.assert_allclose(robot.mass_matrix(robot.kinematics(q)),
+                               with_meshes.mass_matrix(with_meshes.kinematics(q)), atol=1e-14)
     # simple shapes on every moving joint instead of the meshes
     sticks = [g for g in robot.visual_model.geometryObjects if g.name.startswith("projik_stick")]
     assert {g.parentJoint for g in sticks} == set(range(1, robot.model.njoints))

@@ -70,7 +70,7 @@ def test_manipulability_value_is_sqrt_det(robot, task):
     objective = Manipulability(task)
     rows = 3 if task == "position" else 6
     for q in _configs(robot, 1):
-        J = robot.jacobian(q, task)
+        J = robot.kinematics(q).task_jacobian(task)
         assert J.shape == (rows, robot.dof)
         # independent: the product of the singular values of J
         expected = float(np.prod(np.linalg.svd(J, compute_uv=False)))
@@ -90,17 +90,17 @@ def test_manipulability_gradient_matches_finite_differences(robot, task):
 
 @pytest.mark.parametrize("task", ["position", "pose"])
 def test_manipulability_with_the_loops_pseudoinverse_is_the_same(robot, task):
-    # the step leaves its pseudo-inverse on the state for reuse; one of other rows, or a
-    # weighted one, must not be taken for the manipulability's own
+    # the step passes its pseudo-inverse for reuse; one of other rows, or a weighted one,
+    # must not be taken for the manipulability's own
     objective = Manipulability(task)
     for q in _configs(robot, 11, 3):
         state = robot.kinematics(q, hessian=True)
         phi, grad = objective.evaluate(robot, state)
         for rows in (3, 6):
-            for W_inv in (None, robot.inverse_mass_matrix(q)):
+            for W_inv in (None, robot.inverse_mass_matrix(robot.kinematics(q))):
                 state = robot.kinematics(q, hessian=True)
-                state.task_pinv = WeightedPseudoInverse(state.jacobian[:rows], W_inv)
-                phi_p, grad_p = objective.evaluate(robot, state)
+                pinv = WeightedPseudoInverse(state.jacobian[:rows], W_inv)
+                phi_p, grad_p = objective.evaluate(robot, state, 1.0, pinv)
                 assert phi_p == pytest.approx(phi, rel=1e-12)
                 np.testing.assert_allclose(grad_p, grad, rtol=1e-10, atol=1e-14)
 
@@ -200,7 +200,7 @@ def _spheres_near_the_arm(cobot7: Robot) -> list[Sphere]:
     """One sphere beside the wrist, one beside the elbow, at the reference posture."""
     q = _q_ref(cobot7)
     pin.forwardKinematics(cobot7.model, cobot7.data, q)
-    ee = cobot7.ee_position(q)
+    ee = cobot7.ee_pose(q).translation
     elbow = cobot7.data.oMi[4].translation.copy()
     return [Sphere(tuple(ee + [0.0, 0.18, 0.10]), 0.04),
             Sphere(tuple(elbow + [0.17, -0.08, 0.08]), 0.03)]
@@ -298,14 +298,14 @@ def test_make_objective_names(cobot7):
 @pytest.mark.parametrize("scale", [2.5, -0.3])
 def test_scale_multiplies_the_gradient_only(cobot7, name, scale):
     """evaluate(..., gain) returns the same phi and gain times the same gradient, as a
-    fresh array, with and without the step's pseudo-inverse on the state."""
+    fresh array, with and without the step's pseudo-inverse."""
     obstacles = [Sphere((0.3, 0.2, 0.3), 0.05)]
     objective = make_objective(name, cobot7, "position", obstacles)
     for q in _configs(cobot7, seed=5, n=3):
         state = cobot7.kinematics(q, hessian=objective.needs_hessian)
         phi, grad = objective.evaluate(cobot7, state)
-        state.task_pinv = WeightedPseudoInverse(state.jacobian[:3])
-        phi_s, grad_s = objective.evaluate(cobot7, state, scale)
+        pinv = WeightedPseudoInverse(state.jacobian[:3])
+        phi_s, grad_s = objective.evaluate(cobot7, state, scale, pinv)
         assert phi_s == pytest.approx(phi, rel=1e-12, abs=1e-15)
         np.testing.assert_allclose(grad_s, scale * grad, rtol=1e-12, atol=1e-15)
         assert grad_s is not grad and not np.shares_memory(grad_s, grad)

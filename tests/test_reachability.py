@@ -22,7 +22,7 @@ def _fd_position_jacobian(robot, q, h=1e-7):
     for i in range(robot.dof):
         dq = np.zeros(robot.dof)
         dq[i] = h
-        J[:, i] = (robot.ee_position(q + dq) - robot.ee_position(q - dq)) / (2 * h)
+        J[:, i] = (robot.ee_pose(q + dq).translation - robot.ee_pose(q - dq).translation) / (2 * h)
     return J
 
 
@@ -44,7 +44,7 @@ def test_script_writes_png_and_csv_and_the_grid_checks_out(cobot7, tmp_path):
         assert abs(p[1]) < 1e-15  # the xz plane at y = 0
         if row["success"] == "1":
             reached += 1
-            assert np.linalg.norm(cobot7.ee_position(q) - p) <= 1e-10
+            assert np.linalg.norm(cobot7.ee_pose(q).translation - p) <= 1e-10
             J = _fd_position_jacobian(cobot7, q)
             m = np.sqrt(np.linalg.det(J @ J.T))
             assert float(row["manipulability"]) == pytest.approx(m, rel=1e-5)

@@ -43,22 +43,23 @@ def _jacobian_fd(robot: Robot, q: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------------- Jacobians
 def test_jacobian_matches_finite_differences(robot):
     for q in _configs(robot, 1):
-        J = robot.jacobian(q, "pose")
+        J = robot.kinematics(q).task_jacobian("pose")
         assert J.shape == (6, robot.dof)
         error = np.abs(J - _jacobian_fd(robot, q)).max()
         assert error <= FD_TOL, f"{robot.name}: |J - J_fd| = {error:.3e}"
-        np.testing.assert_array_equal(robot.jacobian(q, "position"), J[:3])
-        assert robot.jacobian(q, "position").shape == (3, robot.dof)
+        np.testing.assert_array_equal(robot.kinematics(q).task_jacobian("position"), J[:3])
+        assert robot.kinematics(q).task_jacobian("position").shape == (3, robot.dof)
 
 
 def test_jacobian_derivative_matches_finite_differences(robot):
     for q in _configs(robot, 2, 3):
-        Hq = robot.jacobian_derivative(q)
+        Hq = robot.kinematics(q, hessian=True).hessian
         assert Hq.shape == (6, robot.dof, robot.dof)
         for k in range(robot.dof):
             step = np.zeros(robot.dof)
             step[k] = H
-            dJ = (robot.jacobian(q + step) - robot.jacobian(q - step)) / (2 * H)
+            dJ = (robot.kinematics(q + step).jacobian
+                  - robot.kinematics(q - step).jacobian) / (2 * H)
             error = np.abs(Hq[:, :, k] - dJ).max()
             assert error <= FD_TOL, f"{robot.name}: dJ/dq_{k} off by {error:.3e}"
 
@@ -66,19 +67,22 @@ def test_jacobian_derivative_matches_finite_differences(robot):
 def test_jdot_qdot_and_jdot_match_finite_differences(robot):
     for i, q in enumerate(_configs(robot, 3)):
         qdot = _qdot(robot, 100 + i)
-        Jdot_fd = (robot.jacobian(q + H * qdot) - robot.jacobian(q - H * qdot)) / (2 * H)
-        Jdot = robot.jacobian_time_variation(q, qdot)
+        Jdot_fd = (robot.kinematics(q + H * qdot).jacobian
+                   - robot.kinematics(q - H * qdot).jacobian) / (2 * H)
+        state = robot.kinematics(q)
+        Jdot = robot.jacobian_time_variation(state, qdot)
         assert Jdot.shape == (6, robot.dof)
         assert np.abs(Jdot - Jdot_fd).max() <= FD_TOL
-        np.testing.assert_allclose(robot.jacobian_time_variation(q, qdot, "position"), Jdot[:3],
-                                   atol=1e-15)
-        jdqd = robot.jdot_qdot(q, qdot)
+        np.testing.assert_allclose(robot.jacobian_time_variation(state, qdot, "position"),
+                                   Jdot[:3], atol=1e-15)
+        jdqd = robot.jdot_qdot(state, qdot)
         assert jdqd.shape == (6,)
         assert np.abs(jdqd - Jdot_fd @ qdot).max() <= FD_TOL
-        np.testing.assert_allclose(robot.jdot_qdot(q, qdot, "position"), jdqd[:3], atol=1e-15)
+        np.testing.assert_allclose(robot.jdot_qdot(state, qdot, 3), jdqd[:3], atol=1e-15)
         # The three derivatives agree with each other to round-off.
         np.testing.assert_allclose(Jdot @ qdot, jdqd, atol=1e-10)
-        np.testing.assert_allclose(robot.jacobian_derivative(q) @ qdot, Jdot, atol=1e-10)
+        np.testing.assert_allclose(robot.kinematics(q, hessian=True).hessian @ qdot, Jdot,
+                                   atol=1e-10)
 
 
 def test_kinematics_state_is_consistent(robot):
@@ -88,11 +92,11 @@ def test_kinematics_state_is_consistent(robot):
     pose = robot.ee_pose(q)
     np.testing.assert_allclose(state.position, pose.translation, atol=1e-15)
     np.testing.assert_allclose(state.rotation, pose.rotation, atol=1e-15)
-    np.testing.assert_allclose(state.jacobian, robot.jacobian(q), atol=1e-15)
-    np.testing.assert_allclose(state.hessian, robot.jacobian_derivative(q), atol=1e-15)
+    np.testing.assert_allclose(state.jacobian, robot.kinematics(q).jacobian, atol=1e-15)
+    np.testing.assert_allclose(state.hessian, robot.kinematics(q, hessian=True).hessian, atol=1e-15)
     assert state.task_jacobian("position").shape == (3, robot.dof)
     assert state.task_jacobian("pose").shape == (6, robot.dof)
-    np.testing.assert_allclose(robot.ee_position(q), pose.translation, atol=0)
+    np.testing.assert_allclose(robot.ee_pose(q).translation, pose.translation, atol=0)
     assert robot.kinematics(q).hessian is None
 
 
@@ -107,7 +111,7 @@ def test_point_jacobian_of_the_ee_origin_is_the_linear_jacobian(robot):
 def test_mass_matrix_is_spd_and_gives_the_kinetic_energy(robot):
     data = robot.model.createData()
     for i, q in enumerate(_configs(robot, 6)):
-        M = robot.mass_matrix(q)
+        M = robot.mass_matrix(robot.kinematics(q))
         assert M.shape == (robot.dof, robot.dof)
         np.testing.assert_array_equal(M, M.T)
         assert np.linalg.eigvalsh(M).min() > 0.0
@@ -115,7 +119,7 @@ def test_mass_matrix_is_spd_and_gives_the_kinetic_energy(robot):
         energy = pin.computeKineticEnergy(robot.model, data, q, qdot)
         assert energy > 0.0
         assert 0.5 * qdot @ M @ qdot == pytest.approx(energy, rel=1e-12)
-        Minv = robot.inverse_mass_matrix(q)
+        Minv = robot.inverse_mass_matrix(robot.kinematics(q))
         np.testing.assert_array_equal(Minv, Minv.T)
         np.testing.assert_allclose(Minv @ M, np.eye(robot.dof), atol=1e-9)
 
@@ -162,12 +166,12 @@ def test_panda(panda):
                                  0.0])
 def test_wrong_configuration_shape_raises_dimension_error(cobot7, bad):
     good = np.zeros(7)
-    calls = [lambda: cobot7.ee_pose(bad), lambda: cobot7.ee_position(bad),
-             lambda: cobot7.jacobian(bad), lambda: cobot7.jacobian(bad, "position"),
-             lambda: cobot7.jacobian_derivative(bad), lambda: cobot7.mass_matrix(bad),
-             lambda: cobot7.inverse_mass_matrix(bad), lambda: cobot7.jdot_qdot(bad, good),
-             lambda: cobot7.jdot_qdot(good, bad),
-             lambda: cobot7.jacobian_time_variation(good, bad)]
+    state = cobot7.kinematics(good)
+    calls = [lambda: cobot7.ee_pose(bad), lambda: cobot7.kinematics(bad),
+             lambda: cobot7.kinematics(bad, hessian=True),
+             lambda: cobot7.kinematics(bad, chain=True),
+             lambda: cobot7.jdot_qdot(state, bad),
+             lambda: cobot7.jacobian_time_variation(state, bad)]
     for call in calls:
         with pytest.raises(DimensionError, match=r"expects \(7,\)"):
             call()
@@ -175,9 +179,9 @@ def test_wrong_configuration_shape_raises_dimension_error(cobot7, bad):
 
 def test_unknown_task_is_refused(cobot7):
     with pytest.raises(ProjikError, match="position, pose"):
-        cobot7.jacobian(np.zeros(7), "orientation")
+        cobot7.kinematics(np.zeros(7)).task_jacobian("orientation")
     with pytest.raises(ProjikError, match="position, pose"):
-        cobot7.jdot_qdot(np.zeros(7), np.zeros(7), "twist")
+        cobot7.jacobian_time_variation(cobot7.kinematics(np.zeros(7)), np.zeros(7), "twist")
 
 
 def test_wrong_nominal_length_raises_dimension_error(cobot7):
@@ -200,4 +204,5 @@ def test_toml_and_urdf_loaders_give_the_same_fk(cobot7):
         T = cobot7.ee_pose(q).homogeneous
         np.testing.assert_allclose(from_toml.ee_pose(q).homogeneous, T, rtol=0, atol=1e-12)
         np.testing.assert_allclose(from_urdf.ee_pose(q).homogeneous, T, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(from_urdf.jacobian(q), cobot7.jacobian(q), atol=1e-12)
+        np.testing.assert_allclose(from_urdf.kinematics(q).jacobian,
+                                   cobot7.kinematics(q).jacobian, atol=1e-12)

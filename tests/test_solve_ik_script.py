@@ -44,7 +44,7 @@ def test_negative_vectors_are_values_not_flags(cobot7, tmp_path):
     r = run("--position", "-0.1,0.3,0.4", "--seed-q", "-0.2,0.8,0,1.2,0,0.8,0", "--out", out)
     assert r.returncode == 0, r.stderr
     q = _q_line(r.stdout)
-    assert np.linalg.norm(cobot7.ee_position(q) - [-0.1, 0.3, 0.4]) <= 1e-11
+    assert np.linalg.norm(cobot7.ee_pose(q).translation - [-0.1, 0.3, 0.4]) <= 1e-11
     rows = list(csv.DictReader(out.open()))
     assert len(rows) == 1 and rows[0]["success"] == "1"
     # and the equals form

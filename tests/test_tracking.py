@@ -64,7 +64,7 @@ def test_projected_tracking_is_exact(cobot7, traj, level, weight):
         np.testing.assert_allclose(h.x_desired[k], trajectory.sample(h.t[k])[0], atol=1e-15)
     # the run ends where the path ends, the task at rest (the joints may still self-move)
     np.testing.assert_allclose(h.x[-1], trajectory.sample(1.0)[0], atol=EXACT)
-    J_end = cobot7.jacobian(h.q[-1], "position")
+    J_end = cobot7.kinematics(h.q[-1]).task_jacobian("position")
     assert np.abs(J_end @ h.qdot[-1]).max() <= EXACT
 
 
@@ -114,7 +114,7 @@ def test_cobot7_pose_task_holds_the_orientation(cobot7, level, weight):
 
 @pytest.mark.parametrize("level", ["velocity", "acceleration"])
 def test_panda_pose_task_on_a_short_line(panda, level):
-    x0 = panda.ee_position(panda.nominal)
+    x0 = panda.ee_pose(panda.nominal).translation
     line = LinearTrajectory(x0, x0 + np.array([0.0, 0.1, 0.1]), 1.0)
     cfg = TrackingConfig(task="pose", level=level, dt=DT)
     result = track(panda, line, cfg, make_objective("manipulability", panda, "pose"))

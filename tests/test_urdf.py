@@ -317,9 +317,10 @@ def test_zero_length_segment_gives_a_valid_model():
     for q in rng.uniform(-3.0, 3.0, size=(N_CONFIGS, 3)):
         np.testing.assert_allclose(robot.ee_pose(q).homogeneous,
                                    dh_frames(rows, q, "standard")[-1], atol=FK_TOL)
-        M = robot.mass_matrix(q)
+        M = robot.mass_matrix(robot.kinematics(q))
         assert np.linalg.eigvalsh(M).min() > 0.0
-        np.testing.assert_allclose(robot.inverse_mass_matrix(q) @ M, np.eye(3), atol=1e-10)
+        np.testing.assert_allclose(robot.inverse_mass_matrix(robot.kinematics(q)) @ M,
+                                   np.eye(3), atol=1e-10)
 
 
 # ------------------------------------------------------------------- (f) collision model

@@ -1,30 +1,30 @@
-"""The fast linear algebra of the step, kept in one place.
+r"""The fast linear algebra of the step, kept in one place.
 
 Why this module exists: the tracking step works on 3 x 7 or 6 x 7 matrices, where the
-arithmetic is nothing and the cost is per call. Under callgrind a numpy or Boost.Python call
-on such arrays costs 3,500 to 9,000 instructions, a Python float operation 150 to 200. So a
-few small computations are written here in Python floats instead of numpy calls, measured
-against the plain formulas (``tests/test_fastpaths.py`` holds each one against numpy and
-Pinocchio):
+arithmetic is nothing and the cost is per call: a numpy or Boost.Python call on such arrays
+costs more than the arithmetic it does, a Python float operation far less. So a few small
+computations are written here in Python floats or as direct BLAS calls, measured against
+the plain formulas (``tests/test_fastpaths.py`` and ``tests/test_pinv.py`` hold each one
+against numpy and Pinocchio; the measurements are in ``docs/performance.md``):
 
 - :class:`SPDFactor` / :func:`factor_spd`: the factorization of :math:`A = J W^{-1} J^T`.
-  For 3 x 3 it keeps the six cofactors and :math:`1/\\det A` as floats (a solve is 9
-  multiplications, no LAPACK call; several times cheaper than ``np.linalg.solve``); other
-  sizes use Eigen's :math:`LDL^T` through eigenpy (a few times cheaper than LAPACK). Both
-  give a free lower bound on :math:`\\lambda_{min}(A)` for the singularity test.
-- :func:`clip`: numpy's clip ufunc called directly (``np.clip`` costs four times more);
-  it keeps the projection's iterates inside the joint ranges.
+  For 3 x 3 it keeps the six cofactors and :math:`1/\det A` as floats (a solve is 9
+  multiplications, no LAPACK call); other sizes use Eigen's :math:`LDL^T` through eigenpy.
+  Both give a free lower bound on :math:`\lambda_{min}(A)` for the singularity test.
+- :func:`clip`: numpy's clip ufunc called directly (``np.clip`` wraps it in Python); it
+  keeps the projection's iterates inside the joint ranges.
 - :func:`error_floats`: the task error and its norm in one pass of float arithmetic,
-  with the rotation vector :math:`\\log(R_d R^T)` written out (``pinocchio.log3`` plus the
-  norms cost about 15k instructions more).
-- :func:`daxpy` and :func:`dgemv`: BLAS through scipy's wrappers, called with positional
-  arguments. At these sizes one call costs about half of the numpy expression it replaces:
-  ``q + dt * qdot`` 9.5k instructions, the axpy on a copy of ``q`` 4.8k; the law's
-  ``(y - J z) Pt + z`` 16.5k, two matrix-vector products 14.2k; the Hessian contraction
-  with its scale 10.6k, one scaled product 8.0k. scipy.linalg takes about 0.25 s to
-  import, so it is imported by the first call, not with projik.
+  with the rotation vector :math:`\log(R_d R^T)` written out.
+- The BLAS kernels: :func:`daxpy` (:math:`y + a x` in place), :func:`affine_correction`
+  (:math:`z + P (y - J z)`, the laws), :func:`scaled_product` (:math:`s H^T b`, the
+  Hessian contraction) and :func:`damped_solve` (the damped normal equations of the
+  single-pose solver): scipy's wrappers with positional arguments, which at these sizes
+  cost a fraction of the numpy expressions they replace. scipy.linalg takes a noticeable
+  time to import, so it is imported by the first call, not with projik. No module
+  outside this one calls BLAS or LAPACK itself.
 
-Nothing here is public: :mod:`projik.solve.laws` and :mod:`projik.solve.correctors` are the API.
+Nothing here is public: :mod:`projik.solve.pinv` and :mod:`projik.solve.correctors` are
+the API.
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ try:  # eigenpy comes with Pinocchio
 except ImportError:  # pragma: no cover
     _LDLT = None
 
-# a 3x3 array made over packed bytes is about 3k instructions cheaper than from a list
+# a 3x3 array made over packed bytes: cheaper than from a list of floats
 _PACK9 = struct.Struct("9d").pack
 _SHAPE33 = (3, 3)
 
@@ -143,7 +143,7 @@ def factor_spd(A: np.ndarray) -> SPDFactor | None:
         if not min(d) > 0.0:  # also false for NaN: no need to ask info()
             return None
         det = math.prod(d)
-        trace = math.fsum(A.diagonal().tolist())  # A.trace() costs 10k instructions more
+        trace = math.fsum(A.diagonal().tolist())  # cheaper than the A.trace() call
         bound = det * ((m - 1) / trace) ** (m - 1) if m > 1 else det
         return SPDFactor(det, bound, None, 0.0, ldlt)
     try:  # pragma: no cover
@@ -156,14 +156,6 @@ def factor_spd(A: np.ndarray) -> SPDFactor | None:
     return SPDFactor(float(np.linalg.det(A)), 1.0 / trace_inv, inv=inv)  # pragma: no cover
 
 
-def apply_factor(factor: SPDFactor, JW: np.ndarray, y: list[float]) -> np.ndarray:
-    """:math:`J_W^+ y = (A^{-1} y)^T J W^{-1}` from a factorization of :math:`A`, for a task
-    vector given as Python floats (3 rows: :math:`A^{-1} y` from the cofactors)."""
-    if factor.adj is not None:
-        return np.array(factor.solve_floats(y)).dot(JW)
-    return factor.solve(np.array(y)).dot(JW)
-
-
 def daxpy(*args):
     """``daxpy(x, y, n, a)``: :math:`y + a x`, written into ``y`` (pass a copy to keep it)
     and returned; scipy's BLAS wrapper, which replaces this function on the first call."""
@@ -173,21 +165,65 @@ def daxpy(*args):
 
 def dgemv(*args):
     """``dgemv(alpha, a, x, beta, y, 0, 1, 0, 1, trans, overwrite_y)``:
-    :math:`\\alpha\\, op(a)\\, x + \\beta y`, ``op(a)`` = ``a`` or, with ``trans=1``,
-    :math:`a^T`. Pass ``a`` Fortran-ordered (a C-ordered matrix's ``.T``), or it is copied.
-    scipy's BLAS wrapper, which replaces this function on the first call."""
+    :math:`\\alpha\\, op(a)\\, x + \\beta y`; scipy's BLAS wrapper, which replaces this
+    function on the first call (used by the kernels below)."""
     load_blas()
     return dgemv(*args)
 
 
+def dsyrk(*args):
+    """``dsyrk(alpha, a, beta, c, trans, lower, overwrite_c)``: :math:`\\alpha\\, a^T a`
+    (``trans=1``) or :math:`a a^T` into the upper triangle of ``c``; scipy's wrapper."""
+    load_blas()
+    return dsyrk(*args)
+
+
+def dposv(*args):
+    """``dposv(a, b, lower, overwrite_a)``: the Cholesky solve :math:`a^{-1} b` of an SPD
+    ``a`` given by its upper triangle; scipy's LAPACK wrapper."""
+    load_blas()
+    return dposv(*args)
+
+
 def load_blas() -> None:
-    """Import scipy's BLAS wrappers now (the first :func:`daxpy` or :func:`dgemv` call
-    does otherwise): before anything that measures the memory or the time of a step."""
-    global daxpy, dgemv
-    from scipy.linalg.blas import daxpy, dgemv  # noqa: F811
+    """Import scipy's BLAS and LAPACK wrappers now (the first kernel call does
+    otherwise): before anything that measures the memory or the time of a step."""
+    global daxpy, dgemv, dsyrk, dposv
+    from scipy.linalg.blas import daxpy, dgemv, dsyrk  # noqa: F811
+    from scipy.linalg.lapack import dposv  # noqa: F811
 
 
-try:  # numpy's clip ufunc itself: np.clip and ndarray.clip wrap it in 3k-13k instructions
+def affine_correction(J: np.ndarray, Pt: np.ndarray, y: np.ndarray,
+                      z: np.ndarray) -> np.ndarray:
+    """:math:`z + P (y - J z)` with :math:`P` = ``Pt.T`` (``J`` and ``Pt`` C-ordered
+    (m, n)), as a new array: two matrix-vector products, no temporary but :math:`y - J z`."""
+    w = dgemv(-1.0, J.T, z, 1.0, y, 0, 1, 0, 1, 1, 0)
+    return dgemv(1.0, Pt.T, w, 1.0, z, 0, 1, 0, 1, 0, 0)
+
+
+def scaled_product(scale: float, H: np.ndarray, b: np.ndarray, zero: np.ndarray) -> np.ndarray:
+    """:math:`s\\, H b` for a C-ordered (k, l) ``H`` given as its Fortran-ordered transpose
+    ``H`` = :math:`H^T` (read without a copy), into a copy of the zero vector ``zero``."""
+    return dgemv(scale, H, b, 0.0, zero, 0, 1, 0, 1, 1, 0)
+
+
+def damped_solve(work, a: np.ndarray, e, lam: float, task: bool) -> np.ndarray | None:
+    """The damped normal equations in place on ``work``
+    (:class:`~projik.solve.pinv.DampedWork`): :math:`(a^T a + \\lambda D)^{-1} e`.
+
+    ``task=True``: ``a`` = :math:`J^T` (Fortran-ordered), the matrix :math:`J J^T +
+    \\lambda D`; ``task=False``: ``a`` = :math:`J` (C-ordered, read as the Fortran
+    :math:`J^T`), the matrix :math:`J^T J + \\lambda D`. ``None`` when it is not
+    positive definite in floating point.
+    """
+    A, m = work.A, len(work.diagonal)
+    dsyrk(1.0, a if task else a.T, 0.0, A, 1 if task else 0, 0, 1)
+    daxpy(work.diagonal, work.flat, m, lam, 0, 1, 0, m + 1)
+    _, x, info = dposv(A, e, 0, 1)
+    return x if info == 0 else None
+
+
+try:  # numpy's clip ufunc itself: np.clip and ndarray.clip wrap it in Python
     from numpy._core.umath import clip
 except ImportError:  # numpy < 2
     from numpy.core.umath import clip  # noqa: F401

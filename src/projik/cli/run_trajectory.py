@@ -422,7 +422,7 @@ def run(args: argparse.Namespace) -> int:
                               "waypoint file gives absolute points")
         make_path(args)  # the same checks of the path's options
         trajectory: Trajectory = relative_trajectory(
-            args.traj, robot.ee_position(robot.nominal), args.duration, args.radius,
+            args.traj, robot.ee_pose(robot.nominal).translation, args.duration, args.radius,
             rotate=args.rotate)
     else:
         trajectory = make_path(args)

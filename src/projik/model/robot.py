@@ -38,8 +38,6 @@ from .urdf import compiled_urdf
 
 TASKS = ("position", "pose")
 BUNDLED = ("cobot7", "panda")
-#: Names that moved to :mod:`projik.model.loading`, still importable from here (lazily: loading
-#: imports this module).
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _WORLD = pin.ReferenceFrame.WORLD
 
@@ -58,15 +56,12 @@ class KinematicState:
             matrix, ``hessian_matrix[k, 6 i + r] = d J[r, i] / d q_k``, when requested (see
             :meth:`Robot.hessian_contraction`).
         complete: Whether the robot's data was filled with every joint placement and joint
-            Jacobian at ``q`` (:meth:`Robot.kinematics`, :meth:`Robot.complete_kinematics`);
-            ``False`` after :meth:`Robot.frame_kinematics`, which fills the end-effector's
-            chain only.
-        task_pinv: The unweighted pseudo-inverse of the task Jacobian at ``q``, when the
-            step made one (the manipulability gradient reuses its factorization).
+            Jacobian at ``q`` (:meth:`Robot.kinematics`, :meth:`Robot.complete`); ``False``
+            after a pass along the end-effector's chain only (``chain=True``,
+            :meth:`Robot.state_of_pass`).
     """
 
-    __slots__ = ("q", "placement", "jacobian", "hessian_matrix", "_hessian", "complete",
-                 "task_pinv")
+    __slots__ = ("q", "placement", "jacobian", "hessian_matrix", "_hessian", "complete")
 
     def __init__(self, q, placement, jacobian, hessian_matrix=None, complete=False):
         self.q = q
@@ -75,7 +70,6 @@ class KinematicState:
         self.hessian_matrix = hessian_matrix
         self._hessian = None
         self.complete = complete
-        self.task_pinv = None
 
     @property
     def position(self) -> np.ndarray:
@@ -86,9 +80,23 @@ class KinematicState:
     def rotation(self) -> np.ndarray:
         return self.placement[:3, :3]
 
+    def error(self, target_floats: tuple) -> tuple[list[float], float]:
+        """The task error :math:`x_d - f(q)` and its norm at this state, as
+        :func:`Robot.ee_error` gives them for the data (position [m], rotation vector [rad]).
+
+        Args:
+            target_floats: The target's position (3 floats) and, for a pose, its rotation
+                matrix row by row (9 floats more).
+        """
+        R = self.placement[:3, :3].T.ravel() if len(target_floats) > 3 else None
+        return _fast.error_floats(self.placement[:3, 3], R, target_floats)
+
     def task_jacobian(self, task: str) -> np.ndarray:
-        """The (3, n) position or (6, n) pose Jacobian."""
-        return self.jacobian[:3] if task == "position" else self.jacobian
+        """The (3, n) position or (6, n) pose Jacobian (views of :attr:`jacobian`)."""
+        if task == "position":
+            return self.jacobian[:3]
+        _check_task(task)
+        return self.jacobian
 
     @property
     def hessian(self) -> np.ndarray | None:
@@ -114,11 +122,16 @@ class Robot:
         urdf: The URDF text or path the model was built from.
         package_dirs: Where ``package://`` meshes are found (for the viewer).
 
+    The kinematics are computed one way: :meth:`kinematics` updates Pinocchio's data at
+    ``q`` and returns the :class:`KinematicState`, which knows what the data holds; every
+    other kinematic quantity is read at a state (:meth:`jdot_qdot`, :meth:`mass_matrix`,
+    :meth:`inverse_mass_matrix`, :meth:`jacobian_time_variation`, :meth:`point_jacobian`,
+    :meth:`hessian_contraction`). For iterates that are evaluated and dropped,
+    :meth:`chain_pass` and :meth:`ee_error` make no state (:meth:`state_of_pass` makes
+    one for the iterate that is kept). :meth:`ee_pose` is the one call on a raw ``q``.
+    Pinocchio's data and its buffers are scratch space: private.
+
     Attributes:
-        live_translation: The end-effector position [m] in the data, a live (3,) view: it
-            follows every kinematics pass (copy it to keep it).
-        live_rotation: The end-effector rotation in the data, a live (3, 3) view.
-        live_rotation_columns: The same, column by column, a live (9,) view.
         base_frame: The frame the model's world is (the arm's base), when known.
         locked_joints: Joints of the original model locked out of this one, with their
             values [rad or m] (:mod:`projik.model.loading`).
@@ -166,12 +179,12 @@ class Robot:
         self._ee_placement = self.data.oMf[self.ee_frame_id]
         # live views of the end-effector's placement in the data: they change with every
         # pass, and reading them costs a fraction of a copy of the placement
-        self.live_translation = self._ee_placement.translation
-        self.live_rotation = self._ee_placement.rotation
-        self.live_rotation_columns = self.live_rotation.T.reshape(9)  # a view too
+        self._translation = self._ee_placement.translation
+        self._rotation_columns = self._ee_placement.rotation.T.reshape(9)  # a view too
         # whether Pinocchio's Hessian buffer already is the (n, 6n) matrix (checked once)
         self._hessian_as_is = _hessian_layout() == "F"
         self._hessian_shape = (model.nv, 6 * model.nv)
+        self._q_shape = (model.nq,)
         #: The state whose configuration Pinocchio's data holds, or ``None``.
         self.current: KinematicState | None = None
         self.nominal = (np.array(nominal, dtype=float) if nominal is not None
@@ -250,13 +263,25 @@ class Robot:
         return q
 
     # --------------------------------------------------------------- kinematics
-    def kinematics(self, q, hessian: bool = False) -> KinematicState:
-        """Forward kinematics, world-aligned Jacobian and, optionally, its Hessian, at ``q``.
+    def kinematics(self, q, hessian: bool = False, chain: bool = False) -> KinematicState:
+        """Forward kinematics and the world-aligned Jacobian at ``q`` (and, optionally, its
+        Hessian): Pinocchio's data is updated at ``q`` and the state says what it holds.
 
-        One pass of Pinocchio's ``computeJointJacobians`` (which includes the forward
-        kinematics); ``hessian=True`` adds ``computeJointKinematicHessians``. This is the hot
-        path: ``q`` is not validated here (the other methods check its shape).
+        Args:
+            q: Configuration [rad], (n,).
+            hessian: Also compute the kinematic Hessian (``computeJointKinematicHessians``,
+                the same pass).
+            chain: Only the end-effector's chain (``computeFrameJacobian``, cheaper): the
+                state is not ``complete`` (no joint Jacobians in the data) until
+                :meth:`complete`. Ignored with ``hessian``.
+
+        Raises:
+            DimensionError: when ``q`` is not an array of the robot's size.
         """
+        if q.__class__ is not np.ndarray or q.shape != self._q_shape:
+            q = self._check_q(q)
+        if chain and not hessian:
+            return self.state_of_pass(q, self.chain_pass(q))
         model, data = self.model, self.data
         if hessian:  # kinematics, joint Jacobians and their Hessians in one pass
             pin.computeJointKinematicHessians(model, data, q)
@@ -269,41 +294,46 @@ class Robot:
                                               True)
         return self._attach_hessian(state) if hessian else state
 
-    def frame_kinematics(self, q) -> KinematicState:
-        """The end-effector placement and world-aligned Jacobian at ``q``, in one pass
-        along the end-effector's chain (Pinocchio's ``computeFrameJacobian``): cheaper than
-        :meth:`kinematics`, for the intermediate iterates of the coordinate projection.
-
-        Pinocchio's data then holds the placements of the joints on that chain but not the
-        joint Jacobians: call :meth:`complete_kinematics` before anything that reads them
-        (:meth:`add_hessian`, :meth:`point_jacobian`, the obstacle scene). Hot path: ``q``
-        is not validated.
-        """
-        return self.frame_state(q, self.frame_pass(q))
-
-    def frame_pass(self, q) -> np.ndarray:
-        """The world-aligned Jacobian of :meth:`frame_kinematics`, without a state: for an
-        iterate that is evaluated and dropped (a state and its copy of the placement cost
-        about 4k instructions). Its placement is read through :attr:`live_translation` and
-        :attr:`live_rotation_columns` until the next pass; the data holds no state
-        (:attr:`current` is ``None``) until :meth:`frame_state` names the one it holds.
-        Hot path: ``q`` is not validated."""
+    def chain_pass(self, q) -> np.ndarray:
+        """The world-aligned end-effector Jacobian (6, n) at ``q``, in one pass along the
+        end-effector's chain, without a state: for an iterate that is evaluated and
+        dropped. Its task error is :meth:`ee_error` until the next pass; the data holds
+        no state (:attr:`current` is ``None``) until :meth:`state_of_pass` makes the one
+        it holds. Hot path: ``q`` is not validated."""
         self.current = None
         return pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id, _LWA)
 
-    def frame_state(self, q, jacobian: np.ndarray) -> KinematicState:
-        """The state of the last :meth:`frame_pass`, made when it is kept: ``q`` and
-        ``jacobian`` must be that call's, and no pass may have come between (the placement
-        is copied from the data)."""
+    def ee_error(self, target_floats: tuple) -> tuple[list[float], float]:
+        """The task error :math:`x_d - f(q)` of the end-effector placement now in the data
+        (after :meth:`chain_pass` or :meth:`kinematics`) and its norm, read without a
+        copy (:func:`projik._fast.error_floats`).
+
+        Args:
+            target_floats: The target's position [m] (3 floats) and, for a pose, its
+                rotation matrix row by row (9 floats more).
+
+        Returns:
+            ``(error, norm)``: the position error [m] (3 floats) and, for a pose, the world
+            rotation vector :math:`\\log(R_d R^T)` [rad] (3 more); ``norm`` is the position
+            error norm [m], or the largest of it and the rotation angle [rad].
+        """
+        return _fast.error_floats(self._translation, self._rotation_columns, target_floats)
+
+    def state_of_pass(self, q, jacobian: np.ndarray) -> KinematicState:
+        """The state of the last :meth:`chain_pass`, made when its iterate is kept: ``q``
+        and ``jacobian`` must be that call's, and no pass may have come between (the
+        placement is copied from the data)."""
         self.current = state = KinematicState(q, self._ee_placement.homogeneous, jacobian)
         return state
 
-    def complete_kinematics(self, state: KinematicState,
-                            hessian: bool = False) -> KinematicState:
+    def complete(self, state: KinematicState, hessian: bool = False) -> KinematicState:
         """Bring Pinocchio's data to what :meth:`kinematics` leaves at ``state.q`` (every
-        joint placement and joint Jacobian), after :meth:`frame_kinematics`; with
-        ``hessian=True``, also attach the kinematic Hessian (:meth:`add_hessian`), computed
-        in the same Pinocchio pass."""
+        joint placement and joint Jacobian) and, with ``hessian=True``, attach the
+        kinematic Hessian. When the data already holds ``state`` complete, only the
+        Hessian is computed, from the joint Jacobians there."""
+        if hessian and state.complete and self.current is state:
+            pin.computeJointKinematicHessians(self.model, self.data)
+            return self._attach_hessian(state)
         if hessian:
             pin.computeJointKinematicHessians(self.model, self.data, state.q)
         else:
@@ -311,17 +341,6 @@ class Robot:
         state.complete = True
         self.current = state
         return self._attach_hessian(state) if hessian else state
-
-    def add_hessian(self, state: KinematicState) -> KinematicState:
-        """Attach the kinematic Hessian to ``state``, the state of the last call to
-        :meth:`kinematics` (or :meth:`complete_kinematics`).
-
-        Pinocchio's ``computeJointKinematicHessians`` reuses the joint Jacobians in its data,
-        so the data must hold ``state`` (checked).
-        """
-        self.require(state)
-        pin.computeJointKinematicHessians(self.model, self.data)
-        return self._attach_hessian(state)
 
     def require(self, state: KinematicState) -> None:
         """Check that Pinocchio's data holds the complete kinematics of ``state``, for a
@@ -334,7 +353,7 @@ class Robot:
         if self.current is not state or not state.complete:
             raise StateError(
                 "Pinocchio's data does not hold the complete kinematics of this state "
-                + ("(only the end-effector's chain: call complete_kinematics first)"
+                + ("(only the end-effector's chain: call complete first)"
                    if self.current is state else
                    "(it was overwritten since: compute the state again with kinematics)"))
 
@@ -356,95 +375,62 @@ class Robot:
         """
         if state.hessian_matrix is None:
             raise StateError("this state has no kinematic Hessian: compute it with "
-                             "kinematics(q, hessian=True) or add_hessian")
+                             "kinematics(q, hessian=True) or complete(state, True)")
         rows = G.shape[0]
         buffer = self._contraction.get(rows)
         if buffer is None:  # (n, 6) zeros; only the first ``rows`` columns are ever written
             full = np.zeros((self.model.nv, 6))
             buffer = self._contraction[rows] = (full[:, :rows], full.reshape(-1))
         buffer[0][:] = G.T
-        # s H b as one scaled BLAS product (H.T is Fortran-ordered: no copy), into a copy
-        # of the zeros
-        return _fast.dgemv(scale, state.hessian_matrix.T, buffer[1], 0.0, self._zero_v,
-                           0, 1, 0, 1, 1, 0)
+        # s H b, H.T being Fortran-ordered: no copy
+        return _fast.scaled_product(scale, state.hessian_matrix.T, buffer[1], self._zero_v)
 
     def ee_pose(self, q) -> pin.SE3:
-        """End-effector placement in the world (eq. 2)."""
+        """End-effector placement in the world (eq. 2) at ``q`` [rad] (validated), a copy."""
         q = self._check_q(q)
         self.current = None  # the data now holds the placements only
         pin.forwardKinematics(self.model, self.data, q)
         return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).copy()
 
-    def ee_position(self, q) -> np.ndarray:
-        """End-effector position in the world [m], shape (3,)."""
-        return self.ee_pose(q).translation.copy()
-
-    def jacobian(self, q, task: str = "pose") -> np.ndarray:
-        """World-aligned frame Jacobian at ``q``: (3, n) for ``position``, (6, n) for ``pose``."""
-        _check_task(task)
-        state = self.kinematics(self._check_q(q))
-        return state.task_jacobian(task).copy()
-
-    def jacobian_derivative(self, q) -> np.ndarray:
-        """``H[:, i, k] = d J[:, i] / d q_k`` of the (6, n) world-aligned Jacobian."""
-        return self.kinematics(self._check_q(q), hessian=True).hessian.copy()
-
-    def jdot_qdot(self, q, qdot, task: str = "pose") -> np.ndarray:
-        """:math:`\\dot J(q, \\dot q)\\, \\dot q` of the world-aligned Jacobian (eq. 5).
+    def jdot_qdot(self, state: KinematicState, qdot: np.ndarray,
+                  rows: int = 6) -> np.ndarray:
+        """:math:`\\dot J(q, \\dot q)\\, \\dot q` of the world-aligned Jacobian (eq. 5) at a
+        state this robot made (its ``q`` is trusted; ``qdot`` [rad/s] of shape (n,)).
 
         The classical (not spatial) acceleration of the end-effector origin at zero joint
-        acceleration: linear part [m/s^2], angular part [rad/s^2].
+        acceleration: (6,) linear [m/s^2] and angular [rad/s^2] parts, or (3,) the linear
+        part (``rows=3``). Pinocchio's data keeps the joint placements and Jacobians of
+        ``state`` (the same ``q``), so a state it held stays valid.
         """
-        _check_task(task)
-        q, qdot = self._check_q(q), self._check_q(qdot)
-        self.current = None
-        pin.forwardKinematics(self.model, self.data, q, qdot, self._zero_v)
-        a = pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id, _LWA)
-        return a.linear.copy() if task == "position" else a.vector
-
-    def jdot_qdot_at(self, state: KinematicState, qdot: np.ndarray,
-                     rows: int = 6) -> np.ndarray:
-        """:meth:`jdot_qdot` at a state this robot made (its ``q`` is trusted, ``qdot`` of
-        shape (n,)): (6,) for the pose rows, (3,) for the position rows (``rows=3``).
-
-        Pinocchio's data keeps the joint placements and Jacobians of ``state`` (the same
-        ``q``), so a state it held stays valid.
-        """
+        if qdot.__class__ is not np.ndarray or qdot.shape != self._q_shape:
+            qdot = self._check_q(qdot)
         pin.forwardKinematics(self.model, self.data, state.q, qdot, self._zero_v)
         a = pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id, _LWA)
         return a.linear if rows == 3 else a.vector
 
-    def jacobian_time_variation(self, q, qdot, task: str = "pose") -> np.ndarray:
-        """:math:`\\dot J(q, \\dot q)` of the world-aligned frame Jacobian."""
+    def jacobian_time_variation(self, state: KinematicState, qdot,
+                                task: str = "pose") -> np.ndarray:
+        """:math:`\\dot J(q, \\dot q)` of the world-aligned frame Jacobian at ``state`` and
+        ``qdot`` [rad/s]: (3, n) for ``position``, (6, n) for ``pose`` (a new array)."""
         _check_task(task)
-        q, qdot = self._check_q(q), self._check_q(qdot)
-        self.current = None
-        pin.computeJointJacobiansTimeVariation(self.model, self.data, q, qdot)
+        qdot = self._check_q(qdot)
+        if self.current is state:
+            self.current = None
+        pin.computeJointJacobiansTimeVariation(self.model, self.data, state.q, qdot)
         pin.updateFramePlacements(self.model, self.data)
         Jdot = pin.getFrameJacobianTimeVariation(self.model, self.data, self.ee_frame_id, _LWA)
         return Jdot[:3].copy() if task == "position" else Jdot.copy()
 
-    def mass_matrix(self, q) -> np.ndarray:
-        """Joint-space mass matrix :math:`M(q)` [kg m^2], symmetric (CRBA)."""
-        q = self._check_q(q)
-        if self.current is not None and self.current.q is not q:
-            self.current = None
-        M = pin.crba(self.model, self.data, q)
+    def mass_matrix(self, state: KinematicState) -> np.ndarray:
+        """Joint-space mass matrix :math:`M(q)` [kg m^2] at ``state``, symmetric (CRBA).
+        CRBA leaves the joint Jacobians of the data alone: a state it held stays valid."""
+        M = pin.crba(self.model, self.data, state.q)
         return np.where(self._upper, M, M.T)  # CRBA fills the upper triangle
 
-    def inverse_mass_matrix(self, q) -> np.ndarray:
-        """:math:`M(q)^{-1}` [1/(kg m^2)], symmetric: CRBA, then Pinocchio's sparse
-        Cholesky factorization of :math:`M` and the inverse from it (a new array)."""
-        q = self._check_q(q)
-        if self.current is not None and self.current.q is not q:
-            self.current = None
-        pin.crba(self.model, self.data, q)
-        pin.cholesky.decompose(self.model, self.data)
-        return pin.cholesky.computeMinv(self.model, self.data)
-
-    def inverse_mass_matrix_at(self, state: KinematicState) -> np.ndarray:
-        """:meth:`inverse_mass_matrix` at a state this robot made (its ``q`` is trusted).
-        CRBA leaves the joint Jacobians of the data alone, so a state it held stays valid."""
+    def inverse_mass_matrix(self, state: KinematicState) -> np.ndarray:
+        """:math:`M(q)^{-1}` [1/(kg m^2)] at ``state``, symmetric: CRBA, then Pinocchio's
+        sparse Cholesky factorization of :math:`M` and the inverse from it (a new array).
+        CRBA leaves the joint Jacobians of the data alone: a state it held stays valid."""
         pin.crba(self.model, self.data, state.q)
         pin.cholesky.decompose(self.model, self.data)
         return pin.cholesky.computeMinv(self.model, self.data)
@@ -458,6 +444,25 @@ class Robot:
         J = pin.getJointJacobian(self.model, self.data, joint_id, _LWA)
         r = np.asarray(point) - self.data.oMi[joint_id].translation
         return J[:3] - _skew(r) @ J[3:]
+
+    # ------------------------------------------------ until the single-pose solver moves
+    @property
+    def live_translation(self) -> np.ndarray:
+        """Deprecated (the single-pose solver's last reader moves to :meth:`ee_error`):
+        the end-effector position [m] in the data, a live (3,) view."""
+        return self._translation
+
+    @property
+    def live_rotation(self) -> np.ndarray:
+        """Deprecated (see :attr:`live_translation`): the end-effector rotation in the
+        data, a live (3, 3) view."""
+        return self._ee_placement.rotation
+
+    @property
+    def live_rotation_columns(self) -> np.ndarray:
+        """Deprecated (see :attr:`live_translation`): the end-effector rotation in the
+        data column by column, a live (9,) view."""
+        return self._rotation_columns
 
     def __repr__(self) -> str:
         return f"Robot(name={self.name!r}, dof={self.dof}, ee_frame={self.ee_frame!r})"

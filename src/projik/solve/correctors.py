@@ -9,15 +9,15 @@ the mass matrix), so the task error stays at machine precision instead of accumu
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
-from .._fast import clip, error_floats
+from .._fast import clip
 from ..model.robot import KinematicState, Robot
 from ..paths.targets import Target
-from .laws import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse, newton_step
+from .pinv import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse
 
 #: Default tolerance of the coordinate projection on the task error [m] (and [rad]).
 TOLERANCE = 1e-13
@@ -25,6 +25,8 @@ TOLERANCE = 1e-13
 MAX_ITERATIONS = 20
 #: Task error [m / rad] below which the next Newton iterate is expected to be the last.
 _LAST_STEP = 1e-6
+# the Newton step (13) for one task vector, looked up once
+_newton_step = WeightedPseudoInverse.apply_once
 
 
 def task_error(state: KinematicState, target: Target) -> np.ndarray:
@@ -43,8 +45,7 @@ def error_norm(error: np.ndarray) -> float:
     return position if len(e) == 3 else max(position, float(np.linalg.norm(e[3:])))
 
 
-@dataclass(slots=True)
-class CoordinateProjection:
+class CoordinateProjection(NamedTuple):
     """Result of :func:`project_coordinates`.
 
     Attributes:
@@ -91,46 +92,59 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
         robot: The robot.
         q_star: Configuration to project [rad].
         target: Task target (position, and orientation for the pose task).
-        P_inv: :math:`P^{-1}` (n, n), or ``None`` for P = I.
+        P_inv: :math:`P^{-1}` (n, n), or ``None`` for P = I; a constrained metric
+            (:meth:`~projik.solve.pinv.ActiveSet.metric`) keeps held joints at rest.
         tol: Tolerance on the task error [m] / [rad].
         max_iterations: Newton iterations at most.
         state: Kinematics already computed at ``q_star`` (saves one evaluation).
         hessian: Attach the kinematic Hessian to the returned state (for the next step's
             manipulability gradient), in the same Pinocchio pass that completes it.
         rows: 3 (position) or 6 (pose); by default 6 when the target has a rotation.
-        singular_threshold, damping: Of the Newton step's pseudo-inverse near a
-            singularity (see :class:`~projik.solve.laws.WeightedPseudoInverse`).
+        singular_threshold, damping: Of the Newton step's pseudo-inverse (13).
         bounds: ``(lower, upper)`` joint ranges [rad] that every iterate is clipped to, or
             ``None``. A clipped iterate that is not on the manifold does not converge: a
             projection that converges with bounds lies inside them.
 
-    The iterates are evaluated by :meth:`Robot.frame_pass`; the configuration
-    returned is then completed (:meth:`Robot.complete_kinematics`), so that Pinocchio's data
-    holds the full kinematics at ``q``, as after :meth:`Robot.kinematics`.
+    The iterates are evaluated by :meth:`Robot.chain_pass` (no state made for them), the
+    one returned completed (:meth:`Robot.complete`): the data then holds it in full.
     """
     if rows is None:
         rows = 3 if target.rotation is None else 6
     floats = target._floats if rows == 6 else target._floats3
-    q = q_star
-    # every iterate's error is read from the data's live placement, and a state is made
-    # only for the iterate that is returned
-    live_p, live_R = robot.live_translation, robot.live_rotation_columns
-    computed = state is None
-    if computed:
-        J6 = robot.frame_pass(q)
-        error, residual = error_floats(live_p, live_R, floats)
+    if state is None:
+        J6 = robot.chain_pass(q_star)
+        error, residual = robot.ee_error(floats)
     else:
         J6 = state.jacobian
-        R = state.rotation.T.ravel() if rows == 6 else None  # read for a pose only
-        error, residual = error_floats(state.position, R, floats)
-    iterations = 0
+        error, residual = state.error(floats)
+    q, iterations = q_star, 0
+    if residual > tol and max_iterations and math.isfinite(residual):
+        q, iterations, residual, error, state, J6 = _newton(
+            robot, q_star, J6, error, residual, floats, P_inv, tol, max_iterations,
+            hessian, rows, singular_threshold, damping, bounds)
+    if state is None:
+        state = robot.state_of_pass(q, J6)
+    if not state.complete or (hessian and state.hessian_matrix is None):
+        robot.complete(state, hessian)
+    return CoordinateProjection(q, iterations, residual, residual <= tol, state, error)
+
+
+def _newton(robot, q_star, J6, error, residual, floats, P_inv, tol, max_iterations,
+            hessian, rows, singular_threshold, damping, bounds):
+    """The Newton iterations of :func:`project_coordinates` from ``q*`` (whose Jacobian
+    ``J6`` and error are given): ``(q, iterations, residual, error, state or None, J6)``,
+    ``J6`` the Jacobian of the last pass.
+
+    Every iterate's error is read from Pinocchio's data (:meth:`Robot.ee_error`), and a
+    state is made only for the iterate that is returned."""
+    q, iterations, state = q_star, 0, None
     while residual > tol and iterations < max_iterations and math.isfinite(residual):
         J = J6 if rows == 6 else J6[:3]
         if iterations:
             y = (np.array(error) + J.dot(q - q_star)).tolist()
         else:  # q = q*: the right-hand side is the error itself
             y = error
-        q = q_star + newton_step(J, P_inv, y, singular_threshold, damping)
+        q = q_star + _newton_step(J, P_inv, y, singular_threshold, damping)
         if bounds is not None:
             clip(q, bounds[0], bounds[1], q)
         iterations += 1
@@ -142,20 +156,12 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
             J6 = state.jacobian
         else:
             state = None
-            J6 = robot.frame_pass(q)
-        computed = True
-        error, residual = error_floats(live_p, live_R, floats)
-    if state is None:
-        state = robot.frame_state(q, J6)
-    if computed and not state.complete:
-        robot.complete_kinematics(state, hessian)
-    elif hessian and state.hessian_matrix is None:
-        robot.add_hessian(state)
-    return CoordinateProjection(q, iterations, residual, residual <= tol, state, error)
+            J6 = robot.chain_pass(q)
+        error, residual = robot.ee_error(floats)
+    return q, iterations, residual, error, state, J6
 
 
-@dataclass(slots=True)
-class VelocityProjection:
+class VelocityProjection(NamedTuple):
     """Result of :func:`project_velocity`.
 
     Attributes:

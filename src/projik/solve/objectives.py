@@ -21,7 +21,6 @@ tracker's: :meth:`Objective.for_task` binds it once, when the step is built.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import coal
@@ -30,7 +29,7 @@ import pinocchio as pin
 
 from ..errors import InvalidParameter
 from ..model.robot import KinematicState, Robot
-from .laws import WeightedPseudoInverse
+from .pinv import WeightedPseudoInverse
 
 OBJECTIVES = ("manipulability", "joint-limits", "obstacle", "none")
 
@@ -47,11 +46,12 @@ class Objective:
         :class:`~projik.errors.InvalidParameter` when it was made for the other one."""
         return self
 
-    def evaluate(self, robot: Robot, state: KinematicState,
-                 gain: float = 1.0) -> tuple[float, np.ndarray]:
+    def evaluate(self, robot: Robot, state: KinematicState, gain: float = 1.0,
+                 pinv: WeightedPseudoInverse | None = None) -> tuple[float, np.ndarray]:
         """``(phi, gain * dphi/dq)`` at ``state``: the value and the null-space vector
         :math:`z_0 = \\alpha\\, \\partial\\phi/\\partial q` of (9), ``gain`` being
-        :math:`\\alpha`.
+        :math:`\\alpha`. ``pinv``: the unweighted pseudo-inverse of the task Jacobian at
+        ``state``, when the caller has one (the manipulability reuses its factorization).
 
         The gain is applied where it is cheapest (for the manipulability, to a scalar
         before the Hessian contraction). The gradient is a fresh array, which the caller
@@ -88,17 +88,15 @@ class Manipulability(Objective):
                                    f"{self.task} task, the tracker runs the {task} task")
         return self
 
-    def evaluate(self, robot, state, gain=1.0):
+    def evaluate(self, robot, state, gain=1.0, pinv=None):
         m = self.rows
-        # the step's unweighted pseudo-inverse of the same rows, when it made one
-        pinv = state.task_pinv
+        # the caller's unweighted pseudo-inverse of the same rows, when it is undamped
         if not (pinv is not None and pinv.W_inv is None and not pinv.singular
                 and len(pinv.J) == m):
             pinv = WeightedPseudoInverse(state.jacobian[:m], None, 0.0)  # never damped
-        det = pinv.factor.det
-        if pinv.singular or not det > 0.0:  # singular: phi = 0, no usable gradient
+        phi = pinv.manipulability()
+        if not phi > 0.0:  # singular: phi = 0, no usable gradient
             return 0.0, np.zeros(state.jacobian.shape[1])
-        phi = math.sqrt(det)
         # d phi / dq_k = phi tr(A^-1 dJ_k J^T) = phi sum_{r,i} [A^-1 J]_{ri} dJ_{ri}/dq_k,
         # and A^-1 J is (J^+)^T for W = I
         return phi, robot.hessian_contraction(state, pinv.Pt, gain * phi)
@@ -131,7 +129,7 @@ class JointLimitDistance(Objective):
                                    f"numbers, got {weights!r}")
         self.c_over_span2 = np.where(finite, c / span**2, 0.0)
 
-    def evaluate(self, robot, state, gain=1.0):
+    def evaluate(self, robot, state, gain=1.0, pinv=None):
         dq = state.q - self.mean
         grad = -self.c_over_span2 * dq
         phi = float(0.5 * (grad @ dq))
@@ -240,7 +238,7 @@ class ObstacleDistance(Objective):
             raise InvalidParameter("the obstacle objective needs at least one obstacle sphere")
         self.scene = ObstacleScene(robot, spheres)
 
-    def evaluate(self, robot, state, gain=1.0):
+    def evaluate(self, robot, state, gain=1.0, pinv=None):
         c = self.scene.closest(robot, state)
         grad = (gain * c.normal) @ robot.point_jacobian(state, c.joint_id, c.point_robot)
         return c.distance, grad
@@ -251,7 +249,7 @@ class NoObjective(Objective):
 
     name = "none"
 
-    def evaluate(self, robot, state, gain=1.0):
+    def evaluate(self, robot, state, gain=1.0, pinv=None):
         return 0.0, np.zeros(robot.dof)
 
 

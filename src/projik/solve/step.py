@@ -30,12 +30,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from operator import itemgetter as _itemgetter
+from typing import NamedTuple
 
 import numpy as np
 
 from .. import _fast
-from .._fast import clip, error_floats
+from .._fast import clip
 from ..errors import (
     DimensionError,
     DivergenceError,
@@ -52,14 +52,9 @@ from .correctors import (
     project_coordinates,
     projected_velocity,
 )
-from .laws import (
-    DAMPING,
-    SINGULAR_THRESHOLD,
-    WeightedPseudoInverse,
-    acceleration_law,
-    velocity_law,
-)
+from .laws import acceleration_law, velocity_law
 from .objectives import NoObjective, Objective, ObstacleDistance, ObstacleScene, Sphere
+from .pinv import DAMPING, FREE, SINGULAR_THRESHOLD, ActiveSet, WeightedPseudoInverse
 
 LEVELS = ("velocity", "acceleration")
 WEIGHTS = ("identity", "mass")
@@ -141,79 +136,86 @@ class TrackingConfig:
         return self.projection in ("both", "velocity")
 
 
-class StepResult(tuple):
+class StepResult(NamedTuple):
     """What one step (or the start) computed: the posture reached, the motion the law
     commands from there, and how well the task holds. A read-only record, cheap to make.
+
+    A run keeps one record a step, so a record holds arrays, numbers and tuples of numbers
+    only (no target, no kinematic state, no pseudo-inverse): the cycle collector then
+    stops visiting it.
 
     Attributes:
         t: Time [s] of the target the step reached.
         q: Joint positions [rad] (prismatic joints: [m]), (n,).
         qdot: Joint velocities [rad/s] the law commands from ``q``, (n,).
-        qddot: Joint accelerations [rad/s^2]: the law's at the acceleration level; at the
-            velocity level the change of ``qdot`` since the previous step divided by the
-            step (zero at the start).
+        law_qddot: The acceleration law's joint accelerations [rad/s^2], or ``None`` at
+            the velocity level (see :attr:`qddot`).
         position_desired: The target's position [m], (3,).
         velocity_desired: The target's task velocity [m/s] (and [rad/s]), (3,) or (6,).
         placement: The end-effector placement at ``q``, a (4, 4) homogeneous matrix.
         jacobian: The world-aligned frame Jacobian at ``q``, (6, n).
-        position: The end-effector position at ``q`` [m], (3,).
         iterations: Coordinate-projection iterations this step took.
         damped: Whether the laws had to damp (a near-singular Jacobian).
         phi: Value of the objective at ``q``.
         clearance: Distance to the nearest obstacle [m], or ``nan`` without obstacles.
         held: Indices of the joints held at a limit of their range during this step.
-        error: :math:`x_d - f(q)` as an array: position [m] and, for the pose task, the
-            world rotation vector :math:`\\log(R_d R^T)` [rad].
-        position_error: :math:`\\lVert x_d - x\\rVert` [m].
-        orientation_error: Rotation angle between the desired and the reached
-            orientation [rad] (0 for the position task).
-        velocity_residual: :math:`\\lVert J \\dot q - \\dot x_d\\rVert` [m/s] (and
-            [rad/s]).
+        error_floats: :math:`x_d - f(q)` as a tuple of floats (see :attr:`error`).
+        previous_qdot: The previous step's ``qdot`` [rad/s] (``None`` at the start).
+        h: The step [s] (0 at the start).
     """
 
-    __slots__ = ()
-    # A run keeps one record a step, so a record holds arrays, numbers and tuples of
-    # numbers only (no target, no kinematic state, no pseudo-inverse): the cycle collector
-    # then stops visiting it. Measured: 11k instructions a step otherwise.
-    _FIELDS = ("t", "q", "qdot", "law_qddot", "position_desired", "velocity_desired",
-               "placement", "jacobian", "iterations", "damped", "phi", "clearance", "held",
-               "error_floats", "previous_qdot", "h")
-
-    def __new__(cls, t, q, qdot, law_qddot, position_desired, velocity_desired, placement,
-                jacobian, iterations, damped, phi, clearance, held, error_floats,
-                previous_qdot, h):
-        return tuple.__new__(cls, (t, q, qdot, law_qddot, position_desired,
-                                   velocity_desired, placement, jacobian, iterations, damped,
-                                   phi, clearance, tuple(held), tuple(error_floats),
-                                   previous_qdot, h))
-
+    t: float
+    q: np.ndarray
+    qdot: np.ndarray
+    law_qddot: np.ndarray | None
+    position_desired: np.ndarray
+    velocity_desired: np.ndarray
+    placement: np.ndarray
+    jacobian: np.ndarray
+    iterations: int
+    damped: bool
+    phi: float
+    clearance: float
+    held: tuple
+    error_floats: tuple
+    previous_qdot: np.ndarray | None
+    h: float
 
     @property
     def position(self) -> np.ndarray:
-        return self[6][:3, 3]
+        """The end-effector position at ``q`` [m], (3,)."""
+        return self.placement[:3, 3]
 
     @property
     def qddot(self) -> np.ndarray:
-        law = self[3]
+        """Joint accelerations [rad/s^2]: the law's at the acceleration level; at the
+        velocity level the change of ``qdot`` since the previous step divided by the step
+        (zero at the start)."""
+        law = self.law_qddot
         if law is not None:
             return law
-        previous, h = self[14], self[15]  # velocity level: the change of the command
+        previous, h = self.previous_qdot, self.h
         if previous is None or not h > 0.0:
-            return np.zeros_like(self[2])
-        return (self[2] - previous) / h
+            return np.zeros_like(self.qdot)
+        return (self.qdot - previous) / h
 
     @property
     def error(self) -> np.ndarray:
-        return np.array(self[13])
+        """:math:`x_d - f(q)` as an array: position [m] and, for the pose task, the world
+        rotation vector :math:`\\log(R_d R^T)` [rad]."""
+        return np.array(self.error_floats)
 
     @property
     def position_error(self) -> float:
-        x, y, z = self[13][:3]
+        """:math:`\\lVert x_d - x\\rVert` [m]."""
+        x, y, z = self.error_floats[:3]
         return math.sqrt(x * x + y * y + z * z)
 
     @property
     def orientation_error(self) -> float:
-        e = self[13]
+        """Rotation angle between the desired and the reached orientation [rad] (0 for
+        the position task)."""
+        e = self.error_floats
         if len(e) == 3:
             return 0.0
         x, y, z = e[3:]
@@ -221,23 +223,15 @@ class StepResult(tuple):
 
     @property
     def velocity_residual(self) -> float:
-        r = self[7][:len(self[5])].dot(self[2]) - self[5]
+        """:math:`\\lVert J \\dot q - \\dot x_d\\rVert` [m/s] (and [rad/s])."""
+        r = self.jacobian[:len(self.velocity_desired)].dot(self.qdot) - self.velocity_desired
         return float(np.sqrt(r.dot(r)))
 
     def __repr__(self) -> str:
-        return (f"StepResult(t={self[0]:.6g}, position_error={self.position_error:.3g}, "
+        return (f"StepResult(t={self.t:.6g}, position_error={self.position_error:.3g}, "
                 f"orientation_error={self.orientation_error:.3g}, "
-                f"iterations={self[8]}, damped={self[9]}, held={list(self[12])})")
-
-    def __reduce__(self):
-        return (StepResult, tuple(self))
-
-
-# the fields read by name, each an item of the record (qddot and error are derived above)
-for _index, _name in enumerate(StepResult._FIELDS):
-    if _name not in ("law_qddot", "error_floats", "previous_qdot", "h"):
-        setattr(StepResult, _name, property(_itemgetter(_index), doc="See the class."))
-del _index, _name
+                f"iterations={self.iterations}, damped={self.damped}, "
+                f"held={list(self.held)})")
 
 
 class ProjectedIK:
@@ -260,10 +254,11 @@ class ProjectedIK:
 
     Joint ranges (``config.limits = "hard"``, the default): a joint that the step would
     carry out of its range is held at the limit and the task is solved with the others
-    (the projection's and the law's metric restricted to the free joints, see
-    :func:`held_metric`); a held joint is released as soon as the law moves it back
-    inside. ``"soft"`` is the paper's law literally: the ranges are only the joint-limit
-    objective's business, and a run reports every crossing.
+    (the joint is an active row of the pseudo-inverse: the projection's and the law's
+    metric restricted to the free joints, :class:`~projik.solve.pinv.ActiveSet`); a
+    held joint is released as soon as the law moves it back inside. ``"soft"`` is the
+    paper's law literally: the ranges are only the joint-limit objective's business, and a
+    run reports every crossing.
 
     A step that cannot be taken raises a :class:`~projik.errors.StepError` and leaves the
     tracker where it was, so that the caller can try another target:
@@ -325,14 +320,7 @@ class ProjectedIK:
             JointLimitError: when no start posture inside the joint ranges reaches it.
         """
         robot, n = self.robot, self.robot.dof
-        q0 = np.array(q0, dtype=float).reshape(-1)
-        qdot0 = np.zeros(n) if qdot0 is None else np.array(qdot0, dtype=float).reshape(-1)
-        for name, v in (("q0", q0), ("qdot0", qdot0)):
-            if v.shape != (n,):
-                raise DimensionError(f"{name} has {v.size} values, robot '{robot.name}' has "
-                                     f"{n} joints")
-            if not np.all(np.isfinite(v)):
-                raise InvalidParameter(f"{name} must be finite, got {v.tolist()}")
+        q0, qdot0 = self._check_start(q0, qdot0)
         self._W_inv = None
         self._held = ()
         self._qddot = np.zeros(n)  # at rest: what the first step integrates
@@ -341,7 +329,7 @@ class ProjectedIK:
             nan = np.full(3, math.nan)
             self.last = StepResult(t, q0, qdot0, self._qddot, nan, np.full(self.rows, math.nan),
                                    state.placement, state.jacobian, 0, False, math.nan,
-                                   math.nan, (), [math.nan] * self.rows, None, 0.0)
+                                   math.nan, (), (math.nan,) * self.rows, None, 0.0)
             return self.last
         self._check_target(target)
         iterations = max(max_iterations, self._max_iterations)
@@ -350,9 +338,21 @@ class ProjectedIK:
         held = ()
         if not proj.converged:
             proj, held = self._recover(q0, proj, target, None, t, iterations, True)
-        self.last = self._evaluate(proj.q, proj.state, target, qdot0, proj.iterations,
-                                   proj.error, t, 0.0, True, held)
+        self.last = self._evaluate(proj, target, qdot0, t, 0.0, True, held)
         return self.last
+
+    def _check_start(self, q0, qdot0) -> tuple[np.ndarray, np.ndarray]:
+        """``q0`` and ``qdot0`` (zeros by default) as arrays of the robot's size, finite."""
+        n = self._n
+        q0 = np.array(q0, dtype=float).reshape(-1)
+        qdot0 = np.zeros(n) if qdot0 is None else np.array(qdot0, dtype=float).reshape(-1)
+        for name, v in (("q0", q0), ("qdot0", qdot0)):
+            if v.shape != (n,):
+                raise DimensionError(f"{name} has {v.size} values, robot "
+                                     f"'{self.robot.name}' has {n} joints")
+            if not np.all(np.isfinite(v)):
+                raise InvalidParameter(f"{name} must be finite, got {v.tolist()}")
+        return q0, qdot0
 
     def _check_target(self, target) -> None:
         if not isinstance(target, Target):
@@ -379,45 +379,48 @@ class ProjectedIK:
             raise InvalidParameter(f"dt must be positive [s], got {dt!r}")
         if target.__class__ is not Target or (self.rows == 6 and target.rotation is None):
             self._check_target(target)
-        q, qdot = last[1], last[2]
-        # -- integrate over dt (BLAS axpy on copies: half the cost of the numpy expression)
+        t = last.t + dt
+        # 1. integrate the last law's motion over dt
+        q_star, qdot_star = self._integrate(last.q, last.qdot, dt)
+        # 2. coordinate projection (14) onto the target, the held joints at rest
+        proj, held = self._correct(q_star, target, t)
+        # 3-4. velocity projection (16) and the law at the new posture
+        self.last = self._evaluate(proj, target, qdot_star, t, dt, False, held)
+        return self.last
+
+    def _integrate(self, q: np.ndarray, qdot: np.ndarray,
+                   dt: float) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(q*, qdot*)`` after ``dt`` [s] of the last law's motion (``qdot*`` is ``None``
+        at the velocity level): axpy kernels on copies."""
         n = self._n
         if self._acceleration:
             qdot_star = _fast.daxpy(self._qddot, qdot.copy(), n, dt)
-            q_star = _fast.daxpy(qdot + qdot_star, q.copy(), n, 0.5 * dt)
-        else:
-            qdot_star = None
-            q_star = _fast.daxpy(qdot, q.copy(), n, dt)
-        t = last[0] + dt
-        # -- project onto the target, the joints held at their limits at rest
-        held = self._held
-        W_inv = self._W_inv
-        metric = held_metric(W_inv, held, self.robot.dof) if held else W_inv
-        if self._coordinate:  # _project's call written out: one Python call less a step
-            proj = project_coordinates(self.robot, q_star, target, metric, self._tol,
-                                       self._max_iterations, None, self._hessian, self.rows,
-                                       self._threshold, self._damping, self._bounds)
+            return _fast.daxpy(qdot + qdot_star, q.copy(), n, 0.5 * dt), qdot_star
+        return _fast.daxpy(qdot, q.copy(), n, dt), None
+
+    def _correct(self, q_star: np.ndarray, target: Target,
+                 t: float) -> tuple[CoordinateProjection, tuple[int, ...]]:
+        """The coordinate projection (14) of ``q*`` onto ``target`` in the metric of the
+        last law (the held joints at rest), or, without it, ``q*`` as it is (clipped into
+        the ranges when they are held). Returns the projection and the held joints."""
+        held, W_inv = self._held, self._W_inv
+        if self._coordinate:
+            metric = ActiveSet(held).metric(W_inv, self._n) if held else W_inv
+            proj = self._project(q_star, target, metric, self._max_iterations, None)
             if not proj.converged:
                 proj, held = self._recover(q_star, proj, target, W_inv, t,
                                            self._max_iterations, False, held)
-        else:
-            if not np.isfinite(q_star).all():
-                raise DivergenceError(f"the integration diverged at t = {t:.4f} s", t)
-            if self._hold:
-                out = self._at_limits(q_star)
-                if out:
-                    q_star = clip(q_star, self._bounds[0], self._bounds[1])
-                    held = tuple(sorted(set(held) | set(out)))
-            state = self.robot.kinematics(q_star, self._hessian)
-            if self.rows == 6:
-                floats, R = target._floats, state.rotation.T.ravel()
-            else:  # the rotation is not read
-                floats, R = target._floats3, None
-            proj = CoordinateProjection(q_star, 0, math.nan, True, state,
-                                        error_floats(state.position, R, floats)[0])
-        self.last = self._evaluate(proj.q, proj.state, target, qdot_star, proj.iterations,
-                                   proj.error, t, dt, False, held)
-        return self.last
+            return proj, held
+        if not np.isfinite(q_star).all():
+            raise DivergenceError(f"the integration diverged at t = {t:.4f} s", t)
+        if self._hold:
+            out = self._at_limits(q_star)
+            if out:
+                q_star = clip(q_star, self._bounds[0], self._bounds[1])
+                held = tuple(sorted(set(held) | set(out)))
+        state = self.robot.kinematics(q_star, self._hessian)
+        error = state.error(target._floats if self.rows == 6 else target._floats3)[0]
+        return CoordinateProjection(q_star, 0, math.nan, True, state, error), held
 
     def _project(self, q_star, target, metric, iterations, state) -> CoordinateProjection:
         """The coordinate projection (14) of the step, its iterates kept inside the joint
@@ -438,8 +441,9 @@ class ProjectedIK:
                  W_inv: np.ndarray | None, t: float, iterations: int, start: bool,
                  held: tuple[int, ...] = ()) -> tuple[CoordinateProjection, tuple[int, ...]]:
         """After a projection that did not converge: hold the joints that its iterates
-        pushed onto a limit of their range and project again with the others (metric
-        :func:`held_metric`), one joint set at a time, until it converges.
+        pushed onto a limit of their range and project again with the others (the
+        constrained metric of :class:`~projik.solve.pinv.ActiveSet`), one joint set at a
+        time, until it converges.
 
         Raises:
             ProjectionError: when no joint range is in the way (the target is out of
@@ -447,43 +451,63 @@ class ProjectedIK:
             JointLimitError: when the joints left free cannot reach the target although
                 the arm could without its ranges.
         """
-        robot, n = self.robot, self.robot.dof
         held = list(held)
         if self._hold:
-            q_fixed = q_star.copy()
-            new = [i for i in self._at_limits(proj.q) + self._at_limits(q_star)
-                   if i not in held]
-            while new and len(held) + len(set(new)) < n:
-                for i in dict.fromkeys(new):  # each once, onto the limit it reached
-                    held.append(i)
-                    q_fixed[i] = min(max(proj.q[i], self._lower[i]), self._upper[i])
-                proj = self._project(q_fixed, target, held_metric(W_inv, held, n),
-                                     iterations, None)
-                if proj.converged:
-                    return proj, tuple(held)
-                new = [i for i in self._at_limits(proj.q) if i not in held]
+            proj, found = self._hold_and_project(q_star, proj, target, W_inv, iterations,
+                                                 held)
+            if found:
+                return proj, tuple(held)
         if start:  # the local projection found nothing: search globally, inside the ranges
             found, best = self._start_from_solver(q_star, target, iterations)
             if found is not None:
                 return found, tuple(self._at_limits(found.q)) if self._hold else ()
-            distance = float(np.linalg.norm(target.position - self._base_origin))
-            if self._hold and distance <= self._reach:
-                names = robot.joint_names
-                at = self._at_limits(best.q)
-                joints = ", ".join(f"'{names[i]}'" for i in at) or "none"
-                raise JointLimitError(
-                    f"no start posture inside the joint ranges reaches the first target "
-                    f"{np.round(target.position, 4).tolist()} m: the single-pose solver's "
-                    f"best residual within the ranges is {best.position_error:.2e} m "
-                    f"(joints on a limit there: {joints})", t, best,
-                    names[at[0]] if at else None)
-        # why it failed: the ranges, or the target itself (the arm without its ranges;
-        # with soft limits and nothing held, that is the projection that just failed)
+            self._raise_no_start(target, best, t)
+        self._raise_unreachable(q_star, proj, target, W_inv, t, iterations, start, held)
+
+    def _hold_and_project(self, q_star, proj, target, W_inv, iterations,
+                          held: list[int]) -> tuple[CoordinateProjection, bool]:
+        """Hold (in ``held``, in place) the joints that the iterates pushed onto a limit
+        and project again, until it converges or no new joint reaches a limit:
+        ``(projection, converged)``."""
+        n = self._n
+        q_fixed = q_star.copy()
+        new = [i for i in self._at_limits(proj.q) + self._at_limits(q_star) if i not in held]
+        while new and len(held) + len(set(new)) < n:
+            for i in dict.fromkeys(new):  # each once, onto the limit it reached
+                held.append(i)
+                q_fixed[i] = min(max(proj.q[i], self._lower[i]), self._upper[i])
+            proj = self._project(q_fixed, target, ActiveSet(tuple(held)).metric(W_inv, n),
+                                 iterations, None)
+            if proj.converged:
+                return proj, True
+            new = [i for i in self._at_limits(proj.q) if i not in held]
+        return proj, False
+
+    def _raise_no_start(self, target: Target, best, t: float) -> None:
+        """Raise :class:`JointLimitError` when the single-pose solver's best start posture
+        is within the reach but not inside the ranges (otherwise return)."""
+        distance = float(np.linalg.norm(target.position - self._base_origin))
+        if not (self._hold and distance <= self._reach):
+            return
+        names = self.robot.joint_names
+        at = self._at_limits(best.q)
+        joints = ", ".join(f"'{names[i]}'" for i in at) or "none"
+        raise JointLimitError(
+            f"no start posture inside the joint ranges reaches the first target "
+            f"{np.round(target.position, 4).tolist()} m: the single-pose solver's "
+            f"best residual within the ranges is {best.position_error:.2e} m "
+            f"(joints on a limit there: {joints})", t, best, names[at[0]] if at else None)
+
+    def _raise_unreachable(self, q_star, proj, target, W_inv, t, iterations, start,
+                           held: list[int]) -> None:
+        """Raise why the projection failed: the ranges (:class:`JointLimitError`), or the
+        target itself (:class:`ProjectionError`; the arm without its ranges, and with soft
+        limits and nothing held that is the projection that just failed)."""
         free = proj if not (self._hold or held) else project_coordinates(
-            robot, q_star, target, W_inv, self._tol, iterations, None, False, self.rows,
+            self.robot, q_star, target, W_inv, self._tol, iterations, None, False, self.rows,
             self._threshold, self._damping)
         if held and free.converged:
-            names = robot.joint_names
+            names = self.robot.joint_names
             joints = ", ".join(f"'{names[i]}'" for i in held)
             where = ("no start posture inside the joint ranges reaches the first target"
                      if start else f"at t = {t:.4f} s the joints left free cannot reach "
@@ -523,67 +547,69 @@ class ProjectedIK:
         return (proj if proj.converged else None), solution
 
     # -------------------------------------------------------------------- law
-    def _evaluate(self, q: np.ndarray, state: KinematicState, target: Target,
-                  qdot_star: np.ndarray | None, iterations: int, error: list, t: float,
-                  h: float, start: bool, held: tuple[int, ...],
-                  hold: list[int] | None = None) -> StepResult:
-        """The law at ``state``: velocity (6), or the velocity projection (16) then the
-        acceleration law (8). ``hold``: joints kept at rest (the law is then solved with
-        the others, in the metric :func:`held_metric`)."""
+    def _evaluate(self, proj: CoordinateProjection, target: Target,
+                  qdot_star: np.ndarray | None, t: float, h: float, start: bool,
+                  held: tuple[int, ...], hold: list[int] | None = None) -> StepResult:
+        """The law at the projection's state: velocity (6), or the velocity projection (16)
+        then the acceleration law (8); the record of the step. ``hold``: joints kept at
+        rest (active rows of the pseudo-inverse, :class:`~projik.solve.pinv.ActiveSet`)."""
+        state = proj.state
+        pinv, W_inv, phi, z0, clearance = self._weigh(state, hold)
+        qdot, qddot = self._law(pinv, state, target, qdot_star, z0, start)
+        if held and hold is None:  # keep at rest the held joints the law moves further out
+            pushing = self._pushing(proj.q, qdot, qddot, held)
+            if pushing:
+                return self._evaluate(proj, target, qdot_star, t, h, start, held, pushing)
+        self._held = () if hold is None else tuple(hold)
+        self._qddot = qddot
+        self._W_inv = W_inv  # the metric of the next step's projection: W at its start
+        previous = None if start else self.last.qdot
+        return tuple.__new__(StepResult, (
+            t, proj.q, qdot, qddot, target.position,
+            target._v3 if self.rows == 3 else target.velocity, state.placement,
+            state.jacobian, proj.iterations, pinv.singular, phi, clearance, held,
+            tuple(proj.error), previous, h))
+
+    def _weigh(self, state: KinematicState, hold: list[int] | None):
+        """The law's pseudo-inverse at ``state`` (weighted by :math:`W = I` or :math:`M`,
+        the joints ``hold`` as active rows) and the objective there:
+        ``(pinv, W_inv, phi, z0, clearance)``."""
         robot, objective = self.robot, self.objective
-        rows = self.rows
-        J = state.jacobian if rows == 6 else state.jacobian[:3]
+        J = state.jacobian if self.rows == 6 else state.jacobian[:3]
+        active = FREE if hold is None else ActiveSet(tuple(hold))
         clearance = math.nan
         if self._mass:  # the objective and the clearance read Pinocchio's data before M^-1
             phi, z0 = objective.evaluate(robot, state, self._alpha)
             if self._record_clearance:
                 clearance = self.scene.closest(robot, state).distance
-            W_inv = robot.inverse_mass_matrix_at(state)
-            metric = W_inv if hold is None else held_metric(W_inv, hold, robot.dof)
-            pinv = WeightedPseudoInverse(J, metric, self._threshold, self._damping)
+            W_inv = robot.inverse_mass_matrix(state)
+            pinv = WeightedPseudoInverse(J, W_inv, self._threshold, self._damping, active)
         else:
             W_inv = None
-            if hold is None:
-                pinv = state.task_pinv = WeightedPseudoInverse(J, None, self._threshold,
-                                                               self._damping)
-            else:
-                pinv = WeightedPseudoInverse(J, held_metric(None, hold, robot.dof),
-                                             self._threshold, self._damping)
-            phi, z0 = objective.evaluate(robot, state, self._alpha)
+            pinv = WeightedPseudoInverse(J, None, self._threshold, self._damping, active)
+            phi, z0 = objective.evaluate(robot, state, self._alpha,
+                                         pinv if hold is None else None)
             if self._record_clearance:
                 clearance = self.scene.closest(robot, state).distance
         if self._clearance_is_phi:
             clearance = phi
-        if hold is not None:
-            z0[hold] = 0.0
-            if qdot_star is not None:
-                qdot_star = qdot_star.copy()
-                qdot_star[hold] = 0.0
+        return pinv, W_inv, phi, z0, clearance
+
+    def _law(self, pinv: WeightedPseudoInverse, state: KinematicState, target: Target,
+             qdot_star: np.ndarray | None, z0: np.ndarray,
+             start: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """``(qdot, qddot)``: the velocity law (6) (``qddot`` ``None``), or the velocity
+        projection (16) of ``qdot*`` (always at the start) and the acceleration law (8)."""
+        rows = self.rows
         xdot = target._v3 if rows == 3 else target.velocity
-        if self._acceleration:
-            # velocity projection (16); the start velocity is always projected
-            qdot = (projected_velocity(pinv, qdot_star, xdot) if self._velocity or start
-                    else qdot_star)
-            jdot_qdot = robot.jdot_qdot_at(state, qdot, rows)
-            z0 = _fast.daxpy(qdot, z0, self._n, -self._kd)  # z0 = alpha dphi/dq - kd qdot
-            qddot = acceleration_law(
-                pinv, target._a3 if rows == 3 else target.acceleration, jdot_qdot, z0)
-        else:
-            qdot = velocity_law(pinv, xdot, z0)
-            qddot = None
-        if held and hold is None:  # keep at rest the held joints the law moves further out
-            pushing = self._pushing(q, qdot, qddot, held)
-            if pushing:
-                return self._evaluate(q, state, target, qdot_star, iterations, error, t, h,
-                                      start, held, pushing)
-        self._held = () if hold is None else tuple(hold)
-        self._qddot = qddot
-        self._W_inv = W_inv  # the metric of the next step's projection: W at its start
-        previous = None if start else self.last[2]
-        return tuple.__new__(StepResult, (t, q, qdot, qddot, target.position, xdot,
-                                          state.placement, state.jacobian, iterations,
-                                          pinv.singular, phi, clearance, held, tuple(error),
-                                          previous, h))
+        if not self._acceleration:
+            return velocity_law(pinv, xdot, z0), None
+        qdot = (projected_velocity(pinv, qdot_star, xdot) if self._velocity or start
+                else qdot_star)
+        jdot_qdot = self.robot.jdot_qdot(state, qdot, rows)
+        z0 = _fast.daxpy(qdot, z0, self._n, -self._kd)  # z0 = alpha dphi/dq - kd qdot
+        return qdot, acceleration_law(
+            pinv, target._a3 if rows == 3 else target.acceleration, jdot_qdot, z0)
 
     def _pushing(self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray | None,
                  held: tuple[int, ...]) -> list[int]:
@@ -616,31 +642,5 @@ def _reach_bound(robot: Robot) -> tuple[np.ndarray, float]:
                                  for a, b in zip(origins, origins[1:], strict=False)))
 
 
-def held_metric(W_inv: np.ndarray | None, held, n: int) -> np.ndarray:
-    """:math:`W^{-1}` of the joints left free when the joints ``held`` are held: the
-    inverse of the free joints' block of :math:`W`, zero on the held rows and columns.
-
-    The weighted pseudo-inverse (13) with this metric moves only the free joints, and among
-    the motions that do the task it is the one that minimizes :math:`\\dot q^T W \\dot q`
-    with the held joints at rest (for :math:`W = M` the kinetic energy, not
-    :math:`(M^{-1})_{free}`, which would be another weighting).
-
-    Args:
-        W_inv: :math:`W^{-1}` (n, n), or ``None`` for W = I.
-        held: Indices of the held joints.
-        n: Number of joints.
-    """
-    free = np.ones(n, dtype=bool)
-    free[list(held)] = False
-    metric = np.zeros((n, n))
-    if W_inv is None:
-        metric[free, free] = 1.0
-    else:
-        W = np.linalg.inv(W_inv)
-        block = np.ix_(free, free)
-        metric[block] = np.linalg.inv(W[block])
-    return metric
-
-
 __all__ = ["LEVELS", "LIMITS", "PROJECTIONS", "WEIGHTS", "ProjectedIK", "StepResult",
-           "TrackingConfig", "held_metric"]
+           "TrackingConfig"]
