@@ -97,8 +97,7 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
         tol: Tolerance on the task error [m] / [rad].
         max_iterations: Newton iterations at most.
         state: Kinematics already computed at ``q_star`` (saves one evaluation).
-        hessian: Attach the kinematic Hessian to the returned state (for the next step's
-            manipulability gradient), in the same Pinocchio pass that completes it.
+        hessian: Attach the kinematic Hessian to the returned state (same Pinocchio pass).
         rows: 3 (position) or 6 (pose); by default 6 when the target has a rotation.
         singular_threshold, damping: Of the Newton step's pseudo-inverse (13).
         bounds: ``(lower, upper)`` joint ranges [rad] that every iterate is clipped to, or
