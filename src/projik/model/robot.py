@@ -181,6 +181,10 @@ class Robot:
         # pass, and reading them costs a fraction of a copy of the placement
         self._translation = self._ee_placement.translation
         self._rotation_columns = self._ee_placement.rotation.T.reshape(9)  # a view too
+        # ee_error bound to the views once, on the instance: a partial of the kernel,
+        # without the method's Python frame (the projection calls it every iterate)
+        self.ee_error = functools.partial(_fast.error_floats, self._translation,
+                                          self._rotation_columns)
         # whether Pinocchio's Hessian buffer already is the (n, 6n) matrix (checked once)
         self._hessian_as_is = _hessian_layout() == "F"
         self._hessian_shape = (model.nv, 6 * model.nv)

@@ -117,7 +117,7 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
         J6 = state.jacobian
         error, residual = state.error(floats)
     q, iterations = q_star, 0
-    if residual > tol and max_iterations and math.isfinite(residual):
+    if residual > tol:
         q, iterations, residual, error, state, J6 = _newton(
             robot, q_star, J6, error, residual, floats, P_inv, tol, max_iterations,
             hessian, rows, singular_threshold, damping, bounds)
@@ -125,7 +125,9 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
         state = robot.state_of_pass(q, J6)
     if not state.complete or (hessian and state.hessian_matrix is None):
         robot.complete(state, hessian)
-    return CoordinateProjection(q, iterations, residual, residual <= tol, state, error)
+    # the record made as a tuple: the named tuple's own constructor is a Python call
+    return tuple.__new__(CoordinateProjection,
+                         (q, iterations, residual, residual <= tol, state, error))
 
 
 def _newton(robot, q_star, J6, error, residual, floats, P_inv, tol, max_iterations,

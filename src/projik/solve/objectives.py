@@ -21,6 +21,7 @@ tracker's: :meth:`Objective.for_task` binds it once, when the step is built.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import coal
@@ -94,9 +95,10 @@ class Manipulability(Objective):
         if not (pinv is not None and pinv.W_inv is None and not pinv.singular
                 and len(pinv.J) == m):
             pinv = WeightedPseudoInverse(state.jacobian[:m], None, 0.0)  # never damped
-        phi = pinv.manipulability()
-        if not phi > 0.0:  # singular: phi = 0, no usable gradient
+        det = pinv.det
+        if pinv.singular or not det > 0.0:  # singular: phi = 0, no usable gradient
             return 0.0, np.zeros(state.jacobian.shape[1])
+        phi = math.sqrt(det)
         # d phi / dq_k = phi tr(A^-1 dJ_k J^T) = phi sum_{r,i} [A^-1 J]_{ri} dJ_{ri}/dq_k,
         # and A^-1 J is (J^+)^T for W = I
         return phi, robot.hessian_contraction(state, pinv.Pt, gain * phi)

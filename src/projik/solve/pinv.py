@@ -148,13 +148,14 @@ class WeightedPseudoInverse:
     Attributes:
         JW: :math:`J W^{-1}` (or :math:`J W_C^{-1}`), (m, n) (``J`` itself for W = I).
         A: :math:`J W^{-1} J^T`, (m, m).
+        det: :math:`\\det A` of the factorized (damped, when singular) matrix.
         singular: Whether the damped fallback is in use.
         sigma_min: Smallest singular value of :math:`J W^{-1/2}`, when it had to be computed.
         active: The constraint rows (:data:`FREE` when none).
     """
 
     __slots__ = ("J", "W_inv", "JW", "A", "factor", "_Pt", "singular", "sigma_min",
-                 "active", "_W_free")
+                 "active", "_W_free", "det")
 
     def __init__(self, J: np.ndarray, W_inv: np.ndarray | None = None,
                  singular_threshold: float = SINGULAR_THRESHOLD, damping: float = DAMPING,
@@ -174,6 +175,7 @@ class WeightedPseudoInverse:
         if factor is None or not factor.lambda_min_bound >= singular_threshold**2:
             factor = self._check_singular(factor, singular_threshold, damping)
         self.factor = factor
+        self.det = factor.det
 
     def _check_singular(self, factor: SPDFactor | None, threshold: float,
                         damping: float) -> SPDFactor:
@@ -195,7 +197,9 @@ class WeightedPseudoInverse:
     def Pt(self) -> np.ndarray:
         """:math:`(J_W^+)^T = A^{-1} J W^{-1}`, (m, n), formed once from the factorization."""
         if self._Pt is None:
-            self._Pt = self.factor.solve(self.JW)
+            factor = self.factor  # factor.solve written out: one call less
+            self._Pt = (factor.ldlt.solve(self.JW) if factor.ldlt is not None
+                        else factor.inverse().dot(self.JW))
         return self._Pt
 
     @property
@@ -203,14 +207,9 @@ class WeightedPseudoInverse:
         """:math:`J_W^+`, (n, m) (a transposed view of :attr:`Pt`)."""
         return self.Pt.T
 
-    @property
-    def det(self) -> float:
-        """:math:`\\det A` of the factorized (damped, when singular) matrix."""
-        return self.factor.det
-
     def manipulability(self) -> float:
         """:math:`\\sqrt{\\det(J W^{-1} J^T)}` (10) for W = I; 0 when the factor is damped."""
-        det = self.factor.det
+        det = self.det
         return math.sqrt(det) if det > 0.0 and not self.singular else 0.0
 
     def apply(self, y: np.ndarray) -> np.ndarray:
@@ -229,11 +228,14 @@ class WeightedPseudoInverse:
     def solve(self, y: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
         """:math:`J_W^+ y + (I - J_W^+ J) z = z + J_W^+ (y - J z)`: the laws (6), (8) and
         the velocity projection (16)."""
+        Pt = self._Pt
+        if Pt is None:
+            Pt = self.Pt
         if z is None:
-            return y.dot(self.Pt)
+            return y.dot(Pt)
         if self.active is not FREE:
             z = self.active.project(z, self._W_free)
-        return _fast.affine_correction(self.J, self.Pt, y, z)
+        return _fast.affine_correction(self.J, Pt, y, z)
 
     def matrix(self) -> np.ndarray:
         """:math:`J_W^+` as an (n, m) array."""

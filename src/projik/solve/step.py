@@ -290,6 +290,7 @@ class ProjectedIK:
         # the clearance is read from the objective when it is the obstacle distance
         self._clearance_is_phi = isinstance(self.objective, ObstacleDistance)
         self._record_clearance = self.scene is not None and not self._clearance_is_phi
+        self._scene_clearance = self._clearance_is_phi or self._record_clearance
         self._hold = config.limits == "hard"
         self._lower, self._upper = robot.lower.tolist(), robot.upper.tolist()
         self._bounds = (robot.lower, robot.upper) if self._hold else None
@@ -379,38 +380,36 @@ class ProjectedIK:
             raise InvalidParameter(f"dt must be positive [s], got {dt!r}")
         if target.__class__ is not Target or (self.rows == 6 and target.rotation is None):
             self._check_target(target)
-        t = last.t + dt
-        # 1. integrate the last law's motion over dt
-        q_star, qdot_star = self._integrate(last.q, last.qdot, dt)
-        # 2. coordinate projection (14) onto the target, the held joints at rest
-        proj, held = self._correct(q_star, target, t)
+        t, n, held = last.t + dt, self._n, self._held
+        # 1. integrate the last law's motion over dt (axpy kernels on copies)
+        if self._acceleration:
+            qdot_star = _fast.daxpy(self._qddot, last.qdot.copy(), n, dt)
+            q_star = _fast.daxpy(last.qdot + qdot_star, last.q.copy(), n, 0.5 * dt)
+        else:
+            qdot_star, q_star = None, _fast.daxpy(last.qdot, last.q.copy(), n, dt)
+        # 2. coordinate projection (14) onto the target, in the metric of the last law
+        #    (the held joints at rest)
+        if self._coordinate:
+            W_inv = self._W_inv
+            proj = project_coordinates(
+                self.robot, q_star, target,
+                ActiveSet(held).metric(W_inv, n) if held else W_inv, self._tol,
+                self._max_iterations, None, self._hessian, self.rows, self._threshold,
+                self._damping, self._bounds)
+            if not proj.converged:
+                proj, held = self._recover(q_star, proj, target, W_inv, t,
+                                           self._max_iterations, False, held)
+        else:
+            proj, held = self._unprojected(q_star, target, t, held)
         # 3-4. velocity projection (16) and the law at the new posture
         self.last = self._evaluate(proj, target, qdot_star, t, dt, False, held)
         return self.last
 
-    def _integrate(self, q: np.ndarray, qdot: np.ndarray,
-                   dt: float) -> tuple[np.ndarray, np.ndarray | None]:
-        """``(q*, qdot*)`` after ``dt`` [s] of the last law's motion (``qdot*`` is ``None``
-        at the velocity level): axpy kernels on copies."""
-        n = self._n
-        if self._acceleration:
-            qdot_star = _fast.daxpy(self._qddot, qdot.copy(), n, dt)
-            return _fast.daxpy(qdot + qdot_star, q.copy(), n, 0.5 * dt), qdot_star
-        return _fast.daxpy(qdot, q.copy(), n, dt), None
-
-    def _correct(self, q_star: np.ndarray, target: Target,
-                 t: float) -> tuple[CoordinateProjection, tuple[int, ...]]:
-        """The coordinate projection (14) of ``q*`` onto ``target`` in the metric of the
-        last law (the held joints at rest), or, without it, ``q*`` as it is (clipped into
-        the ranges when they are held). Returns the projection and the held joints."""
-        held, W_inv = self._held, self._W_inv
-        if self._coordinate:
-            metric = ActiveSet(held).metric(W_inv, self._n) if held else W_inv
-            proj = self._project(q_star, target, metric, self._max_iterations, None)
-            if not proj.converged:
-                proj, held = self._recover(q_star, proj, target, W_inv, t,
-                                           self._max_iterations, False, held)
-            return proj, held
+    def _unprojected(self, q_star: np.ndarray, target: Target, t: float,
+                     held: tuple[int, ...]) -> tuple[CoordinateProjection, tuple[int, ...]]:
+        """Without the coordinate projection: ``q*`` as it is (clipped into the ranges
+        when they are held, the joints clipped then held), as a projection of no
+        iteration. Raises :class:`DivergenceError` when it is not finite."""
         if not np.isfinite(q_star).all():
             raise DivergenceError(f"the integration diverged at t = {t:.4f} s", t)
         if self._hold:
@@ -550,38 +549,16 @@ class ProjectedIK:
     def _evaluate(self, proj: CoordinateProjection, target: Target,
                   qdot_star: np.ndarray | None, t: float, h: float, start: bool,
                   held: tuple[int, ...], hold: list[int] | None = None) -> StepResult:
-        """The law at the projection's state: velocity (6), or the velocity projection (16)
+        """The law at the projection's state, weighted by :math:`W = I` or :math:`M` (13):
+        velocity (6), or the velocity projection (16) of ``qdot*`` (always at the start)
         then the acceleration law (8); the record of the step. ``hold``: joints kept at
         rest (active rows of the pseudo-inverse, :class:`~projik.solve.pinv.ActiveSet`)."""
-        state = proj.state
-        pinv, W_inv, phi, z0, clearance = self._weigh(state, hold)
-        qdot, qddot = self._law(pinv, state, target, qdot_star, z0, start)
-        if held and hold is None:  # keep at rest the held joints the law moves further out
-            pushing = self._pushing(proj.q, qdot, qddot, held)
-            if pushing:
-                return self._evaluate(proj, target, qdot_star, t, h, start, held, pushing)
-        self._held = () if hold is None else tuple(hold)
-        self._qddot = qddot
-        self._W_inv = W_inv  # the metric of the next step's projection: W at its start
-        previous = None if start else self.last.qdot
-        return tuple.__new__(StepResult, (
-            t, proj.q, qdot, qddot, target.position,
-            target._v3 if self.rows == 3 else target.velocity, state.placement,
-            state.jacobian, proj.iterations, pinv.singular, phi, clearance, held,
-            tuple(proj.error), previous, h))
-
-    def _weigh(self, state: KinematicState, hold: list[int] | None):
-        """The law's pseudo-inverse at ``state`` (weighted by :math:`W = I` or :math:`M`,
-        the joints ``hold`` as active rows) and the objective there:
-        ``(pinv, W_inv, phi, z0, clearance)``."""
-        robot, objective = self.robot, self.objective
-        J = state.jacobian if self.rows == 6 else state.jacobian[:3]
+        robot, objective, state, rows = self.robot, self.objective, proj.state, self.rows
+        J = state.jacobian if rows == 6 else state.jacobian[:3]
         active = FREE if hold is None else ActiveSet(tuple(hold))
-        clearance = math.nan
         if self._mass:  # the objective and the clearance read Pinocchio's data before M^-1
             phi, z0 = objective.evaluate(robot, state, self._alpha)
-            if self._record_clearance:
-                clearance = self.scene.closest(robot, state).distance
+            clearance = self._clearance(state, phi) if self._scene_clearance else math.nan
             W_inv = robot.inverse_mass_matrix(state)
             pinv = WeightedPseudoInverse(J, W_inv, self._threshold, self._damping, active)
         else:
@@ -589,27 +566,35 @@ class ProjectedIK:
             pinv = WeightedPseudoInverse(J, None, self._threshold, self._damping, active)
             phi, z0 = objective.evaluate(robot, state, self._alpha,
                                          pinv if hold is None else None)
-            if self._record_clearance:
-                clearance = self.scene.closest(robot, state).distance
-        if self._clearance_is_phi:
-            clearance = phi
-        return pinv, W_inv, phi, z0, clearance
-
-    def _law(self, pinv: WeightedPseudoInverse, state: KinematicState, target: Target,
-             qdot_star: np.ndarray | None, z0: np.ndarray,
-             start: bool) -> tuple[np.ndarray, np.ndarray | None]:
-        """``(qdot, qddot)``: the velocity law (6) (``qddot`` ``None``), or the velocity
-        projection (16) of ``qdot*`` (always at the start) and the acceleration law (8)."""
-        rows = self.rows
+            clearance = self._clearance(state, phi) if self._scene_clearance else math.nan
         xdot = target._v3 if rows == 3 else target.velocity
-        if not self._acceleration:
-            return velocity_law(pinv, xdot, z0), None
-        qdot = (projected_velocity(pinv, qdot_star, xdot) if self._velocity or start
-                else qdot_star)
-        jdot_qdot = self.robot.jdot_qdot(state, qdot, rows)
-        z0 = _fast.daxpy(qdot, z0, self._n, -self._kd)  # z0 = alpha dphi/dq - kd qdot
-        return qdot, acceleration_law(
-            pinv, target._a3 if rows == 3 else target.acceleration, jdot_qdot, z0)
+        if self._acceleration:
+            qdot = (projected_velocity(pinv, qdot_star, xdot) if self._velocity or start
+                    else qdot_star)
+            jdot_qdot = robot.jdot_qdot(state, qdot, rows)
+            z0 = _fast.daxpy(qdot, z0, self._n, -self._kd)  # z0 = alpha dphi/dq - kd qdot
+            qddot = acceleration_law(
+                pinv, target._a3 if rows == 3 else target.acceleration, jdot_qdot, z0)
+        else:
+            qdot, qddot = velocity_law(pinv, xdot, z0), None
+        if held and hold is None:  # keep at rest the held joints the law moves further out
+            pushing = self._pushing(proj.q, qdot, qddot, held)
+            if pushing:
+                return self._evaluate(proj, target, qdot_star, t, h, start, held, pushing)
+        self._held = () if hold is None else tuple(hold)
+        self._qddot = qddot
+        self._W_inv = W_inv  # the metric of the next step's projection: W at its start
+        return tuple.__new__(StepResult, (
+            t, proj.q, qdot, qddot, target.position, xdot, state.placement, state.jacobian,
+            proj.iterations, pinv.singular, phi, clearance, held, tuple(proj.error),
+            None if start else self.last.qdot, h))
+
+    def _clearance(self, state: KinematicState, phi: float) -> float:
+        """The distance to the nearest obstacle [m] at ``state`` (``phi`` itself for the
+        obstacle objective), when there are obstacles."""
+        if self._clearance_is_phi:
+            return phi
+        return self.scene.closest(self.robot, state).distance
 
     def _pushing(self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray | None,
                  held: tuple[int, ...]) -> list[int]:
