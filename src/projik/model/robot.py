@@ -132,6 +132,16 @@ class Robot:
     Pinocchio's data and its buffers are scratch space: private.
 
     Attributes:
+        ee_error: ``ee_error(target_floats) -> (error, norm)``: the task error
+            :math:`x_d - f(q)` of the end-effector placement now in the data (after
+            :meth:`chain_pass` or :meth:`kinematics`), read without a copy
+            (:func:`projik._fast.error_floats` bound to the data's placement: a callable
+            attribute, so that the projection's every iterate makes no Python call for
+            it). ``target_floats``: the target's position [m] (3 floats) and, for a pose,
+            its rotation matrix row by row (9 floats more). Returns the position error [m]
+            (3 floats) and, for a pose, the world rotation vector :math:`\\log(R_d R^T)`
+            [rad] (3 more); ``norm`` is the position error norm [m], or the largest of it
+            and the rotation angle [rad].
         base_frame: The frame the model's world is (the arm's base), when known.
         locked_joints: Joints of the original model locked out of this one, with their
             values [rad or m] (:mod:`projik.model.loading`).
@@ -181,8 +191,7 @@ class Robot:
         # pass, and reading them costs a fraction of a copy of the placement
         self._translation = self._ee_placement.translation
         self._rotation_columns = self._ee_placement.rotation.T.reshape(9)  # a view too
-        # ee_error bound to the views once, on the instance: a partial of the kernel,
-        # without the method's Python frame (the projection calls it every iterate)
+        # ee_error (see the class): the kernel bound to the views once
         self.ee_error = functools.partial(_fast.error_floats, self._translation,
                                           self._rotation_columns)
         # whether Pinocchio's Hessian buffer already is the (n, 6n) matrix (checked once)
@@ -306,22 +315,6 @@ class Robot:
         it holds. Hot path: ``q`` is not validated."""
         self.current = None
         return pin.computeFrameJacobian(self.model, self.data, q, self.ee_frame_id, _LWA)
-
-    def ee_error(self, target_floats: tuple) -> tuple[list[float], float]:
-        """The task error :math:`x_d - f(q)` of the end-effector placement now in the data
-        (after :meth:`chain_pass` or :meth:`kinematics`) and its norm, read without a
-        copy (:func:`projik._fast.error_floats`).
-
-        Args:
-            target_floats: The target's position [m] (3 floats) and, for a pose, its
-                rotation matrix row by row (9 floats more).
-
-        Returns:
-            ``(error, norm)``: the position error [m] (3 floats) and, for a pose, the world
-            rotation vector :math:`\\log(R_d R^T)` [rad] (3 more); ``norm`` is the position
-            error norm [m], or the largest of it and the rotation angle [rad].
-        """
-        return _fast.error_floats(self._translation, self._rotation_columns, target_floats)
 
     def state_of_pass(self, q, jacobian: np.ndarray) -> KinematicState:
         """The state of the last :meth:`chain_pass`, made when its iterate is kept: ``q``

@@ -4,6 +4,19 @@ After each integration step the configuration :math:`q^*` and velocity :math:`\\
 have drifted off the task manifolds :math:`f(q) = x` (3) and :math:`J\\dot q = \\dot x` (4).
 The correctors pull them back to the nearest point in a metric (``P`` or ``Q``: identity or
 the mass matrix), so the task error stays at machine precision instead of accumulating.
+
+The coordinate projection solves :math:`\\min \\tfrac12 (q - q^*)^T P (q - q^*)` s.t.
+:math:`f(q) = x` by the Newton/Lagrange iteration (``docs/paper-notes.md``)
+
+.. math::
+
+    q_{k+1} = q^* + J_P^+(q_k)\\,[x - f(q_k) - J(q_k)(q^* - q_k)],
+    \\qquad J_P^+ = P^{-1}J^T(JP^{-1}J^T)^{-1},
+
+from :math:`q_0 = q^*` until :math:`\\lVert x - f(q_k)\\rVert \\le` ``tol``. At the fixed
+point :math:`P(q - q^*) = J^T\\lambda`: the optimality condition of (14). Every iterate's
+error is read from Pinocchio's data (:attr:`Robot.ee_error`), and a kinematic state is made
+only for the iterate that is returned.
 """
 
 from __future__ import annotations
@@ -66,43 +79,27 @@ class CoordinateProjection(NamedTuple):
     error: list
 
 
-def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
-                        P_inv: np.ndarray | None = None, tol: float = TOLERANCE,
-                        max_iterations: int = MAX_ITERATIONS,
-                        state: KinematicState | None = None,
-                        hessian: bool = False, rows: int | None = None,
-                        singular_threshold: float = SINGULAR_THRESHOLD,
-                        damping: float = DAMPING,
-                        bounds: tuple[np.ndarray, np.ndarray] | None = None
-                        ) -> CoordinateProjection:
-    """Coordinate projection (14): the point of :math:`f(q) = x` nearest to :math:`q^*`.
-
-    Solves :math:`\\min \\tfrac12 (q - q^*)^T P (q - q^*)` s.t. :math:`f(q) = x` by the
-    Newton/Lagrange iteration (``docs/paper-notes.md``)
-
-    .. math::
-
-        q_{k+1} = q^* + J_P^+(q_k)\\,[x - f(q_k) - J(q_k)(q^* - q_k)],
-        \\qquad J_P^+ = P^{-1}J^T(JP^{-1}J^T)^{-1},
-
-    from :math:`q_0 = q^*` until :math:`\\lVert x - f(q_k)\\rVert \\le` ``tol``. At the fixed
-    point :math:`P(q - q^*) = J^T\\lambda`: the optimality condition of (14).
+def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=None,
+                        tol=TOLERANCE, max_iterations=MAX_ITERATIONS, state=None,
+                        hessian=False, rows=None, singular_threshold=SINGULAR_THRESHOLD,
+                        damping=DAMPING, bounds=None) -> CoordinateProjection:
+    """Coordinate projection (14): the point of :math:`f(q) = x` nearest to :math:`q^*` in
+    the metric :math:`P`, by the Newton/Lagrange iteration of the module docstring.
 
     Args:
         robot: The robot.
         q_star: Configuration to project [rad].
         target: Task target (position, and orientation for the pose task).
-        P_inv: :math:`P^{-1}` (n, n), or ``None`` for P = I; a constrained metric
-            (:meth:`~projik.solve.pinv.ActiveSet.metric`) keeps held joints at rest.
+        P_inv: :math:`P^{-1}` (n, n), ``None`` for P = I, or a constrained metric
+            (:meth:`~projik.solve.pinv.ActiveSet.metric`: held joints at rest).
         tol: Tolerance on the task error [m] / [rad].
         max_iterations: Newton iterations at most.
         state: Kinematics already computed at ``q_star`` (saves one evaluation).
         hessian: Attach the kinematic Hessian to the returned state (same Pinocchio pass).
         rows: 3 (position) or 6 (pose); by default 6 when the target has a rotation.
         singular_threshold, damping: Of the Newton step's pseudo-inverse (13).
-        bounds: ``(lower, upper)`` joint ranges [rad] that every iterate is clipped to, or
-            ``None``. A clipped iterate that is not on the manifold does not converge: a
-            projection that converges with bounds lies inside them.
+        bounds: ``(lower, upper)`` joint ranges [rad] every iterate is clipped to, or
+            ``None`` (a projection that converges with bounds lies inside them).
 
     The iterates are evaluated by :meth:`Robot.chain_pass` (no state made for them), the
     one returned completed (:meth:`Robot.complete`): the data then holds it in full.
@@ -117,10 +114,20 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
         J6 = state.jacobian
         error, residual = state.error(floats)
     q, iterations = q_star, 0
-    if residual > tol:
-        q, iterations, residual, error, state, J6 = _newton(
-            robot, q_star, J6, error, residual, floats, P_inv, tol, max_iterations,
-            hessian, rows, singular_threshold, damping, bounds)
+    while residual > tol and iterations < max_iterations and math.isfinite(residual):
+        J = J6 if rows == 6 else J6[:3]
+        # the right-hand side x - f(q) - J (q* - q): at q = q*, the error itself
+        y = (np.array(error) + J.dot(q - q_star)).tolist() if iterations else error
+        q = q_star + _newton_step(J, P_inv, y, singular_threshold, damping)
+        if bounds is not None:
+            clip(q, bounds[0], bounds[1], q)
+        iterations += 1
+        if hessian and residual <= _LAST_STEP:  # quadratic convergence: the last iterate,
+            state = robot.kinematics(q, True)  # evaluated with all the caller needs
+            J6 = state.jacobian
+        else:
+            state, J6 = None, robot.chain_pass(q)
+        error, residual = robot.ee_error(floats)
     if state is None:
         state = robot.state_of_pass(q, J6)
     if not state.complete or (hessian and state.hessian_matrix is None):
@@ -128,38 +135,6 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
     # the record made as a tuple: the named tuple's own constructor is a Python call
     return tuple.__new__(CoordinateProjection,
                          (q, iterations, residual, residual <= tol, state, error))
-
-
-def _newton(robot, q_star, J6, error, residual, floats, P_inv, tol, max_iterations,
-            hessian, rows, singular_threshold, damping, bounds):
-    """The Newton iterations of :func:`project_coordinates` from ``q*`` (whose Jacobian
-    ``J6`` and error are given): ``(q, iterations, residual, error, state or None, J6)``,
-    ``J6`` the Jacobian of the last pass.
-
-    Every iterate's error is read from Pinocchio's data (:meth:`Robot.ee_error`), and a
-    state is made only for the iterate that is returned."""
-    q, iterations, state = q_star, 0, None
-    while residual > tol and iterations < max_iterations and math.isfinite(residual):
-        J = J6 if rows == 6 else J6[:3]
-        if iterations:
-            y = (np.array(error) + J.dot(q - q_star)).tolist()
-        else:  # q = q*: the right-hand side is the error itself
-            y = error
-        q = q_star + _newton_step(J, P_inv, y, singular_threshold, damping)
-        if bounds is not None:
-            clip(q, bounds[0], bounds[1], q)
-        iterations += 1
-        if hessian and residual <= _LAST_STEP:
-            # one Newton step from here lands far below the tolerance (quadratic
-            # convergence): evaluate the iterate with everything the caller needs, in one
-            # Pinocchio pass, instead of the end-effector's chain and then the rest
-            state = robot.kinematics(q, True)
-            J6 = state.jacobian
-        else:
-            state = None
-            J6 = robot.chain_pass(q)
-        error, residual = robot.ee_error(floats)
-    return q, iterations, residual, error, state, J6
 
 
 class VelocityProjection(NamedTuple):

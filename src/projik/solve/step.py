@@ -303,6 +303,7 @@ class ProjectedIK:
         self._W_inv = None
         self._qddot = None
         self._n = robot.dof
+        self._t, self._q, self._qdot = 0.0, None, None  # of the last record (see step)
 
     # ------------------------------------------------------------------ start
     def reset(self, q0, target: Target | None = None, qdot0=None, t: float = 0.0,
@@ -331,6 +332,7 @@ class ProjectedIK:
             self.last = StepResult(t, q0, qdot0, self._qddot, nan, np.full(self.rows, math.nan),
                                    state.placement, state.jacobian, 0, False, math.nan,
                                    math.nan, (), (math.nan,) * self.rows, None, 0.0)
+            self._t, self._q, self._qdot = t, q0, qdot0
             return self.last
         self._check_target(target)
         iterations = max(max_iterations, self._max_iterations)
@@ -380,13 +382,15 @@ class ProjectedIK:
             raise InvalidParameter(f"dt must be positive [s], got {dt!r}")
         if target.__class__ is not Target or (self.rows == 6 and target.rotation is None):
             self._check_target(target)
-        t, n, held = last.t + dt, self._n, self._held
+        # the last record's t, q and qdot, kept as attributes too: a named tuple's field
+        # costs a generic attribute lookup, an instance attribute a specialized one
+        t, n, held, q, qdot = self._t + dt, self._n, self._held, self._q, self._qdot
         # 1. integrate the last law's motion over dt (axpy kernels on copies)
         if self._acceleration:
-            qdot_star = _fast.daxpy(self._qddot, last.qdot.copy(), n, dt)
-            q_star = _fast.daxpy(last.qdot + qdot_star, last.q.copy(), n, 0.5 * dt)
+            qdot_star = _fast.daxpy(self._qddot, qdot.copy(), n, dt)
+            q_star = _fast.daxpy(qdot + qdot_star, q.copy(), n, 0.5 * dt)
         else:
-            qdot_star, q_star = None, _fast.daxpy(last.qdot, last.q.copy(), n, dt)
+            qdot_star, q_star = None, _fast.daxpy(qdot, q.copy(), n, dt)
         # 2. coordinate projection (14) onto the target, in the metric of the last law
         #    (the held joints at rest)
         if self._coordinate:
@@ -553,7 +557,8 @@ class ProjectedIK:
         velocity (6), or the velocity projection (16) of ``qdot*`` (always at the start)
         then the acceleration law (8); the record of the step. ``hold``: joints kept at
         rest (active rows of the pseudo-inverse, :class:`~projik.solve.pinv.ActiveSet`)."""
-        robot, objective, state, rows = self.robot, self.objective, proj.state, self.rows
+        robot, objective, rows = self.robot, self.objective, self.rows
+        state, q = proj.state, proj.q
         J = state.jacobian if rows == 6 else state.jacobian[:3]
         active = FREE if hold is None else ActiveSet(tuple(hold))
         if self._mass:  # the objective and the clearance read Pinocchio's data before M^-1
@@ -578,16 +583,18 @@ class ProjectedIK:
         else:
             qdot, qddot = velocity_law(pinv, xdot, z0), None
         if held and hold is None:  # keep at rest the held joints the law moves further out
-            pushing = self._pushing(proj.q, qdot, qddot, held)
+            pushing = self._pushing(q, qdot, qddot, held)
             if pushing:
                 return self._evaluate(proj, target, qdot_star, t, h, start, held, pushing)
         self._held = () if hold is None else tuple(hold)
         self._qddot = qddot
         self._W_inv = W_inv  # the metric of the next step's projection: W at its start
+        previous = None if start else self._qdot
+        self._t, self._q, self._qdot = t, q, qdot
         return tuple.__new__(StepResult, (
-            t, proj.q, qdot, qddot, target.position, xdot, state.placement, state.jacobian,
+            t, q, qdot, qddot, target.position, xdot, state.placement, state.jacobian,
             proj.iterations, pinv.singular, phi, clearance, held, tuple(proj.error),
-            None if start else self.last.qdot, h))
+            previous, h))
 
     def _clearance(self, state: KinematicState, phi: float) -> float:
         """The distance to the nearest obstacle [m] at ``state`` (``phi`` itself for the
