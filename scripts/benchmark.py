@@ -292,9 +292,9 @@ class _StampedManipulability(Manipulability):
         super().__init__(task)
         self.stamps: list[int] = []
 
-    def evaluate(self, robot, state, gain=1.0):
+    def evaluate(self, robot, state, gain=1.0, pinv=None):
         self.stamps.append(time.perf_counter_ns())
-        return Manipulability.evaluate(self, robot, state, gain)
+        return Manipulability.evaluate(self, robot, state, gain, pinv)
 
 
 def time_projik(case: Case, config: TrackingConfig, repeats: int,

@@ -83,13 +83,6 @@ class SPDFactor:
             return self.ldlt.solve(y)
         return self.inverse().dot(y)
 
-    def solve_floats(self, y: list[float]) -> list[float]:
-        """:math:`A^{-1} y` for a task vector given as Python floats, as Python floats
-        (3 rows: from the cofactors, no numpy call)."""
-        if self.adj is None:
-            return self.solve(np.array(y)).tolist()
-        return solve3(self.adj, self.r, y)
-
     def inverse(self) -> np.ndarray:
         """:math:`A^{-1}` as an array (read-only for 3 x 3)."""
         if self.inv is None:
@@ -239,10 +232,9 @@ def error_floats(translation: np.ndarray, rotation_columns: np.ndarray | None,
 
     Args:
         translation: The end-effector position [m], (3,) (a state's ``position``, or the
-            robot's live view :attr:`~projik.model.robot.Robot.live_translation`).
+            robot's live view of its data, :attr:`~projik.model.robot.Robot.ee_error`).
         rotation_columns: The end-effector rotation matrix column by column, (9,) (the
-            robot's live view :attr:`~projik.model.robot.Robot.live_rotation_columns`, or
-            ``R.T.ravel()``); read for a pose target only.
+            robot's live view, or ``R.T.ravel()``); read for a pose target only.
         target_floats: The target's position (3 floats) and, for a pose, its rotation
             matrix row by row (9 floats more).
 

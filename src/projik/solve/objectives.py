@@ -41,6 +41,9 @@ class Objective:
     name = "objective"
     #: Whether :meth:`evaluate` needs ``state.hessian``.
     needs_hessian = False
+    #: Whether :meth:`evaluate` reuses the caller's unweighted pseudo-inverse (``pinv``);
+    #: only then is it passed (a subclass may keep the three-argument signature).
+    reuses_pinv = False
 
     def for_task(self, task: str) -> Objective:
         """This objective for the ``position`` (3 rows) or ``pose`` (6 rows) task; raises
@@ -74,6 +77,7 @@ class Manipulability(Objective):
 
     name = "manipulability"
     needs_hessian = True
+    reuses_pinv = True
 
     def __init__(self, task: str | None = None):
         if task not in (None, "position", "pose"):

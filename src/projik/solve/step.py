@@ -287,6 +287,7 @@ class ProjectedIK:
         self._threshold, self._damping = config.singular_threshold, config.damping
         self._alpha, self._kd = config.alpha, config.kd
         self._hessian = self.objective.needs_hessian
+        self._reuse_pinv = getattr(self.objective, "reuses_pinv", False)
         # the clearance is read from the objective when it is the obstacle distance
         self._clearance_is_phi = isinstance(self.objective, ObstacleDistance)
         self._record_clearance = self.scene is not None and not self._clearance_is_phi
@@ -569,8 +570,9 @@ class ProjectedIK:
         else:
             W_inv = None
             pinv = WeightedPseudoInverse(J, None, self._threshold, self._damping, active)
-            phi, z0 = objective.evaluate(robot, state, self._alpha,
-                                         pinv if hold is None else None)
+            phi, z0 = (objective.evaluate(robot, state, self._alpha, pinv)
+                       if self._reuse_pinv and hold is None
+                       else objective.evaluate(robot, state, self._alpha))
             clearance = self._clearance(state, phi) if self._scene_clearance else math.nan
         xdot = target._v3 if rows == 3 else target.velocity
         if self._acceleration:
