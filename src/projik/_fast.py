@@ -15,11 +15,13 @@ against numpy and Pinocchio; the measurements are in ``docs/performance.md``):
   keeps the projection's iterates inside the joint ranges.
 - :func:`error_floats`: the task error and its norm in one pass of float arithmetic,
   with the rotation vector :math:`\log(R_d R^T)` written out.
-- The BLAS kernels: :func:`daxpy` (:math:`y + a x` in place), :func:`affine_correction`
-  (:math:`z + P (y - J z)`, the laws), :func:`scaled_product` (:math:`s H^T b`, the
-  Hessian contraction) and :func:`damped_solve` (the damped normal equations of the
-  single-pose solver): scipy's wrappers with positional arguments, which at these sizes
-  cost a fraction of the numpy expressions they replace. scipy.linalg takes a noticeable
+- BLAS and LAPACK: :func:`daxpy` (:math:`y + a x` in place: the integration),
+  :func:`dgemv` (:math:`\alpha\, op(a) x + \beta y`: the laws, the Hessian
+  contraction), and :func:`damped_solve` (the damped normal equations of the single-pose
+  solver, with :func:`dsyrk` and :func:`dposv`): scipy's wrappers with positional
+  arguments, which at these sizes cost a fraction of the numpy expressions they replace
+  (the callers pass the arguments themselves: a kernel wrapped in one more Python
+  function costs as much as the arithmetic). scipy.linalg takes a noticeable
   time to import, so it is imported by the first call, not with projik. No module
   outside this one calls BLAS or LAPACK itself.
 
@@ -158,8 +160,9 @@ def daxpy(*args):
 
 def dgemv(*args):
     """``dgemv(alpha, a, x, beta, y, 0, 1, 0, 1, trans, overwrite_y)``:
-    :math:`\\alpha\\, op(a)\\, x + \\beta y`; scipy's BLAS wrapper, which replaces this
-    function on the first call (used by the kernels below)."""
+    :math:`\\alpha\\, op(a)\\, x + \\beta y`, ``op(a)`` = ``a`` or, with ``trans=1``,
+    :math:`a^T`. Pass ``a`` Fortran-ordered (a C-ordered matrix's ``.T``), or it is copied.
+    scipy's BLAS wrapper, which replaces this function on the first call."""
     load_blas()
     return dgemv(*args)
 
@@ -184,20 +187,6 @@ def load_blas() -> None:
     global daxpy, dgemv, dsyrk, dposv
     from scipy.linalg.blas import daxpy, dgemv, dsyrk  # noqa: F811
     from scipy.linalg.lapack import dposv  # noqa: F811
-
-
-def affine_correction(J: np.ndarray, Pt: np.ndarray, y: np.ndarray,
-                      z: np.ndarray) -> np.ndarray:
-    """:math:`z + P (y - J z)` with :math:`P` = ``Pt.T`` (``J`` and ``Pt`` C-ordered
-    (m, n)), as a new array: two matrix-vector products, no temporary but :math:`y - J z`."""
-    w = dgemv(-1.0, J.T, z, 1.0, y, 0, 1, 0, 1, 1, 0)
-    return dgemv(1.0, Pt.T, w, 1.0, z, 0, 1, 0, 1, 0, 0)
-
-
-def scaled_product(scale: float, H: np.ndarray, b: np.ndarray, zero: np.ndarray) -> np.ndarray:
-    """:math:`s\\, H b` for a C-ordered (k, l) ``H`` given as its Fortran-ordered transpose
-    ``H`` = :math:`H^T` (read without a copy), into a copy of the zero vector ``zero``."""
-    return dgemv(scale, H, b, 0.0, zero, 0, 1, 0, 1, 1, 0)
 
 
 def damped_solve(work, a: np.ndarray, e, lam: float, task: bool) -> np.ndarray | None:

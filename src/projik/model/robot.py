@@ -39,6 +39,7 @@ from .urdf import compiled_urdf
 TASKS = ("position", "pose")
 BUNDLED = ("cobot7", "panda")
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_ndarray = np.ndarray
 _WORLD = pin.ReferenceFrame.WORLD
 
 
@@ -291,7 +292,7 @@ class Robot:
         Raises:
             DimensionError: when ``q`` is not an array of the robot's size.
         """
-        if q.__class__ is not np.ndarray or q.shape != self._q_shape:
+        if q.__class__ is not _ndarray or q.shape != self._q_shape:
             q = self._check_q(q)
         if chain and not hessian:
             return self.state_of_pass(q, self.chain_pass(q))
@@ -380,7 +381,8 @@ class Robot:
             buffer = self._contraction[rows] = (full[:, :rows], full.reshape(-1))
         buffer[0][:] = G.T
         # s H b, H.T being Fortran-ordered: no copy
-        return _fast.scaled_product(scale, state.hessian_matrix.T, buffer[1], self._zero_v)
+        return _fast.dgemv(scale, state.hessian_matrix.T, buffer[1], 0.0, self._zero_v,
+                           0, 1, 0, 1, 1, 0)
 
     def ee_pose(self, q) -> pin.SE3:
         """End-effector placement in the world (eq. 2) at ``q`` [rad] (validated), a copy."""
@@ -399,7 +401,7 @@ class Robot:
         part (``rows=3``). Pinocchio's data keeps the joint placements and Jacobians of
         ``state`` (the same ``q``), so a state it held stays valid.
         """
-        if qdot.__class__ is not np.ndarray or qdot.shape != self._q_shape:
+        if qdot.__class__ is not _ndarray or qdot.shape != self._q_shape:
             qdot = self._check_q(qdot)
         pin.forwardKinematics(self.model, self.data, state.q, qdot, self._zero_v)
         a = pin.getFrameClassicalAcceleration(self.model, self.data, self.ee_frame_id, _LWA)

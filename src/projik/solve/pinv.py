@@ -235,7 +235,9 @@ class WeightedPseudoInverse:
             return y.dot(Pt)
         if self.active is not FREE:
             z = self.active.project(z, self._W_free)
-        return _fast.affine_correction(self.J, Pt, y, z)
+        # two matrix-vector products, y - J z and z + Pt^T (y - J z), by _fast's BLAS
+        w = _fast.dgemv(-1.0, self.J.T, z, 1.0, y, 0, 1, 0, 1, 1, 0)
+        return _fast.dgemv(1.0, Pt.T, w, 1.0, z, 0, 1, 0, 1, 0, 0)
 
     def matrix(self) -> np.ndarray:
         """:math:`J_W^+` as an (n, m) array."""

@@ -278,7 +278,9 @@ class ProjectedIK:
         self.scene = scene if scene is not None else (
             ObstacleScene(robot, self.obstacles) if self.obstacles else None)
         self.rows = config.rows
-        # the configuration, read once: the step reads plain attributes
+        # the configuration, read once: the step reads plain attributes (at most 30 of
+        # them: beyond, CPython 3.11 no longer shares an instance's keys, and every
+        # attribute read of the step gets slower)
         self._acceleration = config.level == "acceleration"
         self._mass = config.weight == "mass"
         self._coordinate = config.coordinate
@@ -289,17 +291,19 @@ class ProjectedIK:
         self._hessian = self.objective.needs_hessian
         self._reuse_pinv = getattr(self.objective, "reuses_pinv", False)
         # the clearance is read from the objective when it is the obstacle distance
-        self._clearance_is_phi = isinstance(self.objective, ObstacleDistance)
-        self._record_clearance = self.scene is not None and not self._clearance_is_phi
-        self._scene_clearance = self._clearance_is_phi or self._record_clearance
-        self._hold = config.limits == "hard"
-        self._lower, self._upper = robot.lower.tolist(), robot.upper.tolist()
-        self._bounds = (robot.lower, robot.upper) if self._hold else None
+        # the clearance: None (no obstacles), "phi" (the obstacle objective's value) or
+        # "scene" (asked of the obstacle scene)
+        self._clearance_from = ("phi" if isinstance(self.objective, ObstacleDistance) else
+                                "scene" if self.scene is not None else None)
+        # the joint ranges: arrays held by the projection (None: not held, "soft") and
+        # Python floats for the rare paths
+        self._bounds = (robot.lower, robot.upper) if config.limits == "hard" else None
+        self._range = (robot.lower.tolist(), robot.upper.tolist())
         self._held: tuple[int, ...] = ()  # joints held at a limit by the last law
         # an upper bound of the reach from the first joint [m]: the sum of the distances
         # between consecutive joint origins and to the tool (rigid for revolute joints;
         # a prismatic joint makes it unbounded)
-        self._base_origin, self._reach = _reach_bound(robot)
+        self._reach = _reach_bound(robot)  # (origin [m], distance [m])
         self.last: StepResult | None = None
         self._W_inv = None
         self._qddot = None
@@ -417,7 +421,7 @@ class ProjectedIK:
         iteration. Raises :class:`DivergenceError` when it is not finite."""
         if not np.isfinite(q_star).all():
             raise DivergenceError(f"the integration diverged at t = {t:.4f} s", t)
-        if self._hold:
+        if self._bounds is not None:
             out = self._at_limits(q_star)
             if out:
                 q_star = clip(q_star, self._bounds[0], self._bounds[1])
@@ -437,7 +441,8 @@ class ProjectedIK:
     def _at_limits(self, q: np.ndarray) -> list[int]:
         """The joints of ``q`` on or beyond a limit of their range (Python floats: the
         rare path, after a projection that did not converge)."""
-        return [i for i, (lo, x, hi) in enumerate(zip(self._lower, q.tolist(), self._upper,
+        lower, upper = self._range
+        return [i for i, (lo, x, hi) in enumerate(zip(lower, q.tolist(), upper,
                                                       strict=True))
                 if not lo < x < hi]
 
@@ -456,7 +461,7 @@ class ProjectedIK:
                 the arm could without its ranges.
         """
         held = list(held)
-        if self._hold:
+        if self._bounds is not None:
             proj, found = self._hold_and_project(q_star, proj, target, W_inv, iterations,
                                                  held)
             if found:
@@ -464,7 +469,7 @@ class ProjectedIK:
         if start:  # the local projection found nothing: search globally, inside the ranges
             found, best = self._start_from_solver(q_star, target, iterations)
             if found is not None:
-                return found, tuple(self._at_limits(found.q)) if self._hold else ()
+                return found, tuple(self._at_limits(found.q)) if self._bounds is not None else ()
             self._raise_no_start(target, best, t)
         self._raise_unreachable(q_star, proj, target, W_inv, t, iterations, start, held)
 
@@ -479,7 +484,7 @@ class ProjectedIK:
         while new and len(held) + len(set(new)) < n:
             for i in dict.fromkeys(new):  # each once, onto the limit it reached
                 held.append(i)
-                q_fixed[i] = min(max(proj.q[i], self._lower[i]), self._upper[i])
+                q_fixed[i] = min(max(proj.q[i], self._range[0][i]), self._range[1][i])
             proj = self._project(q_fixed, target, ActiveSet(tuple(held)).metric(W_inv, n),
                                  iterations, None)
             if proj.converged:
@@ -490,8 +495,9 @@ class ProjectedIK:
     def _raise_no_start(self, target: Target, best, t: float) -> None:
         """Raise :class:`JointLimitError` when the single-pose solver's best start posture
         is within the reach but not inside the ranges (otherwise return)."""
-        distance = float(np.linalg.norm(target.position - self._base_origin))
-        if not (self._hold and distance <= self._reach):
+        origin, reach = self._reach
+        distance = float(np.linalg.norm(target.position - origin))
+        if not (self._bounds is not None and distance <= reach):
             return
         names = self.robot.joint_names
         at = self._at_limits(best.q)
@@ -507,7 +513,7 @@ class ProjectedIK:
         """Raise why the projection failed: the ranges (:class:`JointLimitError`), or the
         target itself (:class:`ProjectionError`; the arm without its ranges, and with soft
         limits and nothing held that is the projection that just failed)."""
-        free = proj if not (self._hold or held) else project_coordinates(
+        free = proj if not (self._bounds is not None or held) else project_coordinates(
             self.robot, q_star, target, W_inv, self._tol, iterations, None, False, self.rows,
             self._threshold, self._damping)
         if held and free.converged:
@@ -564,7 +570,7 @@ class ProjectedIK:
         active = FREE if hold is None else ActiveSet(tuple(hold))
         if self._mass:  # the objective and the clearance read Pinocchio's data before M^-1
             phi, z0 = objective.evaluate(robot, state, self._alpha)
-            clearance = self._clearance(state, phi) if self._scene_clearance else math.nan
+            clearance = self._clearance(state, phi) if self._clearance_from else math.nan
             W_inv = robot.inverse_mass_matrix(state)
             pinv = WeightedPseudoInverse(J, W_inv, self._threshold, self._damping, active)
         else:
@@ -573,7 +579,7 @@ class ProjectedIK:
             phi, z0 = (objective.evaluate(robot, state, self._alpha, pinv)
                        if self._reuse_pinv and hold is None
                        else objective.evaluate(robot, state, self._alpha))
-            clearance = self._clearance(state, phi) if self._scene_clearance else math.nan
+            clearance = self._clearance(state, phi) if self._clearance_from else math.nan
         xdot = target._v3 if rows == 3 else target.velocity
         if self._acceleration:
             qdot = (projected_velocity(pinv, qdot_star, xdot) if self._velocity or start
@@ -601,7 +607,7 @@ class ProjectedIK:
     def _clearance(self, state: KinematicState, phi: float) -> float:
         """The distance to the nearest obstacle [m] at ``state`` (``phi`` itself for the
         obstacle objective), when there are obstacles."""
-        if self._clearance_is_phi:
+        if self._clearance_from == "phi":
             return phi
         return self.scene.closest(self.robot, state).distance
 
@@ -609,7 +615,7 @@ class ProjectedIK:
                  held: tuple[int, ...]) -> list[int]:
         """The joints of ``held`` on a limit that ``qdot`` (or, at rest, ``qddot``) moves
         further out."""
-        q_list, lower, upper = q.tolist(), self._lower, self._upper
+        q_list, (lower, upper) = q.tolist(), self._range
 
         def outward(i: int, rate: float) -> bool:
             return ((rate > 0.0 and q_list[i] >= upper[i])
