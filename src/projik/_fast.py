@@ -1,30 +1,32 @@
-"""The fast linear algebra of the step, kept in one place.
+r"""The fast linear algebra of the step, kept in one place.
 
 Why this module exists: the tracking step works on 3 x 7 or 6 x 7 matrices, where the
-arithmetic is nothing and the cost is per call. Under callgrind a numpy or Boost.Python call
-on such arrays costs 3,500 to 9,000 instructions, a Python float operation 150 to 200. So a
-few small computations are written here in Python floats instead of numpy calls, measured
-against the plain formulas (``tests/test_fastpaths.py`` holds each one against numpy and
-Pinocchio):
+arithmetic is nothing and the cost is per call: a numpy or Boost.Python call on such arrays
+costs more than the arithmetic it does, a Python float operation far less. So a few small
+computations are written here in Python floats or as direct BLAS calls, measured against
+the plain formulas (``tests/test_fastpaths.py`` and ``tests/test_pinv.py`` hold each one
+against numpy and Pinocchio; the measurements are in ``docs/performance.md``):
 
 - :class:`SPDFactor` / :func:`factor_spd`: the factorization of :math:`A = J W^{-1} J^T`.
-  For 3 x 3 it keeps the six cofactors and :math:`1/\\det A` as floats (a solve is 9
-  multiplications, no LAPACK call; several times cheaper than ``np.linalg.solve``); other
-  sizes use Eigen's :math:`LDL^T` through eigenpy (a few times cheaper than LAPACK). Both
-  give a free lower bound on :math:`\\lambda_{min}(A)` for the singularity test.
-- :func:`clip`: numpy's clip ufunc called directly (``np.clip`` costs four times more);
-  it keeps the projection's iterates inside the joint ranges.
+  For 3 x 3 it keeps the six cofactors and :math:`1/\det A` as floats (a solve is 9
+  multiplications, no LAPACK call); other sizes use Eigen's :math:`LDL^T` through eigenpy.
+  Both give a free lower bound on :math:`\lambda_{min}(A)` for the singularity test.
+- :func:`clip`: numpy's clip ufunc called directly (``np.clip`` wraps it in Python); it
+  keeps the projection's iterates inside the joint ranges.
 - :func:`error_floats`: the task error and its norm in one pass of float arithmetic,
-  with the rotation vector :math:`\\log(R_d R^T)` written out (``pinocchio.log3`` plus the
-  norms cost about 15k instructions more).
-- :func:`daxpy` and :func:`dgemv`: BLAS through scipy's wrappers, called with positional
-  arguments. At these sizes one call costs about half of the numpy expression it replaces:
-  ``q + dt * qdot`` 9.5k instructions, the axpy on a copy of ``q`` 4.8k; the law's
-  ``(y - J z) Pt + z`` 16.5k, two matrix-vector products 14.2k; the Hessian contraction
-  with its scale 10.6k, one scaled product 8.0k. scipy.linalg takes about 0.25 s to
-  import, so it is imported by the first call, not with projik.
+  with the rotation vector :math:`\log(R_d R^T)` written out.
+- BLAS and LAPACK: :func:`daxpy` (:math:`y + a x` in place: the integration),
+  :func:`dgemv` (:math:`\alpha\, op(a) x + \beta y`: the laws, the Hessian
+  contraction), and :func:`damped_solve` (the damped normal equations of the single-pose
+  solver, with :func:`dsyrk` and :func:`dposv`): scipy's wrappers with positional
+  arguments, which at these sizes cost a fraction of the numpy expressions they replace
+  (the callers pass the arguments themselves: a kernel wrapped in one more Python
+  function costs as much as the arithmetic). scipy.linalg takes a noticeable
+  time to import, so it is imported by the first call, not with projik. No module
+  outside this one calls BLAS or LAPACK itself.
 
-Nothing here is public: :mod:`projik.solve.laws` and :mod:`projik.solve.correctors` are the API.
+Nothing here is public: :mod:`projik.solve.pinv` and :mod:`projik.solve.correctors` are
+the API.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ try:  # eigenpy comes with Pinocchio
 except ImportError:  # pragma: no cover
     _LDLT = None
 
-# a 3x3 array made over packed bytes is about 3k instructions cheaper than from a list
+# a 3x3 array made over packed bytes: cheaper than from a list of floats
 _PACK9 = struct.Struct("9d").pack
 _SHAPE33 = (3, 3)
 
@@ -82,13 +84,6 @@ class SPDFactor:
         if self.ldlt is not None:
             return self.ldlt.solve(y)
         return self.inverse().dot(y)
-
-    def solve_floats(self, y: list[float]) -> list[float]:
-        """:math:`A^{-1} y` for a task vector given as Python floats, as Python floats
-        (3 rows: from the cofactors, no numpy call)."""
-        if self.adj is None:
-            return self.solve(np.array(y)).tolist()
-        return solve3(self.adj, self.r, y)
 
     def inverse(self) -> np.ndarray:
         """:math:`A^{-1}` as an array (read-only for 3 x 3)."""
@@ -143,7 +138,7 @@ def factor_spd(A: np.ndarray) -> SPDFactor | None:
         if not min(d) > 0.0:  # also false for NaN: no need to ask info()
             return None
         det = math.prod(d)
-        trace = math.fsum(A.diagonal().tolist())  # A.trace() costs 10k instructions more
+        trace = math.fsum(A.diagonal().tolist())  # cheaper than the A.trace() call
         bound = det * ((m - 1) / trace) ** (m - 1) if m > 1 else det
         return SPDFactor(det, bound, None, 0.0, ldlt)
     try:  # pragma: no cover
@@ -154,14 +149,6 @@ def factor_spd(A: np.ndarray) -> SPDFactor | None:
     if not (trace_inv > 0.0 and math.isfinite(trace_inv)):  # pragma: no cover
         return None
     return SPDFactor(float(np.linalg.det(A)), 1.0 / trace_inv, inv=inv)  # pragma: no cover
-
-
-def apply_factor(factor: SPDFactor, JW: np.ndarray, y: list[float]) -> np.ndarray:
-    """:math:`J_W^+ y = (A^{-1} y)^T J W^{-1}` from a factorization of :math:`A`, for a task
-    vector given as Python floats (3 rows: :math:`A^{-1} y` from the cofactors)."""
-    if factor.adj is not None:
-        return np.array(factor.solve_floats(y)).dot(JW)
-    return factor.solve(np.array(y)).dot(JW)
 
 
 def daxpy(*args):
@@ -180,61 +167,46 @@ def dgemv(*args):
     return dgemv(*args)
 
 
-def load_blas() -> None:
-    """Import scipy's BLAS wrappers now (the first :func:`daxpy` or :func:`dgemv` call
-    does otherwise): before anything that measures the memory or the time of a step."""
-    global daxpy, dgemv
-    from scipy.linalg.blas import daxpy, dgemv  # noqa: F811
-
-
-# ----- the damped normal-equation solve of the single-pose solver (projik.solve.attempt)
-_dsyrk = _daxpy = _dposv = None
-
-
-def damped_solve(JT, e, lam, work):
-    """:math:`y = (J J^T + \\lambda W^{-1})^{-1} e`, the linear algebra of one damped
-    Levenberg-Marquardt iteration (the joint step is then :math:`J^T y`), or ``None`` when
-    the matrix is not positive definite in floating point.
-
-    Args:
-        JT: :math:`J^T`, (n, m), Fortran-ordered (a C-ordered Jacobian's ``.T``).
-        e: The task error, m floats (a list or an array) [m, rad].
-        lam: The damping :math:`\\lambda` [m^2].
-        work: ``(A.T, A flat, damping, m, m + 1)`` of
-            :meth:`projik.solve.starts.Chain.work`: :math:`A` (m, m) is written in place,
-            ``damping`` is the diagonal of :math:`W^{-1}`.
-
-    scipy's BLAS and LAPACK in place (``dsyrk``, ``daxpy`` on the diagonal, the Cholesky
-    solve ``dposv``): at this size a call costs a fraction of numpy's. The first call
-    imports them (:func:`load_lapack`) and replaces this function.
-    """
-    load_lapack()
-    return damped_solve(JT, e, lam, work)
-
-
-def _damped_solve(JT, e, lam, work):
-    """:func:`damped_solve` once scipy's BLAS and LAPACK are loaded."""
-    A_fortran, A_flat, damping, m, stride = work
-    _dsyrk(1.0, JT, 0.0, A_fortran, 1, 0, 1)  # A = J J^T, its upper triangle
-    _daxpy(damping, A_flat, m, lam, 0, 1, 0, stride)  # + lambda W^-1 on the diagonal
-    _, y, info = _dposv(A_fortran, e, 0, 1)
-    return y if info == 0 else None
-
-
-def load_lapack() -> None:
-    """Import the BLAS and LAPACK routines of :func:`damped_solve` (and :func:`load_blas`'s)
-    now; the first :func:`damped_solve` call does otherwise."""
-    global damped_solve, _dsyrk, _daxpy, _dposv
-    if _dposv is not None:  # loaded already
-        return
+def dsyrk(*args):
+    """``dsyrk(alpha, a, beta, c, trans, lower, overwrite_c)``: :math:`\\alpha\\, a^T a`
+    (``trans=1``) or :math:`a a^T` into the upper triangle of ``c``; scipy's wrapper."""
     load_blas()
-    from scipy.linalg.blas import daxpy as _daxpy  # noqa: F811
-    from scipy.linalg.blas import dsyrk as _dsyrk  # noqa: F811
-    from scipy.linalg.lapack import dposv as _dposv  # noqa: F811
-    damped_solve = _damped_solve
+    return dsyrk(*args)
 
 
-try:  # numpy's clip ufunc itself: np.clip and ndarray.clip wrap it in 3k-13k instructions
+def dposv(*args):
+    """``dposv(a, b, lower, overwrite_a)``: the Cholesky solve :math:`a^{-1} b` of an SPD
+    ``a`` given by its upper triangle; scipy's LAPACK wrapper."""
+    load_blas()
+    return dposv(*args)
+
+
+def load_blas() -> None:
+    """Import scipy's BLAS and LAPACK wrappers now (the first kernel call does
+    otherwise): before anything that measures the memory or the time of a step."""
+    global daxpy, dgemv, dsyrk, dposv
+    from scipy.linalg.blas import daxpy, dgemv, dsyrk  # noqa: F811
+    from scipy.linalg.lapack import dposv  # noqa: F811
+
+
+def damped_solve(work, JT: np.ndarray, e, lam: float, trans: int) -> np.ndarray | None:
+    """The damped normal equations, solved in place on ``work``
+    (:class:`~projik.solve.pinv.DampedWork`: ``A``, ``flat``, ``diagonal`` D, ``size``,
+    ``stride``), for ``JT`` = :math:`J^T` (n, m), Fortran-ordered (a C-ordered Jacobian's
+    ``.T``).
+
+    ``trans=1``: :math:`(J J^T + \\lambda D)^{-1} e` (task space, ``e`` (m,));
+    ``trans=0``: :math:`(J^T J + \\lambda D)^{-1} e` (joint space, ``e`` (n,)). ``None``
+    when the matrix is not positive definite in floating point.
+    """
+    A = work.A
+    dsyrk(1.0, JT, 0.0, A, trans, 0, 1)  # its upper triangle
+    daxpy(work.diagonal, work.flat, work.size, lam, 0, 1, 0, work.stride)  # + lambda D
+    _, x, info = dposv(A, e, 0, 1)
+    return x if info == 0 else None
+
+
+try:  # numpy's clip ufunc itself: np.clip and ndarray.clip wrap it in Python
     from numpy._core.umath import clip
 except ImportError:  # numpy < 2
     from numpy.core.umath import clip  # noqa: F401
@@ -250,10 +222,9 @@ def error_floats(translation: np.ndarray, rotation_columns: np.ndarray | None,
 
     Args:
         translation: The end-effector position [m], (3,) (a state's ``position``, or the
-            robot's live view :attr:`~projik.model.robot.Robot.live_translation`).
+            robot's live view of its data, :attr:`~projik.model.robot.Robot.ee_error`).
         rotation_columns: The end-effector rotation matrix column by column, (9,) (the
-            robot's live view :attr:`~projik.model.robot.Robot.live_rotation_columns`, or
-            ``R.T.ravel()``); read for a pose target only.
+            robot's live view, or ``R.T.ravel()``); read for a pose target only.
         target_floats: The target's position (3 floats) and, for a pose, its rotation
             matrix row by row (9 floats more).
 

@@ -216,7 +216,7 @@ class IKSolver:
         self.chain = chain_of(robot)
         if self.warm_start:
             self.chain.starts()  # made here, once per robot, so no solve's time includes it
-        _fast.load_lapack()  # scipy's import (a quarter second) is no solve's time either
+        _fast.load_blas()  # scipy's import (a quarter second) is no solve's time either
 
     # ----------------------------------------------------------------- public
     def solve(self, target, seed=None, random_state=0) -> IKSolution:

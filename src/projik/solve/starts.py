@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..model.robot import Robot
+from .pinv import DampedWork
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -43,17 +44,14 @@ _TABLE_SEED = 20261215  # random seed of that table
 class Chain:
     """What a solve needs of a robot, computed once per robot (see :func:`chain_of`).
 
-    It is the one place that reads the robot's internals (its data and the live views of
-    the end-effector placement); the solver reads them through it.
+    It is the one place that reads the robot for a solve; the solver reads it through it.
 
     Attributes:
         model, data, frame_id: The robot's Pinocchio model and data, and the end-effector
             frame id (each pass of ``pinocchio.computeFrameJacobian`` on ``data`` updates the
-            placement read through the views below).
-        translation: Live view of the end-effector position [m], (3,).
-        rotation: Live view of its rotation matrix, (3, 3).
-        rotation_columns: Live view of the rotation column by column (Eigen's storage
-            order), (9,).
+            placement that ``ee_error`` reads).
+        ee_error: The robot's :attr:`~projik.model.robot.Robot.ee_error`: the task error
+            (position [m], rotation vector [rad]) of the placement in ``data``.
         lower, upper: Joint limits [rad or m]; :math:`\\mp\\infty` for an unbounded side
             (at or beyond :data:`UNBOUNDED`). lower_list, upper_list: The same as floats.
         bounded: Whether some joint has a finite limit. fully_bounded: Whether all have.
@@ -62,7 +60,7 @@ class Chain:
         middle: The middle of those ranges [rad or m]. n: Number of joints.
     """
 
-    __slots__ = ("model", "data", "frame_id", "translation", "rotation", "rotation_columns",
+    __slots__ = ("model", "data", "frame_id", "ee_error",
                  "lower", "upper", "lower_list", "upper_list", "bounded",
                  "fully_bounded", "sample_low", "sample_span", "middle", "n", "_starts", "_work",
                  "__weakref__")
@@ -70,10 +68,7 @@ class Chain:
     def __init__(self, robot: Robot):
         model = robot.model
         self.model, self.data, self.frame_id = model, robot.data, robot.ee_frame_id
-        # the robot's live views of the end-effector placement, updated by each pass (R
-        # column by column too, Eigen's storage order: no copy per read)
-        self.translation, self.rotation = robot.live_translation, robot.live_rotation
-        self.rotation_columns = robot.live_rotation_columns
+        self.ee_error = robot.ee_error
         lower = np.array(model.lowerPositionLimit, dtype=float)
         upper = np.array(model.upperPositionLimit, dtype=float)
         free_low = ~(np.abs(lower) < UNBOUNDED)
@@ -94,21 +89,18 @@ class Chain:
         self._starts = None
         self._work = {}
 
-    def work(self, pose: bool, w2: float):
-        """``(A.T, A flat, damping, m, m + 1)``: the arrays of one attempt's step, made once
-        per task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest), as
-        :func:`projik._fast.damped_solve` takes them. ``A.T`` is the (m, m) matrix ``A`` in
-        Fortran order, which BLAS and LAPACK write in place (``A`` is symmetric; they write
-        and read its upper triangle only); ``A flat`` addresses its diagonal with a stride
-        ``m + 1``; ``damping`` is the diagonal of :math:`W^{-1}`."""
+    def work(self, pose: bool, w2: float) -> DampedWork:
+        """The work arrays of one attempt's damped step (:class:`DampedWork`), made once per
+        task and rotation weight ``w2`` [m^2/rad^2] (attempts do not nest): m = 6 (pose) or
+        3 (position) rows, the diagonal :math:`D = W_e^{-1}` = (1, 1, 1, 1/w2, 1/w2, 1/w2)
+        of the task weight."""
         key = (pose, w2)
-        arrays = self._work.get(key)
-        if arrays is None:
+        work = self._work.get(key)
+        if work is None:
             m = 6 if pose else 3
-            A = np.empty((m, m))
-            damping = np.array((1.0, 1.0, 1.0, 1.0 / w2, 1.0 / w2, 1.0 / w2)[:m])
-            arrays = self._work[key] = (A.T, A.ravel(), damping, m, m + 1)
-        return arrays
+            work = self._work[key] = DampedWork(
+                m, (1.0, 1.0, 1.0, 1.0 / w2, 1.0 / w2, 1.0 / w2)[:m])
+        return work
 
     def starts(self) -> StartTable:
         """The table of stored configurations, made on first use."""
