@@ -34,6 +34,7 @@ from ..paths.targets import Target
 from ..solve.batch import BACKENDS, make_robot, solve_many
 from ..solve.ik import IKSolution, IKSolver
 from .parsing import Parser, integer_at_least, number_vector, positive_number, vector_type
+from .progress import PROGRESS
 
 #: A batch at least this long shows a progress bar on stderr.
 PROGRESS_MIN = 50
@@ -183,28 +184,51 @@ def _quaternion_wxyz(R) -> tuple[float, float, float, float]:
     return w, x, y, z
 
 
-class _Progress:
-    """A one-line progress bar on stderr."""
+def _batch_columns(robot, targets) -> list[str]:
+    """The columns of a batch's output CSV: the target, the solve's figures, the joints."""
+    head = ["index", "x", "y", "z"]
+    if any(t.rotation is not None for t in targets):
+        head += ["qw", "qx", "qy", "qz"]
+    return head + ["success", "position_error_m", "orientation_error_rad", "iterations",
+                   "restarts", "time_s", *(f"q_{name}" for name in robot.joint_names)]
 
-    def __init__(self, total: int, enabled: bool):
-        self.total, self.enabled, self.start = total, enabled, time.perf_counter()
 
-    def __call__(self, done: int, solved: int):
-        if not self.enabled:
-            return
-        width = 30
-        filled = int(width * done / self.total)
-        rate = done / max(time.perf_counter() - self.start, 1e-9)
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} "
-                         f"({solved} solved, {rate:.0f}/s)")
-        sys.stderr.flush()
-
-    def close(self):
-        if self.enabled:
-            sys.stderr.write("\n")
+def _solve_rows(args, robot, spec, options, targets, seed, writer, flush) -> tuple:
+    """Solve ``targets`` chunk by chunk, writing each row as it comes and the bar after
+    each chunk. Returns ``(solved, times, worst_failed)``: the count solved, the solve
+    times [s], and ``(row, (position residual [m], orientation residual [rad]))`` of the
+    worst unsolved target (``None`` when all are solved)."""
+    total = len(targets)
+    chunk = max(16, 64 * args.workers)
+    progress = PROGRESS.bar(total, total >= PROGRESS_MIN and not args.no_progress, "targets")
+    joint_columns = [f"q_{name}" for name in robot.joint_names]
+    solved, times, worst_failed = 0, [], None
+    try:
+        for start in range(0, total, chunk):
+            part = targets[start:start + chunk]
+            sols = solve_many(robot if args.workers == 1 else spec, part, seed,
+                              workers=args.workers, backend=args.backend,
+                              random_state=args.random_seed, first_index=start, **options)
+            for i, (target, sol) in enumerate(zip(part, sols, strict=True)):
+                row = solution_row(start + i, target, sol)
+                row.update(zip(joint_columns, sol.q.tolist(), strict=True))
+                writer.writerow(row)
+                times.append(sol.time_s)
+                if sol.success:
+                    solved += 1
+                    continue
+                residual = (sol.position_error, sol.orientation_error or 0.0)
+                if worst_failed is None or residual > worst_failed[1]:
+                    worst_failed = (start + i, residual)
+            flush()
+            progress.update(len(part), solved=solved)
+    finally:
+        progress.close()
+    return solved, times, worst_failed
 
 
 def run_batch(args, robot, spec, options) -> int:
+    """``--targets FILE.csv``: solve every row, write the output CSV, print a summary."""
     targets, _ = read_targets(args.targets)
     out = args.out or args.targets.with_name(args.targets.stem + "_solved.csv")
     seed = args.seed_q
@@ -213,47 +237,14 @@ def run_batch(args, robot, spec, options) -> int:
                                f"{robot.dof} joints")
     IKSolver(robot, **options)  # the options are checked before any row is written
     total = len(targets)
-    chunk = max(16, 64 * args.workers)
-    progress = _Progress(total, total >= PROGRESS_MIN and not args.no_progress)
-    joint_columns = [f"q_{name}" for name in robot.joint_names]
-    head = ["index", "x", "y", "z"]
-    if any(t.rotation is not None for t in targets):
-        head += ["qw", "qx", "qy", "qz"]
-    head += ["success", "position_error_m", "orientation_error_rad", "iterations",
-             "restarts", "time_s", *joint_columns]
-    solved = 0
-    worst_failed = None
-    times = []
     started = time.perf_counter()
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=head, extrasaction="ignore")
+        writer = csv.DictWriter(fh, fieldnames=_batch_columns(robot, targets),
+                                extrasaction="ignore")
         writer.writeheader()
-        done = 0
-        try:
-            for start in range(0, total, chunk):
-                part = targets[start:start + chunk]
-                worker_robot = robot if args.workers == 1 else spec
-                sols = solve_many(worker_robot, part, seed, workers=args.workers,
-                                  backend=args.backend,
-                                  random_state=args.random_seed, first_index=start,
-                                  **options)
-                for i, (target, sol) in enumerate(zip(part, sols, strict=True)):
-                    row = solution_row(start + i, target, sol)
-                    row.update(zip(joint_columns, sol.q.tolist(), strict=True))
-                    writer.writerow(row)
-                    times.append(sol.time_s)
-                    if sol.success:
-                        solved += 1
-                    else:
-                        residual = (sol.position_error, sol.orientation_error or 0.0)
-                        if worst_failed is None or residual > worst_failed[1]:
-                            worst_failed = (start + i, residual)
-                fh.flush()
-                done += len(part)
-                progress(done, solved)
-        finally:
-            progress.close()
+        solved, times, worst_failed = _solve_rows(args, robot, spec, options, targets, seed,
+                                                  writer, fh.flush)
     wall = time.perf_counter() - started
     t = np.array(times) * 1e3
     print(f"projik: {robot.name}, {total} targets from {args.targets} -> {out}")
