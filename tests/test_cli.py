@@ -18,10 +18,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from projik.cli import parsing
+from projik.cli import figures, parsing, progress
 from projik.cli import run_trajectory as cli
 from projik.cli.parsing import split_negative_values, value_flags
-from projik.cli.run_trajectory import Progress, build_parser
+from projik.cli.progress import Progress
+from projik.cli.run_trajectory import build_parser
 
 REPO = Path(__file__).resolve().parents[1]
 SCRIPT = REPO / "scripts" / "run_trajectory.py"
@@ -178,9 +179,9 @@ def test_a_slow_stage_of_the_run_prints_one_line(monkeypatch, tmp_path, parallel
 
     monkeypatch.setattr(projik.report.plots, "write_figures", slow_figures)
     monkeypatch.setattr(cli.PROGRESS, "after", 0.5)
-    monkeypatch.setattr(cli, "_stderr_is_terminal", lambda: True)
+    monkeypatch.setattr(progress, "stderr_is_terminal", lambda: True)
     if not parallel:
-        monkeypatch.setattr(cli, "_can_fork", lambda: False)
+        monkeypatch.setattr(figures, "can_fork", lambda: False)
     stream = _Terminal()
     monkeypatch.setattr(sys, "stderr", stream)
     assert _main_in_process([*SHORT, "--out", str(tmp_path)]) == 0
@@ -214,7 +215,7 @@ def test_an_error_in_the_figure_process_is_one_line(monkeypatch, tmp_path, capsy
         return write_figures(*args, **kwargs)
 
     monkeypatch.setattr(projik.report.plots, "write_figures", failing_in_the_worker)
-    monkeypatch.setattr(cli, "_can_fork", lambda: True)
+    monkeypatch.setattr(figures, "can_fork", lambda: True)
     assert _main_in_process([*SHORT, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err == "error: cannot draw the arm\n"
@@ -232,7 +233,7 @@ def test_an_error_in_the_first_process_ends_the_second(monkeypatch, tmp_path, ca
         raise cli.ProjikError("cannot write the page")
 
     monkeypatch.setattr(projik.report.viewer, "write_animation_html", failing_page)
-    monkeypatch.setattr(cli, "_can_fork", lambda: True)
+    monkeypatch.setattr(figures, "can_fork", lambda: True)
     assert _main_in_process([*SHORT, "--out", str(tmp_path)]) == 2
     assert capsys.readouterr().err == "error: cannot write the page\n"
     assert _no_child_left()
@@ -260,7 +261,7 @@ def test_warnings_come_before_the_one_error_line(monkeypatch, tmp_path, capsys):
 def test_a_failure_before_the_figures_ends_the_figure_process(tmp_path, capsys, monkeypatch):
     """The figure process is forked before the robot is loaded: a bad robot file is still
     one error line, exit 2, and no process is left behind."""
-    monkeypatch.setattr(cli, "_can_fork", lambda: True)
+    monkeypatch.setattr(figures, "can_fork", lambda: True)
     assert _main_in_process(["--robot", str(tmp_path / "none.toml"), "--out",
                              str(tmp_path / "out")]) == 2
     assert capsys.readouterr().err == f"error: robot file not found: {tmp_path / 'none.toml'}\n"
@@ -273,7 +274,7 @@ def test_the_job_file_is_removed(tmp_path, monkeypatch):
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
-    monkeypatch.setattr(cli, "_can_fork", lambda: True)
+    monkeypatch.setattr(figures, "can_fork", lambda: True)
     assert _main_in_process([*SHORT, "--out", str(tmp_path / "out")]) == 0
     assert len(list((tmp_path / "out").glob("*.png"))) == 4
     assert not list((tmp_path / "tmp").iterdir())

@@ -7,24 +7,18 @@ when the run itself stopped, e.g. an unreachable target, after writing what it c
 Vector values may start with a minus sign (``--end -0.1,0,0.9``):
 :func:`split_negative_values` joins them to their flag before argparse sees them (the
 parser of :func:`build_parser` does it itself in ``parse_args``). When a
-part of the run takes longer than :data:`PROGRESS_AFTER_S` and stderr is a terminal, one
-line says what it is doing (``projik: writing figures ...``); fast parts stay silent.
-With two CPUs the four figures are drawn by a second process, forked before the tracking
-(:func:`_start_figure_worker`), while this one writes the other outputs.
+part of the run takes longer than :data:`~projik.cli.progress.PROGRESS_AFTER_S` and stderr
+is a terminal, one line says what it is doing (``projik: writing figures ...``,
+:mod:`~projik.cli.progress`); fast parts stay silent. With two CPUs the four figures are
+drawn by a second process, forked before the tracking
+(:func:`~projik.cli.figures.start_figure_worker`), while this one writes the other outputs.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
-import os
-import pickle
-import signal
 import sys
-import tempfile
-import threading
-import traceback
 import warnings
 from pathlib import Path
 
@@ -38,6 +32,8 @@ from ..report.limits import limit_warnings
 from ..report.results import write_results
 from ..solve.objectives import OBJECTIVES, Sphere, make_objective
 from ..solve.tracking import LEVELS, LIMITS, PROJECTIONS, Tracker, TrackingConfig, TrackingResult
+from . import figures, progress
+from .figures import Visuals, live_view, start_figure_worker
 from .parsing import (
     Parser,
     finite_number,
@@ -46,72 +42,13 @@ from .parsing import (
     vector_type,
 )
 from .preflight import check_steps, preflight
+from .progress import PROGRESS
 
 #: Default obstacle scene of ``--objective obstacle`` on the linear path (documented in the
 #: README): a sphere of radius 5 cm beside the elbow's sweep along the straight line A->B.
 #: Under the manipulability objective the arm passes within 1 mm of it (measured: 0.0005 m
 #: at dt = 2 ms); with ``--objective obstacle`` (alpha = 1) the clearance stays above 7 cm.
 DEFAULT_OBSTACLES = {"linear": [Sphere((0.25, 0.25, 0.20), 0.05)]}
-
-
-#: A part of the run that lasts longer than this [s] is announced on a terminal's stderr.
-PROGRESS_AFTER_S = 1.0
-
-
-def _stderr_is_terminal() -> bool:
-    try:
-        return sys.stderr.isatty()
-    except (AttributeError, ValueError):
-        return False
-
-
-class Progress:
-    """Announces a part of the run once it has lasted longer than ``after`` seconds.
-
-    :meth:`stage` names the part that starts now (and ends the previous one); when it is
-    still running ``after`` seconds later, one line ``projik: <what> ...`` goes to stderr.
-    Parts that finish sooner print nothing. A disabled reporter never prints.
-
-    Args:
-        enabled: Whether to print at all (the command line enables it on a terminal).
-        after: Delay before a part is announced [s] (default :data:`PROGRESS_AFTER_S`).
-    """
-
-    def __init__(self, enabled: bool = False, after: float | None = None):
-        self.enabled = enabled
-        self.after = PROGRESS_AFTER_S if after is None else after
-        self._timer: threading.Timer | None = None
-        self._lock = threading.Lock()
-
-    def stage(self, what: str) -> None:
-        """Start the part ``what`` (ends the one before)."""
-        self.done()
-        if not self.enabled:
-            return
-        timer = threading.Timer(self.after, self._announce, args=(what,))
-        timer.daemon = True
-        with self._lock:
-            self._timer = timer
-        timer.start()
-
-    def _announce(self, what: str) -> None:
-        with self._lock:
-            if self._timer is None or threading.current_thread() is not self._timer:
-                return  # that part ended meanwhile
-            self._timer = None
-        sys.stderr.write(f"projik: {what} ...\n")
-        sys.stderr.flush()
-
-    def done(self) -> None:
-        """End the current part, if any."""
-        with self._lock:
-            timer, self._timer = self._timer, None
-        if timer is not None:
-            timer.cancel()
-
-
-#: The command line's reporter (disabled until :func:`main` enables it on a terminal).
-PROGRESS = Progress()
 
 
 _point = vector_type(3, "a point x,y,z [m]")
@@ -168,13 +105,8 @@ def _non_negative(text):
     return value
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = Parser(
-        prog="run_trajectory.py",
-        description="Track a desired end-effector path with the paper's IK (velocity or "
-                    "acceleration law, null-space objective, coordinate and velocity "
-                    "projection) and write trajectory.csv, summary.json, figures and an "
-                    "offline Meshcat animation.")
+def _add_path_options(p: argparse.ArgumentParser) -> None:
+    """The desired path: its kind, its turning, a waypoint file's timing."""
     p.add_argument("--traj", type=_traj, default="linear",
                    metavar="{" + ",".join(TRAJECTORIES) + ",FILE.csv}",
                    help="desired path: the paper's straight line A->B, the circle, or a "
@@ -195,6 +127,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--blend", action="store_true",
                    help="join the waypoints with one twice-differentiable curve instead of "
                         "stopping at each")
+
+
+def _add_robot_options(p: argparse.ArgumentParser) -> None:
+    """The robot: which one, its frames, its locked joints, its start."""
     p.add_argument("--robot", default="cobot7",
                    help="cobot7, a bundled arm (panda, ur5, ...), a robot file (.toml) or "
                         "URDF (.urdf); 'list' prints the bundled names and exits "
@@ -216,6 +152,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="starting posture [rad, m for prismatic joints] (default: the robot "
                         "file's nominal, the bundled arm's posture, or the middle of the "
                         "joint ranges)")
+
+
+def _add_law_options(p: argparse.ArgumentParser) -> None:
+    """The law: task, level, weighting, objective, projections, step."""
     p.add_argument("--task", choices=("position", "pose"), default="position",
                    help="track the position (3 rows) or the pose, holding the initial "
                         "orientation (6 rows) (default: position)")
@@ -241,6 +181,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "in the joint-limit objective, crossings reported (default: hard)")
     p.add_argument("--dt", type=positive_number, default=1e-3,
                    help="time step [s] (default: 0.001)")
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    """The path's timing and placement, the obstacles, the tolerance, the retiming."""
     p.add_argument("--duration", type=positive_number, default=None,
                    help="duration of the path [s] (default: 5; a waypoint file without a t "
                         "column: at least what the speed limits allow)")
@@ -265,6 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retime", action="store_true",
                    help="track the path once, give it the fastest timing that keeps every "
                         "joint within its velocity limits (toppra), and track that")
+
+
+def _add_output_options(p: argparse.ArgumentParser) -> None:
+    """What is written or shown."""
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default: results/<traj>/, for a waypoint file "
                         "results/<file name without .csv>/)")
@@ -275,6 +223,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="play the run in a live Meshcat viewer (prints its URL)")
     p.add_argument("--speed", type=positive_number, default=1.0,
                    help="playback speed of --viz (default: 1, real time)")
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``run_trajectory.py`` (it joins negative values to their flags)."""
+    p = Parser(
+        prog="run_trajectory.py",
+        description="Track a desired end-effector path with the paper's IK (velocity or "
+                    "acceleration law, null-space objective, coordinate and velocity "
+                    "projection) and write trajectory.csv, summary.json, figures and an "
+                    "offline Meshcat animation.")
+    for add in (_add_path_options, _add_robot_options, _add_law_options, _add_run_options,
+                _add_output_options):
+        add(p)
     return p
 
 
@@ -403,29 +363,23 @@ def _load(args: argparse.Namespace):
     return robot
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run one tracking job from parsed arguments; returns the exit code."""
-    if args.robot == "list":
-        print_robot_list()
-        return 0
-    robot = _load(args)
-    rows = 3 if args.task == "position" else 6
-    if robot.dof < rows:
-        raise ProjikError(f"robot '{robot.name}' has {robot.dof} joints; the {args.task} task "
-                          f"has {rows} rows and needs at least {rows} joints")
-    if args.relative:
-        if args.start or args.end or args.centre:
-            raise ProjikError("--relative places the path at the tool; --start/--end/--centre "
-                              "give absolute points: use one or the other")
-        if _is_waypoint_file(args.traj):
-            raise ProjikError("--relative places the line or the circle at the tool; a "
-                              "waypoint file gives absolute points")
-        make_path(args)  # the same checks of the path's options
-        trajectory: Trajectory = relative_trajectory(
-            args.traj, robot.ee_position(robot.nominal), args.duration, args.radius,
-            rotate=args.rotate)
-    else:
-        trajectory = make_path(args)
+def _desired_path(args: argparse.Namespace, robot) -> Trajectory:
+    """The path of ``args``, placed at the tool for ``--relative``."""
+    if not args.relative:
+        return make_path(args)
+    if args.start or args.end or args.centre:
+        raise ProjikError("--relative places the path at the tool; --start/--end/--centre "
+                          "give absolute points: use one or the other")
+    if _is_waypoint_file(args.traj):
+        raise ProjikError("--relative places the line or the circle at the tool; a "
+                          "waypoint file gives absolute points")
+    make_path(args)  # the same checks of the path's options
+    return relative_trajectory(args.traj, robot.ee_position(robot.nominal), args.duration,
+                               args.radius, rotate=args.rotate)
+
+
+def _obstacles(args: argparse.Namespace) -> list:
+    """The obstacle spheres of ``args`` (the default scene for ``--objective obstacle``)."""
     obstacles = list(args.obstacle or [])
     if args.objective == "obstacle" and not obstacles:
         if args.relative:
@@ -434,37 +388,21 @@ def run(args: argparse.Namespace) -> int:
         if args.traj not in DEFAULT_OBSTACLES:
             raise ProjikError("--objective obstacle on this path needs --obstacle X,Y,Z,R")
         obstacles = list(DEFAULT_OBSTACLES[args.traj])
-    config = TrackingConfig(task=args.task, level=args.level, weight=args.weight,
-                            projection=args.projection, alpha=args.alpha, kd=args.kd,
-                            dt=args.dt, tol=args.tol, limits=args.limits)
-    objective = make_objective(args.objective, robot, args.task, obstacles)
-    out = args.out if args.out is not None else Path("results") / Path(args.traj).stem
-    with_baseline = config.projection != "none" and not args.no_plots
-    if args.retime:
-        from ..paths.retiming import require_velocity_limits
-        require_velocity_limits(robot)
-    # refuse what cannot succeed before anything is computed or written
-    def probe(path):  # a short run of the same configuration, for its memory per step
-        Tracker(robot, path, config, make_objective(args.objective, robot, args.task,
-                                                    obstacles), obstacles).run()
+    return obstacles
 
-    checked = preflight(robot, trajectory, dt=args.dt, tol=args.tol, task=args.task,
-                        obstacles=obstacles, out=out, runs=2 if with_baseline else 1,
-                        probe=probe)
-    for line in checked.warnings:
-        sys.stderr.write(line + "\n")
 
-    meta = {"robot": robot.name, "traj": trajectory.name, "ee_frame": robot.ee_frame,
-            "base_frame": robot.base_frame, "relative": bool(args.relative),
-            "q0": robot.nominal.tolist(), "joint_units": robot.joint_units,
-            "locked_joints": robot.locked_joints}
+def _track(args, robot, trajectory, config, obstacles, with_baseline, meta, row_bytes):
+    """The run (retimed with ``--retime``) and, when drawn, the same run without
+    projection. Returns ``(trajectory, result, baseline)``; ``meta`` gets the durations
+    of a retimed run."""
     if args.retime:
         meta["original_duration_s"] = trajectory.duration
         trajectory, result, retimed = _retimed(args, robot, trajectory, config, obstacles,
-                                               with_baseline, checked.row_bytes)
+                                               with_baseline, row_bytes)
         # None when the geometric pass stopped: that run is then the one reported
         meta["retimed_duration_s"] = trajectory.duration if retimed else None
     else:
+        objective = make_objective(args.objective, robot, args.task, obstacles)
         result = Tracker(robot, trajectory, config, objective, obstacles).run()
     baseline: TrackingResult | None = None
     if with_baseline:
@@ -472,7 +410,13 @@ def run(args: argparse.Namespace) -> int:
         base_cfg = TrackingConfig(**{**config.__dict__, "projection": "none"})
         base_obj = make_objective(args.objective, robot, args.task, obstacles)
         baseline = Tracker(robot, trajectory, base_cfg, base_obj, obstacles).run()
-    visuals = _Visuals(args, robot, trajectory, result, baseline, obstacles, out)
+    return trajectory, result, baseline
+
+
+def _write(args, robot, trajectory, result, baseline, obstacles, out, meta, worker) -> dict:
+    """Every output of the run: the files, the table, the limit warnings, the figures and
+    the page (the figures by ``worker`` when there is one). Returns the summary."""
+    visuals = Visuals(args, robot, trajectory, result, baseline, obstacles, out, worker)
     try:
         visuals.start()  # hands the run to the figure process, if there is one
         PROGRESS.stage("writing trajectory.csv and summary.json")
@@ -488,8 +432,55 @@ def run(args: argparse.Namespace) -> int:
         visuals.finish()
     finally:
         visuals.abandon()
+    return summary
+
+
+def run(args: argparse.Namespace, worker: figures.Worker | None = None) -> int:
+    """Run one tracking job from parsed arguments; returns the exit code.
+
+    Args:
+        args: The parsed command line (:func:`build_parser`).
+        worker: The figure process (:func:`~projik.cli.figures.start_figure_worker`), or
+            ``None`` to draw the figures in this process.
+    """
+    if args.robot == "list":
+        print_robot_list()
+        return 0
+    robot = _load(args)
+    rows = 3 if args.task == "position" else 6
+    if robot.dof < rows:
+        raise ProjikError(f"robot '{robot.name}' has {robot.dof} joints; the {args.task} task "
+                          f"has {rows} rows and needs at least {rows} joints")
+    trajectory = _desired_path(args, robot)
+    obstacles = _obstacles(args)
+    config = TrackingConfig(task=args.task, level=args.level, weight=args.weight,
+                            projection=args.projection, alpha=args.alpha, kd=args.kd,
+                            dt=args.dt, tol=args.tol, limits=args.limits)
+    out = args.out if args.out is not None else Path("results") / Path(args.traj).stem
+    with_baseline = config.projection != "none" and not args.no_plots
+    if args.retime:
+        from ..paths.retiming import require_velocity_limits  # toppra: only for --retime
+        require_velocity_limits(robot)
+
+    def probe(path):  # a short run of the same configuration, for its memory per step
+        Tracker(robot, path, config, make_objective(args.objective, robot, args.task,
+                                                    obstacles), obstacles).run()
+
+    # refuse what cannot succeed before anything is computed or written
+    checked = preflight(robot, trajectory, dt=args.dt, tol=args.tol, task=args.task,
+                        obstacles=obstacles, out=out, runs=2 if with_baseline else 1,
+                        probe=probe)
+    for line in checked.warnings:
+        sys.stderr.write(line + "\n")
+    meta = {"robot": robot.name, "traj": trajectory.name, "ee_frame": robot.ee_frame,
+            "base_frame": robot.base_frame, "relative": bool(args.relative),
+            "q0": robot.nominal.tolist(), "joint_units": robot.joint_units,
+            "locked_joints": robot.locked_joints}
+    trajectory, result, baseline = _track(args, robot, trajectory, config, obstacles,
+                                          with_baseline, meta, checked.row_bytes)
+    summary = _write(args, robot, trajectory, result, baseline, obstacles, out, meta, worker)
     if args.viz and len(result.history):
-        _live_view(args, robot, trajectory, result, obstacles)
+        live_view(args, robot, trajectory, result, obstacles)
     if summary.get("stop_reason") is not None:
         sys.stderr.write(f"error: {result.message} (history so far in {out}/trajectory.csv)\n")
         return 1
@@ -519,258 +510,17 @@ def _retimed(args, robot, trajectory, config, obstacles, with_baseline, row_byte
     return run.path, run.result, True
 
 
-def _can_fork() -> bool:
-    """Whether a second process can share the work: POSIX fork and two CPUs for us."""
-    if not hasattr(os, "fork"):
-        return False
-    try:
-        return len(os.sched_getaffinity(0)) >= 2
-    except (AttributeError, OSError):
-        return (os.cpu_count() or 1) >= 2
-
-
-class _Worker:
-    """A forked child that runs one task, takes one job from the parent, and reports how
-    it ended.
-
-    ``task(receive)`` runs in the child; ``receive()`` blocks until the parent calls
-    :meth:`send` (and returns the job) or :meth:`cancel` (and returns ``None``). The job
-    travels as a pickle in a temporary file, so :meth:`send` never waits for the child.
-    The child never returns into the caller's code: it leaves with ``os._exit`` (no atexit
-    handlers, no second flush of inherited buffers). A
-    :class:`~projik.errors.ProjikError` comes back as its message, an interrupt as such,
-    anything else as its traceback: :meth:`join` raises them in the parent.
-    """
-
-    def __init__(self, task):
-        sys.stdout.flush()
-        sys.stderr.flush()
-        job_read, job_write = os.pipe()
-        report_read, report_write = os.pipe()
-        self.pid = os.fork()
-        if self.pid == 0:  # the child
-            os.close(job_write)
-            os.close(report_read)
-            code, report = 0, b""
-            try:
-                task(lambda: self._receive(job_read))
-            except ProjikError as exc:
-                code, report = 2, b"P" + str(exc).encode()
-            except KeyboardInterrupt:
-                code, report = 130, b"I"
-            except BaseException:  # a bug: the parent shows its traceback
-                code, report = 1, b"T" + traceback.format_exc().encode()
-            finally:
-                try:
-                    os.write(report_write, report)
-                    os.close(report_write)
-                finally:
-                    os._exit(code)
-        os.close(job_read)
-        os.close(report_write)
-        self._job: int | None = job_write
-        self._report = report_read
-        self._file: str | None = None
-
-    @staticmethod
-    def _receive(fd: int):
-        name = b""
-        while chunk := os.read(fd, 4096):
-            name += chunk
-        os.close(fd)
-        if not name:
-            return None
-        path = Path(name.decode())
-        try:
-            return pickle.loads(path.read_bytes())
-        finally:
-            path.unlink(missing_ok=True)
-
-    def send(self, job) -> None:
-        """Hand ``job`` to the child (raises if it cannot be pickled; then :meth:`cancel`)."""
-        data = pickle.dumps(job, protocol=pickle.HIGHEST_PROTOCOL)
-        fd, name = tempfile.mkstemp(prefix="projik-job-", suffix=".pickle")
-        self._file = name
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.write(self._job, name.encode())
-        os.close(self._job)
-        self._job = None
-
-    def cancel(self) -> None:
-        """Tell the child there is no job (it ends without doing anything)."""
-        if self._job is not None:
-            os.close(self._job)
-            self._job = None
-
-    def join(self) -> None:
-        """Wait for the child; raise what it raised (ProjikError as such)."""
-        self.cancel()
-        chunks = []
-        while chunk := os.read(self._report, 65536):
-            chunks.append(chunk)
-        os.close(self._report)
-        _, status = os.waitpid(self.pid, 0)
-        self.pid = 0
-        self._cleanup()
-        report = b"".join(chunks).decode(errors="replace")
-        if report.startswith("P"):
-            raise ProjikError(report[1:])
-        if report.startswith("I"):
-            raise KeyboardInterrupt
-        if report.startswith("T"):
-            raise RuntimeError("the process writing the figures failed:\n" + report[1:])
-        if os.waitstatus_to_exitcode(status) != 0:
-            raise ProjikError(f"the process writing the figures ended with status "
-                              f"{os.waitstatus_to_exitcode(status)}")
-
-    def wait(self) -> None:
-        """Reap the child, ignoring how it ended: the caller is failing already. A child
-        that has no job yet is killed (it has written nothing); one with a job finishes
-        (it writes whole files only)."""
-        if not self.pid:
-            return
-        if self._job is not None:
-            with contextlib.suppress(OSError):
-                os.kill(self.pid, signal.SIGKILL)
-            self.cancel()
-        with contextlib.suppress(OSError):
-            os.close(self._report)
-        with contextlib.suppress(OSError):
-            os.waitpid(self.pid, 0)
-        self.pid = 0
-        self._cleanup()
-
-    def _cleanup(self) -> None:
-        if self._file is not None:
-            Path(self._file).unlink(missing_ok=True)
-            self._file = None
-
-
-#: The figure process of the current command (see :func:`_start_figure_worker`).
-_FIGURE_WORKER: _Worker | None = None
-
-
-def _start_figure_worker(args) -> _Worker | None:
-    """Fork the process that will draw the figures, before the tracking starts.
-
-    It imports matplotlib and loads the robot while this process tracks the path, then
-    waits for the run and draws the four figures while this one writes trajectory.csv,
-    summary.json and animation.html. ``None`` without figures to draw or a second CPU.
-    """
-    if args.no_plots or not _can_fork():
-        return None
-
-    def task(receive):
-        from ..report import plots  # matplotlib: 0.3 to 0.4 s, while the parent tracks
-
-        try:
-            robot, failure = load_robot(args.robot, args.ee), None
-        except BaseException as exc:  # the parent meets the same error and reports it
-            robot, failure = None, exc
-        job = receive()
-        if job is None:
-            return
-        if failure is not None:
-            raise failure
-        plots.write_figures(robot, job["result"], job["out"], **job["figures"])
-
-    return _Worker(task)
-
-
-class _Visuals:
-    """The figures and animation.html of a run.
-
-    The figures are drawn by the process that :func:`_start_figure_worker` forked, when
-    there is one (:meth:`start` hands it the run), else here; :meth:`finish` writes the
-    page and collects the figure process (raising what it raised); :meth:`abandon`, called
-    after a failure here, reaps it.
-    """
-
-    def __init__(self, args, robot, trajectory, result, baseline, obstacles, out):
-        self.robot, self.result, self.out = robot, result, out
-        self.plots = not args.no_plots and len(result.history) > 0
-        self.html = not args.no_html and len(result.history) > 0
-        self.points = trajectory.points(200)
-        self.obstacles = obstacles
-        c = result.config
-        self.figure_args = dict(
-            title=(f"{robot.name}, {trajectory.name} path, {c.level} level, "
-                   f"W = {'M(q)' if c.weight == 'mass' else 'I'}"),
-            trajectory_points=self.points, baseline=baseline, obstacles=obstacles)
-        self.worker: _Worker | None = None
-
-    def start(self) -> None:
-        global _FIGURE_WORKER
-        self.worker, _FIGURE_WORKER = _FIGURE_WORKER, None
-        if self.worker is None:
-            return
-        if not self.plots:
-            self.worker.cancel()
-            return
-        try:
-            self.worker.send({"result": self.result, "out": self.out,
-                              "figures": self.figure_args})
-        except Exception:  # cannot be pickled: draw them here instead
-            self.worker.cancel()
-            self.worker.join()
-            self.worker = None
-
-    def finish(self) -> None:
-        if self.plots and self.worker is None:
-            PROGRESS.stage("writing figures")
-            from ..report.plots import write_figures
-            write_figures(self.robot, self.result, self.out, **self.figure_args)
-        if self.html:
-            PROGRESS.stage("writing animation.html")
-            from ..report.viewer import write_animation_html
-            write_animation_html(self.robot, self.result, self.out / "animation.html",
-                                 trajectory_points=self.points, obstacles=self.obstacles)
-        if self.worker is not None:
-            PROGRESS.stage("writing figures")
-            worker, self.worker = self.worker, None
-            worker.join()
-        PROGRESS.done()
-
-    def abandon(self) -> None:
-        if self.worker is not None:
-            self.worker.wait()
-            self.worker = None
-
-
-def _live_view(args, robot, trajectory, result, obstacles):
-    """``--viz``: play the run in a live Meshcat viewer."""
-    points = trajectory.points(200)
-    PROGRESS.stage("starting the Meshcat server")
-    from ..report.viewer import LiveViewer
-    viewer = LiveViewer(robot)
-    PROGRESS.done()
-    print(f"meshcat: {viewer.url}", flush=True)
-    interactive = sys.stdin is not None and sys.stdin.isatty()
-    try:
-        if interactive:  # give the user time to open the page before it plays
-            input("open the URL in a browser, then press Enter to play ")
-        viewer.play(result, speed=args.speed, trajectory_points=points, obstacles=obstacles)
-        if interactive:
-            input("press Enter to close the viewer ")
-    except EOFError:
-        pass
-    finally:
-        viewer.close()
-
-
 def main(argv=None) -> int:
     """Entry point of ``scripts/run_trajectory.py``."""
     warnings.filterwarnings("ignore", category=UserWarning, module="pinocchio")
     np.seterr(all="ignore")  # a diverging run is reported by status, not by warnings
     parser = build_parser()
     args = parser.parse_args(argv)  # the parser joins negative values to their flags
-    global _FIGURE_WORKER
-    _FIGURE_WORKER = _start_figure_worker(args)  # before any thread of ours starts
-    PROGRESS.enabled = _stderr_is_terminal()
+    worker = start_figure_worker(args)  # before any thread of ours starts
+    PROGRESS.enabled = progress.stderr_is_terminal()
     PROGRESS.stage("tracking the path")
     try:
-        return run(args)
+        return run(args, worker)
     except ProjikError as exc:
         PROGRESS.done()
         sys.stderr.write(f"error: {exc}\n")
@@ -784,6 +534,5 @@ def main(argv=None) -> int:
         return 130
     finally:
         PROGRESS.done()
-        if _FIGURE_WORKER is not None:  # run() failed before it handed over the figures
-            _FIGURE_WORKER.wait()
-            _FIGURE_WORKER = None
+        if worker is not None:  # reaps it if run() failed before handing over the figures
+            worker.wait()
