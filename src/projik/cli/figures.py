@@ -48,15 +48,18 @@ class Worker:
     :meth:`send` (and returns the job) or :meth:`cancel` (and returns ``None``). The job
     travels as a pickle in a temporary file, so :meth:`send` never waits for the child.
     The child never returns into the caller's code: it leaves with ``os._exit`` (no atexit
-    handlers, no second flush of inherited buffers). A
-    :class:`~projik.errors.ProjikError` comes back as its message, an interrupt as such,
-    anything else as its traceback: :meth:`join` raises them in the parent.
+    handlers, no second flush of inherited buffers). What the task returns comes back
+    pickled and :meth:`join` returns it; a :class:`~projik.errors.ProjikError` comes back
+    as its message, an interrupt as such, anything else as its traceback: :meth:`join`
+    raises them in the parent.
 
     Args:
         task: What the child does, called as ``task(receive)``.
+        what: What the child does, for the message of a failure (``writing the figures``).
     """
 
-    def __init__(self, task):
+    def __init__(self, task, what: str = "writing the figures"):
+        self.what = what
         sys.stdout.flush()
         sys.stderr.flush()
         job_read, job_write = os.pipe()
@@ -76,7 +79,9 @@ class Worker:
     def _run_child(cls, task, job_read: int, report_write: int) -> None:
         code, report = 0, b""
         try:
-            task(lambda: cls._receive(job_read))
+            value = task(lambda: cls._receive(job_read))
+            if value is not None:
+                report = b"R" + pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
         except ProjikError as exc:
             code, report = 2, b"P" + str(exc).encode()
         except KeyboardInterrupt:
@@ -121,8 +126,9 @@ class Worker:
             os.close(self._job)
             self._job = None
 
-    def join(self) -> None:
-        """Wait for the child; raise what it raised (ProjikError as such)."""
+    def join(self):
+        """Wait for the child; return what its task returned, or raise what it raised
+        (ProjikError as such)."""
         self.cancel()
         chunks = []
         while chunk := os.read(self._report, 65536):
@@ -131,16 +137,20 @@ class Worker:
         _, status = os.waitpid(self.pid, 0)
         self.pid = 0
         self._cleanup()
-        report = b"".join(chunks).decode(errors="replace")
+        data = b"".join(chunks)
+        if data.startswith(b"R") and os.waitstatus_to_exitcode(status) == 0:
+            return pickle.loads(data[1:])
+        report = data.decode(errors="replace")
         if report.startswith("P"):
             raise ProjikError(report[1:])
         if report.startswith("I"):
             raise KeyboardInterrupt
         if report.startswith("T"):
-            raise RuntimeError("the process writing the figures failed:\n" + report[1:])
+            raise RuntimeError(f"the process {self.what} failed:\n" + report[1:])
         if os.waitstatus_to_exitcode(status) != 0:
-            raise ProjikError(f"the process writing the figures ended with status "
+            raise ProjikError(f"the process {self.what} ended with status "
                               f"{os.waitstatus_to_exitcode(status)}")
+        return None
 
     def wait(self) -> None:
         """Reap the child, ignoring how it ended: the caller is failing already. A child

@@ -395,22 +395,35 @@ def _track(args, robot, trajectory, config, obstacles, with_baseline, meta, row_
     """The run (retimed with ``--retime``) and, when drawn, the same run without
     projection. Returns ``(trajectory, result, baseline)``; ``meta`` gets the durations
     of a retimed run."""
-    if args.retime:
-        meta["original_duration_s"] = trajectory.duration
-        trajectory, result, retimed = _retimed(args, robot, trajectory, config, obstacles,
-                                               with_baseline, row_bytes)
-        # None when the geometric pass stopped: that run is then the one reported
-        meta["retimed_duration_s"] = trajectory.duration if retimed else None
-    else:
-        objective = make_objective(args.objective, robot, args.task, obstacles)
-        result = Tracker(robot, trajectory, config, objective, obstacles).run()
-    baseline: TrackingResult | None = None
-    if with_baseline:
+    def track_baseline(path) -> TrackingResult:
         # the same run without projection, for the error figure and the summary
         base_cfg = TrackingConfig(**{**config.__dict__, "projection": "none"})
         base_obj = make_objective(args.objective, robot, args.task, obstacles)
-        baseline = Tracker(robot, trajectory, base_cfg, base_obj, obstacles).run()
-    return trajectory, result, baseline
+        return Tracker(robot, path, base_cfg, base_obj, obstacles).run()
+
+    helper = None
+    if with_baseline and not args.retime and figures.can_fork():
+        # a second process tracks the baseline while this one tracks the run
+        helper = figures.Worker(lambda receive: track_baseline(trajectory),
+                                "tracking the run without projection")
+        helper.cancel()  # it needs no job: the path came with the fork
+    try:
+        if args.retime:
+            meta["original_duration_s"] = trajectory.duration
+            trajectory, result, retimed = _retimed(args, robot, trajectory, config, obstacles,
+                                                   with_baseline, row_bytes)
+            # None when the geometric pass stopped: that run is then the one reported
+            meta["retimed_duration_s"] = trajectory.duration if retimed else None
+        else:
+            objective = make_objective(args.objective, robot, args.task, obstacles)
+            result = Tracker(robot, trajectory, config, objective, obstacles).run()
+    except BaseException:
+        if helper is not None:
+            helper.wait()
+        raise
+    if helper is not None:
+        return trajectory, result, helper.join()
+    return trajectory, result, track_baseline(trajectory) if with_baseline else None
 
 
 def _write(args, robot, trajectory, result, baseline, obstacles, out, meta, worker) -> dict:

@@ -43,9 +43,10 @@ def write_trajectory_csv(path: Path, result: TrackingResult,
     table = np.column_stack([h.t, h.q, h.qdot, h.x, h.x_desired, h.position_error_norm,
                              h.phi, h.projection_iterations]) if len(h) else np.empty((0, 0))
     lines = [",".join(csv_header(dof, joint_units))]
-    for row in table:
-        *values, iters = row
-        lines.append(",".join(repr(float(v)) for v in values) + f",{int(iters)}")
+    if len(table):  # Python floats, whose repr is the shortest that reads back exactly
+        iterations = table[:, -1].astype(int).tolist()
+        lines += [",".join(map(repr, values)) + f",{iters}"
+                  for values, iters in zip(table[:, :-1].tolist(), iterations, strict=True)]
     _atomic_write(Path(path), "\n".join(lines) + "\n")
 
 
