@@ -204,10 +204,10 @@ def test_error_floats_match_task_error(cobot7, angle):
     axis /= np.linalg.norm(axis)
     rotation = pin.exp3(angle * axis) @ state.rotation
     target = Target(state.position + rng.normal(scale=1e-3, size=3), rotation)
-    floats, residual = error_floats(state.position, state.rotation.T.ravel(), target._floats)
+    floats, residual = error_floats(state.position, state.rotation.T.ravel(), target.floats)
     exact = task_error(state, target)
     assert np.allclose(floats, exact, rtol=1e-12, atol=1e-15)
     assert residual == pytest.approx(error_norm(exact), rel=1e-12, abs=1e-15)
     position_only = Target(target.position)
-    floats, residual = error_floats(state.position, state.rotation.T.ravel(), position_only._floats)
+    floats, residual = error_floats(state.position, state.rotation.T.ravel(), position_only.floats)
     assert np.allclose(floats, task_error(state, position_only), rtol=0, atol=1e-16)

@@ -42,6 +42,7 @@ import numpy as np
 
 from .._fast import load_blas
 from ..errors import PreflightError
+from ..paths.targets import sample_targets
 
 EPS = float(np.finfo(float).eps)  # 2.2e-16
 #: The tolerance floor is this many eps times the path's largest distance from the origin.
@@ -82,15 +83,10 @@ class PreflightReport:
 # --------------------------------------------------------------------------- sampling
 def sample_path(path, count: int = PATH_SAMPLES) -> tuple[np.ndarray, np.ndarray]:
     """``count`` times [s] from 0 to the path's duration and the desired positions [m]
-    there, (count,) and (count, 3): from ``sample_many`` (a
-    :class:`~projik.paths.trajectories.Trajectory`) or ``target`` (a
-    :class:`~projik.paths.targets.Path`)."""
+    there, (count,) and (count, 3), read through the path protocol
+    (:func:`~projik.paths.targets.sample_targets`)."""
     times = np.linspace(0.0, float(path.duration), int(count))
-    if hasattr(path, "sample_many"):
-        x = np.asarray(path.sample_many(times)[0], float).reshape(-1, 3)
-    else:
-        from ..paths.targets import sample_targets
-        x = np.array([t.position for t in sample_targets(path, times)], float).reshape(-1, 3)
+    x = np.array([t.position for t in sample_targets(path, times)], float).reshape(-1, 3)
     return times, x
 
 
@@ -192,7 +188,7 @@ class PathHead:
         self.duration = float(min(duration, path.duration))
         self.name = getattr(path, "name", "path")
 
-    def __getattr__(self, name):  # sample, sample_many, points, target, targets, ...
+    def __getattr__(self, name):  # target, targets, and the path's other members
         return getattr(self.path, name)
 
     def anchored(self, rotation):
@@ -313,7 +309,7 @@ def preflight(robot, path, *, dt: float, tol: float, task: str = "position",
 
     Args:
         robot: The robot (its ``dof``).
-        path: The desired path (``duration`` [s], ``sample_many`` or ``target``).
+        path: The desired path (a :class:`~projik.paths.targets.Path`).
         dt: Time step [s]. tol: Coordinate-projection tolerance [m].
         task: ``position`` or ``pose``.
         obstacles: Obstacle spheres.

@@ -18,10 +18,11 @@ motion of the objective, which the geometric pass ran at the old timing.
 :class:`RetimedPath` wraps the original path as a time warp:
 :math:`x(\\tau(t))`, velocity :math:`\\dot x(\\tau)\\dot\\tau`, acceleration
 :math:`\\ddot x(\\tau)\\dot\\tau^2 + \\dot x(\\tau)\\ddot\\tau`, and the same for the angular
-parts (:math:`\\omega\\dot\\tau`, :math:`\\alpha\\dot\\tau^2 + \\omega\\ddot\\tau`). It answers
-both the :class:`~projik.paths.trajectories.Trajectory` interface (``sample``, ``sample_many``,
-``points``, ``duration``) and the :class:`~projik.paths.targets.Path` protocol (``target``,
-``targets``).
+parts (:math:`\\omega\\dot\\tau`, :math:`\\alpha\\dot\\tau^2 + \\omega\\ddot\\tau`). It is a
+:class:`~projik.paths.targets.Path` (``duration``, ``target``, ``targets``) and reads the
+wrapped path through that protocol only; as a
+:class:`~projik.paths.trajectories.Trajectory` it also answers ``sample``, ``sample_many``
+and ``points``.
 
 The rest-to-rest ends. Law (17) starts and stops at rest, so :math:`q'(\\tau) = 0` at both
 ends and the velocity bound :math:`m\\dot q_{\\max}/|q'(\\tau)|` on :math:`\\dot\\tau` grows
@@ -50,7 +51,7 @@ import numpy as np
 
 from ..errors import RetimingError
 from ..model.limits import peak_velocity_ratio, velocity_limits
-from .targets import Target, sample_targets
+from .targets import Target, make_targets, sample_targets
 from .trajectories import Trajectory
 
 #: Fraction of each limit toppra is given (toppra checks the constraints at its grid
@@ -116,8 +117,7 @@ class RetimedPath(Trajectory):
     """A path run along a time warp :math:`\\tau(t)`: the same geometry, a new timing.
 
     Args:
-        path: The original path (a :class:`~projik.paths.trajectories.Trajectory`, or any
-            :class:`~projik.paths.targets.Path` with ``target``).
+        path: The original path (any :class:`~projik.paths.targets.Path`).
         warp: The :class:`TimeWarp` from the new time ``t`` [s] to the path's own time.
 
     Attributes:
@@ -144,32 +144,36 @@ class RetimedPath(Trajectory):
 
     def sample_many(self, t):
         """``(x_d, xdot_d, xddot_d)`` at the times ``t`` [s]: [m], [m/s], [m/s^2], (N, 3)."""
-        tau, td, tdd = self.warp(np.asarray(t, float).reshape(-1))
-        if hasattr(self.path, "sample_many"):
-            x, v, a = self.path.sample_many(tau)
-        else:
-            targets = sample_targets(self.path, tau)
-            x = np.array([g.position for g in targets]).reshape(-1, 3)
-            v = np.array([g.linear_velocity for g in targets]).reshape(-1, 3)
-            a = np.array([g.linear_acceleration for g in targets]).reshape(-1, 3)
-        x, v, a = np.asarray(x, float), np.asarray(v, float), np.asarray(a, float)
-        return x, v * td[:, None], a * (td * td)[:, None] + v * tdd[:, None]
+        targets = self.targets(t)
+        x = np.array([g.position for g in targets], float).reshape(-1, 3)
+        v = np.array([g.linear_velocity for g in targets], float).reshape(-1, 3)
+        a = np.array([g.linear_acceleration for g in targets], float).reshape(-1, 3)
+        return x, v, a
 
     def points(self, count: int = 200) -> np.ndarray:
         return self.sample_many(np.linspace(0.0, self.duration, count))[0]
 
     def targets(self, times) -> list[Target]:
-        """:meth:`target` at every time of ``times`` [s]."""
+        """:meth:`target` at every time of ``times`` [s], vectorized: the wrapped path's
+        targets at the warped times, read through the path protocol
+        (:func:`~projik.paths.targets.sample_targets`), their derivatives scaled."""
         times = np.asarray(times, float).reshape(-1)
         tau, td, tdd = self.warp(times)
-        if hasattr(self.path, "target"):
-            out = []
-            for g, d1, d2 in zip(sample_targets(self.path, tau), td, tdd, strict=True):
-                out.append(Target(g.position, g.rotation, g.velocity * d1,
-                                  g.acceleration * (d1 * d1) + g.velocity * d2))
-            return out
-        x, v, a = self.sample_many(times)
-        return [Target(xi, None, vi, ai) for xi, vi, ai in zip(x, v, a, strict=True)]
+        original = sample_targets(self.path, tau)
+        if not original:
+            return []
+        v = np.array([g.velocity for g in original], float).reshape(-1, 6)
+        a = np.array([g.acceleration for g in original], float).reshape(-1, 6)
+        v, a = v * td[:, None], a * (td * td)[:, None] + v * tdd[:, None]
+        x = np.array([g.position for g in original], float).reshape(-1, 3)
+        rotations = [g.rotation for g in original]
+        if all(R is None for R in rotations):
+            return make_targets(x, None, v[:, :3], v[:, 3:], a[:, :3], a[:, 3:])
+        if any(R is None for R in rotations):  # a path that mixes both kinds: one by one
+            return [Target(xi, R, vi, ai)
+                    for xi, R, vi, ai in zip(x, rotations, v, a, strict=True)]
+        return make_targets(x, np.array(rotations, float), v[:, :3], v[:, 3:], a[:, :3],
+                            a[:, 3:])
 
     def target(self, t: float) -> Target:
         """The :class:`~projik.paths.targets.Target` at ``t`` [s]: position (and rotation) at
@@ -302,10 +306,7 @@ def _boundary_speed(spline, s, vlim, amax, margin) -> float:
 def _rest_ends(path, tau) -> bool:
     """Whether the path starts and ends at rest (zero velocity)."""
     try:
-        if hasattr(path, "sample_many"):
-            v = np.asarray(path.sample_many(np.array([tau[0], tau[-1]]))[1], float)
-        else:
-            v = np.array([g.velocity for g in sample_targets(path, [tau[0], tau[-1]])])
+        v = np.array([g.velocity for g in sample_targets(path, np.array([tau[0], tau[-1]]))])
     except Exception:  # noqa: BLE001  (a path that cannot say is treated as moving)
         return False
     return bool(np.all(np.abs(v) < 1e-12))

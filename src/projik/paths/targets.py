@@ -74,18 +74,22 @@ class Target:
 
     Attributes:
         velocity, acceleration: Always (6,), read-only.
+        floats: The position [m] and, for a pose target, the rotation matrix row by row,
+            as a tuple of 3 or 12 Python floats (what the projection's error reads, e.g.
+            :func:`projik._fast.error_floats`; float arithmetic on them is cheaper than a
+            numpy call on arrays this small).
+        position_floats: The position alone [m], 3 Python floats (``floats[:3]``).
     """
 
     position: np.ndarray
     rotation: np.ndarray | None = None
     velocity: np.ndarray = None
     acceleration: np.ndarray = None
-    # the same numbers, arranged for the step: (3,) views for the position task and the
-    # position and rotation as Python floats for the projection's error
+    floats: tuple = field(init=False, repr=False)
+    position_floats: tuple = field(init=False, repr=False)
+    # (3,) views of the linear parts, for the position task
     _v3: np.ndarray = field(init=False, repr=False)
     _a3: np.ndarray = field(init=False, repr=False)
-    _floats: tuple = field(init=False, repr=False)
-    _floats3: tuple = field(init=False, repr=False)
 
     def __post_init__(self):
         p = _vector(self.position, 3, "position", "[m]")
@@ -108,16 +112,22 @@ class Target:
         floats = tuple(position.tolist())
         if rotation is not None:
             floats += tuple(rotation.ravel().tolist())
-        set_(self, "_floats", floats)
-        set_(self, "_floats3", floats[:3])
+        set_(self, "floats", floats)
+        set_(self, "position_floats", floats[:3])
 
     # ------------------------------------------------------------- constructors
     @classmethod
-    def _from_arrays(cls, position: np.ndarray, rotation: np.ndarray | None,
-                     velocity: np.ndarray, acceleration: np.ndarray) -> Target:
-        """A target from arrays a path has already made and checked (position (3,),
-        rotation (3, 3) or ``None``, velocity and acceleration (6,)): no validation, no
-        copies, for the vectorized sampling of a whole path."""
+    def from_arrays(cls, position: np.ndarray, rotation: np.ndarray | None,
+                    velocity: np.ndarray, acceleration: np.ndarray) -> Target:
+        """A target from arrays the caller has already made and checked, without
+        validation or copies (for the vectorized sampling of a whole path).
+
+        Args:
+            position: [m], (3,), finite, float. rotation: A proper rotation matrix (3, 3)
+                or ``None``. velocity: [m/s, rad/s], (6,). acceleration: [m/s^2, rad/s^2],
+                (6,). The target keeps these arrays (make them read-only first); nothing
+                is checked, so wrong shapes or values fail later, in the step.
+        """
         self = object.__new__(cls)
         self._arrange(position, rotation, velocity, acceleration)
         return self
@@ -260,7 +270,7 @@ def make_targets(x, rotations, v, w, a, alpha) -> list[Target]:
     x = np.array(x, dtype=float)
     for arr in (x, v6, a6):
         arr.flags.writeable = False
-    make = Target._from_arrays
+    make = Target.from_arrays
     if rotations is None:
         return list(map(make, x, repeat(None), v6, a6))
     rotations = np.array(rotations, dtype=float)

@@ -133,7 +133,7 @@ def _one_target(x, rotation, v6, a6) -> Target:
         arrays.append(rotation)
     for arr in arrays:
         arr.flags.writeable = False
-    return Target._from_arrays(arrays[0], rotation, v6, a6)
+    return Target.from_arrays(arrays[0], rotation, v6, a6)
 
 
 class Trajectory:

@@ -110,7 +110,7 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target,
     """
     if rows is None:
         rows = 3 if target.rotation is None else 6
-    floats = target._floats if rows == 6 else target._floats3
+    floats = target.floats if rows == 6 else target.position_floats
     q = q_star
     # every iterate's error is read from the data's live placement, and a state is made
     # only for the iterate that is returned

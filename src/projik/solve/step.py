@@ -410,9 +410,9 @@ class ProjectedIK:
                     held = tuple(sorted(set(held) | set(out)))
             state = self.robot.kinematics(q_star, self._hessian)
             if self.rows == 6:
-                floats, R = target._floats, state.rotation.T.ravel()
+                floats, R = target.floats, state.rotation.T.ravel()
             else:  # the rotation is not read
-                floats, R = target._floats3, None
+                floats, R = target.position_floats, None
             proj = CoordinateProjection(q_star, 0, math.nan, True, state,
                                         error_floats(state.position, R, floats)[0])
         self.last = self._evaluate(proj.q, proj.state, target, qdot_star, proj.iterations,

@@ -198,13 +198,7 @@ def _path_targets(path, times: np.ndarray, rows: int, rotation: np.ndarray | Non
     anchored = getattr(path, "anchored", None)
     if rows == 6 and anchored is not None:
         path = anchored(rotation)
-    if hasattr(path, "target") or hasattr(path, "targets"):
-        targets = sample_targets(path, times)
-    else:  # a position-only trajectory that gives (x, xdot, xddot) arrays
-        X, Xd, Xdd = path.sample_many(times)
-        zeros = np.zeros((len(times), 3))
-        V, A = np.hstack((Xd, zeros)), np.hstack((Xdd, zeros))
-        targets = [Target._from_arrays(X[k], None, V[k], A[k]) for k in range(len(times))]
+    targets = sample_targets(path, times)
     if rows == 6 and targets and targets[0].rotation is None:
         R = np.array(rotation, dtype=float)
         R.flags.writeable = False
@@ -212,7 +206,7 @@ def _path_targets(path, times: np.ndarray, rows: int, rotation: np.ndarray | Non
         for tg in targets:
             v = np.concatenate((tg.linear_velocity, np.zeros(3)))
             a = np.concatenate((tg.linear_acceleration, np.zeros(3)))
-            held.append(Target._from_arrays(tg.position, R, v, a))
+            held.append(Target.from_arrays(tg.position, R, v, a))
         targets = held
     return targets
 
