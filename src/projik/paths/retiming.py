@@ -235,22 +235,10 @@ def retime(robot, path, tau, q, *, margin: float = VELOCITY_MARGIN,
         RetimingError: without velocity limits, for a bad joint path, or when toppra finds
             no parameterization.
     """
-    import toppra
-    import toppra.algorithm
+    import toppra  # toppra (and its scipy parts): imported only when a path is retimed
     import toppra.constraint
 
-    if not (0.0 < margin <= 1.0):
-        raise RetimingError(f"margin must be in (0, 1], got {margin}")
-    if not (math.isfinite(max_path_speed) and max_path_speed > 0.0):
-        raise RetimingError(f"max_path_speed must be positive, got {max_path_speed}")
-    tau = np.asarray(tau, float).reshape(-1)
-    q = np.asarray(q, float)
-    vmax = require_velocity_limits(robot)
-    if q.ndim != 2 or q.shape != (tau.size, vmax.size) or tau.size < 2:
-        raise RetimingError(f"the joint path must be ({tau.size}, {vmax.size}) with at least "
-                            f"2 samples, got {q.shape}")
-    if not (np.all(np.isfinite(q)) and np.all(np.diff(tau) > 0.0)):
-        raise RetimingError("the joint path has non-finite postures or non-increasing times")
+    tau, q, vmax = _joint_path(robot, tau, q, margin, max_path_speed)
     span = float(tau[-1] - tau[0])
     # the joint path, and the virtual joint q_{n+1} = tau that carries the path-speed cap
     ends = _rest_ends(path, tau)
@@ -267,13 +255,41 @@ def retime(robot, path, tau, q, *, margin: float = VELOCITY_MARGIN,
         constraints.append(toppra.constraint.JointAccelerationConstraint(alim))
     grid = np.linspace(tau[0], tau[-1], int(max(grid_points, 2)))
     grid[-1] = tau[-1]
-    logging.getLogger("toppra").setLevel(logging.ERROR)
-    sd = None
     # where the path rests (q' = 0) the warp starts and ends at the largest feasible path
     # speed (the arm still starts at rest); else at rest
     boundaries = ((_boundary_speed(spline, tau[0], vlim, amax, margin),
                    _boundary_speed(spline, tau[-1], vlim, amax, margin)), (0.0, 0.0))
-    for start, end in boundaries if ends else boundaries[1:]:
+    sd = _parameterize(constraints, spline, grid, boundaries if ends else boundaries[1:])
+    if sd is None:
+        raise RetimingError(f"toppra found no feasible timing of the {span:.3g} s path "
+                            "under the joint limits")
+    return RetimedPath(path, warp_from_parameterization(grid, sd))
+
+
+def _joint_path(robot, tau, q, margin, max_path_speed):
+    """``(tau, q, vmax)``: the joint path as float arrays and the velocity limits, checked."""
+    if not (0.0 < margin <= 1.0):
+        raise RetimingError(f"margin must be in (0, 1], got {margin}")
+    if not (math.isfinite(max_path_speed) and max_path_speed > 0.0):
+        raise RetimingError(f"max_path_speed must be positive, got {max_path_speed}")
+    tau = np.asarray(tau, float).reshape(-1)
+    q = np.asarray(q, float)
+    vmax = require_velocity_limits(robot)
+    if q.ndim != 2 or q.shape != (tau.size, vmax.size) or tau.size < 2:
+        raise RetimingError(f"the joint path must be ({tau.size}, {vmax.size}) with at least "
+                            f"2 samples, got {q.shape}")
+    if not (np.all(np.isfinite(q)) and np.all(np.diff(tau) > 0.0)):
+        raise RetimingError("the joint path has non-finite postures or non-increasing times")
+    return tau, q, vmax
+
+
+def _parameterize(constraints, spline, grid, boundaries):
+    """toppra's path speeds :math:`\\dot s` at the grid, for the first pair of boundary
+    speeds that is feasible (``None`` when none is)."""
+    import toppra.algorithm  # toppra: imported only when a path is retimed
+
+    logging.getLogger("toppra").setLevel(logging.ERROR)
+    for start, end in boundaries:
         instance = toppra.algorithm.TOPPRA(constraints, spline, gridpoints=grid,
                                            parametrizer="ParametrizeConstAccel")
         try:
@@ -281,12 +297,8 @@ def retime(robot, path, tau, q, *, margin: float = VELOCITY_MARGIN,
         except Exception:  # noqa: BLE001  (toppra raises bare exceptions on infeasibility)
             sd = None
         if sd is not None and np.all(np.isfinite(sd)):
-            break
-        sd = None
-    if sd is None:
-        raise RetimingError(f"toppra found no feasible timing of the {span:.3g} s path "
-                            "under the joint limits")
-    return RetimedPath(path, warp_from_parameterization(grid, sd))
+            return sd
+    return None
 
 
 def _boundary_speed(spline, s, vlim, amax, margin) -> float:

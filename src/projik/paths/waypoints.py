@@ -339,6 +339,36 @@ class WaypointPath(Trajectory):
                  name: str = "waypoints"):
         self.name = name
         self.blend = bool(blend)
+        x = self._positions(positions)
+        n = len(x)
+        self.positions = x
+        self.rotations = None if orientations is None else self._rotations(orientations, n)
+        speed_limit = _positive_or_none(speed_limit, "speed_limit", "[m/s]")
+        angular_speed_limit = _positive_or_none(angular_speed_limit, "angular_speed_limit",
+                                                "[rad/s]")
+        duration = _positive_or_none(duration, "duration", "[s]")
+        lengths, local, angles = self._segments()
+        weights = None
+        if times is not None:
+            if speed_limit is not None or angular_speed_limit is not None \
+                    or duration is not None:
+                raise InvalidParameter(
+                    "the waypoints have their times (a t column); speed limits and a "
+                    "duration apply only without them: drop one or the other")
+            times = self._times(times, n)
+        else:
+            weights = self._untimed_weights(lengths, angles, speed_limit, angular_speed_limit)
+        times = self._setup_timing(times, weights, local, duration, speed_limit,
+                                   angular_speed_limit)
+        self.times = np.asarray(times, dtype=float)
+        self.duration = float(self.times[-1])
+        for arr in (self.positions, self.times) + (() if self.rotations is None
+                                                   else (self.rotations,)):
+            arr.flags.writeable = False
+
+    @staticmethod
+    def _positions(positions) -> np.ndarray:
+        """The waypoints' positions as a checked (N, 3) float array [m], N >= 2."""
         x = np.array(positions, dtype=float)
         if x.ndim != 2 or x.shape[1] != 3:
             raise InvalidParameter(f"positions must be an (N, 3) array [m], got shape "
@@ -349,63 +379,56 @@ class WaypointPath(Trajectory):
         for i in range(n):
             if not np.all(np.isfinite(x[i])):
                 raise _RowError(i, "x,y,z", f"position must be finite, got {x[i].tolist()}")
-        self.positions = x
-        self.rotations = None if orientations is None else self._rotations(orientations, n)
-        speed_limit = _positive_or_none(speed_limit, "speed_limit", "[m/s]")
-        angular_speed_limit = _positive_or_none(angular_speed_limit, "angular_speed_limit",
-                                                "[rad/s]")
-        duration = _positive_or_none(duration, "duration", "[s]")
+        return x
+
+    def _segments(self):
+        """``(lengths [m], local rotation vectors [rad] (N-1, 3), angles [rad])`` of the
+        segments; the rotations the shortest way (log3 angle <= pi), zero without them."""
+        x, n = self.positions, len(self.positions)
         lengths = np.linalg.norm(np.diff(x, axis=0), axis=1)  # [m]
         if self.rotations is not None:
             R = self.rotations
-            # local rotation vectors of each segment, shortest way (log3 angle <= pi)
             local = np.array([pin.log3(R[i].T @ R[i + 1]) for i in range(n - 1)])
-            angles = np.linalg.norm(local, axis=1)
-        else:
-            local = np.zeros((n - 1, 3))
-            angles = np.zeros(n - 1)
-        if times is not None:
-            if speed_limit is not None or angular_speed_limit is not None \
-                    or duration is not None:
-                raise InvalidParameter(
-                    "the waypoints have their times (a t column); speed limits and a "
-                    "duration apply only without them: drop one or the other")
-            times = self._times(times, n)
-        else:
-            for i in range(n - 1):
-                if lengths[i] == 0.0 and angles[i] == 0.0:
-                    raise _RowError(i + 1, None,
-                                    f"same pose as waypoint {i}: without a t column a segment "
-                                    "needs a length or a turn (give times to hold a pose)")
-            if speed_limit is None and np.any(lengths > 0.0):
-                raise InvalidParameter(
-                    "the waypoints have no times (no t column), so the segment durations "
-                    "come from a speed limit: give --speed-limit M_PER_S (speed_limit= in "
-                    "Python) or a t column")
-            weights = self._weights(lengths, angles, speed_limit, angular_speed_limit)
+            return lengths, local, np.linalg.norm(local, axis=1)
+        return lengths, np.zeros((n - 1, 3)), np.zeros(n - 1)
+
+    def _untimed_weights(self, lengths, angles, speed_limit, angular_speed_limit):
+        """The segments' relative durations of waypoints without times (checked: every
+        segment moves, and a speed limit is given when any has a length)."""
+        for i in range(len(lengths)):
+            if lengths[i] == 0.0 and angles[i] == 0.0:
+                raise _RowError(i + 1, None,
+                                f"same pose as waypoint {i}: without a t column a segment "
+                                "needs a length or a turn (give times to hold a pose)")
+        if speed_limit is None and np.any(lengths > 0.0):
+            raise InvalidParameter(
+                "the waypoints have no times (no t column), so the segment durations "
+                "come from a speed limit: give --speed-limit M_PER_S (speed_limit= in "
+                "Python) or a t column")
+        return self._weights(lengths, angles, speed_limit, angular_speed_limit)
+
+    def _setup_timing(self, times, weights, local, duration, speed_limit,
+                      angular_speed_limit) -> np.ndarray:
+        """Set up the stops or the blend; return the waypoints' times [s] (computed from
+        ``weights`` when ``times`` is ``None``)."""
         if not self.blend:
             if times is None:
                 times = np.concatenate(([0.0], np.cumsum(weights)))
                 times = times * (_total(duration, float(times[-1])) / times[-1])
             self._setup_stops(times, local)
-        else:
-            if times is None:
-                u = np.concatenate(([0.0], np.cumsum(weights)))
-                u /= u[-1]
-                self._setup_blend(u, _Spline.natural)
-                shortest = self._blend_duration(speed_limit, angular_speed_limit
-                                                or DEFAULT_ANGULAR_SPEED_LIMIT)
-                total = _total(duration, shortest)
-                self._law = MotionLaw(total)
-                times = self._knot_times(total)
-            else:  # the spline's parameter is the time itself
-                self._setup_blend(times, _Spline.resting)
-                self._law = None
-        self.times = np.asarray(times, dtype=float)
-        self.duration = float(self.times[-1])
-        for arr in (self.positions, self.times) + (() if self.rotations is None
-                                                   else (self.rotations,)):
-            arr.flags.writeable = False
+            return times
+        if times is not None:  # the spline's parameter is the time itself
+            self._setup_blend(times, _Spline.resting)
+            self._law = None
+            return times
+        u = np.concatenate(([0.0], np.cumsum(weights)))
+        u /= u[-1]
+        self._setup_blend(u, _Spline.natural)
+        shortest = self._blend_duration(speed_limit, angular_speed_limit
+                                        or DEFAULT_ANGULAR_SPEED_LIMIT)
+        total = _total(duration, shortest)
+        self._law = MotionLaw(total)
+        return self._knot_times(total)
 
     # ------------------------------------------------------------- construction
     @staticmethod
@@ -623,6 +646,32 @@ def load_waypoints(path, *, speed_limit=None, angular_speed_limit=None, blend: b
             not fit it; the message gives the file, the line and the column.
     """
     file = _FilePath(path)
+    header, header_line, cells_by_line = _read_rows(file)
+    columns = _header_columns(file, header, header_line)
+    if len(cells_by_line) < 2:
+        last = cells_by_line[-1][0] if cells_by_line else header_line
+        raise PathFileError(file, f"a waypoint file needs at least two waypoints, found "
+                                  f"{len(cells_by_line)}", line=last)
+    values = _numbers(file, header, cells_by_line)
+    line_of = [number for number, _ in cells_by_line]
+    positions = values[:, [columns[c] for c in "xyz"]]
+    quaternions = (values[:, [columns[c] for c in _QUATERNION]]
+                   if "qw" in columns else None)
+    times = values[:, columns["t"]] if "t" in columns else None
+    try:
+        return WaypointPath(positions, quaternions, times, speed_limit=speed_limit,
+                            angular_speed_limit=angular_speed_limit, blend=blend,
+                            duration=duration, name=file.name)
+    except _RowError as exc:
+        raise PathFileError(file, exc.problem, line=line_of[exc.row],
+                            column=exc.column) from None
+    except InvalidParameter as exc:
+        raise PathFileError(file, str(exc)) from None
+
+
+def _read_rows(file) -> tuple[list[str], int, list[tuple[int, list[str]]]]:
+    """The file's header (lower case), its line, and its other non-blank, non-comment
+    rows with their line numbers, cells stripped."""
     try:
         data = file.read_bytes()
     except FileNotFoundError:
@@ -638,8 +687,7 @@ def load_waypoints(path, *, speed_limit=None, angular_speed_limit=None, blend: b
     header = None
     header_line = 1
     cells_by_line: list[tuple[int, list[str]]] = []
-    lines = text.splitlines()
-    for number, cells in enumerate(csv.reader(lines), start=1):
+    for number, cells in enumerate(csv.reader(text.splitlines()), start=1):
         cells = [c.strip() for c in cells]
         if not any(cells) or cells[0].startswith("#"):
             continue
@@ -650,11 +698,12 @@ def load_waypoints(path, *, speed_limit=None, angular_speed_limit=None, blend: b
     if header is None:
         raise PathFileError(file, "the file is empty: expected a header such as "
                                   "x,y,z,qw,qx,qy,qz,t", line=1)
-    columns = _header_columns(file, header, header_line)
-    if len(cells_by_line) < 2:
-        last = cells_by_line[-1][0] if cells_by_line else header_line
-        raise PathFileError(file, f"a waypoint file needs at least two waypoints, found "
-                                  f"{len(cells_by_line)}", line=last)
+    return header, header_line, cells_by_line
+
+
+def _numbers(file, header: list[str], cells_by_line) -> np.ndarray:
+    """The rows' cells as finite numbers, (rows, columns); a malformed cell is a
+    :class:`~projik.errors.PathFileError` naming its line and column."""
     values = np.empty((len(cells_by_line), len(header)))
     for row, (number, cells) in enumerate(cells_by_line):
         if len(cells) != len(header):
@@ -672,20 +721,7 @@ def load_waypoints(path, *, speed_limit=None, angular_speed_limit=None, blend: b
                 raise PathFileError(file, f"must be a finite number, got {cell!r}",
                                     line=number, column=name)
             values[row, col] = value
-    line_of = [number for number, _ in cells_by_line]
-    positions = values[:, [columns[c] for c in "xyz"]]
-    quaternions = (values[:, [columns[c] for c in _QUATERNION]]
-                   if "qw" in columns else None)
-    times = values[:, columns["t"]] if "t" in columns else None
-    try:
-        return WaypointPath(positions, quaternions, times, speed_limit=speed_limit,
-                            angular_speed_limit=angular_speed_limit, blend=blend,
-                            duration=duration, name=file.name)
-    except _RowError as exc:
-        raise PathFileError(file, exc.problem, line=line_of[exc.row],
-                            column=exc.column) from None
-    except InvalidParameter as exc:
-        raise PathFileError(file, str(exc)) from None
+    return values
 
 
 def _header_columns(file, header: list[str], line: int) -> dict[str, int]:
