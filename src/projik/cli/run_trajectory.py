@@ -50,6 +50,10 @@ from .progress import PROGRESS
 #: at dt = 2 ms); with ``--objective obstacle`` (alpha = 1) the clearance stays above 7 cm.
 DEFAULT_OBSTACLES = {"linear": [Sphere((0.25, 0.25, 0.20), 0.05)]}
 
+#: From this many steps on, the run without projection is tracked by a second process
+#: while this one tracks the run (a shorter run costs less than the fork).
+PARALLEL_BASELINE_STEPS = 1000
+
 
 _point = vector_type(3, "a point x,y,z [m]")
 _rotation_vector = vector_type(3, "a rotation vector rx,ry,rz [rad]")
@@ -391,10 +395,11 @@ def _obstacles(args: argparse.Namespace) -> list:
     return obstacles
 
 
-def _track(args, robot, trajectory, config, obstacles, with_baseline, meta, row_bytes):
+def _track(args, robot, trajectory, config, obstacles, with_baseline, meta, checked):
     """The run (retimed with ``--retime``) and, when drawn, the same run without
-    projection. Returns ``(trajectory, result, baseline)``; ``meta`` gets the durations
-    of a retimed run."""
+    projection (by a second process from :data:`PARALLEL_BASELINE_STEPS` steps of the
+    preflight report ``checked`` on). Returns ``(trajectory, result, baseline)``; ``meta``
+    gets the durations of a retimed run."""
     def track_baseline(path) -> TrackingResult:
         # the same run without projection, for the error figure and the summary
         base_cfg = TrackingConfig(**{**config.__dict__, "projection": "none"})
@@ -402,7 +407,8 @@ def _track(args, robot, trajectory, config, obstacles, with_baseline, meta, row_
         return Tracker(robot, path, base_cfg, base_obj, obstacles).run()
 
     helper = None
-    if with_baseline and not args.retime and figures.can_fork():
+    if (with_baseline and not args.retime and checked.steps >= PARALLEL_BASELINE_STEPS
+            and figures.can_fork()):
         # a second process tracks the baseline while this one tracks the run
         helper = figures.Worker(lambda receive: track_baseline(trajectory),
                                 "tracking the run without projection")
@@ -411,7 +417,7 @@ def _track(args, robot, trajectory, config, obstacles, with_baseline, meta, row_
         if args.retime:
             meta["original_duration_s"] = trajectory.duration
             trajectory, result, retimed = _retimed(args, robot, trajectory, config, obstacles,
-                                                   with_baseline, row_bytes)
+                                                   with_baseline, checked.row_bytes)
             # None when the geometric pass stopped: that run is then the one reported
             meta["retimed_duration_s"] = trajectory.duration if retimed else None
         else:
@@ -490,7 +496,7 @@ def run(args: argparse.Namespace, worker: figures.Worker | None = None) -> int:
             "q0": robot.nominal.tolist(), "joint_units": robot.joint_units,
             "locked_joints": robot.locked_joints}
     trajectory, result, baseline = _track(args, robot, trajectory, config, obstacles,
-                                          with_baseline, meta, checked.row_bytes)
+                                          with_baseline, meta, checked)
     summary = _write(args, robot, trajectory, result, baseline, obstacles, out, meta, worker)
     if args.viz and len(result.history):
         live_view(args, robot, trajectory, result, obstacles)
