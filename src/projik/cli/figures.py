@@ -169,6 +169,14 @@ class Worker:
         self.pid = 0
         self._cleanup()
 
+    def stop(self) -> None:
+        """Kill the child and reap it (for a child that writes nothing, e.g. one that only
+        computes what :meth:`join` would return)."""
+        if self.pid:
+            with contextlib.suppress(OSError):
+                os.kill(self.pid, signal.SIGKILL)
+        self.wait()
+
     def _cleanup(self) -> None:
         if self._file is not None:
             Path(self._file).unlink(missing_ok=True)

@@ -425,7 +425,7 @@ def _track(args, robot, trajectory, config, obstacles, with_baseline, meta, chec
             result = Tracker(robot, trajectory, config, objective, obstacles).run()
     except BaseException:
         if helper is not None:
-            helper.wait()
+            helper.stop()  # it writes nothing: its run is of no use now
         raise
     if helper is not None:
         return trajectory, result, helper.join()
