@@ -11,7 +11,9 @@ part of the run takes longer than :data:`~projik.cli.progress.PROGRESS_AFTER_S` 
 is a terminal, one line says what it is doing (``projik: writing figures ...``,
 :mod:`~projik.cli.progress`); fast parts stay silent. With two CPUs the four figures are
 drawn by a second process, forked before the tracking
-(:func:`~projik.cli.figures.start_figure_worker`), while this one writes the other outputs.
+(:func:`~projik.cli.figures.start_figure_worker`), while this one writes the other outputs,
+and a run of :data:`PARALLEL_BASELINE_STEPS` steps or more has the same run without
+projection (the error figure's baseline) tracked by another while this one tracks it.
 """
 
 from __future__ import annotations
