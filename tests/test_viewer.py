@@ -387,3 +387,18 @@ def test_live_viewers_use_free_ports_and_share_a_server(cobot_run):
     assert second.server_process.poll() is not None
     with pytest.raises(ProjikError, match="no Meshcat server"):  # fails fast, no hang
         LiveViewer(robot, zmq_url=first.zmq_url)
+
+
+def test_packb_makes_umsgpacks_bytes():
+    """The page's packer gives umsgpack's bytes for every kind of value a command holds."""
+    import umsgpack
+
+    from projik.report.viewer import packb
+
+    values = [None, True, False, 0, 127, 128, -1, -33, 70000, 2**33, 1.5, -0.0, float("inf"),
+              np.float64(2.5), "a", "x" * 31, "y" * 32, "é", "", b"xy",
+              umsgpack.Ext(0x12, b"abc"), list(range(20)), (1, 2.0), {"k": [1.0, 2.0]},
+              {str(i): i for i in range(20)}, [0.25] * 70000]
+    for value in values:
+        assert packb(value) == umsgpack.packb(value)
+        assert packb([value, {"a": value}]) == umsgpack.packb([value, {"a": value}])

@@ -29,6 +29,7 @@ import mimetypes
 import os
 import re
 import socket
+import struct
 import subprocess
 import time
 import warnings
@@ -608,9 +609,52 @@ def _viewer_script() -> str:
                       "installed; reinstall the meshcat package")
 
 
+_DOUBLE = struct.Struct(">Bd")
+
+
+def _pack_into(obj, out: list) -> None:
+    """Append the MessagePack bytes of ``obj`` to ``out``, as ``umsgpack.packb`` makes them
+    (floats as float64, the shortest integer and length forms); what this does not handle
+    itself (numpy scalars, Ext, subclasses ...) it hands to ``umsgpack.packb``."""
+    kind = type(obj)
+    if kind is float:
+        out.append(_DOUBLE.pack(0xCB, obj))
+    elif kind is list or kind is tuple:
+        n = len(obj)
+        out.append(bytes((0x90 | n,)) if n < 16 else
+                   b"\xdc" + struct.pack(">H", n) if n < 2**16 else
+                   b"\xdd" + struct.pack(">I", n))
+        for item in obj:
+            _pack_into(item, out)
+    elif kind is dict:
+        n = len(obj)
+        out.append(bytes((0x80 | n,)) if n < 16 else
+                   b"\xde" + struct.pack(">H", n) if n < 2**16 else
+                   b"\xdf" + struct.pack(">I", n))
+        for key, value in obj.items():
+            _pack_into(key, out)
+            _pack_into(value, out)
+    elif kind is str and len(obj) < 32 and obj.isascii():
+        out.append(bytes((0xA0 | len(obj),)) + obj.encode())
+    elif obj is None or kind is bool:
+        out.append(b"\xc0" if obj is None else b"\xc3" if obj else b"\xc2")
+    elif kind is int and 0 <= obj < 128:
+        out.append(bytes((obj,)))
+    else:
+        out.append(umsgpack.packb(obj))
+
+
+def packb(obj) -> bytes:
+    """``umsgpack.packb(obj)``, the same bytes, in about half its time on the commands
+    of a page (one call per value is what a pure-Python packer costs)."""
+    out: list[bytes] = []
+    _pack_into(obj, out)
+    return b"".join(out)
+
+
 def page_html(commands: Iterable[dict], title: str = "projik") -> str:
     """A self-contained page that runs meshcat ``commands`` in order as it loads."""
-    calls = "\n".join(f'projikCommand("{base64.b64encode(umsgpack.packb(c)).decode()}");'
+    calls = "\n".join(f'projikCommand("{base64.b64encode(packb(c)).decode()}");'
                        for c in commands)
     safe_title = title.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
     return _PAGE.format(title=safe_title, viewer_js=_viewer_script(), loader=_LOADER_SCRIPT,
