@@ -305,3 +305,15 @@ def test_a_fast_run_on_a_terminal_is_silent(tmp_path):
             os.close(slave)
     assert proc.returncode == 0
     assert b"".join(chunks).decode() == ""
+
+
+def test_the_figure_process_loads_the_robot_as_the_run_does(tmp_path, monkeypatch, capsys):
+    """A locked joint (and a start posture of the free ones): the figure process draws the
+    arm of the run, not the full model, and the loading's warnings are printed once."""
+    monkeypatch.setattr(figures, "can_fork", lambda: True)
+    urdf = REPO / "robots" / "cobot7.urdf"
+    assert _main_in_process([*SHORT, "--robot", str(urdf), "--ee", "ee", "--lock",
+                             "joint7=0.3", "--q0", "0,0.8,0,1.2,0,0.8", "--no-html",
+                             "--out", str(tmp_path)]) == 0
+    assert "error" not in capsys.readouterr().err
+    assert len(list(tmp_path.glob("*.png"))) == 4

@@ -207,7 +207,7 @@ def draw_shared(write_figures, names, robot, job: dict) -> None:
     helper.join()
 
 
-def start_figure_worker(args) -> Worker | None:
+def start_figure_worker(args, load=None) -> Worker | None:
     """Fork the process that will draw the figures, before the tracking starts.
 
     It imports matplotlib and loads the robot while this process tracks the path, then
@@ -217,15 +217,20 @@ def start_figure_worker(args) -> Worker | None:
 
     Args:
         args: The parsed command line (``robot``, ``ee``, ``no_plots``).
+        load: ``load()`` gives the robot of the run, as the command loads it (its base,
+            its locked joints ...); default ``load_robot(args.robot, args.ee)``.
     """
     if args.no_plots or not can_fork():
         return None
+    if load is None:
+        def load():
+            return load_robot(args.robot, args.ee)
 
     def task(receive):
         from ..report import plots  # matplotlib, imported while the parent tracks
 
         try:
-            robot, failure = load_robot(args.robot, args.ee), None
+            robot, failure = load(), None
         except BaseException as exc:  # the parent meets the same error and reports it
             robot, failure = None, exc
         job = receive()

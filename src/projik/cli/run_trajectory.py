@@ -353,6 +353,15 @@ def print_robot_list(out=None) -> None:
         out.write(f"{info.name:<{width}}  {info.dof:>3}  {f:<{fw}}  {info.source}\n")
 
 
+def _figure_robot(args: argparse.Namespace):
+    """The robot of ``args`` without its geometry, for the figure process (silent: this
+    process reports the loading's warnings)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return load_robot(args.robot, args.ee, base=args.base, package_dirs=args.package_dir,
+                          locked=args.lock, q0=args.q0, geometry=False)
+
+
 def _load(args: argparse.Namespace):
     """The robot of ``args``; each projik warning of the loading is one ``warning:`` line."""
     needs_geometry = (not args.no_html or args.viz or args.objective == "obstacle"
@@ -537,7 +546,8 @@ def main(argv=None) -> int:
     np.seterr(all="ignore")  # a diverging run is reported by status, not by warnings
     parser = build_parser()
     args = parser.parse_args(argv)  # the parser joins negative values to their flags
-    worker = start_figure_worker(args)  # before any thread of ours starts
+    # before any thread of ours starts
+    worker = start_figure_worker(args, lambda: _figure_robot(args))
     PROGRESS.enabled = progress.stderr_is_terminal()
     PROGRESS.stage("tracking the path")
     try:
