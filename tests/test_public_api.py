@@ -77,12 +77,13 @@ def test_version_is_the_package_version():
     assert projik.__version__ == "0.3.0"
 
 
-def test_import_projik_does_not_load_the_single_pose_solver():
-    """The solver (and scipy.linalg with it) is imported on first use, not by ``import
-    projik``: the main command starts faster."""
-    code = ("import sys, projik; assert 'projik.solve.ik' not in sys.modules; "
-            "projik.solve_ik; assert 'projik.solve.ik' in sys.modules; "
-            "assert 'solve_ik' in dir(projik)")
+def test_import_projik_does_not_load_scipy_linalg():
+    """``import projik`` (the single-pose solver and the batches included) does not import
+    scipy.linalg (about 0.2 s): its BLAS and LAPACK wrappers load on the first kernel call,
+    or when an ``IKSolver`` is made, so the main command starts faster."""
+    code = ("import sys, projik; assert 'scipy.linalg' not in sys.modules, 'scipy.linalg'; "
+            "assert 'projik.solve.ik' in sys.modules; projik.IKSolver(projik.load_robot("
+            "'cobot7', geometry=False)); assert 'scipy.linalg' in sys.modules")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr

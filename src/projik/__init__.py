@@ -21,8 +21,6 @@ The names here are what a user calls; everything else lives in its subpackage
 
 from __future__ import annotations
 
-import importlib
-
 from .errors import (
     DimensionError,
     DivergenceError,
@@ -49,6 +47,8 @@ from .paths.trajectories import (
     relative_trajectory,
 )
 from .paths.waypoints import WaypointPath, load_waypoints
+from .solve.batch import solve_many
+from .solve.ik import IKSolution, IKSolver, solve_ik
 from .solve.objectives import (
     JointLimitDistance,
     Manipulability,
@@ -62,30 +62,6 @@ from .solve.step import ProjectedIK, StepResult, TrackingConfig
 from .solve.tracking import Tracker, TrackingResult, track
 
 __version__ = "0.3.0"
-
-#: The single-pose solver and the batches, imported on first use: the single-pose solver
-#: imports scipy.linalg (0.2 s), which the main command must not pay before its first step.
-_LAZY = {
-    "IKSolution": "projik.solve.ik",
-    "IKSolver": "projik.solve.ik",
-    "solve_ik": "projik.solve.ik",
-    "solve_many": "projik.solve.batch",
-}
-
-
-def __getattr__(name: str):
-    """The lazily imported names of :data:`_LAZY` (PEP 562)."""
-    if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'projik' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    """The module's names, the lazily imported ones included."""
-    return sorted(set(globals()) | set(_LAZY))
-
 
 __all__ = [
     # robots

@@ -106,7 +106,7 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
     """
     if rows is None:
         rows = 3 if target.rotation is None else 6
-    floats = target._floats if rows == 6 else target._floats3
+    floats = target.floats if rows == 6 else target.position_floats
     if state is None:
         J6 = robot.chain_pass(q_star)
         error, residual = robot.ee_error(floats)

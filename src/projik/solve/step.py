@@ -52,6 +52,7 @@ from .correctors import (
     project_coordinates,
     projected_velocity,
 )
+from .ik import solve_ik
 from .laws import acceleration_law, velocity_law
 from .objectives import NoObjective, Objective, ObstacleDistance, ObstacleScene, Sphere
 from .pinv import DAMPING, FREE, SINGULAR_THRESHOLD, ActiveSet, WeightedPseudoInverse
@@ -427,7 +428,7 @@ class ProjectedIK:
                 q_star = clip(q_star, self._bounds[0], self._bounds[1])
                 held = tuple(sorted(set(held) | set(out)))
         state = self.robot.kinematics(q_star, self._hessian)
-        error = state.error(target._floats if self.rows == 6 else target._floats3)[0]
+        error = state.error(target.floats if self.rows == 6 else target.position_floats)[0]
         return CoordinateProjection(q_star, 0, math.nan, True, state, error), held
 
     def _project(self, q_star, target, metric, iterations, state) -> CoordinateProjection:
@@ -544,8 +545,6 @@ class ProjectedIK:
         nearest to it, then the projection of that solution (to the tracker's tolerance,
         with the state it needs). Deterministic (an iteration budget, not a time budget).
         Returns ``(projection or None, the solver's solution)``."""
-        from .ik import solve_ik  # the solver imports the robot layer only
-
         goal = target if self.rows == 6 else Target(target.position)
         solution = solve_ik(self.robot, goal, q0, position_tolerance=self._tol,
                             orientation_tolerance=self._tol, timeout=None,
