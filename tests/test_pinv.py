@@ -42,17 +42,15 @@ def test_identity_weight_is_numpys_pinv(cobot7, rows, weighted):
     assert pinv.active is FREE
 
 
-@pytest.mark.parametrize("rows", [3, 6])
 @pytest.mark.parametrize("weighted", [False, True])
-@pytest.mark.parametrize("held", [(2,), (0, 5)])
+@pytest.mark.parametrize(("rows", "held"), [(3, (2,)), (3, (0, 5)), (6, (2,))])
 def test_held_joints_are_active_rows(cobot7, rows, weighted, held):
     """A held joint is the row e_i^T: J_C^+ y solves the KKT system with C qdot = 0, the
     held joints stay exactly at rest, and solve(y, z) is the W-nearest point to z of
     {J qdot = y, C qdot = 0}."""
     J, q = _jacobian(cobot7, 2, rows)
     n = cobot7.dof
-    if rows + len(held) > n:
-        pytest.skip("more rows than joints: no motion does the task and holds the rows")
+    assert rows + len(held) <= n  # else no motion does the task and holds the rows
     W = cobot7.mass_matrix(cobot7.kinematics(q)) if weighted else np.eye(n)
     W_inv = np.linalg.inv(W) if weighted else None
     active = ActiveSet(held)

@@ -3,6 +3,8 @@
 
 - :mod:`~projik.cli.parsing`: the argument parser and value types they share.
 - :mod:`~projik.cli.preflight`: what a run will cost, checked before it starts.
+- :mod:`~projik.cli.progress`: the one progress reporter (on tqdm).
+- :mod:`~projik.cli.figures`: the figure process and the live viewer.
 - :mod:`~projik.cli.run_trajectory`, :mod:`~projik.cli.solve_ik`,
   :mod:`~projik.cli.reachability`: the commands.
 """
