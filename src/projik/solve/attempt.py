@@ -5,8 +5,9 @@ the method): from one start, damped Gauss-Newton iterations on the task error un
 tolerances hold, the attempt stops making progress or its budget is spent. Per iteration it
 makes one Pinocchio pass (the world-aligned frame Jacobian, which also updates the placement
 read through the chain's live views) and one damped normal-equation solve
-(the kernel of :meth:`projik.solve.pinv.WeightedPseudoInverse.damped_step`, called directly:
-this loop is where a solve spends its time); the error, the rotation vector, the acceptance test and
+(:func:`projik._fast.damped_solve`, the kernel of
+:meth:`projik.solve.pinv.WeightedPseudoInverse.damped_step`, called directly: this loop is
+where a solve spends its time); the error, the rotation vector, the acceptance test and
 the limit check are Python float arithmetic, cheaper than numpy calls on arrays this small.
 
 :func:`improve` takes a solution and moves it along the solution set, in the null space of
@@ -23,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _fast
+from .._fast import rotation_log_floats
 from .pinv import WeightedPseudoInverse
 from .starts import Chain
 
@@ -75,7 +77,7 @@ def attempt(chain: Chain, q: np.ndarray, position: np.ndarray, rotation: np.ndar
     # E = 1/2 (|e_p|^2 + w^2 |e_r|^2); the weight enters the step through the damping
     # only: (J^T W J + lambda I)^-1 J^T W e = J^T (J J^T + lambda W^-1)^-1 e
     w2 = ROTATION_WEIGHT * ROTATION_WEIGHT if pose else 1.0
-    target = (*position.tolist(), *rd) if pose else tuple(position.tolist())  # floats
+    target = (*position.tolist(), rd)
     e, pe2, re2, J = _error(chain, q, target)
     E = 0.5 * (pe2 + w2 * re2)
     if pe2 <= tp2 and re2 <= tr2:
@@ -85,14 +87,16 @@ def attempt(chain: Chain, q: np.ndarray, position: np.ndarray, rotation: np.ndar
 
 
 def _error(chain: Chain, q: np.ndarray, target: tuple):
-    """(e, |e_p|^2, |e_r|^2, J of the task) at ``q``, after one Pinocchio pass; ``target``
-    is the target's floats (position, then the rotation row by row for a pose)."""
+    """(e, |e_p|^2, |e_r|^2, J of the task) at ``q``, after one Pinocchio pass."""
     J = pin.computeFrameJacobian(chain.model, chain.data, q, chain.frame_id, _LWA)
-    e, _ = chain.ee_error(target)
-    pe2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
-    if len(e) == 3:
-        return e, pe2, 0.0, J[:3]
-    return e, pe2, e[3] * e[3] + e[4] * e[4] + e[5] * e[5], J
+    px, py, pz, rd = target
+    x, y, z = chain.translation.tolist()
+    ex, ey, ez = px - x, py - y, pz - z
+    pe2 = ex * ex + ey * ey + ez * ez
+    if rd is None:
+        return [ex, ey, ez], pe2, 0.0, J[:3]
+    wx, wy, wz, _ = rotation_log_floats(rd, chain.rotation_columns.tolist())
+    return [ex, ey, ez, wx, wy, wz], pe2, wx * wx + wy * wy + wz * wz, J
 
 
 def _iterate(chain, q, J, e, E, pe2, re2, target, w2, limits, patience, length):
@@ -101,19 +105,20 @@ def _iterate(chain, q, J, e, E, pe2, re2, target, w2, limits, patience, length):
     out here rather than called (:func:`_error`): the hot path saves a call."""
     tp2, tr2, deadline, budget = limits
     model, data, fid, lwa = chain.model, chain.data, chain.frame_id, _LWA
-    ee_error = chain.ee_error
+    t_view, rc_view = chain.translation, chain.rotation_columns
     lol, hil, bounded, capped = (chain.lower_list, chain.upper_list, chain.bounded,
                                  not chain.fully_bounded)
-    cfj, perf = pin.computeFrameJacobian, time.perf_counter
+    cfj, perf, rotation_vector = pin.computeFrameJacobian, time.perf_counter, rotation_log_floats
     solve, dgemv, lt, gt = _fast.damped_solve, _fast.dgemv, operator.lt, operator.gt
     lambda0, ratio, window = _LAMBDA0, _RATIO, _WINDOW
-    pose = len(target) == 12
+    px, py, pz, rd = target
+    pose = rd is not None
     work = chain.work(pose, w2)
     mu, history, k, JT = _MU0, [E], 0, J.T  # J.T: Fortran order, BLAS reads it as it is
     while k < budget:
         k += 1
         lam = mu * E + lambda0
-        y = solve(work, JT, e, lam, 1)  # (J J^T + lam W_e^-1)^-1 e
+        y = solve(work, JT, e, lam, 1)
         if y is None:  # not positive definite in floating point: damp more
             mu *= _MU_UP
             history.append(E)
@@ -124,16 +129,16 @@ def _iterate(chain, q, J, e, E, pe2, re2, target, w2, limits, patience, length):
             if any(map(lt, qn_list, lol)) or any(map(gt, qn_list, hil)):
                 qn = _limited_step(chain, q, qn_list, J, JT, e, lam, work)
         Jn = cfj(model, data, qn, fid, lwa)
-        en, _ = ee_error(target)
+        x, y, z = t_view.tolist()
+        ex, ey, ez = px - x, py - y, pz - z
+        pe2n = ex * ex + ey * ey + ez * ez
         if pose:
-            ex, ey, ez, wx, wy, wz = en
-            pe2n = ex * ex + ey * ey + ez * ez
+            wx, wy, wz, _ = rotation_vector(rd, rc_view.tolist())
             re2n = wx * wx + wy * wy + wz * wz
+            en = [ex, ey, ez, wx, wy, wz]
             En = 0.5 * (pe2n + w2 * re2n)
         else:
-            ex, ey, ez = en
-            pe2n = ex * ex + ey * ey + ez * ez
-            re2n, Jn, En = 0.0, Jn[:3], 0.5 * pe2n
+            re2n, en, Jn, En = 0.0, [ex, ey, ez], Jn[:3], 0.5 * pe2n
         if pe2n <= tp2 and re2n <= tr2:
             return True, qn, En, pe2n, re2n, k
         if En < E:
@@ -173,13 +178,19 @@ def _limited_step(chain, q, qn_list, J, JT, e, lam, work):
     d = [0.0] * chain.n
     for i, v in zip(out, fixed, strict=True):
         d[i] = v - ql[i]
+    J_free = J.copy()
+    for i in out:  # basic indexing: several times cheaper than J_free[:, out]
+        J_free[:, i] = 0.0
+    JfT = J_free.T
     rhs = _fast.dgemv(-1.0, JT, d, 1.0, e, 0, 1, 0, 1, 1)  # e - J d
-    dq = WeightedPseudoInverse.damped_step(J, rhs, lam, work=work, held=out)  # J_f^T y
-    if dq is None:
+    y = _fast.damped_solve(work, JfT, rhs, lam, 1)
+    if y is None:
         new = list(qn_list)
+    elif chain.fully_bounded:
+        new = _fast.dgemv(1.0, JfT, y, 1.0, q).tolist()  # q + J_f^T y
     else:
-        dql = dq.tolist()
-        s = 0.0 if chain.fully_bounded else sum(x * x for x in dql)
+        dql = _fast.dgemv(1.0, JfT, y).tolist()
+        s = sum(x * x for x in dql)
         if s > _MAX_STEP2:
             f = math.sqrt(_MAX_STEP2 / s)
             dql = [x * f for x in dql]
@@ -263,12 +274,11 @@ def objective_function(objective, robot, seed: np.ndarray):
 def _residuals(chain: Chain, q, position, rotation) -> tuple[float, float]:
     """(|e_p|^2 [m^2], |e_r|^2 [rad^2]) at ``q``, by numpy and ``pinocchio.log3``."""
     pin.computeFrameJacobian(chain.model, chain.data, q, chain.frame_id, _LWA)
-    placement = chain.data.oMf[chain.frame_id]
-    dp = position - placement.translation
+    dp = position - chain.translation
     pe2 = float(dp @ dp)
     if rotation is None:
         return pe2, 0.0
-    w = pin.log3(rotation.dot(placement.rotation.T))
+    w = pin.log3(rotation.dot(chain.rotation.T))
     return pe2, float(w @ w)
 
 

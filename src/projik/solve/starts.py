@@ -44,14 +44,17 @@ _TABLE_SEED = 20261215  # random seed of that table
 class Chain:
     """What a solve needs of a robot, computed once per robot (see :func:`chain_of`).
 
-    It is the one place that reads the robot for a solve; the solver reads it through it.
+    It is the one place that reads the robot's Pinocchio data for a solve (the live views of
+    the end-effector placement below); the solver reads them through it.
 
     Attributes:
         model, data, frame_id: The robot's Pinocchio model and data, and the end-effector
             frame id (each pass of ``pinocchio.computeFrameJacobian`` on ``data`` updates the
-            placement that ``ee_error`` reads).
-        ee_error: The robot's :attr:`~projik.model.robot.Robot.ee_error`: the task error
-            (position [m], rotation vector [rad]) of the placement in ``data``.
+            placement read through the views below).
+        translation: Live view of the end-effector position [m] in ``data``, (3,).
+        rotation: Live view of its rotation matrix, (3, 3).
+        rotation_columns: Live view of the rotation column by column (Eigen's storage
+            order), (9,).
         lower, upper: Joint limits [rad or m]; :math:`\\mp\\infty` for an unbounded side
             (at or beyond :data:`UNBOUNDED`). lower_list, upper_list: The same as floats.
         bounded: Whether some joint has a finite limit. fully_bounded: Whether all have.
@@ -60,7 +63,7 @@ class Chain:
         middle: The middle of those ranges [rad or m]. n: Number of joints.
     """
 
-    __slots__ = ("model", "data", "frame_id", "ee_error",
+    __slots__ = ("model", "data", "frame_id", "translation", "rotation", "rotation_columns",
                  "lower", "upper", "lower_list", "upper_list", "bounded",
                  "fully_bounded", "sample_low", "sample_span", "middle", "n", "_starts", "_work",
                  "__weakref__")
@@ -68,7 +71,11 @@ class Chain:
     def __init__(self, robot: Robot):
         model = robot.model
         self.model, self.data, self.frame_id = model, robot.data, robot.ee_frame_id
-        self.ee_error = robot.ee_error
+        # live views of the end-effector placement in the data, updated by each pass (R
+        # column by column too, Eigen's storage order: no copy per read)
+        placement = robot.data.oMf[robot.ee_frame_id]
+        self.translation, self.rotation = placement.translation, placement.rotation
+        self.rotation_columns = placement.rotation.T.reshape(9)
         lower = np.array(model.lowerPositionLimit, dtype=float)
         upper = np.array(model.upperPositionLimit, dtype=float)
         free_low = ~(np.abs(lower) < UNBOUNDED)
