@@ -23,6 +23,7 @@ from ..errors import InvalidParameter, ProjikError
 from ..model.loading import load_robot
 from ..paths.targets import Target
 from ..solve.batch import solve_many
+from ..solve.objectives import manipulability as jacobian_manipulability
 from .parsing import Parser, finite_number, integer_at_least, positive_number, vector_type
 
 PLANES = {"xy": (0, 1, 2), "xz": (0, 2, 1), "yz": (1, 2, 0)}
@@ -65,10 +66,8 @@ class ReachabilityGrid:
 def manipulability(model, data, frame_id: int, q, rows: int) -> float:
     """:math:`\\sqrt{\\det(J J^T)}` of the world-aligned frame Jacobian's first ``rows``
     rows at ``q`` (10)."""
-    J = pin.computeFrameJacobian(model, data, q, frame_id,
-                                 pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:rows]
-    det = float(np.linalg.det(J @ J.T))
-    return math.sqrt(det) if det > 0.0 else 0.0
+    return jacobian_manipulability(pin.computeFrameJacobian(
+        model, data, q, frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:rows])
 
 
 def reachability_grid(robot_spec, plane: str = "xz", offset: float = 0.0,

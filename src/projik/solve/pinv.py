@@ -43,7 +43,6 @@ limits and collision distances arrive the same way: more rows of :math:`C`.
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
@@ -206,11 +205,6 @@ class WeightedPseudoInverse:
     def P(self) -> np.ndarray:
         """:math:`J_W^+`, (n, m) (a transposed view of :attr:`Pt`)."""
         return self.Pt.T
-
-    def manipulability(self) -> float:
-        """:math:`\\sqrt{\\det(J W^{-1} J^T)}` (10) for W = I; 0 when the factor is damped."""
-        det = self.det
-        return math.sqrt(det) if det > 0.0 and not self.singular else 0.0
 
     def apply(self, y: np.ndarray) -> np.ndarray:
         """:math:`J_W^+ y`."""
