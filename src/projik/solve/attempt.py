@@ -178,12 +178,9 @@ def _limited_step(chain, q, qn_list, J, JT, e, lam, work):
     d = [0.0] * chain.n
     for i, v in zip(out, fixed, strict=True):
         d[i] = v - ql[i]
-    J_free = J.copy()
-    for i in out:  # basic indexing: several times cheaper than J_free[:, out]
-        J_free[:, i] = 0.0
-    JfT = J_free.T
     rhs = _fast.dgemv(-1.0, JT, d, 1.0, e, 0, 1, 0, 1, 1)  # e - J d
-    y = _fast.damped_solve(work, JfT, rhs, lam, 1)
+    y, J_free = WeightedPseudoInverse.damped_multiplier(J, rhs, lam, work, out)
+    JfT = J_free.T
     if y is None:
         new = list(qn_list)
     elif chain.fully_bounded:

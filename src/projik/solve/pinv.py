@@ -288,18 +288,28 @@ class WeightedPseudoInverse:
         the right size (:class:`DampedWork`), made when not given. Returns ``None`` when
         the damped matrix is not positive definite in floating point (damp more).
         """
-        if held:
-            J = J.copy()
-            J[:, list(held)] = 0.0
         m, n = J.shape
         size = m if space == "task" else n
         if work is None:
             work = DampedWork(size, np.ones(size) if diagonal is None else diagonal)
         if space == "task":
-            y = _fast.damped_solve(work, J.T, e, lam, 1)
+            y, J = WeightedPseudoInverse.damped_multiplier(J, e, lam, work, held)
             return None if y is None else y.dot(J)
+        J = _without_columns(J, held)
         return _fast.damped_solve(work, J.T, J.T.dot(e) if isinstance(e, np.ndarray)
                                   else np.dot(e, J), lam, 0)
+
+    @staticmethod
+    def damped_multiplier(J: np.ndarray, e, lam: float, work: DampedWork,
+                          held=()) -> tuple[np.ndarray | None, np.ndarray]:
+        """The task-space half of :meth:`damped_step`: ``(y, J_f)`` with
+        :math:`y = (J_f J_f^T + \\lambda D)^{-1} e` and :math:`J_f` the Jacobian with the
+        held joints' columns zero (``J`` itself when none are held), so that the step is
+        :math:`\\Delta q = J_f^T y`; ``y`` is ``None`` when the damped matrix is not positive
+        definite in floating point. For a caller that adds :math:`J_f^T y` to ``q`` in one
+        BLAS call (the single-pose solver's step at the joint limits)."""
+        J = _without_columns(J, held)
+        return _fast.damped_solve(work, J.T, e, lam, 1), J
 
 
 class DampedWork:
@@ -324,6 +334,16 @@ class DampedWork:
         self.flat = self.A.reshape(-1, order="F")  # a view: A is Fortran-ordered
         self.diagonal = np.asarray(diagonal, dtype=float)
         self.size, self.stride = size, size + 1
+
+
+def _without_columns(J: np.ndarray, held) -> np.ndarray:
+    """``J`` with the columns of the held joints zero (a copy), or ``J`` itself."""
+    if not held:
+        return J
+    J = J.copy()
+    for i in held:  # basic indexing: several times cheaper than J[:, held] for a few joints
+        J[:, i] = 0.0
+    return J
 
 
 def weighted_pseudoinverse(J: np.ndarray, W: np.ndarray | None = None) -> np.ndarray:
