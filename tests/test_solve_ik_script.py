@@ -130,7 +130,7 @@ def test_batch_bad_row_names_line_and_column(tmp_path, capsys):
     path.write_text("x,y,z\n0.3,0.1,0.4\n0.3,oops,0.4\n")
     assert main(["--targets", str(path)]) == 2
     err = capsys.readouterr().err
-    assert "line 3, column y" in err and len(err.strip().splitlines()) == 1
+    assert f"{path}:3: column 'y': not a number" in err and len(err.strip().splitlines()) == 1
     path.write_text("x,y\n1,2\n")
     assert main(["--targets", str(path)]) == 2
-    assert "missing column" in capsys.readouterr().err
+    assert f"{path}:1: column 'z': missing" in capsys.readouterr().err

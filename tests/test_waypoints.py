@@ -390,7 +390,7 @@ MALFORMED = {
     "header only": ("x,y,z\n", 1, None, "at least two waypoints"),
     "empty file": ("", 1, None, "empty"),
     "comments only": ("# nothing\n\n", 1, None, "empty"),
-    "not utf-8": (b"x,y,z,t\n0.5,0,0.3,0\n0.5,0.1,0.3,1\n0.5,0.2,\xff0.3,2\n", 4, None,
+    "not utf-8": (b"x,y,z,t\n0.5,0,0.3,0\n0.5,0.1,0.3,1\n0.5,0.2,\xff0.3,2\n", 4, "z",
                   "not UTF-8"),
     "same pose twice": ("x,y,z\n0.5,0,0.3\n0.5,0.1,0.3\n0.5,0.1,0.3\n", 4, None,
                         "same pose as waypoint 1"),

@@ -31,6 +31,7 @@ import pinocchio as pin
 
 from ..errors import InvalidParameter, ProjikError
 from ..model.loading import load_robot
+from ..paths.targetfiles import read_targets
 from ..paths.targets import Target
 from ..solve.batch import BACKENDS, solve_many
 from ..solve.ik import IKSolution, IKSolver
@@ -113,58 +114,6 @@ def make_target(position, quat=None, rpy=None) -> Target:
     if rpy is not None:
         return Target(position, rpy_matrix(*rpy))
     return Target(position)
-
-
-# ------------------------------------------------------------------------ batch files
-def read_targets(path: Path) -> tuple[list[Target], list[str]]:
-    """Targets of a CSV file and its orientation columns (``[]``, quaternion or rpy).
-
-    Raises:
-        InvalidParameter: naming the file, the line and the column of a bad value.
-    """
-    if not path.is_file():
-        raise InvalidParameter(f"targets file not found: {path}")
-    with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        fields = [f.strip() for f in (reader.fieldnames or [])]
-        missing = [c for c in ("x", "y", "z") if c not in fields]
-        if missing:
-            raise InvalidParameter(f"{path}: missing column(s) {', '.join(missing)}; the "
-                                   "header must have x,y,z and optionally qw,qx,qy,qz or "
-                                   "roll,pitch,yaw")
-        quat = all(c in fields for c in ("qw", "qx", "qy", "qz"))
-        rpy = all(c in fields for c in ("roll", "pitch", "yaw"))
-        if quat and rpy:
-            raise InvalidParameter(f"{path}: give either qw,qx,qy,qz or roll,pitch,yaw, "
-                                   "not both")
-        orientation = ["qw", "qx", "qy", "qz"] if quat else (
-            ["roll", "pitch", "yaw"] if rpy else [])
-        targets = []
-        for line, row in enumerate(reader, start=2):
-            row = {(k or "").strip(): (v or "").strip() for k, v in row.items()}
-            values = {}
-            for column in ("x", "y", "z", *orientation):
-                try:
-                    values[column] = float(row[column])
-                except (KeyError, ValueError):
-                    raise InvalidParameter(f"{path}: line {line}, column {column}: expected "
-                                           f"a number, got {row.get(column)!r}") from None
-                if not math.isfinite(values[column]):
-                    raise InvalidParameter(f"{path}: line {line}, column {column}: not a "
-                                           "finite number")
-            p = (values["x"], values["y"], values["z"])
-            try:
-                if quat:
-                    targets.append(make_target(p, quat=[values[c] for c in orientation]))
-                elif rpy:
-                    targets.append(make_target(p, rpy=[values[c] for c in orientation]))
-                else:
-                    targets.append(make_target(p))
-            except ProjikError as exc:
-                raise InvalidParameter(f"{path}: line {line}: {exc}") from None
-    if not targets:
-        raise InvalidParameter(f"{path}: no target rows")
-    return targets, orientation
 
 
 def solution_row(index: int, target: Target, sol: IKSolution) -> dict:

@@ -60,7 +60,6 @@ The file format (:func:`load_waypoints`)::
 
 from __future__ import annotations
 
-import csv
 import math
 from pathlib import Path as _FilePath
 
@@ -68,6 +67,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidParameter, PathFileError
+from .tables import TableFormat, read_table
 from .targets import Target, make_targets, skew
 from .trajectories import AnchoredPath, MotionLaw, Trajectory
 
@@ -75,11 +75,21 @@ from .trajectories import AnchoredPath, MotionLaw, Trajectory
 DEFAULT_ANGULAR_SPEED_LIMIT = 0.5
 #: Instants on which a blended path's peak speeds are evaluated to set its duration.
 BLEND_GRID = 20001
-#: The columns of a waypoint file.
-COLUMNS = ("x", "y", "z", "qw", "qx", "qy", "qz", "t")
 _QUATERNION = ("qw", "qx", "qy", "qz")
+#: The columns of a waypoint file: ``x,y,z`` [m], a quaternion and ``t`` [s] optional.
+WAYPOINT_FORMAT = TableFormat("a waypoint file", ("x", "y", "z"), (_QUATERNION, ("t",)),
+                              ("an orientation", "a time"), row="waypoint", min_rows=2)
+#: The columns of a waypoint file.
+COLUMNS = WAYPOINT_FORMAT.columns
 #: A quaternion whose norm is further than this from 1 is refused (not normalized).
 QUATERNION_NORM_TOLERANCE = 1e-2
+#: Largest coordinate of a waypoint [m], in magnitude: beyond it lengths and speeds overflow.
+MAX_COORDINATE = 1e6
+#: Longest a waypoint path may last [s] (about 32 years), its times and ``duration`` too.
+MAX_TIME = 1e9
+#: Shortest time [s] between two waypoints, given or computed: below it the accelerations
+#: (the inverse square of the interval) overflow.
+MIN_INTERVAL = 1e-9
 
 
 class _RowError(InvalidParameter):
@@ -298,8 +308,16 @@ def _positive_or_none(value, name: str, unit: str):
 
 def _total(duration: float | None, shortest: float) -> float:
     """The path's duration [s]: ``duration`` if given (not shorter than ``shortest``, what
-    the speed limits allow), else ``shortest``."""
+    the speed limits allow), else ``shortest``, within ``[MIN_INTERVAL, MAX_TIME]``."""
+    if not shortest <= MAX_TIME:  # also NaN
+        raise InvalidParameter(f"the speed limits give a duration of {shortest:.6g} s, longer "
+                               f"than the {MAX_TIME:g} s a path may last: give higher "
+                               "limits or a t column")
     if duration is None:
+        if not shortest >= MIN_INTERVAL:
+            raise InvalidParameter(f"the speed limits give a duration of {shortest:.6g} s, "
+                                   f"shorter than {MIN_INTERVAL:g} s: give lower limits, "
+                                   "a duration or a t column")
         return shortest
     if duration < shortest * (1.0 - 1e-12):
         raise InvalidParameter(f"duration {duration:g} s is shorter than the {shortest:.6g} s "
@@ -347,6 +365,9 @@ class WaypointPath(Trajectory):
         angular_speed_limit = _positive_or_none(angular_speed_limit, "angular_speed_limit",
                                                 "[rad/s]")
         duration = _positive_or_none(duration, "duration", "[s]")
+        if duration is not None and duration > MAX_TIME:
+            raise InvalidParameter(f"duration must be at most {MAX_TIME:g} s, got "
+                                   f"{duration:g}")
         lengths, local, angles = self._segments()
         weights = None
         if times is not None:
@@ -379,6 +400,9 @@ class WaypointPath(Trajectory):
         for i in range(n):
             if not np.all(np.isfinite(x[i])):
                 raise _RowError(i, "x,y,z", f"position must be finite, got {x[i].tolist()}")
+            if np.max(np.abs(x[i])) > MAX_COORDINATE:
+                raise _RowError(i, "x,y,z", f"position must be within {MAX_COORDINATE:g} m "
+                                            f"of the origin on each axis, got {x[i].tolist()}")
         return x
 
     def _segments(self):
@@ -405,7 +429,10 @@ class WaypointPath(Trajectory):
                 "the waypoints have no times (no t column), so the segment durations "
                 "come from a speed limit: give --speed-limit M_PER_S (speed_limit= in "
                 "Python) or a t column")
-        return self._weights(lengths, angles, speed_limit, angular_speed_limit)
+        weights = self._weights(lengths, angles, speed_limit, angular_speed_limit)
+        if not float(np.sum(weights)) <= MAX_TIME:  # the blend's knots would be NaN
+            _total(None, float(np.sum(weights)))
+        return weights
 
     def _setup_timing(self, times, weights, local, duration, speed_limit,
                       angular_speed_limit) -> np.ndarray:
@@ -415,6 +442,7 @@ class WaypointPath(Trajectory):
             if times is None:
                 times = np.concatenate(([0.0], np.cumsum(weights)))
                 times = times * (_total(duration, float(times[-1])) / times[-1])
+                self._check_segments(np.diff(times))
             self._setup_stops(times, local)
             return times
         if times is not None:  # the spline's parameter is the time itself
@@ -473,15 +501,32 @@ class WaypointPath(Trajectory):
             if i > 0 and not t[i] > t[i - 1]:
                 raise _RowError(i, "t", f"times must increase strictly: {t[i]:g} s after "
                                         f"{t[i - 1]:g} s")
+            if i > 0 and t[i] - t[i - 1] < MIN_INTERVAL:
+                raise _RowError(i, "t", f"{t[i]:.17g} s is only {t[i] - t[i - 1]:.3g} s after "
+                                        f"{t[i - 1]:.17g} s; waypoints must be at least "
+                                        f"{MIN_INTERVAL:g} s apart")
+            if t[i] > MAX_TIME:
+                raise _RowError(i, "t", f"time must be at most {MAX_TIME:g} s, got {t[i]:g}")
         return t
+
+    @staticmethod
+    def _check_segments(durations: np.ndarray) -> None:
+        """Refuse a segment shorter than :data:`MIN_INTERVAL` [s] at the limits' timing."""
+        for i, T in enumerate(durations.tolist()):
+            if not T >= MIN_INTERVAL:
+                raise _RowError(i + 1, None, f"the segment from waypoint {i} lasts {T:.3g} s "
+                                             f"at these speed limits, less than "
+                                             f"{MIN_INTERVAL:g} s: give lower limits, a "
+                                             "duration or a t column")
 
     @staticmethod
     def _weights(lengths, angles, speed_limit, angular_speed_limit) -> np.ndarray:
         """Segment durations [s] at the limits: ``max(2 L / v, 2 theta / omega)``."""
         omega = angular_speed_limit or DEFAULT_ANGULAR_SPEED_LIMIT
-        T = 2.0 * angles / omega
-        if speed_limit is not None:
-            T = np.maximum(T, 2.0 * lengths / speed_limit)
+        with np.errstate(over="ignore"):  # an infinite duration is refused by _total
+            T = 2.0 * angles / omega
+            if speed_limit is not None:
+                T = np.maximum(T, 2.0 * lengths / speed_limit)
         return T
 
     def _setup_stops(self, times: np.ndarray, local: np.ndarray) -> None:
@@ -626,10 +671,10 @@ def load_waypoints(path, *, speed_limit=None, angular_speed_limit=None, blend: b
                    duration=None) -> WaypointPath:
     """Read a waypoint file (CSV) into a :class:`WaypointPath`.
 
-    The header names the columns: ``x,y,z`` [m] and optionally ``qw,qx,qy,qz`` (a unit
-    quaternion, all four) and ``t`` [s], in any order, with spaces around the names and
-    cells allowed (names are case-insensitive). Blank lines and lines that start with ``#``
-    are skipped. See :mod:`projik.paths.waypoints` for the curves and the timing.
+    The file is a table (:mod:`projik.paths.tables`: header, optional byte order mark,
+    ``#`` comments, blank lines, any case) with the columns :data:`WAYPOINT_FORMAT`:
+    ``x,y,z`` [m] and optionally ``qw,qx,qy,qz`` (a unit quaternion, all four) and ``t``
+    [s], in any order. See :mod:`projik.paths.waypoints` for the curves and the timing.
 
     Args:
         path: The CSV file.
@@ -640,109 +685,27 @@ def load_waypoints(path, *, speed_limit=None, angular_speed_limit=None, blend: b
         duration: Total duration [s] without a ``t`` column (stretches the limits' timing).
 
     Raises:
-        PathFileError: The file cannot be read or is malformed (missing or unknown column,
-            a cell that is not a finite number, non-increasing ``t``, a quaternion of zero
-            norm, fewer than two waypoints, not UTF-8, empty), or the timing options do
-            not fit it; the message gives the file, the line and the column.
+        PathFileError: The file cannot be read or breaks a convention of
+            :mod:`projik.paths.tables` (unknown, repeated or missing column, part of a
+            quaternion, a cell that is not a finite number, a row of the wrong length, not
+            UTF-8, too large), a value is out of its range (non-increasing ``t``, a
+            quaternion of zero norm, a coordinate or a time beyond :data:`MAX_COORDINATE`
+            or :data:`MAX_TIME`), fewer than two waypoints, or the timing options do not
+            fit it; the message gives the file, the line and the column.
     """
+    table = read_table(path, WAYPOINT_FORMAT)
+    quaternions = table.column(*_QUATERNION) if table.has(*_QUATERNION) else None
+    times = table.column("t") if table.has("t") else None
     file = _FilePath(path)
-    header, header_line, cells_by_line = _read_rows(file)
-    columns = _header_columns(file, header, header_line)
-    if len(cells_by_line) < 2:
-        last = cells_by_line[-1][0] if cells_by_line else header_line
-        raise PathFileError(file, f"a waypoint file needs at least two waypoints, found "
-                                  f"{len(cells_by_line)}", line=last)
-    values = _numbers(file, header, cells_by_line)
-    line_of = [number for number, _ in cells_by_line]
-    positions = values[:, [columns[c] for c in "xyz"]]
-    quaternions = (values[:, [columns[c] for c in _QUATERNION]]
-                   if "qw" in columns else None)
-    times = values[:, columns["t"]] if "t" in columns else None
     try:
-        return WaypointPath(positions, quaternions, times, speed_limit=speed_limit,
-                            angular_speed_limit=angular_speed_limit, blend=blend,
-                            duration=duration, name=file.name)
+        return WaypointPath(table.column("x", "y", "z"), quaternions, times,
+                            speed_limit=speed_limit, angular_speed_limit=angular_speed_limit,
+                            blend=blend, duration=duration, name=file.name)
     except _RowError as exc:
-        raise PathFileError(file, exc.problem, line=line_of[exc.row],
+        raise PathFileError(file, exc.problem, line=table.lines[exc.row],
                             column=exc.column) from None
     except InvalidParameter as exc:
         raise PathFileError(file, str(exc)) from None
-
-
-def _read_rows(file) -> tuple[list[str], int, list[tuple[int, list[str]]]]:
-    """The file's header (lower case), its line, and its other non-blank, non-comment
-    rows with their line numbers, cells stripped."""
-    try:
-        data = file.read_bytes()
-    except FileNotFoundError:
-        raise PathFileError(file, "no such file") from None
-    except OSError as exc:
-        raise PathFileError(file, f"cannot read: {exc.strerror or exc}") from None
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        line = data[:exc.start].count(b"\n") + 1
-        raise PathFileError(file, f"not UTF-8 text (byte 0x{data[exc.start]:02x})",
-                            line=line) from None
-    header = None
-    header_line = 1
-    cells_by_line: list[tuple[int, list[str]]] = []
-    for number, cells in enumerate(csv.reader(text.splitlines()), start=1):
-        cells = [c.strip() for c in cells]
-        if not any(cells) or cells[0].startswith("#"):
-            continue
-        if header is None:
-            header, header_line = [c.lower() for c in cells], number
-        else:
-            cells_by_line.append((number, cells))
-    if header is None:
-        raise PathFileError(file, "the file is empty: expected a header such as "
-                                  "x,y,z,qw,qx,qy,qz,t", line=1)
-    return header, header_line, cells_by_line
-
-
-def _numbers(file, header: list[str], cells_by_line) -> np.ndarray:
-    """The rows' cells as finite numbers, (rows, columns); a malformed cell is a
-    :class:`~projik.errors.PathFileError` naming its line and column."""
-    values = np.empty((len(cells_by_line), len(header)))
-    for row, (number, cells) in enumerate(cells_by_line):
-        if len(cells) != len(header):
-            raise PathFileError(file, f"expected {len(header)} cells ({','.join(header)}), "
-                                      f"got {len(cells)}", line=number)
-        for col, (name, cell) in enumerate(zip(header, cells, strict=True)):
-            if not cell:
-                raise PathFileError(file, "empty cell", line=number, column=name)
-            try:
-                value = float(cell)
-            except ValueError:
-                raise PathFileError(file, f"not a number: {cell!r}", line=number,
-                                    column=name) from None
-            if not math.isfinite(value):
-                raise PathFileError(file, f"must be a finite number, got {cell!r}",
-                                    line=number, column=name)
-            values[row, col] = value
-    return values
-
-
-def _header_columns(file, header: list[str], line: int) -> dict[str, int]:
-    columns: dict[str, int] = {}
-    for index, name in enumerate(header):
-        if name not in COLUMNS:
-            raise PathFileError(file, "unknown column; the columns are x,y,z and optionally "
-                                      "qw,qx,qy,qz and t", line=line, column=name)
-        if name in columns:
-            raise PathFileError(file, "column given twice", line=line, column=name)
-        columns[name] = index
-    missing = [c for c in "xyz" if c not in columns]
-    if missing:
-        raise PathFileError(file, "missing: a waypoint file needs x,y,z (and optionally "
-                                  "qw,qx,qy,qz and t)", line=line, column=",".join(missing))
-    present = [c for c in _QUATERNION if c in columns]
-    if present and len(present) < 4:
-        missing = [c for c in _QUATERNION if c not in columns]
-        raise PathFileError(file, "missing: an orientation needs all four of qw,qx,qy,qz",
-                            line=line, column=",".join(missing))
-    return columns
 
 
 __all__ = ["DEFAULT_ANGULAR_SPEED_LIMIT", "WaypointPath", "load_waypoints"]
