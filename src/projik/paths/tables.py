@@ -239,6 +239,10 @@ def _header(file, line: int, names: list[str], fmt: TableFormat) -> tuple[str, .
 
 def _row(file, number: int, cells: list[str], columns: tuple[str, ...], out: array) -> None:
     """Append a row's numbers to ``out``; a bad cell names its line and column."""
+    for index, cell in enumerate(cells):  # a bad byte first: it may hide a comma
+        if _BAD_BYTE.search(cell):
+            raise PathFileError(file, f"not UTF-8 text ({_byte(cell)})", line=number,
+                                column=columns[index] if index < len(columns) else None)
     if len(cells) != len(columns):
         raise PathFileError(file, f"expected {len(columns)} cells ({','.join(columns)}), got "
                                   f"{len(cells)}", line=number)

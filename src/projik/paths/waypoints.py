@@ -467,7 +467,8 @@ class WaypointPath(Trajectory):
                 if not np.all(np.isfinite(q[i])):
                     raise _RowError(i, "qw,qx,qy,qz", f"quaternion must be finite, got "
                                                       f"{q[i].tolist()}")
-                norm = float(np.linalg.norm(q[i]))
+                scale = float(np.max(np.abs(q[i])))  # no square overflows
+                norm = scale * float(np.linalg.norm(q[i] / scale)) if scale > 0.0 else 0.0
                 if norm < 1e-9:
                     raise _RowError(i, "qw,qx,qy,qz", "quaternion has zero norm")
                 if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
