@@ -88,7 +88,8 @@ MAX_COORDINATE = 1e6
 #: Longest a waypoint path may last [s] (about 32 years), its times and ``duration`` too.
 MAX_TIME = 1e9
 #: Shortest time [s] between two waypoints, given or computed: below it the accelerations
-#: (the inverse square of the interval) overflow.
+#: (the inverse square of the interval) overflow. Given times are also at least
+#: ``1e-12 t`` apart, so that the blend's knots between them stay distinct.
 MIN_INTERVAL = 1e-9
 
 
@@ -502,10 +503,11 @@ class WaypointPath(Trajectory):
             if i > 0 and not t[i] > t[i - 1]:
                 raise _RowError(i, "t", f"times must increase strictly: {t[i]:g} s after "
                                         f"{t[i - 1]:g} s")
-            if i > 0 and t[i] - t[i - 1] < MIN_INTERVAL:
+            if i > 0 and t[i] - t[i - 1] < max(MIN_INTERVAL, 1e-12 * t[i]):
                 raise _RowError(i, "t", f"{t[i]:.17g} s is only {t[i] - t[i - 1]:.3g} s after "
                                         f"{t[i - 1]:.17g} s; waypoints must be at least "
-                                        f"{MIN_INTERVAL:g} s apart")
+                                        f"{MIN_INTERVAL:g} s (and 1e-12 times their time) "
+                                        "apart")
             if t[i] > MAX_TIME:
                 raise _RowError(i, "t", f"time must be at most {MAX_TIME:g} s, got {t[i]:g}")
         return t
