@@ -28,7 +28,7 @@ class RobotFileError(ProjikError):
 
 
 class PathFileError(ProjikError):
-    """A path file (a CSV of waypoints) is malformed or cannot be read.
+    """A CSV file (waypoints, targets) is malformed or cannot be read.
 
     The message reads ``FILE:LINE: column 'NAME': problem`` (the line and the column when
     the problem has one), so that a script can print it as its single ``error:`` line.
