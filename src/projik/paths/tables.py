@@ -88,9 +88,11 @@ class Table:
     """The numbers of a file read by :func:`read_table`.
 
     Attributes:
-        path: The file. columns: The header's names, lower case, in the file's order.
-        values: The cells, (rows, columns), all finite. lines: The 1-based line of each
-        row. header_line: The header's line.
+        path: The file.
+        columns: The header's names, lower case, in the file's order.
+        values: The cells, (rows, columns), all finite, read-only.
+        lines: The 1-based line of each row.
+        header_line: The header's line.
     """
 
     path: str
@@ -124,8 +126,9 @@ def read_table(path, table_format: TableFormat) -> Table:
     lines = _lines(file, _read_text(file))
     header = next(lines, None)
     if header is None:
-        raise PathFileError(file, "the file is empty: expected a header such as "
-                                  f"{','.join(table_format.columns)}", line=1)
+        raise PathFileError(file, f"the file is empty: expected a header; "
+                                  f"{table_format.kind} has the columns "
+                                  f"{table_format.describe()}", line=1)
     header_line, names = header
     columns = _header(file, header_line, names, table_format)
     values, numbers = array("d"), []
@@ -138,8 +141,9 @@ def read_table(path, table_format: TableFormat) -> Table:
                                   f"{_COUNT.get(least, least)} {table_format.row}s, found "
                                   f"{len(numbers)}",
                             line=numbers[-1] if numbers else header_line)
-    table = np.frombuffer(values, dtype=float).reshape(len(numbers), len(columns))
-    return Table(str(file), columns, table.copy(), tuple(numbers), header_line)
+    table = np.frombuffer(values, dtype=float).reshape(len(numbers), len(columns)).copy()
+    table.flags.writeable = False
+    return Table(str(file), columns, table, tuple(numbers), header_line)
 
 
 def _read_text(file: Path) -> str:
