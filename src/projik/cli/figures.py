@@ -24,6 +24,7 @@ from pathlib import Path
 
 from ..errors import ProjikError
 from ..model.loading import load_robot
+from .interrupts import ignore_signals
 from .progress import PROGRESS
 
 #: The figures the figure process hands to its helper process (about half of the drawing).
@@ -48,10 +49,11 @@ class Worker:
     :meth:`send` (and returns the job) or :meth:`cancel` (and returns ``None``). The job
     travels as a pickle in a temporary file, so :meth:`send` never waits for the child.
     The child never returns into the caller's code: it leaves with ``os._exit`` (no atexit
-    handlers, no second flush of inherited buffers). What the task returns comes back
-    pickled and :meth:`join` returns it; a :class:`~projik.errors.ProjikError` comes back
-    as its message, an interrupt as such, anything else as its traceback: :meth:`join`
-    raises them in the parent.
+    handlers, no second flush of inherited buffers). It ignores SIGINT and SIGTERM (a
+    Ctrl-C reaches the whole process group): the parent cancels, reaps or kills it. What
+    the task returns comes back pickled and :meth:`join` returns it; a
+    :class:`~projik.errors.ProjikError` comes back as its message, an interrupt as such,
+    anything else as its traceback: :meth:`join` raises them in the parent.
 
     Args:
         task: What the child does, called as ``task(receive)``.
@@ -77,6 +79,7 @@ class Worker:
 
     @classmethod
     def _run_child(cls, task, job_read: int, report_write: int) -> None:
+        ignore_signals()  # Ctrl-C reaches the whole group: the parent decides what stops
         code, report = 0, b""
         try:
             value = task(lambda: cls._receive(job_read))

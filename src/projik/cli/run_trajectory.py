@@ -19,23 +19,36 @@ projection (the error figure's baseline) tracked by another while this one track
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
 import warnings
 from pathlib import Path
-
-import numpy as np
 
 from ..errors import ProjikError, ProjikWarning
 from ..model.loading import list_robots, load_robot
 from ..paths.trajectories import TRAJECTORIES, Trajectory, make_trajectory, relative_trajectory
 from ..paths.waypoints import load_waypoints
 from ..report.limits import limit_warnings
-from ..report.results import write_results
+from ..report.results import (
+    OUTPUT_FILES,
+    remove_previous_outputs,
+    write_results,
+    write_summary,
+)
 from ..solve.objectives import OBJECTIVES, Sphere, make_objective
-from ..solve.tracking import LEVELS, LIMITS, PROJECTIONS, Tracker, TrackingConfig, TrackingResult
+from ..solve.tracking import (
+    LEVELS,
+    LIMITS,
+    PROJECTIONS,
+    Tracker,
+    TrackingConfig,
+    TrackingHistory,
+    TrackingResult,
+)
 from . import figures, progress
 from .figures import Visuals, live_view, start_figure_worker
+from .interrupts import LOCK_NAME, SIGNALS, OutputLock, quiet_numerics
 from .parsing import (
     Parser,
     finite_number,
@@ -438,9 +451,65 @@ def _track(args, robot, trajectory, config, obstacles, with_baseline, meta, chec
         if helper is not None:
             helper.stop()  # it writes nothing: its run is of no use now
         raise
-    if helper is not None:
-        return trajectory, result, helper.join()
-    return trajectory, result, track_baseline(trajectory) if with_baseline else None
+    if _interrupted(result):  # the run is reported as it is, without its baseline
+        if helper is not None:
+            helper.stop()
+        return trajectory, result, None
+    try:
+        if helper is not None:
+            return trajectory, result, helper.join()
+        return trajectory, result, track_baseline(trajectory) if with_baseline else None
+    except KeyboardInterrupt:  # while waiting for the baseline: the run itself is whole
+        SIGNALS.note()
+        if helper is not None:
+            helper.stop()
+        return trajectory, result, None
+
+
+def _interrupted(result: TrackingResult) -> bool:
+    """Whether the run was interrupted (its loop, or any part after a signal came)."""
+    return SIGNALS.received is not None or result.status == "interrupted"
+
+
+def _untracked(robot, config: TrackingConfig, args) -> TrackingResult:
+    """The result of a run interrupted before its first step: no history."""
+    history = TrackingHistory.from_steps([], robot.dof, config.rows)
+    return TrackingResult(history, "interrupted", "interrupted before the first step",
+                          config, 0, 0.0, args.objective, robot.lower, robot.upper)
+
+
+def _skipped(args, out: Path) -> list[str]:
+    """The outputs of a full run that ``out`` lacks (those ``args`` asked for)."""
+    wanted = [name for name in OUTPUT_FILES
+              if not (name.endswith(".png") and args.no_plots)
+              and not (name == "animation.html" and args.no_html)]
+    return [name for name in wanted if not (out / name).is_file()]
+
+
+def _write_interrupted(args, robot, trajectory, result, obstacles, out, meta) -> int:
+    """An interrupted run: its history so far in trajectory.csv and summary.json (status
+    ``interrupted``, ``interrupted_by`` the signal, ``skipped`` the outputs not written);
+    the figures and the page are not drawn. Returns the exit code of the signal."""
+    signal_name = SIGNALS.name if SIGNALS.received is not None else "SIGINT"
+    result = dataclasses.replace(result, status="interrupted",
+                                 message=f"interrupted by {signal_name}")
+    PROGRESS.stage("writing trajectory.csv and summary.json")
+    summary = write_results(out, result, meta, robot.joint_names,
+                            joint_units=robot.joint_units, robot=robot, obstacles=obstacles,
+                            duration=trajectory.duration)
+    summary["skipped"] = _skipped(args, out)
+    summary["interrupted_by"] = signal_name
+    write_summary(out / "summary.json", summary)
+    PROGRESS.done()
+    print(f"projik: {robot.name}, {trajectory.name} path, {len(result.history)} samples "
+          f"-> {out}/ (interrupted)", flush=True)
+    print(_table(summary), flush=True)
+    at = summary.get("stop_time_s")
+    when = f" at t = {at:.4f} s" if at is not None else ""
+    not_written = f"; not written: {', '.join(summary['skipped'])}" if summary["skipped"] else ""
+    sys.stderr.write(f"error: interrupted by {signal_name}{when}: the history so far is in "
+                     f"{out}/trajectory.csv and summary.json{not_written}\n")
+    return SIGNALS.exit_code()
 
 
 def _write(args, robot, trajectory, result, baseline, obstacles, out, meta, worker) -> dict:
@@ -502,13 +571,41 @@ def run(args: argparse.Namespace, worker: figures.Worker | None = None) -> int:
                         probe=probe)
     for line in checked.warnings:
         sys.stderr.write(line + "\n")
+    SIGNALS.check()  # an interrupt during the preflight's probe: nothing is computed yet
+    lock = OutputLock(out / LOCK_NAME, f"the output folder {out}", remove=True).acquire()
+    try:
+        args.locked_out = out  # from here on an interrupt writes what the run has
+        remove_previous_outputs(out)  # the folder holds one run's files, never two runs'
+        return _run_locked(args, robot, trajectory, config, obstacles, out, with_baseline,
+                           checked, worker)
+    finally:
+        if worker is not None:  # reaped before another run may take the folder
+            worker.wait()
+        lock.release()
+
+
+def _run_locked(args, robot, trajectory, config, obstacles, out, with_baseline, checked,
+                worker) -> int:
+    """The run and its outputs, in the locked and cleared output folder ``out``; an
+    interruption writes the history so far (:func:`_write_interrupted`)."""
     meta = {"robot": robot.name, "traj": trajectory.name, "ee_frame": robot.ee_frame,
             "base_frame": robot.base_frame, "relative": bool(args.relative),
             "q0": robot.nominal.tolist(), "joint_units": robot.joint_units,
             "locked_joints": robot.locked_joints}
-    trajectory, result, baseline = _track(args, robot, trajectory, config, obstacles,
-                                          with_baseline, meta, checked)
-    summary = _write(args, robot, trajectory, result, baseline, obstacles, out, meta, worker)
+    try:
+        trajectory, result, baseline = _track(args, robot, trajectory, config, obstacles,
+                                              with_baseline, meta, checked)
+    except KeyboardInterrupt:  # before the tracking loop began
+        SIGNALS.note()
+        result = _untracked(robot, config, args)
+    if _interrupted(result):
+        return _write_interrupted(args, robot, trajectory, result, obstacles, out, meta)
+    try:
+        summary = _write(args, robot, trajectory, result, baseline, obstacles, out, meta,
+                         worker)
+    except KeyboardInterrupt:  # the run is whole; its outputs are not
+        SIGNALS.note()
+        return _write_interrupted(args, robot, trajectory, result, obstacles, out, meta)
     if args.viz and len(result.history):
         live_view(args, robot, trajectory, result, obstacles)
     if summary.get("stop_reason") is not None:
@@ -541,16 +638,26 @@ def _retimed(args, robot, trajectory, config, obstacles, with_baseline, row_byte
 
 
 def main(argv=None) -> int:
-    """Entry point of ``scripts/run_trajectory.py``."""
+    """Entry point of ``scripts/run_trajectory.py``.
+
+    Exit codes: 0 done; 1 the run stopped (history written); 2 bad input or a busy output
+    folder; 130 (SIGINT, Ctrl-C) or 143 (SIGTERM) interrupted (the history so far written
+    once the run has started)."""
     warnings.filterwarnings("ignore", category=UserWarning, module="pinocchio")
-    np.seterr(all="ignore")  # a diverging run is reported by status, not by warnings
     parser = build_parser()
     args = parser.parse_args(argv)  # the parser joins negative values to their flags
+    # a diverging run is reported by its status, not by numpy's warnings
+    with quiet_numerics(), SIGNALS.handling():
+        return _main(args)
+
+
+def _main(args: argparse.Namespace) -> int:
     # before any thread of ours starts
-    worker = start_figure_worker(args, lambda: _figure_robot(args))
+    worker = None
     PROGRESS.enabled = progress.stderr_is_terminal()
-    PROGRESS.stage("tracking the path")
     try:
+        worker = start_figure_worker(args, lambda: _figure_robot(args))
+        PROGRESS.stage("tracking the path")
         return run(args, worker)
     except ProjikError as exc:
         PROGRESS.done()
@@ -561,8 +668,12 @@ def main(argv=None) -> int:
         return 2
     except KeyboardInterrupt:
         PROGRESS.done()
-        sys.stderr.write("error: interrupted\n")
-        return 130
+        SIGNALS.note()
+        out = getattr(args, "locked_out", None)
+        sys.stderr.write(f"error: interrupted by {SIGNALS.name} " + (
+            "before the run started; nothing was written\n" if out is None else
+            f"while writing the results; what is whole is in {out}/\n"))
+        return SIGNALS.exit_code()
     finally:
         PROGRESS.done()
         if worker is not None:  # reaps it if run() failed before handing over the figures

@@ -9,18 +9,26 @@ A batch (``--targets FILE.csv``): one target per row, columns ``x,y,z`` [m] and 
 ``qw,qx,qy,qz`` or ``roll,pitch,yaw`` [rad] (a row without them is a position target). The
 output CSV (``--out``, default ``<FILE>_solved.csv``) has, per row, the target, ``success``,
 ``position_error_m``, ``orientation_error_rad``, ``iterations``, ``restarts``, ``time_s`` and
-one column per joint [rad]. Rows are written as they are solved, so an interrupted batch
-keeps the rows it has.
+one column per joint [rad]. The header is written first and the rows chunk by chunk as
+they are solved, each chunk as whole lines, so an interrupted batch keeps a header and the
+whole rows it has; ``--resume`` solves the targets that an earlier, interrupted run of the
+same batch left out and appends them (:class:`BatchOutput`). An existing output file is
+refused unless ``--resume`` or ``--force`` (overwrite) is given; a file that another
+running batch writes is refused (it holds a lock, :class:`~projik.cli.interrupts.OutputLock`).
 
 Exit codes: 0 every target solved; 1 some target not solved (its best residual is printed
-or written; the batch writes every row); 2 bad input, as one ``error:`` line on stderr.
+or written; the batch writes every row); 2 bad input, as one ``error:`` line on stderr;
+130 (SIGINT, Ctrl-C) or 143 (SIGTERM) interrupted, with the rows solved so far written.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
+import io
 import math
+import os
 import sys
 import time
 import warnings
@@ -34,6 +42,7 @@ from ..model.loading import load_robot
 from ..paths.targets import Target
 from ..solve.batch import BACKENDS, solve_many
 from ..solve.ik import IKSolution, IKSolver
+from .interrupts import SIGNALS, OutputLock, deferred_signals, quiet_numerics
 from .parsing import Parser, integer_at_least, number_vector, positive_number, vector_type
 from .progress import PROGRESS
 
@@ -62,7 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "damped Gauss-Newton with joint limits and restarts (projik.solve.ik). One "
                     "target from the flags, or a batch from a CSV file.",
         epilog="Vectors may start with a minus sign: --position -0.1,0,0.5. Exit codes: 0 "
-               "solved, 1 not solved (best residual reported), 2 bad input.")
+               "solved, 1 not solved (best residual reported), 2 bad input or a busy output "
+               "file, 130/143 interrupted by SIGINT/SIGTERM (the rows solved so far are "
+               "written; --resume solves the rest).")
     p.add_argument("--robot", default="cobot7",
                    help="cobot7, panda, ur5, a robot file (.toml) or a URDF (.urdf, with "
                         "--ee) (default: cobot7)")
@@ -99,6 +110,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="joblib backend of --workers: loky (processes) or ray (needs the "
                         "'ray' extra) (default: loky)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    again = p.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true",
+                       help="batch: keep the rows already in the output file (an interrupted "
+                            "run of the same batch) and solve only the targets it lacks")
+    again.add_argument("--force", action="store_true",
+                       help="overwrite an existing output file (without it, or --resume, an "
+                            "existing output file is refused)")
     return p
 
 
@@ -194,42 +212,168 @@ def _batch_columns(robot, targets) -> list[str]:
                    "restarts", "time_s", *(f"q_{name}" for name in robot.joint_names)]
 
 
-def _solve_rows(args, robot, spec, options, targets, seed, writer, flush) -> tuple:
-    """Solve ``targets`` chunk by chunk, writing each row as it comes and the bar after
-    each chunk. Returns ``(solved, times, worst_failed)``: the count solved, the solve
-    times [s], and ``(row, (position residual [m], orientation residual [rad]))`` of the
-    worst unsolved target (``None`` when all are solved)."""
+class BatchOutput:
+    """The output CSV of a batch, locked while the batch runs, written in whole lines.
+
+    :meth:`open` refuses an existing file unless ``resume`` (its rows are kept: see
+    :meth:`_read_done`) or ``force`` (it is emptied); the header is on disk before the
+    first solve, and :meth:`write` writes a chunk of rows with one ``os.write``, so the file
+    has a header and whole rows whenever the batch stops (a kill in the middle of a write,
+    SIGKILL, may leave a partial last line, which ``--resume`` drops).
+
+    Attributes:
+        path: The file.
+        columns: Its header.
+        done: The rows already in the file, by target index (``--resume``).
+        rows: Rows in the file now.
+    """
+
+    def __init__(self, path: Path, columns: list[str]):
+        self.path, self.columns = Path(path), list(columns)
+        self.done: dict[int, dict] = {}
+        self.rows = 0
+        self._lock: OutputLock | None = None
+
+    @classmethod
+    def open(cls, path: Path, columns: list[str], total: int, *, resume: bool = False,
+             force: bool = False) -> BatchOutput:
+        """Lock ``path`` and make it ready for the rows of a batch of ``total`` targets.
+
+        Raises:
+            InvalidParameter: The file exists (without ``resume`` or ``force``), or its
+                header or rows are not this batch's (``resume``).
+            OutputBusy: Another running batch writes it.
+        """
+        output = cls(path, columns)
+        path = output.path
+        if path.exists() and not (resume or force):
+            raise InvalidParameter(f"{path} exists: --resume solves the targets it lacks, "
+                                   "--force overwrites it")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        output._lock = OutputLock(path, f"the output file {path}").acquire(write_pid=False)
+        try:
+            fd = output._lock.fd
+            data = os.pread(fd, os.fstat(fd).st_size, 0) if resume else b""
+            whole = data[:data.rfind(b"\n") + 1]  # a partial last line is dropped
+            if whole:
+                output._read_done(whole.decode(errors="replace"), total)
+            os.ftruncate(fd, len(whole))
+            os.lseek(fd, 0, os.SEEK_END)
+            if not whole:
+                output._write_text(",".join(columns) + "\n")
+        except BaseException:
+            output.close()
+            raise
+        return output
+
+    def _read_done(self, text: str, total: int) -> None:
+        """The rows of an earlier run of this batch: same header, whole rows, each index
+        once and in ``[0, total)``."""
+        reader = csv.reader(io.StringIO(text))
+        header = next(reader)
+        if header != self.columns:
+            raise InvalidParameter(f"{self.path}: its columns are not this batch's, cannot "
+                                   f"resume (expected {','.join(self.columns)}); --force "
+                                   "overwrites it")
+        for line, cells in enumerate(reader, start=2):
+            index = cells[0] if len(cells) == len(self.columns) else ""
+            if not index.isdigit() or int(index) >= total or int(index) in self.done:
+                raise InvalidParameter(f"{self.path}: line {line} is not a row of this "
+                                       "batch, cannot resume; --force overwrites the file")
+            self.done[int(index)] = dict(zip(self.columns, cells, strict=True))
+        self.rows = len(self.done)
+
+    def _write_text(self, text: str) -> None:
+        data = memoryview(text.encode())
+        while data:
+            data = data[os.write(self._lock.fd, data):]
+
+    def write(self, rows: list[dict]) -> None:
+        """Append ``rows`` (dicts by column) as whole lines, in one write."""
+        buffer = io.StringIO()
+        csv.DictWriter(buffer, fieldnames=self.columns, extrasaction="ignore",
+                       lineterminator="\n").writerows(rows)
+        self._write_text(buffer.getvalue())
+        self.rows += len(rows)
+
+    def close(self) -> None:
+        """Unlock and close the file."""
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
+
+
+def _pieces(indices: list[int], size: int) -> list[list[int]]:
+    """``indices`` (increasing) cut into runs of consecutive indices of at most ``size``."""
+    pieces: list[list[int]] = []
+    for i in indices:
+        if pieces and i == pieces[-1][-1] + 1 and len(pieces[-1]) < size:
+            pieces[-1].append(i)
+        else:
+            pieces.append([i])
+    return pieces
+
+
+class _Tally:
+    """The count solved, the solve times [s], and the worst unsolved target
+    ``(index, (position residual [m], orientation residual [rad]))`` of a batch."""
+
+    def __init__(self):
+        self.solved, self.times, self.worst_failed = 0, [], None
+
+    def add(self, index: int, success: bool, time_s: float, position: float,
+            orientation: float | None) -> None:
+        self.times.append(time_s)
+        if success:
+            self.solved += 1
+            return
+        residual = (position, orientation or 0.0)
+        if self.worst_failed is None or residual > self.worst_failed[1]:
+            self.worst_failed = (index, residual)
+
+    def add_row(self, index: int, row: dict) -> None:
+        """A row read back from an output file (``--resume``)."""
+        orientation = row["orientation_error_rad"]
+        self.add(index, row["success"] == "1", float(row["time_s"]),
+                 float(row["position_error_m"]), float(orientation) if orientation else None)
+
+
+def _solve_rows(args, robot, spec, options, targets, seed, output: BatchOutput,
+                tally: _Tally) -> None:
+    """Solve the targets that ``output`` lacks, chunk by chunk, writing each chunk's rows
+    as they come and the bar after each chunk; ``tally`` counts them."""
     total = len(targets)
     chunk = max(16, 64 * args.workers)
+    todo = [i for i in range(total) if i not in output.done]
     progress = PROGRESS.bar(total, total >= PROGRESS_MIN and not args.no_progress, "targets")
+    progress.update(total - len(todo), solved=tally.solved)
     joint_columns = [f"q_{name}" for name in robot.joint_names]
-    solved, times, worst_failed = 0, [], None
     try:
-        for start in range(0, total, chunk):
-            part = targets[start:start + chunk]
-            sols = solve_many(robot if args.workers == 1 else spec, part, seed,
-                              workers=args.workers, backend=args.backend,
-                              random_state=args.random_seed, first_index=start, **options)
-            for i, (target, sol) in enumerate(zip(part, sols, strict=True)):
-                row = solution_row(start + i, target, sol)
-                row.update(zip(joint_columns, sol.q.tolist(), strict=True))
-                writer.writerow(row)
-                times.append(sol.time_s)
-                if sol.success:
-                    solved += 1
-                    continue
-                residual = (sol.position_error, sol.orientation_error or 0.0)
-                if worst_failed is None or residual > worst_failed[1]:
-                    worst_failed = (start + i, residual)
-            flush()
-            progress.update(len(part), solved=solved)
+        for piece in _pieces(todo, chunk):
+            start = piece[0]
+            part = targets[start:start + len(piece)]
+            # with workers, a signal is taken once the chunk's rows are written
+            with deferred_signals() if args.workers > 1 else contextlib.nullcontext():
+                sols = solve_many(robot if args.workers == 1 else spec, part, seed,
+                                  workers=args.workers, backend=args.backend,
+                                  random_state=args.random_seed, first_index=start,
+                                  **options)
+                rows = []
+                for i, (target, sol) in enumerate(zip(part, sols, strict=True)):
+                    row = solution_row(start + i, target, sol)
+                    row.update(zip(joint_columns, sol.q.tolist(), strict=True))
+                    rows.append(row)
+                    tally.add(start + i, sol.success, sol.time_s, sol.position_error,
+                              sol.orientation_error)
+                output.write(rows)
+            progress.update(len(part), solved=tally.solved)
     finally:
         progress.close()
-    return solved, times, worst_failed
 
 
 def run_batch(args, robot, spec, options) -> int:
-    """``--targets FILE.csv``: solve every row, write the output CSV, print a summary."""
+    """``--targets FILE.csv``: solve every row (with ``--resume``, those the output file
+    lacks), write the output CSV, print a summary."""
     targets, _ = read_targets(args.targets)
     out = args.out or args.targets.with_name(args.targets.stem + "_solved.csv")
     seed = args.seed_q
@@ -239,29 +383,54 @@ def run_batch(args, robot, spec, options) -> int:
     IKSolver(robot, **options)  # the options are checked before any row is written
     total = len(targets)
     started = time.perf_counter()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=_batch_columns(robot, targets),
-                                extrasaction="ignore")
-        writer.writeheader()
-        solved, times, worst_failed = _solve_rows(args, robot, spec, options, targets, seed,
-                                                  writer, fh.flush)
-    wall = time.perf_counter() - started
-    t = np.array(times) * 1e3
+    output = BatchOutput.open(out, _batch_columns(robot, targets), total, resume=args.resume,
+                              force=args.force)
+    tally = _Tally()
+    for index, row in output.done.items():
+        tally.add_row(index, row)
+    kept = output.rows
+    try:
+        _solve_rows(args, robot, spec, options, targets, seed, output, tally)
+    except KeyboardInterrupt:
+        return _interrupted(out, output.rows, total)
+    except Exception:
+        if SIGNALS.received is None:
+            raise
+        # a worker that the signal ended first (SIGTERM to the group): the same interrupt
+        return _interrupted(out, output.rows, total)
+    finally:
+        output.close()
+    _print_batch(args, robot, out, total, kept, tally, time.perf_counter() - started)
+    if tally.solved < total:
+        index, (dp, dr) = tally.worst_failed
+        sys.stderr.write(f"error: {total - tally.solved} of {total} targets not solved "
+                         f"(success=0 in {out}); largest best residual {dp:.3e} m, "
+                         f"{dr:.3e} rad on row {index}\n")
+        return 1
+    return 0
+
+
+def _interrupted(out: Path, rows: int, total: int) -> int:
+    """The one line of an interrupted batch; returns the exit code of the signal."""
+    SIGNALS.note()
+    sys.stderr.write(f"error: interrupted by {SIGNALS.name}: {rows} of {total} rows are "
+                     f"in {out} (--resume solves the rest)\n")
+    return SIGNALS.exit_code()
+
+
+def _print_batch(args, robot, out, total, kept, tally, wall) -> None:
+    """The summary of a batch on stdout (``kept``: rows of an earlier run, ``--resume``)."""
+    t = np.array(tally.times) * 1e3
+    solved = tally.solved
     print(f"projik: {robot.name}, {total} targets from {args.targets} -> {out}")
+    if kept:
+        print(f"  resumed         {kept} rows were in {out}, {total - kept} solved now")
     print(f"  solved          {solved}/{total} ({100.0 * solved / total:.2f} %)")
     print(f"  tolerance       {args.tol:g} m, {args.tol:g} rad")
     print(f"  time per solve  mean {t.mean():.3f} ms, median {np.median(t):.3f} ms, "
           f"max {t.max():.3f} ms")
     print(f"  wall time       {wall:.2f} s on {args.workers} worker(s) "
-          f"({total / max(wall, 1e-9):.0f} solves/s)")
-    if solved < total:
-        index, (dp, dr) = worst_failed
-        sys.stderr.write(f"error: {total - solved} of {total} targets not solved (success=0 "
-                         f"in {out}); largest best residual {dp:.3e} m, {dr:.3e} rad on row "
-                         f"{index}\n")
-        return 1
-    return 0
+          f"({(total - kept) / max(wall, 1e-9):.0f} solves/s)")
 
 
 def run_single(args, robot, options) -> int:
@@ -287,18 +456,30 @@ def run_single(args, robot, options) -> int:
           f"{sol.time_s * 1e3:.3f} ms")
     print(f"  q = {','.join(repr(v) for v in sol.q.tolist())}")
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
         row = solution_row(0, target, sol)
         joint_columns = [f"q_{n}" for n in robot.joint_names]
         row.update(zip(joint_columns, sol.q.tolist(), strict=True))
-        with args.out.open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(row))
-            writer.writeheader()
-            writer.writerow(row)
+        _write_one_row(args.out, row)
     if not sol.success:
         sys.stderr.write(f"error: {sol.message}\n")
         return 1
     return 0
+
+
+def _write_one_row(path: Path, row: dict) -> None:
+    """The CSV of one solve, written through a temporary file and renamed."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(row), lineterminator="\n")
+    writer.writeheader()
+    writer.writerow(row)
+    try:
+        tmp.write_text(buffer.getvalue())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def run(args) -> int:
@@ -309,6 +490,11 @@ def run(args) -> int:
         raise InvalidParameter("--quat/--rpy need --position x,y,z")
     if args.targets is not None and not args.targets.is_file():
         raise InvalidParameter(f"targets file not found: {args.targets}")
+    if args.targets is None and args.resume:
+        raise InvalidParameter("--resume is for a batch (--targets FILE.csv); one target "
+                               "takes --force to overwrite its --out")
+    if args.targets is None and args.out is not None and args.out.exists() and not args.force:
+        raise InvalidParameter(f"{args.out} exists: --force overwrites it")
     spec = args.robot if args.ee is None else (args.robot, args.ee)
     robot = load_robot(spec)
     options = dict(position_tolerance=args.tol, orientation_tolerance=args.tol,
@@ -320,14 +506,16 @@ def run(args) -> int:
 
 
 def main(argv=None) -> int:
-    """Entry point of ``scripts/solve_ik.py``."""
+    """Entry point of ``scripts/solve_ik.py`` (exit codes: see the module docstring)."""
     warnings.filterwarnings("ignore", category=UserWarning, module="pinocchio")
     args = build_parser().parse_args(argv)  # the parser joins negative vectors to their flags
-    try:
-        return run(args)
-    except (ProjikError, OSError) as exc:  # bad input, or a file that cannot be read/written
-        sys.stderr.write(f"error: {exc}\n")
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write("error: interrupted (the rows solved so far are written)\n")
-        return 130
+    with quiet_numerics(), SIGNALS.handling():
+        try:
+            return run(args)
+        except (ProjikError, OSError) as exc:  # bad input, a file that cannot be read/written
+            sys.stderr.write(f"error: {exc}\n")
+            return 2
+        except KeyboardInterrupt:  # before the batch's output was opened: nothing written
+            SIGNALS.note()
+            sys.stderr.write(f"error: interrupted by {SIGNALS.name}; nothing was written\n")
+            return SIGNALS.exit_code()

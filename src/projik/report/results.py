@@ -1,6 +1,8 @@
 """Writers of a run's results: ``trajectory.csv`` (one row per step) and ``summary.json``.
 
-Both are written through a temporary file and renamed, so a crash never leaves half a file.
+Both are written through a temporary file and renamed, so a crash or an interrupt never
+leaves half a file. :func:`remove_previous_outputs` clears what an earlier run wrote into
+the same folder.
 """
 
 from __future__ import annotations
@@ -28,10 +30,38 @@ def csv_header(dof: int, joint_units: list[str] | None = None) -> list[str]:
     return ["t"] + q + qd + ["x", "y", "z", "xd", "yd", "zd", "err", "phi", "proj_iters"]
 
 
+#: The files a ``run_trajectory.py`` run writes into its output folder (the figures of
+#: :data:`projik.report.plots.FIGURES` as PNG).
+OUTPUT_FILES = ("trajectory.csv", "summary.json", "configuration.png", "error.png",
+                "joints.png", "objective.png", "animation.html")
+
+
+def remove_previous_outputs(out: Path) -> list[str]:
+    """Remove the :data:`OUTPUT_FILES` (and their ``.tmp`` leftovers) that an earlier run
+    left in ``out``, so that a run's folder never mixes two runs; other files stay.
+    Returns the names removed."""
+    removed = []
+    for name in OUTPUT_FILES:
+        for path in (Path(out) / name, Path(out) / (name + ".tmp")):
+            if path.is_file() or path.is_symlink():
+                path.unlink()
+                removed.append(path.name)
+    return removed
+
+
 def _atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except BaseException:  # an interrupt or a full disk: no half file is left behind
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_summary(path: Path, summary: dict) -> None:
+    """Write ``summary`` as JSON (non-finite numbers as ``null``) through a temporary file."""
+    _atomic_write(Path(path), json.dumps(_json_ready(summary), indent=2) + "\n")
 
 
 def write_trajectory_csv(path: Path, result: TrackingResult,
@@ -90,5 +120,5 @@ def write_results(out: Path, result: TrackingResult, meta: dict, joint_names: li
         summary["unprojected_max_position_error_m"] = b["max_position_error_m"]
         summary["unprojected_max_velocity_residual"] = b["max_velocity_residual"]
     write_trajectory_csv(out / "trajectory.csv", result, joint_units)
-    _atomic_write(out / "summary.json", json.dumps(_json_ready(summary), indent=2) + "\n")
+    write_summary(out / "summary.json", summary)
     return summary

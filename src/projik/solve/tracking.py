@@ -28,7 +28,7 @@ from ..paths.targets import Path, Target, sample_targets
 from .objectives import Objective, Sphere
 from .step import LEVELS, LIMITS, PROJECTIONS, WEIGHTS, ProjectedIK, StepResult, TrackingConfig
 
-STATUSES = ("ok", "unreachable", "joint_limit", "diverged", "singular")
+STATUSES = ("ok", "unreachable", "joint_limit", "diverged", "singular", "interrupted")
 
 
 @dataclass
@@ -234,7 +234,8 @@ class Tracker:
 
     def run(self, q_start: np.ndarray | None = None) -> TrackingResult:
         """Track the whole path from ``q_start`` (default: the robot's nominal posture);
-        stops early when a step cannot be taken, keeping the history so far."""
+        stops early when a step cannot be taken or the loop is interrupted (status
+        ``interrupted``), keeping the history so far."""
         robot, cfg, ik = self.robot, self.config, self.ik
         dt = cfg.dt  # [s], the nominal step
         duration = self.trajectory.duration
@@ -256,6 +257,8 @@ class Tracker:
                 steps_done.append(step(targets[k + 1], step_sizes[k]))
         except StepError as exc:
             status, message = exc.status, str(exc)
+        except KeyboardInterrupt:  # Ctrl-C (or a signal made into it): keep the steps taken
+            status, message = "interrupted", "interrupted"
         loop_time = time.perf_counter() - t0
         history = TrackingHistory.from_steps(steps_done, robot.dof, self.rows)
         if status == "ok" and history.singular.any():
