@@ -100,22 +100,27 @@ SIGNALS = Signals()
 
 
 @contextlib.contextmanager
-def deferred_signals():
-    """SIGINT and SIGTERM held back in this thread while the block runs (``--workers``).
+def signals_kept_from_children():
+    """SIGINT and SIGTERM blocked in this thread while the block runs (``--workers``).
 
     The processes started meanwhile (joblib's workers) inherit the blocked signals, so a
     Ctrl-C, which reaches the whole process group, does not end them in the middle of
-    their start with a traceback of their own: this process stops them. A signal that
-    came meanwhile is taken when the block ends, or sooner by another thread of this
-    process; either way it raises :class:`KeyboardInterrupt` here."""
+    their start with a traceback of their own: this process stops them. This process
+    still takes the signals at once: a thread started before the blocking, which waits
+    for the block to end, receives them, and the handler raises
+    :class:`KeyboardInterrupt` in this thread as usual."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    done = threading.Event()
+    catcher = threading.Thread(target=done.wait, name="projik-signals", daemon=True)
+    catcher.start()
     before = signal.pthread_sigmask(signal.SIG_BLOCK, HANDLED)
     try:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, before)
+        done.set()
 
 
 def ignore_signals() -> None:
@@ -215,4 +220,4 @@ def _one_line(message, category, filename, lineno, file=None, line=None) -> None
 
 
 __all__ = ["HANDLED", "LOCK_NAME", "SIGNALS", "OutputBusy", "OutputLock", "Signals",
-           "deferred_signals", "ignore_signals", "quiet_numerics"]
+           "ignore_signals", "quiet_numerics", "signals_kept_from_children"]

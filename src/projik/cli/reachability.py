@@ -9,8 +9,11 @@ task Jacobian (3 or 6 rows). :func:`plot_reachability` draws both as a two-panel
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import math
+import os
 import sys
 import warnings
 from dataclasses import dataclass
@@ -24,6 +27,7 @@ from ..model.loading import load_robot
 from ..paths.targets import Target
 from ..solve.batch import solve_many
 from ..solve.objectives import manipulability as jacobian_manipulability
+from .interrupts import SIGNALS, quiet_numerics, signals_kept_from_children
 from .parsing import Parser, finite_number, integer_at_least, positive_number, vector_type
 
 PLANES = {"xy": (0, 1, 2), "xz": (0, 2, 1), "yz": (1, 2, 0)}
@@ -153,13 +157,28 @@ def plot_reachability(grid: ReachabilityGrid, path: Path, title: str = "") -> Pa
     if title:
         fig.suptitle(title)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=150)
+    with _replacing(path) as tmp:
+        fig.savefig(tmp, dpi=150, format="png")
     plt.close(fig)
     return path
 
 
+@contextlib.contextmanager
+def _replacing(path: Path):
+    """A temporary sibling of ``path`` to write, renamed to ``path`` when the block ends
+    (removed if it fails: an interrupt never leaves half a file)."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def write_grid_csv(grid: ReachabilityGrid, path: Path, joint_names: list[str]) -> Path:
-    with path.open("w", newline="") as fh:
+    """The grid as CSV, one row per point (written through a temporary file)."""
+    with io.StringIO(newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["x", "y", "z", "success", "manipulability", "position_error_m",
                     *[f"q_{n}" for n in joint_names]])
@@ -168,6 +187,8 @@ def write_grid_csv(grid: ReachabilityGrid, path: Path, joint_names: list[str]) -
             w.writerow([*grid.points[idx].tolist(), int(grid.success[idx]),
                         "" if math.isnan(m) else m, grid.position_error[idx],
                         *grid.q[idx].tolist()])
+        with _replacing(path) as tmp:
+            tmp.write_text(fh.getvalue(), newline="")
     return path
 
 
@@ -222,28 +243,40 @@ def _reach(robot) -> tuple[float, float]:
 
 
 def main(argv=None) -> int:
-    """Entry point of ``scripts/reachability.py``."""
+    """Entry point of ``scripts/reachability.py``: exit 0 done, 2 bad input (one ``error:``
+    line), 130 (SIGINT) or 143 (SIGTERM) interrupted (nothing written: the map and its CSV
+    are written whole at the end)."""
     warnings.filterwarnings("ignore", category=UserWarning)
     args = build_parser().parse_args(argv)
-    try:
-        spec = args.robot if args.ee is None else (args.robot, args.ee)
-        robot = load_robot(spec)
-        reach, height = _reach(robot)
-        half = args.half_width or 1.15 * reach
-        centre = args.centre or ((0.0, height) if args.plane != "xy" else (0.0, 0.0))
-        rotation = None if args.rpy is None else pin.rpy.rpyToMatrix(*args.rpy)
+    with quiet_numerics(), SIGNALS.handling():
+        try:
+            return _run(args)
+        except (ProjikError, OSError) as exc:  # bad input, a file that cannot be read/written
+            sys.stderr.write(f"error: {exc}\n")
+            return 2
+        except KeyboardInterrupt:
+            SIGNALS.note()
+            sys.stderr.write(f"error: interrupted by {SIGNALS.name}; nothing was written\n")
+            return SIGNALS.exit_code()
+
+
+def _run(args) -> int:
+    spec = args.robot if args.ee is None else (args.robot, args.ee)
+    robot = load_robot(spec)
+    reach, height = _reach(robot)
+    half = args.half_width or 1.15 * reach
+    centre = args.centre or ((0.0, height) if args.plane != "xy" else (0.0, 0.0))
+    rotation = None if args.rpy is None else pin.rpy.rpyToMatrix(*args.rpy)
+    with signals_kept_from_children() if args.workers > 1 else contextlib.nullcontext():
         grid = reachability_grid(spec, args.plane, args.offset, centre, half,
                                  args.resolution, rotation, workers=args.workers,
                                  position_tolerance=args.tol, orientation_tolerance=args.tol,
                                  timeout=args.timeout)
-        task = "position" if rotation is None else "pose (fixed orientation)"
-        title = (f"{robot.name}: {task} IK on the plane {args.plane}, "
-                 f"{'xyz'[PLANES[args.plane][2]]} = {args.offset:g} m, tol {args.tol:g}")
-        png = plot_reachability(grid, args.out, title)
-        csv_path = write_grid_csv(grid, args.out.with_suffix(".csv"), robot.joint_names)
-    except (ProjikError, OSError) as exc:  # bad input, or a file that cannot be read/written
-        sys.stderr.write(f"error: {exc}\n")
-        return 2
+    task = "position" if rotation is None else "pose (fixed orientation)"
+    title = (f"{robot.name}: {task} IK on the plane {args.plane}, "
+             f"{'xyz'[PLANES[args.plane][2]]} = {args.offset:g} m, tol {args.tol:g}")
+    png = plot_reachability(grid, args.out, title)
+    csv_path = write_grid_csv(grid, args.out.with_suffix(".csv"), robot.joint_names)
     finite = grid.manipulability[np.isfinite(grid.manipulability)]
     print(f"projik: {robot.name}, {grid.success.size} points on the {args.plane} plane: "
           f"{int(grid.success.sum())} reached ({100 * grid.reachable_fraction:.1f} %)")

@@ -42,7 +42,7 @@ from ..model.loading import load_robot
 from ..paths.targets import Target
 from ..solve.batch import BACKENDS, solve_many
 from ..solve.ik import IKSolution, IKSolver
-from .interrupts import SIGNALS, OutputLock, deferred_signals, quiet_numerics
+from .interrupts import SIGNALS, OutputLock, quiet_numerics, signals_kept_from_children
 from .parsing import Parser, integer_at_least, number_vector, positive_number, vector_type
 from .progress import PROGRESS
 
@@ -352,8 +352,8 @@ def _solve_rows(args, robot, spec, options, targets, seed, output: BatchOutput,
         for piece in _pieces(todo, chunk):
             start = piece[0]
             part = targets[start:start + len(piece)]
-            # with workers, a signal is taken once the chunk's rows are written
-            with deferred_signals() if args.workers > 1 else contextlib.nullcontext():
+            with (signals_kept_from_children() if args.workers > 1
+                  else contextlib.nullcontext()):
                 sols = solve_many(robot if args.workers == 1 else spec, part, seed,
                                   workers=args.workers, backend=args.backend,
                                   random_state=args.random_seed, first_index=start,
