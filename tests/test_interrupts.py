@@ -234,3 +234,23 @@ def test_a_huge_target_prints_no_raw_numpy_warning(tmp_path):
     assert r.returncode in (1, 2), r.stderr  # not solved, or refused as bad input
     assert "Warning" not in r.stderr and "Traceback" not in r.stderr
     assert all(line.startswith(("error: ", "warning: ")) for line in r.stderr.splitlines())
+
+
+def test_an_interrupt_while_the_outputs_are_written_keeps_the_whole_run(tmp_path, capsys,
+                                                                        monkeypatch):
+    import projik.report.viewer
+
+    def interrupted_page(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(projik.report.viewer, "write_animation_html", interrupted_page)
+    argv = ["--duration", "0.05", "--dt", "0.01", "--no-plots", "--out", tmp_path]
+    assert _main_in_process(argv) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert [line for line in err if line.startswith("error: ")] == err[-1:]
+    assert err[-1].startswith("error: interrupted by SIGINT")
+    assert err[-1].endswith("not written: animation.html")
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["skipped"] == ["animation.html"]
+    assert len(_whole_rows(tmp_path / "trajectory.csv")) == summary["steps"] + 1 == 6
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.json", "trajectory.csv"]
