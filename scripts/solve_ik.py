@@ -8,7 +8,8 @@ Examples::
     python scripts/solve_ik.py --robot ur5 --targets poses.csv --workers 2 --out solved.csv
 
 ``--help`` lists the options. Exit codes: 0 solved, 1 not solved (best residual reported;
-a batch writes every row), 2 bad input (one ``error:`` line).
+a batch writes every row), 2 bad input (one ``error:`` line), 130/143 interrupted by
+SIGINT/SIGTERM (the rows solved so far are written; ``--resume`` solves the rest).
 """
 
 import sys

@@ -3,6 +3,9 @@
 Bad input never ends in a traceback: argument errors exit with code 2 and one message;
 a :class:`~projik.errors.ProjikError` prints one ``error: ...`` line on stderr (exit 2, or 1
 when the run itself stopped, e.g. an unreachable target, after writing what it computed).
+SIGINT and SIGTERM (:mod:`~projik.cli.interrupts`) end the run with its history so far,
+``"status": "interrupted"`` and exit 130 or 143. The output folder is locked for the run
+(``.projik.lock``) and cleared of an earlier run's files first.
 
 Vector values may start with a minus sign (``--end -0.1,0,0.9``):
 :func:`split_negative_values` joins them to their flag before argparse sees them (the
@@ -250,7 +253,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Track a desired end-effector path with the paper's IK (velocity or "
                     "acceleration law, null-space objective, coordinate and velocity "
                     "projection) and write trajectory.csv, summary.json, figures and an "
-                    "offline Meshcat animation.")
+                    "offline Meshcat animation.",
+        epilog="Exit codes: 0 done; 1 the run stopped (history written); 2 bad input or an "
+               "output folder in use by another run; 130/143 interrupted by SIGINT/SIGTERM "
+               "(the history so far written, status interrupted).")
     for add in (_add_path_options, _add_robot_options, _add_law_options, _add_run_options,
                 _add_output_options):
         add(p)
