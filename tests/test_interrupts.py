@@ -216,6 +216,12 @@ def test_resume_refuses_another_batchs_file_and_one_pose_refuses_to_overwrite(tm
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "its columns are not this batch's" in err
     assert other.read_text() == "index,x,y,z,success\n0,1,2,3,1\n"  # left as it was
+    solved = tmp_path / "solved.csv"
+    assert solve_cli.main(["--targets", str(targets), "--out", str(solved)]) == 0
+    header, row = solved.read_text().splitlines()
+    solved.write_text(f"{header}\n{row.replace(',0.3,', ',0.31,', 1)}\n")  # another target
+    assert solve_cli.main(["--targets", str(targets), "--out", str(solved), "--resume"]) == 2
+    assert "the row of index 0 is not the solve of that target" in capsys.readouterr().err
     one = tmp_path / "one.csv"
     one.write_text("mine\n")
     pose = ["--position", "0.3,0.1,0.4", "--out", str(one)]

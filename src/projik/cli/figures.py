@@ -309,8 +309,8 @@ class Visuals:
                                  trajectory_points=self.points, obstacles=self.obstacles)
         if self.worker is not None:
             PROGRESS.stage("writing figures")
-            worker, self.worker = self.worker, None
-            worker.join()
+            self.worker.join()  # interrupted, :meth:`abandon` still reaps it
+            self.worker = None
         PROGRESS.done()
 
     def abandon(self) -> None:

@@ -385,9 +385,11 @@ def run_batch(args, robot, spec, options) -> int:
     started = time.perf_counter()
     output = BatchOutput.open(out, _batch_columns(robot, targets), total, resume=args.resume,
                               force=args.force)
-    tally = _Tally()
-    for index, row in output.done.items():
-        tally.add_row(index, row)
+    try:
+        tally = _kept_rows(output, targets)
+    except BaseException:
+        output.close()
+        raise
     kept = output.rows
     try:
         _solve_rows(args, robot, spec, options, targets, seed, output, tally)
@@ -408,6 +410,27 @@ def run_batch(args, robot, spec, options) -> int:
                          f"{dr:.3e} rad on row {index}\n")
         return 1
     return 0
+
+
+def _kept_rows(output: BatchOutput, targets) -> _Tally:
+    """The tally of the rows that ``output`` holds already (``--resume``), each checked
+    against its target.
+
+    Raises:
+        InvalidParameter: A row of another target, or one whose figures are not numbers.
+    """
+    tally = _Tally()
+    for index, row in output.done.items():
+        try:
+            position = [float(row[c]) for c in ("x", "y", "z")]
+            if not np.allclose(position, targets[index].position, rtol=1e-12, atol=0.0):
+                raise ValueError
+            tally.add_row(index, row)
+        except ValueError:
+            raise InvalidParameter(f"{output.path}: the row of index {index} is not the "
+                                   "solve of that target of this batch, cannot resume; "
+                                   "--force overwrites the file") from None
+    return tally
 
 
 def _interrupted(out: Path, rows: int, total: int) -> int:
