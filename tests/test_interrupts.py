@@ -260,3 +260,18 @@ def test_an_interrupt_while_the_outputs_are_written_keeps_the_whole_run(tmp_path
     assert summary["status"] == "interrupted" and summary["skipped"] == ["animation.html"]
     assert len(_whole_rows(tmp_path / "trajectory.csv")) == summary["steps"] + 1 == 6
     assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.json", "trajectory.csv"]
+
+
+def test_an_interrupt_before_the_first_step_writes_an_empty_history(tmp_path, capsys,
+                                                                    monkeypatch):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(trajectory_cli, "_track", interrupted)
+    argv = ["--duration", "0.05", "--dt", "0.01", "--no-plots", "--no-html", "--out", tmp_path]
+    assert _main_in_process(argv) == 130
+    assert capsys.readouterr().err.startswith("error: interrupted by SIGINT at t = 0.0000 s")
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["steps"] == 0
+    assert summary["skipped"] == [] and summary["final_time_s"] is None
+    assert _whole_rows(tmp_path / "trajectory.csv") == []
