@@ -51,7 +51,7 @@ Rows, all measured by one run on one machine, dt = 1 ms:
   the start orientation by ``Tracker``); velocity law, W = I, both projections. Its record
   has the orientation error too.
 - ``..., limits soft``: the two target rows with ``TrackingConfig(limits="soft")`` (the
-  paper's law literally: the joint ranges are not held), next to the default ``"hard"``
+  paper's law literally: the joint ranges are not held), next to the default ``"ranges"``
   rows, so that the cost of holding the ranges shows.
 
 Timing. Every row runs once untimed (warm-up), then ``--repeats`` times timed. Each step is
@@ -523,7 +523,7 @@ def _finite_or_none(value):
 def record(name: str, solver: str, case: Case, timing: Timing | None, error, status: str,
            note: str = "", level=None, weight=None, projection=None, objective=None,
            obstacles: int = 0, limits=None, orientation_error=None) -> dict:
-    """One row of bench.json (``limits``: projik's joint-range handling, ``hard`` or
+    """One row of bench.json (``limits``: projik's joint-range handling, ``ranges`` or
     ``soft``; ``orientation_error`` [rad]: projik's pose rows)."""
     return {
         "name": name, "solver": solver, "robot": case.robot.name, "dof": case.robot.dof,
@@ -645,7 +645,7 @@ def paired_pink_ratios(case: Case, config: TrackingConfig, q0: np.ndarray,
             for label, values in ratios.items()}
 
 
-def target_config(name: str, task: str, limits: str = "hard") -> TrackingConfig:
+def target_config(name: str, task: str, limits: str = "ranges") -> TrackingConfig:
     """The configuration of a row named ``... level/weight/projection``."""
     level, weight, projection = name.rsplit(" ", 1)[1].split("/")
     return TrackingConfig(task=task, level=level, weight=weight, projection=projection,

@@ -17,7 +17,7 @@ and prints instructions per step:
   collection toggled around that loop.
 
 ``*-soft`` cases use ``TrackingConfig(limits="soft")`` (the joint ranges not held); the
-others the default ``"hard"``. ``panda-turning`` turns the tool by ``rotate`` =
+others the default ``"ranges"``. ``panda-turning`` turns the tool by ``rotate`` =
 ``benchmark.PANDA_ROTATE`` [rad] over the Panda's line (scaled like the line when the run
 is shorter than 5000 steps).
 
@@ -55,7 +55,7 @@ class Case(NamedTuple):
     task: str
     level: str
     weight: str
-    limits: str = "hard"    # TrackingConfig.limits
+    limits: str = "ranges"  # TrackingConfig.limits
     loop: str = "tracker"   # "tracker": Tracker.run; "step-api": the user's loop
     turning: bool = False   # the Panda's line with the tool turning (benchmark.PANDA_ROTATE)
 

@@ -1,7 +1,9 @@
 """Every bundled arm of example-robot-data runs the paper's line and circle where its tool is
 (``--relative``), with both projections, at the velocity and the acceleration level.
 
-The runs are short (1 s at dt = 0.01 s) and go through the Python API; two runs go through
+The runs are short (1 s at dt = 0.01 s) and go through the Python API, with the joint ranges
+held and the speeds only reported (``limits="ranges"``: the paths keep their timing; the
+speed limits held inside the law are ``tests/test_speed_limits.py``'s); two runs go through
 ``scripts/run_trajectory.py`` as a user runs it (an arm out of a humanoid, a URDF whose meshes
 are missing).
 """
@@ -54,7 +56,7 @@ def _path(robot, path: str):
 
 
 def _run(robot, path: str, level: str, task: str = "position", objective="manipulability"):
-    config = TrackingConfig(task=task, level=level, dt=DT)
+    config = TrackingConfig(task=task, level=level, dt=DT, limits="ranges")
     return track(robot, _path(robot, path), config, make_objective(objective, robot, task))
 
 

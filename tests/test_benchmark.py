@@ -114,13 +114,13 @@ def test_new_rows_say_what_they_ran(quick):
     for name in SOFT:
         assert rows[name]["limits"] == "soft"
         hard = rows[name.removesuffix(", limits soft")]
-        assert hard["limits"] == "hard"
+        assert hard["limits"] == "ranges"
         assert (rows[name]["level"], rows[name]["weight"]) == (hard["level"], hard["weight"])
     step = rows[STEP_API]
     assert (step["robot"], step["task"], step["level"], step["weight"], step["projection"],
             step["objective"], step["limits"]) == ("cobot7", "position", "velocity",
                                                    "identity", "both", "manipulability",
-                                                   "hard")
+                                                   "ranges")
     assert step["samples"] == 2 * 300  # one stamp pair per step call, 2 timed runs
     # the same algorithm on the same targets as its full-path row: the same error, to
     # rounding (the full path's steps come from differences of the sample times)

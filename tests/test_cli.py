@@ -250,8 +250,8 @@ def test_warnings_come_before_the_one_error_line(monkeypatch, tmp_path, capsys):
         raise cli.ProjikError("cannot write the page")
 
     monkeypatch.setattr(projik.report.viewer, "write_animation_html", failing_page)
-    assert _main_in_process(["--duration", "0.3", "--dt", "0.01", "--no-plots", "--out",
-                             str(tmp_path)]) == 2
+    assert _main_in_process(["--duration", "0.3", "--dt", "0.01", "--limits", "ranges",
+                             "--no-plots", "--out", str(tmp_path)]) == 2
     lines = capsys.readouterr().err.splitlines()
     assert lines[-1] == "error: cannot write the page"
     assert lines[:-1] == ["warning: joint 'joint1' reaches 2.84 x its velocity limit "

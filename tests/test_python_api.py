@@ -4,6 +4,7 @@ step API gives what the full-path runner gives."""
 
 from __future__ import annotations
 
+import math
 import re
 import subprocess
 import sys
@@ -56,8 +57,16 @@ def test_step_api_is_the_full_path_runner(cobot7, level):
     history = projik.track(cobot7, path, config, projik.Manipulability()).history
     ik = projik.ProjectedIK(cobot7, config, projik.Manipulability())
     results = [ik.reset(cobot7.nominal, path.target(0.0))]
-    for t, h in zip(history.t[1:], np.diff(history.t), strict=True):  # the runner's steps
-        results.append(ik.step(path.target(float(t)), float(h)))
+    # the runner's steps, each target at the path's own time (the speed limits slow the
+    # path: a step of dt advances it by the last step's scale times dt, the last step
+    # shortened to end at the path's duration)
+    assert history.t[-1] > path.duration
+    tau = 0.0
+    for tau_next in history.path_time[1:]:
+        s, left = results[-1].scale, path.duration - tau
+        h = left / s if s * config.dt >= left else config.dt
+        results.append(ik.step(path.target(float(tau_next)), h))
+        tau = float(tau_next)
     np.testing.assert_array_equal(np.array([r.q for r in results]), history.q)
     np.testing.assert_array_equal(np.array([r.qdot for r in results]), history.qdot)
     np.testing.assert_allclose(np.array([r.qddot for r in results]), history.qddot,
@@ -138,7 +147,9 @@ def test_a_joint_is_held_at_its_limit_and_the_others_do_the_task(level):
     robot = projik.load_robot("cobot7")  # its own copy: the range is changed below
     robot.model.lowerPositionLimit[2] = -0.05
     path = projik.LinearTrajectory(duration=2.0)
-    ik = projik.ProjectedIK(robot, projik.TrackingConfig(level=level),
+    # without an acceleration limit: no braking before the limit, the joint runs onto it
+    ik = projik.ProjectedIK(robot, projik.TrackingConfig(level=level,
+                                                         acceleration_limit=math.inf),
                             projik.Manipulability())
     results = [ik.reset(robot.nominal, path.target(0.0))]
     times = np.arange(1, 201) * 0.01

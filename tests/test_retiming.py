@@ -147,7 +147,7 @@ def test_retimed_path_angular_parts_against_finite_differences():
 @pytest.fixture(scope="module")
 def fast_line(cobot7):
     path = LinearTrajectory(duration=0.4)
-    config = TrackingConfig(dt=1e-3)
+    config = TrackingConfig(dt=1e-3, limits="ranges")  # the speeds only reported
     geometric = track(cobot7, path, config, make_objective("manipulability", cobot7))
     return path, config, geometric
 
@@ -234,8 +234,8 @@ def test_retiming_refuses_what_it_cannot_do(cobot7):
 
 # ------------------------------------------------------------------------------ the CLI
 def test_cli_warns_on_the_fast_line_and_retime_fixes_it(tmp_path):
-    fast = run_trajectory("--duration", "0.4", "--no-plots", "--no-html", "--out",
-                          str(tmp_path / "fast"), cwd=tmp_path)
+    fast = run_trajectory("--duration", "0.4", "--limits", "ranges", "--no-plots",
+                          "--no-html", "--out", str(tmp_path / "fast"), cwd=tmp_path)
     assert fast.returncode == 0, fast.stderr
     lines = [line for line in fast.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, fast.stderr

@@ -115,7 +115,7 @@ def test_default_run_trajectory_csv(default_run):
 def test_short_curve_run_at_the_acceleration_level_with_the_mass_weight(tmp_path):
     out = tmp_path / "curve"
     proc = _run("--traj", "curve", "--level", "acceleration", "--weight", "mass",
-                "--duration", "1", "--dt", "0.01", "--out", str(out),
+                "--duration", "1", "--dt", "0.01", "--limits", "ranges", "--out", str(out),
                 cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     s = json.loads((out / "summary.json").read_text())
@@ -172,7 +172,9 @@ def test_unreachable_end_stops_with_the_history_so_far(tmp_path):
     assert "trajectory.csv" in line  # says where the history went
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "unreachable" and s["stop_reason"] == "unreachable"
-    assert "did not converge" in s["message"]
+    # the speed limits slow the path as the arm stretches; it stops where the path leaves
+    # the workspace (or, where the projection fails first, where it did not converge)
+    assert "did not converge" in s["message"] or "leaves the workspace" in s["message"]
     assert s["max_position_error_m"] <= EXACT  # exact up to where it stopped
     header, rows = _read_csv(out / "trajectory.csv")
     assert header == HEADER

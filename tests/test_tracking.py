@@ -28,6 +28,8 @@ EXACT = 1e-12  # [m], [m/s], [rad]: what the projections must hold
 def _run(robot, traj="linear", duration=1.0, objective="manipulability", obstacles=None,
          task="position", **config):
     trajectory = make_trajectory(traj, duration=duration)
+    config.setdefault("limits", "ranges")  # the timing kept (the speed limits held in the
+    # law, which slow the path, are tests/test_speed_limits.py's)
     cfg = TrackingConfig(task=task, dt=DT, **config)
     return track(robot, trajectory, cfg, make_objective(objective, robot, task, obstacles),
                  obstacles)
@@ -116,7 +118,7 @@ def test_cobot7_pose_task_holds_the_orientation(cobot7, level, weight):
 def test_panda_pose_task_on_a_short_line(panda, level):
     x0 = panda.ee_pose(panda.nominal).translation
     line = LinearTrajectory(x0, x0 + np.array([0.0, 0.1, 0.1]), 1.0)
-    cfg = TrackingConfig(task="pose", level=level, dt=DT)
+    cfg = TrackingConfig(task="pose", level=level, dt=DT, limits="ranges")
     result = track(panda, line, cfg, make_objective("manipulability", panda, "pose"))
     s = result.summary()
     assert s["status"] == "ok", s["message"]
@@ -156,7 +158,7 @@ def test_clearance_is_recorded_whatever_the_objective(cobot7):
 # --------------------------------------------------------------------- unreachable
 def test_unreachable_path_stops_with_its_history(cobot7):
     trajectory = make_trajectory("linear", end=(3.0, 0.0, 0.0), duration=1.0)
-    result = track(cobot7, trajectory, TrackingConfig(dt=DT),
+    result = track(cobot7, trajectory, TrackingConfig(dt=DT, limits="ranges"),
                    make_objective("manipulability", cobot7))
     assert isinstance(result, TrackingResult)
     assert result.status == "unreachable"
@@ -180,7 +182,7 @@ def test_unreachable_path_stops_with_its_history(cobot7):
 
 def test_unreachable_start_gives_an_empty_history(cobot7):
     trajectory = make_trajectory("linear", start=(3.0, 0.0, 0.0), duration=1.0)
-    result = track(cobot7, trajectory, TrackingConfig(dt=DT))
+    result = track(cobot7, trajectory, TrackingConfig(dt=DT, limits="ranges"))
     assert result.status == "unreachable"
     assert "start point" in result.message
     assert len(result.history) == 0
@@ -226,7 +228,7 @@ def test_a_step_that_does_not_divide_the_duration_still_covers_the_path(cobot7, 
 
 def test_tracker_records_one_row_per_step(cobot7):
     trajectory = make_trajectory("curve", duration=0.5)
-    result = Tracker(cobot7, trajectory, TrackingConfig(dt=0.05)).run()
+    result = Tracker(cobot7, trajectory, TrackingConfig(dt=0.05, limits="ranges")).run()
     h = result.history
     assert len(h) == 11
     np.testing.assert_allclose(h.t, np.linspace(0.0, 0.5, 11), atol=1e-12)

@@ -123,6 +123,13 @@ class JointLimitError(StepError):
         super().__init__(message, time, result)
 
 
+class StalledError(StepError):
+    """The joint speed, acceleration and range limits do not let the path advance: the
+    run was slowed to a stop (or far below the path's speed)."""
+
+    status = "stalled"
+
+
 class ProjikWarning(UserWarning):
     """Root of the warnings projik issues (the command line prints each as one
     ``warning: ...`` line)."""

@@ -128,8 +128,9 @@ def history_row_bytes(dof: int) -> int:
     """Bytes of one row of :class:`~projik.solve.tracking.TrackingHistory`: float64 ``t``,
     ``q``, ``qdot``, ``qddot`` (n each), ``x``, ``x_desired``, ``error`` (3 each),
     ``orientation_error``, ``velocity_residual``, ``phi``, ``manipulability``,
-    ``clearance``; bool ``singular``; int64 ``projection_iterations``."""
-    floats = 1 + 3 * dof + 3 * 3 + 5
+    ``clearance``, ``path_time``, ``scale``; bool ``singular``; int64
+    ``projection_iterations``."""
+    floats = 1 + 3 * dof + 3 * 3 + 7
     return 8 * floats + 1 + 8
 
 

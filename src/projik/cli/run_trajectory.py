@@ -33,6 +33,7 @@ from ..paths.waypoints import load_waypoints
 from ..report.limits import limit_warnings
 from ..report.results import write_results
 from ..solve.objectives import OBJECTIVES, Sphere, make_objective
+from ..solve.saturation import MotionLimits
 from ..solve.tracking import LEVELS, LIMITS, PROJECTIONS, Tracker, TrackingConfig, TrackingResult
 from . import figures, progress
 from .figures import Visuals, live_view, start_figure_worker
@@ -180,11 +181,13 @@ def _add_law_options(p: argparse.ArgumentParser) -> None:
                         "kd qdot [1/s]; 0 is the paper's law literally (default: 10)")
     p.add_argument("--projection", choices=PROJECTIONS, default="both",
                    help="which projections to apply after each step (default: both)")
-    p.add_argument("--limits", choices=LIMITS, default="hard",
-                   help="hard: hold every joint inside its range (a joint is stopped at its "
-                        "limit and the others do the task; the run ends with joint_limit "
-                        "when they cannot); soft: the paper's law literally, the ranges only "
-                        "in the joint-limit objective, crossings reported (default: hard)")
+    p.add_argument("--limits", choices=LIMITS, default="ranges",
+                   help="ranges: hold every joint inside its range (a joint is stopped at "
+                        "its limit and the others do the task; the run ends with joint_limit "
+                        "when they cannot), the speeds reported; hard: also hold the joint "
+                        "speed and acceleration limits inside the law, slowing the path where "
+                        "they bind; soft: the paper's law literally, the ranges only in the "
+                        "joint-limit objective, crossings reported (default: ranges)")
     p.add_argument("--dt", type=positive_number, default=1e-3,
                    help="time step [s] (default: 0.001)")
 
@@ -534,9 +537,14 @@ def _retimed(args, robot, trajectory, config, obstacles, with_baseline, row_byte
 
     geometric = track_path(trajectory)
     h = geometric.history
-    if not len(h) or h.t[-1] < trajectory.duration - 1e-9 * max(1.0, trajectory.duration):
+    if not len(h) or h.path_time[-1] < trajectory.duration - 1e-9 * max(1.0,
+                                                                         trajectory.duration):
         return trajectory, geometric, False  # it stopped: nothing to retime, report where
-    run = retime_and_track(robot, trajectory, track_path, geometric=geometric)
+    # the timing within the acceleration limits the law holds (with limits="hard")
+    accel = (MotionLimits.from_robot(robot, config.acceleration_limit).acceleration
+             if config.limits == "hard" else None)
+    run = retime_and_track(robot, trajectory, track_path, geometric=geometric,
+                           acceleration_limit=accel)
     return run.path, run.result, True
 
 

@@ -371,8 +371,10 @@ def retime_and_track(robot, path, track_path, *, margins=MARGINS,
     geometric = geometric if geometric is not None else track_path(path)
     h = geometric.history
     duration = float(path.duration)
-    if len(h) < 2 or float(h.t[-1]) < duration - 1e-9 * max(1.0, duration):
-        reached = float(h.t[-1]) if len(h) else 0.0
+    # the path's own time of each sample (the run's time, unless the limits slowed it)
+    tau = getattr(h, "path_time", h.t)
+    if len(h) < 2 or float(tau[-1]) < duration - 1e-9 * max(1.0, duration):
+        reached = float(tau[-1]) if len(h) else 0.0
         raise RetimingError(f"the geometric pass stopped at t = {reached:.4f} s of "
                             f"{duration:g} s ({geometric.status}): only a path the arm can "
                             "follow can be retimed")
@@ -380,7 +382,7 @@ def retime_and_track(robot, path, track_path, *, margins=MARGINS,
     ratio = None
     for m in margins:
         tried.append(float(m))
-        retimed = retime(robot, path, h.t, h.q, margin=m, max_path_speed=max_path_speed,
+        retimed = retime(robot, path, tau, h.q, margin=m, max_path_speed=max_path_speed,
                          acceleration_limit=acceleration_limit)
         result = track_path(retimed)
         ratio = peak_velocity_ratio(result.history.qdot, robot)

@@ -261,7 +261,8 @@ class WeightedPseudoInverse:
             cofactors = _fast.cofactors3(A)
             if cofactors is not None:
                 det, adj = cofactors
-                if det / (adj[0] + adj[3] + adj[5]) >= singular_threshold**2:  # free bound
+                trace = adj[0] + adj[3] + adj[5]  # zero when A has rank 1 or less
+                if trace > 0.0 and det / trace >= singular_threshold**2:  # free bound
                     return np.array(_fast.solve3(adj, 1.0 / det, y)).dot(JW)
         else:
             factor = factor_spd(A)

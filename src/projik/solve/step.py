@@ -56,16 +56,21 @@ from .ik import solve_ik
 from .laws import acceleration_law, velocity_law
 from .objectives import NoObjective, Objective, ObstacleDistance, ObstacleScene, Sphere
 from .pinv import DAMPING, FREE, SINGULAR_THRESHOLD, ActiveSet, WeightedPseudoInverse
+from .saturation import Guard, MotionLimits, saturate
 
 LEVELS = ("velocity", "acceleration")
 WEIGHTS = ("identity", "mass")
 PROJECTIONS = ("both", "coordinate", "velocity", "none")
-LIMITS = ("hard", "soft")
+LIMITS = ("hard", "ranges", "soft")
 #: Iterations the start projection may take (it may start far from the path).
 START_ITERATIONS = 100
 #: Iteration budget of the single-pose solver when the start projection finds no posture.
 START_SOLVER_ITERATIONS = 5000
-
+#: Of the braking speed towards a target that the limits did not let the step reach.
+APPROACH_MARGIN = 0.8
+#: The part of the change of speed over a step that the acceleration level's plan of the
+#: next velocity may use: the rest is left to the next velocity projection's correction.
+PLAN_SHARE = 0.8
 
 @dataclass(frozen=True)
 class TrackingConfig:
@@ -84,9 +89,16 @@ class TrackingConfig:
         max_iterations: Coordinate-projection iterations per step at most.
         singular_threshold: Smallest singular value of J below which the laws damp.
         damping: Damping of the damped-least-squares fallback.
-        limits: ``hard`` (joint ranges held: a joint is stopped at its limit and the
-            others do the task) or ``soft`` (the paper's law literally; crossings are
-            only reported).
+        limits: ``ranges`` (the default: the joint ranges held, a joint stopped at its
+            limit and the others do the task; the speeds only reported), ``hard`` (the
+            ranges and the joint speed and acceleration limits held inside the law: a
+            joint saturated at its speed bound and the others do the task, the task
+            slowed when it cannot be done in full; see :mod:`projik.solve.saturation`)
+            or ``soft`` (the paper's law literally; crossings are only reported).
+        acceleration_limit: Joint acceleration limit [rad/s^2] for every joint, replacing
+            the robot file's; ``None``: the robot file's, and where it gives none the
+            speed limit reached in :data:`~projik.solve.saturation.DEFAULT_RAMP_TIME`;
+            ``inf``: none (only with ``limits="hard"``).
     """
 
     task: str = "position"
@@ -100,7 +112,8 @@ class TrackingConfig:
     max_iterations: int = MAX_ITERATIONS
     singular_threshold: float = SINGULAR_THRESHOLD
     damping: float = DAMPING
-    limits: str = "hard"
+    limits: str = "ranges"
+    acceleration_limit: float | None = None
 
     def __post_init__(self):
         for name, choices in (("task", TASKS), ("level", LEVELS), ("weight", WEIGHTS),
@@ -119,6 +132,10 @@ class TrackingConfig:
             raise InvalidParameter(f"tol must be positive, got {self.tol}")
         if self.kd < 0:
             raise InvalidParameter(f"kd must be non-negative [1/s], got {self.kd}")
+        a = self.acceleration_limit
+        if a is not None and not (isinstance(a, (int, float)) and a > 0):
+            raise InvalidParameter(f"acceleration_limit must be a positive number "
+                                   f"[rad/s^2] or None, got {a!r}")
         if not (isinstance(self.max_iterations, int) and self.max_iterations >= 0):
             raise InvalidParameter(f"max_iterations must be a non-negative integer, got "
                                    f"{self.max_iterations!r}")
@@ -163,6 +180,9 @@ class StepResult(NamedTuple):
         error_floats: :math:`x_d - f(q)` as a tuple of floats (see :attr:`error`).
         previous_qdot: The previous step's ``qdot`` [rad/s] (``None`` at the start).
         h: The step [s] (0 at the start).
+        scale: The task scale :math:`s \\in [0, 1]` the limits allowed: the motion does
+            :math:`s` times the target's velocity (1: all of it).
+        saturated: Indices of the joints saturated at a speed or acceleration bound.
     """
 
     t: float
@@ -181,6 +201,8 @@ class StepResult(NamedTuple):
     error_floats: tuple
     previous_qdot: np.ndarray | None
     h: float
+    scale: float = 1.0
+    saturated: tuple = ()
 
     @property
     def position(self) -> np.ndarray:
@@ -291,6 +313,7 @@ class ProjectedIK:
         self._alpha, self._kd = config.alpha, config.kd
         self._hessian = self.objective.needs_hessian
         self._reuse_pinv = getattr(self.objective, "reuses_pinv", False)
+        self._steered = not isinstance(self.objective, NoObjective)  # z0 is not zero
         # the clearance is read from the objective when it is the obstacle distance
         # the clearance: None (no obstacles), "phi" (the obstacle objective's value) or
         # "scene" (asked of the obstacle scene)
@@ -298,7 +321,10 @@ class ProjectedIK:
                                 "scene" if self.scene is not None else None)
         # the joint ranges: arrays held by the projection (None: not held, "soft") and
         # Python floats for the rare paths
-        self._bounds = (robot.lower, robot.upper) if config.limits == "hard" else None
+        self._bounds = (robot.lower, robot.upper) if config.limits != "soft" else None
+        # the speed and acceleration limits, tested on every law's output (None: not held)
+        self._guard = (Guard(MotionLimits.from_robot(robot, config.acceleration_limit))
+                       if config.limits == "hard" else None)
         self._range = (robot.lower.tolist(), robot.upper.tolist())
         self._held: tuple[int, ...] = ()  # joints held at a limit by the last law
         # an upper bound of the reach from the first joint [m]: the sum of the distances
@@ -409,6 +435,8 @@ class ProjectedIK:
             if not proj.converged:
                 proj, held = self._recover(q_star, proj, target, W_inv, t,
                                            self._max_iterations, False, held)
+            if self._guard is not None and not self._guard.moves(proj.q, q, qdot, dt):
+                proj = self._within_speed(q_star, q, target, W_inv, dt, held)
         else:
             proj, held = self._unprojected(q_star, target, t, held)
         # 3-4. velocity projection (16) and the law at the new posture
@@ -492,6 +520,49 @@ class ProjectedIK:
                 return proj, True
             new = [i for i in self._at_limits(proj.q) if i not in held]
         return proj, False
+
+    def _within_speed(self, q_star, q_before, target, W_inv, h, held) -> CoordinateProjection:
+        """The coordinate projection again when the first one moved a joint out of the box
+        the limits allow from ``q_before`` over ``h`` [s] after the last command
+        (:meth:`~projik.solve.saturation.MotionLimits.motion_box`: speed and
+        acceleration). The joints that reach the box are held on it and the others do
+        the task. When that cannot reach the target, the box of the speed limits alone
+        (the path first: the acceleration bound then gives way); when neither can, the
+        projection in the first box is kept: a target that jumped is then reached over
+        the next steps, the law's command carrying the rest (:meth:`_law`)."""
+        limits = self._guard.limits
+        box = limits.motion_box(q_before, self._qdot, h)
+        proj = self._project_in_box(q_star, target, W_inv, held, box)
+        if proj.converged:
+            return proj
+        reach = h * limits.velocity
+        speed = (np.maximum(q_before - reach, limits.lower),
+                 np.minimum(q_before + reach, limits.upper))
+        exact = self._project_in_box(q_star, target, W_inv, held, speed)
+        if exact.converged:
+            return exact
+        return proj
+
+    def _project_in_box(self, q_star, target, W_inv, held, box) -> CoordinateProjection:
+        """The coordinate projection (14) with every iterate inside ``box`` (lower, upper
+        [rad]), holding on it the joints that reach it, one set at a time."""
+        lower, upper = box
+        n, fixed = self._n, list(held)
+        q_fixed = clip(q_star, lower, upper)
+        while True:
+            metric = ActiveSet(tuple(fixed)).metric(W_inv, n) if fixed else W_inv
+            proj = project_coordinates(
+                self.robot, q_fixed, target, metric, self._tol, self._max_iterations, None,
+                self._hessian, self.rows, self._threshold, self._damping, box)
+            if proj.converged:
+                return proj
+            new = [i for i in range(n) if i not in fixed
+                   and not lower[i] < proj.q[i] < upper[i]]
+            if not new or len(fixed) + len(new) > n - self.rows:
+                return proj
+            for i in new:
+                fixed.append(i)
+                q_fixed[i] = proj.q[i]
 
     def _raise_no_start(self, target: Target, best, t: float) -> None:
         """Raise :class:`JointLimitError` when the single-pose solver's best start posture
@@ -580,15 +651,9 @@ class ProjectedIK:
                        else objective.evaluate(robot, state, self._alpha))
             clearance = self._clearance(state, phi) if self._clearance_from else math.nan
         xdot = target._v3 if rows == 3 else target.velocity
-        if self._acceleration:
-            qdot = (projected_velocity(pinv, qdot_star, xdot) if self._velocity or start
-                    else qdot_star)
-            jdot_qdot = robot.jdot_qdot(state, qdot, rows)
-            z0 = _fast.daxpy(qdot, z0, self._n, -self._kd)  # z0 = alpha dphi/dq - kd qdot
-            qddot = acceleration_law(
-                pinv, target._a3 if rows == 3 else target.acceleration, jdot_qdot, z0)
-        else:
-            qdot, qddot = velocity_law(pinv, xdot, z0), None
+        qdot, qddot, scale, saturated = self._law(
+            pinv, J, W_inv, state, q, target, xdot if proj.converged else None, z0,
+            qdot_star, h, start, hold, proj)
         if held and hold is None:  # keep at rest the held joints the law moves further out
             pushing = self._pushing(q, qdot, qddot, held)
             if pushing:
@@ -599,9 +664,86 @@ class ProjectedIK:
         previous = None if start else self._qdot
         self._t, self._q, self._qdot = t, q, qdot
         return tuple.__new__(StepResult, (
-            t, q, qdot, qddot, target.position, xdot, state.placement, state.jacobian,
-            proj.iterations, pinv.singular, phi, clearance, held, tuple(proj.error),
-            previous, h))
+            t, q, qdot, qddot, target.position, xdot if scale == 1.0 else scale * xdot,
+            state.placement, state.jacobian, proj.iterations, pinv.singular, phi,
+            clearance, held, tuple(proj.error), previous, h, scale, saturated))
+
+    def _law(self, pinv, J, W_inv, state, q, target, xdot, z0, qdot_star, h, start, hold,
+             proj):
+        """The law's motion ``(qdot, qddot, scale, saturated)`` (velocity (6), or the
+        velocity projection (16) and the acceleration law (8)), inside the speed and
+        acceleration limits when they are held (:mod:`projik.solve.saturation`).
+        ``xdot`` ``None``: the projection did not reach the target (the speed limits
+        stopped it, :meth:`_within_speed`); the task velocity then also carries the rest
+        of the error over the next step."""
+        guard, rows = self._guard, self.rows
+        previous = None if start else self._qdot
+        h_next = h if h > 0.0 else self.config.dt
+        if xdot is None:
+            xdot = target._v3 if rows == 3 else target.velocity
+            xdot = xdot + self._approach(pinv, np.array(proj.error), h_next)
+        scale, saturated = 1.0, ()
+        if not self._acceleration:
+            qdot = velocity_law(pinv, xdot, z0)
+            if guard is not None and not guard.velocity(qdot, previous, h, q):
+                qdot, scale, saturated = self._saturate(
+                    J, W_inv, xdot, z0 if self._steered else None,
+                    guard.limits.velocity_box(q, previous, h, h_next), hold, qdot, True,
+                    previous)
+            return qdot, None, scale, saturated
+        if self._velocity or start:
+            qdot = projected_velocity(pinv, qdot_star, xdot)
+            if guard is not None and not guard.velocity(qdot, previous, h, q):
+                qdot, scale, saturated = self._saturate(
+                    J, W_inv, xdot, qdot_star,
+                    guard.limits.velocity_box(q, previous, h, h_next), hold, qdot, True,
+                    previous)
+        else:
+            qdot = qdot_star
+        jdot_qdot = self.robot.jdot_qdot(state, qdot, rows)
+        z0 = _fast.daxpy(qdot, z0, self._n, -self._kd)  # z0 = alpha dphi/dq - kd qdot
+        xddot = target._a3 if rows == 3 else target.acceleration
+        if scale != 1.0:
+            xddot = (scale * scale) * xddot
+        qddot = acceleration_law(pinv, xddot, jdot_qdot, z0)
+        if guard is not None and not guard.acceleration(qddot, qdot, h_next, q):
+            # the velocity the law leads to over the next step, saturated as at the
+            # velocity level (speed, change of speed, braking), its task the target's
+            # velocity then; the acceleration is the change to it
+            wanted = _fast.daxpy(qddot, qdot.copy(), self._n, h_next)
+            nominal = (target._v3 if rows == 3 else target.velocity) + h_next * xddot
+            reached, _, more = self._saturate(
+                J, W_inv, nominal, wanted,
+                guard.limits.velocity_box(q, qdot, h_next, h_next, PLAN_SHARE), hold,
+                wanted, True, qdot)
+            qddot = (reached - qdot) / h_next
+            saturated = tuple(sorted(set(saturated) | set(more)))
+        return qdot, qddot, scale, saturated
+
+    def _approach(self, pinv, error: np.ndarray, h: float) -> np.ndarray:
+        r"""The task velocity that closes ``error`` (a target not reached, [m] and [rad])
+        as fast as the acceleration limits allow it to stop on the target: along the
+        joint motion :math:`d = J_W^+ e`, the path parameter's acceleration is at most
+        :math:`\min_i a_i / |d_i|`, so the speed towards the target is that of a braking
+        from the remaining distance, :math:`\sqrt{2 \ddot\sigma}` (with a margin for
+        the steps), and :math:`e / h` once that reaches it within one step."""
+        d = np.abs(pinv.apply(error))
+        a = self._guard.limits.acceleration
+        with np.errstate(divide="ignore"):
+            sigma_ddot = float(np.min(np.where(d > 0.0, a / d, np.inf)))
+        rate = min(1.0 / h, APPROACH_MARGIN * math.sqrt(2.0 * sigma_ddot))
+        return rate * error
+
+    def _saturate(self, J, W_inv, y, z, box, hold, u, optional_z, previous=None):
+        """``(u, scale, saturated)``: ``u`` itself when it is inside ``box`` (the guard's
+        false alarm), else the saturation in the null space
+        (:func:`~projik.solve.saturation.saturate`)."""
+        lo, hi = box
+        if bool(np.all(u >= lo)) and bool(np.all(u <= hi)):
+            return u, 1.0, ()
+        sat = saturate(J, W_inv, y, z, lo, hi, tuple(hold or ()), self._threshold,
+                       self._damping, optional_z, previous)
+        return sat.u, sat.scale, sat.saturated
 
     def _clearance(self, state: KinematicState, phi: float) -> float:
         """The distance to the nearest obstacle [m] at ``state`` (``phi`` itself for the

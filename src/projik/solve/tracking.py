@@ -9,6 +9,14 @@ The history is assembled from the typed :class:`~projik.solve.step.StepResult` o
 A step that cannot be taken ends the run with its status (``unreachable``, ``diverged``)
 and the history so far.
 
+**The path slows, the tool stays on it.** With the speed and acceleration limits held
+(``limits="hard"``), a step may do only a part :math:`s < 1` of the target's velocity
+(:attr:`StepResult.scale`). The path then has its own time :math:`\tau`, which the next
+step advances by :math:`s\\, \\Delta t` instead of :math:`\\Delta t`: the targets are
+taken at :math:`\tau`, so the tool stays on the geometric path at the projection's
+precision and only the timing stretches. The history records both times; the summary
+gives the achieved duration against the nominal one and the smallest scale.
+
 For the 6-row pose task, a path whose targets carry no rotation holds the orientation of
 the start posture; a path with an ``anchored(R)`` method (the line and the circle, which
 may turn the tool relative to its start orientation) is anchored at it.
@@ -22,13 +30,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import StepError
+from ..errors import JointLimitError, ProjectionError, StalledError, StepError
 from ..model.robot import Robot
 from ..paths.targets import Path, Target, sample_targets
+from .correctors import project_coordinates
 from .objectives import Objective, Sphere
 from .step import LEVELS, LIMITS, PROJECTIONS, WEIGHTS, ProjectedIK, StepResult, TrackingConfig
 
-STATUSES = ("ok", "unreachable", "joint_limit", "diverged", "singular")
+STATUSES = ("ok", "unreachable", "joint_limit", "diverged", "singular", "stalled")
+#: A run stops when its path advances by less than :data:`STALL_SHARE` of its nominal
+#: advance over this many steps in a row.
+STALL_STEPS = 500
+#: See :data:`STALL_STEPS`.
+STALL_SHARE = 0.01
+#: A run stops (``stalled``) when it takes more than this many times the nominal steps.
+MAX_SLOWDOWN = 100
+#: A joint this close to an end of its range [rad] is at it, for the reason of a stop.
+RANGE_END = 1e-3
 
 
 @dataclass
@@ -52,6 +70,9 @@ class TrackingHistory:
         clearance: Distance to the nearest obstacle [m], (N,) (NaN without obstacles).
         singular: Whether the damped fallback was used at that step, (N,).
         projection_iterations: Coordinate-projection iterations at that step, (N,).
+        path_time: The path's own time :math:`\tau` [s] of each target, (N,) (``t``
+            itself unless the limits slowed the path).
+        scale: The task scale :math:`s` the limits allowed at each step, (N,).
     """
 
     t: np.ndarray
@@ -68,10 +89,14 @@ class TrackingHistory:
     clearance: np.ndarray
     singular: np.ndarray
     projection_iterations: np.ndarray
+    path_time: np.ndarray
+    scale: np.ndarray
 
     @classmethod
-    def from_steps(cls, steps: list[StepResult], dof: int, rows: int) -> TrackingHistory:
-        """The history of a run from its step results (vectorized where it can be)."""
+    def from_steps(cls, steps: list[StepResult], dof: int, rows: int,
+                   path_time=None) -> TrackingHistory:
+        """The history of a run from its step results (vectorized where it can be);
+        ``path_time`` [s] the path time of each step's target (default: its ``t``)."""
         c = len(steps)
         if not c:
             def empty(*shape, dtype=float):
@@ -80,7 +105,8 @@ class TrackingHistory:
                        x=empty(3), x_desired=empty(3), error=empty(3),
                        orientation_error=empty(), velocity_residual=empty(), phi=empty(),
                        manipulability=empty(), clearance=empty(),
-                       singular=empty(dtype=bool), projection_iterations=empty(dtype=int))
+                       singular=empty(dtype=bool), projection_iterations=empty(dtype=int),
+                       path_time=empty(), scale=empty())
         t = np.array([s.t for s in steps])
         q = np.array([s.q for s in steps])
         qdot = np.array([s.qdot for s in steps])
@@ -99,7 +125,9 @@ class TrackingHistory:
             manipulability=np.sqrt(np.clip(np.linalg.det(gram), 0.0, None)),
             clearance=np.array([s.clearance for s in steps], dtype=float),
             singular=np.array([s.damped for s in steps], dtype=bool),
-            projection_iterations=np.array([s.iterations for s in steps], dtype=int))
+            projection_iterations=np.array([s.iterations for s in steps], dtype=int),
+            path_time=t.copy() if path_time is None else np.array(path_time[:c], float),
+            scale=np.array([s.scale for s in steps], dtype=float))
 
     def truncate(self, rows: int) -> TrackingHistory:
         """The first ``rows`` rows."""
@@ -132,6 +160,8 @@ class TrackingResult:
         objective: Name of the null-space objective.
         lower, upper: Joint limits [rad], for the margins.
         loop_time_s: Time spent in the stepping loop alone [s].
+        nominal_duration_s: The path's own duration [s] (the run's, unless the limits
+            slowed it).
     """
 
     history: TrackingHistory
@@ -144,6 +174,7 @@ class TrackingResult:
     lower: np.ndarray = field(repr=False)
     upper: np.ndarray = field(repr=False)
     loop_time_s: float = float("nan")
+    nominal_duration_s: float = float("nan")
 
     @property
     def us_per_step(self) -> float:
@@ -186,8 +217,28 @@ class TrackingResult:
             "max_projection_iterations": (int(h.projection_iterations.max())
                                           if len(h) else 0),
             "singular_steps": int(h.singular.sum()),
+            **self._timing(),
             "wall_time_s": self.wall_time_s,
             "us_per_step": self.us_per_step,
+        }
+
+
+    def _timing(self) -> dict:
+        """The path's timing: nominal and achieved duration [s], whether the limits slowed
+        it, the smallest task scale and when [s]."""
+        h = self.history
+        slowed = bool(len(h) and (h.scale < 1.0).any())
+        k = int(np.argmin(h.scale)) if len(h) else 0
+        return {
+            "nominal_duration_s": self.nominal_duration_s,
+            "duration_s": float(h.t[-1]) if len(h) else None,
+            "path_time_reached_s": float(h.path_time[-1]) if len(h) else None,
+            "slowed": slowed,
+            "slowdown": (float(h.t[-1] / h.path_time[-1])
+                         if len(h) and h.path_time[-1] > 0.0 else None),
+            "min_scale": float(h.scale[k]) if len(h) else None,
+            "min_scale_time_s": float(h.t[k]) if slowed else None,
+            "scaled_steps": int((h.scale < 1.0).sum()),
         }
 
 
@@ -235,14 +286,13 @@ class Tracker:
     def run(self, q_start: np.ndarray | None = None) -> TrackingResult:
         """Track the whole path from ``q_start`` (default: the robot's nominal posture);
         stops early when a step cannot be taken, keeping the history so far."""
-        robot, cfg, ik = self.robot, self.config, self.ik
+        robot, cfg = self.robot, self.config
         dt = cfg.dt  # [s], the nominal step
         duration = self.trajectory.duration
         # the last step is shortened so that the run ends exactly at t_f
         steps = max(1, math.ceil(duration / dt - 1e-9))
         times = np.arange(steps + 1) * dt
         times[-1] = duration
-        step_sizes = np.diff(times).tolist()  # [s]
         q0 = robot.nominal if q_start is None else np.asarray(q_start, float)
         rotation = robot.kinematics(q0).rotation.copy() if self.rows == 6 else None
         targets = _path_targets(self.trajectory, times, self.rows, rotation)
@@ -250,20 +300,108 @@ class Tracker:
         status, message = "ok", ""
         t0 = time.perf_counter()
         try:
-            steps_done.append(ik.reset(q0, targets[0]))
-            step = ik.step
-            for k in range(steps):
-                steps_done.append(step(targets[k + 1], step_sizes[k]))
+            steps_done.append(self.ik.reset(q0, targets[0]))
+            self._on_grid(steps_done, targets, np.diff(times).tolist())
+            if len(steps_done) < steps + 1 or steps_done[-1].scale != 1.0:
+                self._slowed(steps_done, times, rotation)
         except StepError as exc:
             status, message = exc.status, str(exc)
         loop_time = time.perf_counter() - t0
-        history = TrackingHistory.from_steps(steps_done, robot.dof, self.rows)
+        path_time = self._path_times(steps_done, times)
+        history = TrackingHistory.from_steps(steps_done, robot.dof, self.rows, path_time)
         if status == "ok" and history.singular.any():
             status = "singular"
             message = f"the damped fallback was used at {int(history.singular.sum())} steps"
         return TrackingResult(history, status, message, cfg, max(len(steps_done) - 1, 0),
                               time.perf_counter() - t0, self.objective.name, robot.lower,
-                              robot.upper, loop_time)
+                              robot.upper, loop_time, duration)
+
+    def _on_grid(self, done: list[StepResult], targets: list[Target],
+                 step_sizes: list[float]) -> None:
+        """The steps on the nominal time grid, until the path ends or a step is slowed."""
+        step, append = self.ik.step, done.append
+        if done[0].scale != 1.0:
+            return
+        for k, h in enumerate(step_sizes):
+            result = step(targets[k + 1], h)
+            append(result)
+            if result.scale != 1.0:
+                return
+
+    def _slowed(self, done: list[StepResult], times: np.ndarray, rotation) -> None:
+        """The steps after the limits first slowed the path: each advances the path time
+        by the last step's scale times the step (the last one shortened so that the path
+        ends at its duration), the targets taken at that time."""
+        dt, duration = self.config.dt, float(times[-1])
+        tau = float(times[len(done) - 1])
+        self._tau = [float(x) for x in times[:len(done)]]
+        source = _target_source(self.trajectory, self.rows, rotation)
+        budget = MAX_SLOWDOWN * len(times) + STALL_STEPS
+        window, since = tau, len(done)
+        while duration - tau > 1e-12 * max(1.0, duration):
+            s = done[-1].scale
+            h, advance = dt, s * dt
+            if advance >= duration - tau:
+                h, advance = (duration - tau) / s, duration - tau
+            if len(done) - since >= STALL_STEPS:  # the advance over the last window
+                if tau - window < STALL_SHARE * STALL_STEPS * dt or len(done) > budget:
+                    raise self._stalled(done[-1], tau, duration, source)
+                window, since = tau, len(done)
+            tau = duration if advance == duration - tau else tau + advance
+            done.append(self.ik.step(source(tau), h))
+            self._tau.append(tau)
+
+    def _stalled(self, last: StepResult, tau: float, duration: float, source) -> StepError:
+        """Why the path no longer advances: it leaves the workspace ahead (the projection
+        onto the next point of the path from the last posture fails:
+        :class:`~projik.errors.ProjectionError`), joints are at an end of their range
+        (:class:`~projik.errors.JointLimitError`), or the speed limits near a singular
+        posture (:class:`~projik.errors.StalledError`, with the manipulability)."""
+        robot, names = self.robot, self.robot.joint_names
+        where = f"at t = {last.t:.4f} s (path time {tau:.4f} of {duration:.4f} s)"
+        ahead = min(duration, tau + STALL_SHARE * duration)
+        proj = project_coordinates(robot, last.q, source(ahead), None, self.config.tol, 100,
+                                   rows=self.rows)
+        if not proj.converged:
+            return ProjectionError(f"{where} the path slows to a stop where it leaves the "
+                                   f"workspace: the point at path time {ahead:.4f} s is out "
+                                   f"of reach (residual {proj.residual:.2e})", last.t, proj)
+        q = last.q
+        ends = [i for i in range(len(q)) if min(q[i] - robot.lower[i], robot.upper[i] - q[i])
+                <= RANGE_END]
+        if ends:
+            joints = ", ".join(f"'{names[i]}'" for i in ends)
+            return JointLimitError(f"{where} the path does not advance: joint"
+                                   f"{'s' if len(ends) > 1 else ''} {joints} at the end of "
+                                   f"{'their ranges' if len(ends) > 1 else 'its range'}, and "
+                                   "the others cannot do the task", last.t, last, names[ends[0]])
+        J = last.jacobian[:self.rows]
+        w = math.sqrt(max(float(np.linalg.det(J @ J.T)), 0.0))
+        joints = ", ".join(f"'{names[i]}'" for i in last.saturated) or "none"
+        return StalledError(f"{where} the path advances at less than {STALL_SHARE:g} of its "
+                            f"speed within the joint speed and acceleration limits "
+                            f"(manipulability {w:.3g}; task scale {last.scale:.3g}; joints "
+                            f"saturated: {joints})", last.t, last)
+
+    def _path_times(self, done: list[StepResult], times: np.ndarray) -> np.ndarray:
+        """The path time [s] of every recorded step's target."""
+        tau = getattr(self, "_tau", None)
+        if tau is None:
+            return times[:len(done)]
+        self._tau = None
+        return np.array(tau[:len(done)])
+
+
+def _target_source(path, rows: int, rotation):
+    """``tau -> Target`` of ``path`` at the path time ``tau`` [s], as
+    :func:`_path_targets` makes them (anchored, or holding the start orientation)."""
+    anchored = getattr(path, "anchored", None)
+    if rows == 6 and anchored is not None:
+        path = anchored(rotation)
+
+    def at(tau: float) -> Target:
+        return _path_targets(path, np.array([tau]), rows, rotation)[0]
+    return at
 
 
 def track(robot: Robot, trajectory: Path, config: TrackingConfig | None = None,

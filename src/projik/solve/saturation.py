@@ -1,0 +1,370 @@
+"""Joint speed and acceleration limits held inside the law: saturation in the null space.
+
+The laws (6), (8) and the velocity projection (16) all compute a joint motion of the form
+
+.. math:: u(s) = u_N + J_C^+ (s\\, y - J u_N) + (I - J_C^+ J) z
+
+(:meth:`~projik.solve.pinv.WeightedPseudoInverse.solve`): ``y`` the task term (a task
+velocity or acceleration), ``z`` the null-space vector, ``C`` the joints fixed at a value
+(``u_N`` on them, zero elsewhere). Each joint ``i`` must stay in a box
+:math:`u_i \\in [l_i, h_i]` (:class:`MotionLimits`: the speed limit, the change of speed an
+acceleration limit allows over one step, and the speed from which the joint can still stop
+before the end of its range).
+
+When ``u(1)`` leaves the box, the motion is found by the saturation in the null space
+(SNS; Flacco, De Luca and Khatib, 2012 and 2015), in the law's own metric :math:`W`:
+
+1. the largest scale :math:`s \\in [0, 1]` with every free joint inside its box is computed
+   (``u(s)`` is affine in ``s``: one ratio per joint), and the joint that bounds it;
+2. that joint is fixed at the bound it reaches (one more row of the
+   :class:`~projik.solve.pinv.ActiveSet`, with value ``u_N``), and the others do the task
+   in the metric restricted to them;
+3. until the full task fits (``s = 1``) or the free joints can no longer do the task
+   (fewer free joints than task rows, or a singular restricted Jacobian); then the best
+   scale met on the way is kept.
+
+The task direction is kept: :math:`J u = s\\, y` holds exactly, only its magnitude is
+scaled. For the laws, the null-space vector is optional: when the task does not fit in
+full, the saturation is computed again without it and the larger scale wins (the
+secondary objective never slows the path).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from ..model.limits import velocity_limits
+from .pinv import ActiveSet, WeightedPseudoInverse
+
+#: Default acceleration limit where the robot file gives none: the speed limit reached
+#: from rest in this time [s] (a joint of limit 2 rad/s then accelerates at 10 rad/s^2).
+DEFAULT_RAMP_TIME = 0.2
+#: A bound beyond this [rad/s or rad/s^2] is no bound.
+_NO_BOUND = 1e12
+
+
+class MotionLimits:
+    """The joint speed and acceleration limits the step holds, and the joint ranges.
+
+    Args:
+        velocity: Speed limits [rad/s] (m/s for prismatic joints), (n,); ``nan`` or
+            ``inf``: none.
+        acceleration: Acceleration limits [rad/s^2], (n,); ``nan`` or ``inf``: none.
+        lower, upper: Joint ranges [rad], (n,) (``-inf``/``inf``: none).
+
+    Attributes:
+        velocity, acceleration, lower, upper: As arrays, with ``inf`` where there is no
+            limit.
+        braking: Whether some joint has an acceleration limit and a finite range (the
+            speed towards a range end is then bounded so that it can stop in time).
+    """
+
+    __slots__ = ("velocity", "acceleration", "lower", "upper", "braking", "_v_list")
+
+    def __init__(self, velocity, acceleration, lower, upper):
+        def bound(values):
+            a = np.array(values, dtype=float).reshape(-1)
+            return np.where(np.isfinite(a) & (a > 0.0) & (a < _NO_BOUND), a, np.inf)
+
+        self.velocity = bound(velocity)
+        self.acceleration = bound(acceleration)
+        self.lower = np.array(lower, dtype=float).reshape(-1)
+        self.upper = np.array(upper, dtype=float).reshape(-1)
+        self.braking = bool(np.any(np.isfinite(self.acceleration)
+                                   & (np.isfinite(self.lower) | np.isfinite(self.upper))))
+        self._v_list = self.velocity.tolist()
+
+    @classmethod
+    def from_robot(cls, robot, acceleration=None, ranges: bool = True) -> MotionLimits:
+        """The limits of ``robot``: its speed limits, its acceleration limits (the robot
+        file's ``acceleration``; where it gives none, the speed limit over
+        :data:`DEFAULT_RAMP_TIME`), and its ranges.
+
+        Args:
+            robot: A :class:`~projik.model.robot.Robot`.
+            acceleration: Acceleration limits [rad/s^2] that replace the robot's: a number
+                for every joint, or (n,); ``inf``: no acceleration limit.
+            ranges: Whether the ranges bound the speed (the braking); ``False`` when they
+                are not held (``limits="soft"``).
+        """
+        v = velocity_limits(robot)
+        n = v.size
+        if acceleration is None:
+            a = np.asarray(robot.acceleration_limit, dtype=float).reshape(-1)
+            a = np.where(np.isfinite(a) & (a > 0.0), a, v / DEFAULT_RAMP_TIME)
+        else:
+            a = np.broadcast_to(np.asarray(acceleration, dtype=float), (n,))
+        lower = robot.lower if ranges else np.full(n, -np.inf)
+        upper = robot.upper if ranges else np.full(n, np.inf)
+        return cls(v, a, lower, upper)
+
+    def stopping_speed(self, q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """The speeds [rad/s] from which each joint can still stop inside its range,
+        decelerating at its limit in steps of ``h`` [s]: ``(towards lower, towards upper)``,
+        both non-negative, ``inf`` where there is no bound.
+
+        With a step of ``h`` the joint covers :math:`h v` before it starts to brake, and
+        :math:`v^2 / 2a + h v / 2` in all: the largest ``v`` within a distance ``d`` is
+        :math:`\\min(d / h, (\\sqrt{(a h)^2 + 8 a d} - a h) / 2)`.
+        """
+        a = self.acceleration
+        ah = a * h
+        out = []
+        for d in (q - self.lower, self.upper - q):
+            d = np.maximum(d, 0.0)
+            with np.errstate(invalid="ignore"):  # inf - inf where a joint has no limit
+                v = 0.5 * (np.sqrt(ah * ah + 8.0 * a * d) - ah)
+            v = np.where(np.isfinite(v), v, np.inf)
+            out.append(np.minimum(v, d / h) if h > 0.0 else v)
+        return out[0], out[1]
+
+    def velocity_box(self, q: np.ndarray, previous: np.ndarray | None, h: float,
+                     h_next: float, share: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """The box :math:`[l, h]` [rad/s] of the joint velocity commanded at ``q`` and
+        integrated over the next step: the speed limit, the change from ``previous``
+        [rad/s] that the acceleration limit allows over the step ``h`` [s] just taken (none
+        at the start, ``previous`` ``None``), and the speed from which the joint can stop
+        before the end of its range in steps of ``h_next`` [s]. Where the acceleration
+        bound and the others do not meet, the others win (the range first). ``share``:
+        the part of the change of speed that may be used (a plan keeps the rest for the
+        next step's correction)."""
+        v = self.velocity
+        lo, hi = -v, v.copy()
+        if self.braking:
+            down, up = self.stopping_speed(q, h_next)
+            lo, hi = np.maximum(lo, -down), np.minimum(hi, up)
+        if previous is not None and h > 0.0:
+            reach = (share * h) * self.acceleration
+            lo_a = np.maximum(lo, previous - reach)
+            hi_a = np.minimum(hi, previous + reach)
+            apart = lo_a > hi_a  # cannot keep both: the speed and range bounds win
+            lo = np.where(apart, np.minimum(np.maximum(previous, lo), hi), lo_a)
+            hi = np.where(apart, lo, hi_a)
+        return lo, hi
+
+    def motion_box(self, q: np.ndarray, qdot: np.ndarray, h: float
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """The box [rad] of the posture reached from ``q`` over a step of ``h`` [s] after
+        the command ``qdot`` [rad/s]: a mean speed inside the speed limits, within what
+        the acceleration limits allow from ``qdot``, and inside the ranges."""
+        reach = self.acceleration * h
+        lo = np.maximum(-self.velocity, qdot - reach)
+        hi = np.minimum(self.velocity, qdot + reach)
+        lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
+        return (np.maximum(q + h * lo, self.lower), np.minimum(q + h * hi, self.upper))
+
+    def acceleration_box(self, q: np.ndarray, qdot: np.ndarray,
+                         h_next: float) -> tuple[np.ndarray, np.ndarray]:
+        """The box [rad/s^2] of the joint acceleration commanded at ``(q, qdot)`` and
+        integrated over the next step ``h_next`` [s]: the acceleration limit, and the
+        velocity it leads to, :math:`\\dot q + h \\ddot q`, inside the speed limit and the
+        stopping speed. Where they do not meet, the velocity bound wins."""
+        a = self.acceleration
+        lo_v, hi_v = self.velocity_box(q, None, 0.0, h_next)
+        lo = np.maximum(-a, (lo_v - qdot) / h_next)
+        hi = np.minimum(a, (hi_v - qdot) / h_next)
+        apart = lo > hi
+        if apart.any():
+            mid = np.clip(0.0, (lo_v - qdot) / h_next, (hi_v - qdot) / h_next)
+            lo, hi = np.where(apart, mid, lo), np.where(apart, mid, hi)
+        return lo, hi
+
+
+class Guard:
+    """The cheap test of every step: whether a motion is clearly inside its box, in Python
+    floats (numpy's reductions on a few joints cost more than the comparisons). A motion
+    that fails it gets the exact box and, when outside it, :func:`saturate`.
+
+    Args:
+        limits: The :class:`MotionLimits`.
+    """
+
+    __slots__ = ("limits", "v", "a", "_h", "_ah", "_low", "_high")
+
+    def __init__(self, limits: MotionLimits):
+        self.limits = limits
+        self.v = limits.velocity.tolist()
+        self.a = limits.acceleration.tolist()
+        self._h = None
+        self._ah = self._low = self._high = None
+
+    def _for_step(self, h: float) -> None:
+        """The per-step bounds for a step of ``h`` [s] (made again when ``h`` changes):
+        the change of speed over the step, and the zone near each range end where the
+        stopping speed may bind (a joint at its speed limit stops within
+        :math:`v^2 / 2a + 2 h v` [rad])."""
+        lim = self.limits
+        self._h = h
+        self._ah = [a * h for a in self.a]
+        zone = np.where(np.isfinite(lim.acceleration),
+                        lim.velocity**2 / (2.0 * lim.acceleration) + 2.0 * h * lim.velocity,
+                        0.0)
+        zone = np.where(np.isfinite(zone), zone, np.inf)
+        self._low = (lim.lower + zone).tolist()
+        self._high = (lim.upper - zone).tolist()
+
+    def velocity(self, qdot: np.ndarray, previous: np.ndarray | None, h: float,
+                 q: np.ndarray) -> bool:
+        """Whether ``qdot`` [rad/s] is inside the speed limits, within the acceleration
+        limit of ``previous`` over ``h`` [s], and away from the range ends at ``q``
+        (``False`` may be a false alarm, ``True`` never is)."""
+        if h != self._h:
+            self._for_step(h)
+        x = qdot.tolist()
+        if previous is None:
+            p = x
+        else:
+            p = previous.tolist()
+        for xi, pi, vi, ahi, qi, lo, hi in zip(x, p, self.v, self._ah, q.tolist(),  # noqa: B905
+                                               self._low, self._high):
+            if xi > vi or -xi > vi or xi - pi > ahi or pi - xi > ahi or not lo < qi < hi:
+                return False
+        return True
+
+    def moves(self, q: np.ndarray, q_before: np.ndarray, qdot: np.ndarray, h: float) -> bool:
+        """Whether the motion from ``q_before`` to ``q`` [rad] over ``h`` [s] stays within
+        the speed limits and, at its mean speed, within what the acceleration limits
+        allow from the last command ``qdot`` [rad/s] (:meth:`MotionLimits.motion_box`)."""
+        if h != self._h:
+            self._for_step(h)
+        for x, y, w, vi, ahi in zip(q.tolist(), q_before.tolist(), qdot.tolist(),  # noqa: B905
+                                    self.v, self._ah):
+            d = (x - y) / h
+            if d > vi or -d > vi or d - w > ahi or w - d > ahi:
+                return False
+        return True
+
+    def acceleration(self, qddot: np.ndarray, qdot: np.ndarray, h: float,
+                     q: np.ndarray) -> bool:
+        """Whether ``qddot`` [rad/s^2] is inside the acceleration limits and leads, over
+        ``h`` [s], to a velocity inside the speed limits, away from the range ends at
+        ``q`` (``False`` may be a false alarm)."""
+        if h != self._h:
+            self._for_step(h)
+        for ai, vi, wi, amax, qi, lo, hi in zip(qddot.tolist(), qdot.tolist(), self.v,  # noqa: B905
+                                                self.a, q.tolist(), self._low, self._high):
+            if ai > amax or -ai > amax or not lo < qi < hi:
+                return False
+            w = vi + h * ai
+            if w > wi or -w > wi:
+                return False
+        return True
+
+
+def inside(u: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether every entry of ``u`` lies in ``[lo, hi]`` (Python floats: cheaper than
+    numpy's reductions on a few joints)."""
+    for x, a, b in zip(u.tolist(), lo.tolist(), hi.tolist()):  # noqa: B905 (same sizes)
+        if not a <= x <= b:
+            return False
+    return True
+
+
+class Saturation(NamedTuple):
+    """The motion found by :func:`saturate`.
+
+    Attributes:
+        u: The joint motion [rad/s or rad/s^2], (n,), inside the box.
+        scale: The task scale :math:`s \\in [0, 1]`: :math:`J u = s\\, y`.
+        saturated: The joints fixed at a bound of the box (beyond the ones held).
+        with_z: Whether the null-space vector was kept.
+    """
+
+    u: np.ndarray
+    scale: float
+    saturated: tuple[int, ...]
+    with_z: bool
+
+
+def _scale(a: list[float], c: list[float], lo: list[float], hi: list[float],
+           fixed: set[int]) -> tuple[float, int, float]:
+    """The largest ``s`` in ``[0, 1]`` with ``lo <= c + s a <= hi`` on the free joints
+    (``-1`` when none: ``c`` itself is outside), the joint that bounds it (-1 when ``s`` is
+    1) and the bound it reaches."""
+    s_up, s_lo, joint, bound = 1.0, 0.0, -1, 0.0
+    for i, (ai, ci, li, hi_i) in enumerate(zip(a, c, lo, hi)):  # noqa: B905
+        if i in fixed:
+            continue
+        if ai > 1e-15 or ai < -1e-15:
+            top, bottom = ((hi_i - ci) / ai, (li - ci) / ai) if ai > 0 else (
+                (li - ci) / ai, (hi_i - ci) / ai)
+            target = hi_i if ai > 0 else li
+        elif li <= ci <= hi_i:
+            continue
+        else:
+            top, bottom, target = -math.inf, -math.inf, (hi_i if ci > hi_i else li)
+        if top < s_up:
+            s_up, joint, bound = top, i, target
+        s_lo = max(s_lo, bottom)
+    if s_up < s_lo:
+        return -1.0, joint, bound
+    return s_up, joint, bound
+
+
+def saturate(J: np.ndarray, W_inv: np.ndarray | None, y: np.ndarray, z: np.ndarray | None,
+             lo: np.ndarray, hi: np.ndarray, held: tuple[int, ...] = (),
+             singular_threshold: float = 1e-3, damping: float = 1e-2,
+             optional_z: bool = True, previous: np.ndarray | None = None) -> Saturation:
+    """The SNS motion (module docstring): the largest task scale and the joints fixed at
+    their bounds so that the motion stays in ``[lo, hi]``.
+
+    Args:
+        J: Task Jacobian, (m, n).
+        W_inv: :math:`W^{-1}`, (n, n), or ``None`` for W = I.
+        y: Task term, (m,) (a velocity [m/s] or an acceleration [m/s^2]).
+        z: Null-space vector, (n,), or ``None``.
+        lo, hi: The box, (n,).
+        held: Joints held at rest (the joint ranges): fixed at 0 from the start.
+        singular_threshold, damping: Of the pseudo-inverse (13).
+        optional_z: Whether ``z`` may be replaced when the task does not fit with it: by
+            ``previous``, then by nothing.
+        previous: The last motion commanded (n,): as the null-space vector, it keeps the
+            motion near the last one, which an acceleration bound needs (the box then
+            lies around it, not around rest).
+    """
+    candidates = [z] if not optional_z else [z, previous, None] if z is not None else [
+        None, previous]
+    best = None
+    for candidate in candidates:
+        found = _sns(J, W_inv, y, candidate, lo, hi, held, singular_threshold, damping)
+        if best is None or found.scale > best.scale:
+            best = found
+        if best.scale >= 1.0:
+            break
+    return best
+
+
+def _sns(J, W_inv, y, z, lo, hi, held, threshold, damping) -> Saturation:
+    """One SNS loop (module docstring, steps 1-3)."""
+    m, n = J.shape
+    lo_l, hi_l = lo.tolist(), hi.tolist()
+    fixed = dict.fromkeys(held, 0.0)  # joint -> value
+    best = None
+    while True:
+        u_N = np.zeros(n)
+        for i, value in fixed.items():
+            u_N[i] = value
+        pinv = WeightedPseudoInverse(J, W_inv, threshold, damping,
+                                     ActiveSet(tuple(fixed)) if fixed else ActiveSet())
+        a = pinv.apply(y)
+        c = u_N + (pinv.solve(-J.dot(u_N), z) if z is not None else pinv.apply(-J.dot(u_N)))
+        s, joint, bound = _scale(a.tolist(), c.tolist(), lo_l, hi_l, set(fixed))
+        if not pinv.singular and (best is None or s > best[0]):
+            best = (s, c, a, tuple(i for i in fixed if i not in held))
+        if s >= 1.0 or joint < 0:
+            break
+        if len(fixed) + 1 > n - m or pinv.singular:
+            break
+        fixed[joint] = bound
+    if best is None or best[0] < 0.0:  # nothing fits: stop the task, keep what fits best
+        s, c, a, saturated = (0.0, *best[1:]) if best is not None else (0.0, c, a, ())
+        return Saturation(np.clip(c, lo, hi), 0.0, saturated, z is not None)
+    s, c, a, saturated = best
+    s = min(s, 1.0)  # the bounds exactly, whatever the rounding of c + s a
+    return Saturation(np.minimum(np.maximum(c + s * a, lo), hi), s, saturated, z is not None)
+
+
+__all__ = ["DEFAULT_RAMP_TIME", "Guard", "MotionLimits", "Saturation", "inside", "saturate"]

@@ -1,0 +1,126 @@
+"""The joint speed and acceleration limits held inside the law (``limits="hard"``): the
+saturation in the null space against a linear program, the braking before a range end, the
+paper's line in 0.4 s slowed within the limits and exact, and a target that jumps."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+
+from projik.model.limits import velocity_limits
+from projik.paths.retiming import retime
+from projik.paths.targets import Target
+from projik.paths.trajectories import LinearTrajectory
+from projik.solve.saturation import MotionLimits, saturate
+from projik.solve.step import ProjectedIK, TrackingConfig
+from projik.solve.tracking import track
+
+EXACT = 1e-12  # [m]
+ROUNDING = 1e-9  # relative slack on a bound, for the rounding of a product
+
+
+def _largest_scale(J, y, lo, hi) -> float:
+    """The largest s in [0, 1] with J u = s y and lo <= u <= hi: a linear program."""
+    n = J.shape[1]
+    res = linprog(np.r_[np.zeros(n), -1.0], A_eq=np.c_[J, -y], b_eq=np.zeros(len(y)),
+                  bounds=[*zip(lo, hi, strict=True), (0.0, 1.0)], method="highs")
+    assert res.status == 0
+    return float(res.x[-1])
+
+
+def test_saturation_keeps_the_box_and_the_task_direction_against_a_linear_program():
+    rng = np.random.default_rng(7)
+    shares = []
+    for _ in range(200):
+        J = rng.normal(size=(3, 7))
+        y = 3.0 * rng.normal(size=3)
+        lo, hi = -rng.uniform(0.2, 2.0, 7), rng.uniform(0.2, 2.0, 7)
+        sat = saturate(J, None, y, None, lo, hi)
+        assert np.all(sat.u >= lo) and np.all(sat.u <= hi)  # exactly, not within rounding
+        np.testing.assert_allclose(J @ sat.u, sat.scale * y, rtol=0, atol=1e-9 * np.abs(y).max())
+        best = _largest_scale(J, y, lo, hi)
+        assert sat.scale <= best + 1e-7  # never more than is possible
+        shares.append(sat.scale / best)
+    # the greedy saturation finds the largest scale in most cases, and most of it in all
+    assert np.mean(np.array(shares) >= 0.999) >= 0.9
+    assert min(shares) >= 0.8
+
+
+def test_a_joint_braking_from_its_stopping_speed_stops_inside_its_range():
+    """At its speed limit towards the end of its range, a joint that never moves faster than
+    its stopping speed stops inside the range, and gets to its end."""
+    limits = MotionLimits([2.0], [10.0], [-1.0], [1.0])
+    for h in (1e-3, 1e-2):
+        q, v = np.array([0.0]), 2.0
+        for _ in range(5000):
+            lo, hi = limits.velocity_box(q, np.array([v]), h, h)
+            v = float(hi[0])
+            q = q + h * v
+            assert q[0] <= 1.0
+        assert q[0] >= 1.0 - 1e-3 and v <= 1e-9
+
+
+@pytest.fixture(scope="module")
+def fast_line(cobot7):
+    """The paper's line in 0.4 s with the default flags, and toppra's time-optimal timing
+    of the same path within the same limits."""
+    path = LinearTrajectory(duration=0.4)
+    result = track(cobot7, path, TrackingConfig(limits="hard"))
+    free = track(cobot7, path, TrackingConfig(limits="ranges"))  # the path's own timing
+    acceleration = MotionLimits.from_robot(cobot7).acceleration
+    optimal = retime(cobot7, path, free.history.t, free.history.q, margin=1.0,
+                     acceleration_limit=acceleration)
+    return result, optimal.duration, acceleration
+
+
+def test_the_fast_line_is_slowed_within_the_limits_and_stays_exact(cobot7, fast_line):
+    result, optimal, acceleration = fast_line
+    s, h = result.summary(), result.history
+    assert s["status"] == "ok", s["message"]
+    v = velocity_limits(cobot7)
+    assert np.all(np.abs(h.qdot) <= v * (1 + ROUNDING))  # every command within its limit
+    moved = np.abs(np.diff(h.q, axis=0)) / np.diff(h.t)[:, None]
+    assert np.all(moved <= v * (1 + ROUNDING))  # and the motion between two steps too
+    assert np.all(np.abs(h.qddot) <= acceleration * (1 + ROUNDING))
+    assert s["max_position_error_m"] <= EXACT  # on the path, at its own (slower) time
+    assert h.path_time[-1] == 0.4 and h.t[-1] > 0.4
+    assert s["slowed"] and s["nominal_duration_s"] == 0.4
+    assert s["duration_s"] == h.t[-1] and s["min_scale"] < 1.0
+    # within a quarter of the time-optimal timing, without knowing the path ahead
+    assert h.t[-1] <= 1.25 * optimal
+
+
+@pytest.mark.parametrize("level, weight", [("velocity", "identity"),
+                                           ("acceleration", "mass")])
+def test_an_acceleration_limit_of_the_user_is_held(cobot7, level, weight):
+    config = TrackingConfig(level=level, weight=weight, limits="hard",
+                            acceleration_limit=10.0)
+    result = track(cobot7, LinearTrajectory(duration=0.4), config)
+    h = result.history
+    assert result.status == "ok", result.message
+    assert np.all(np.abs(h.qddot) <= 10.0 * (1 + ROUNDING))
+    assert np.all(np.abs(h.qdot) <= velocity_limits(cobot7) * (1 + ROUNDING))
+    assert result.summary()["max_position_error_m"] <= EXACT
+
+
+def test_a_target_that_jumps_is_approached_at_the_limits(cobot7):
+    ik = ProjectedIK(cobot7, TrackingConfig(limits="hard"))
+    x0 = cobot7.kinematics(cobot7.nominal).placement[:3, 3].copy()
+    previous = ik.reset(cobot7.nominal, Target(x0))
+    goal = Target(x0 + [0.05, 0.0, 0.0])  # 5 cm in one cycle, then still
+    v = velocity_limits(cobot7)
+    a = MotionLimits.from_robot(cobot7).acceleration
+    scales, reached = [], None
+    for k in range(1000):
+        result = ik.step(goal, 1e-3)
+        assert np.all(np.abs(result.qdot) <= v * (1 + ROUNDING))
+        assert np.all(np.abs(result.q - previous.q) / 1e-3 <= v * (1 + ROUNDING))
+        assert np.all(np.abs(result.qddot) <= a * (1 + ROUNDING))
+        scales.append(result.scale)
+        if reached is None and result.position_error <= EXACT:
+            reached = k
+        previous = result
+    assert min(scales) < 1.0  # it said it was not doing all of it
+    assert reached is not None and reached < 500
+    assert result.position_error <= EXACT and np.abs(result.qdot).max() <= 1e-9  # at rest
