@@ -49,16 +49,19 @@ def test_saturation_keeps_the_box_and_the_task_direction_against_a_linear_progra
 
 def test_a_joint_braking_from_its_stopping_speed_stops_inside_its_range():
     """At its speed limit towards the end of its range, a joint that never moves faster than
-    its stopping speed stops inside the range, and gets to its end."""
+    its stopping speed stops inside the range, at its end, braking at its acceleration
+    limit and no harder."""
     limits = MotionLimits([2.0], [10.0], [-1.0], [1.0])
     for h in (1e-3, 1e-2):
         q, v = np.array([0.0]), 2.0
         for _ in range(5000):
             lo, hi = limits.velocity_box(q, np.array([v]), h, h)
-            v = float(hi[0])
+            v_next = float(hi[0])
+            assert v - v_next <= 10.0 * h * (1 + ROUNDING)  # braking within the limit
+            v = v_next
             q = q + h * v
             assert q[0] <= 1.0
-        assert q[0] >= 1.0 - 1e-3 and v <= 1e-9
+        assert q[0] == pytest.approx(1.0, abs=1e-12) and v == 0.0
 
 
 @pytest.fixture(scope="module")
@@ -124,3 +127,18 @@ def test_a_target_that_jumps_is_approached_at_the_limits(cobot7):
     assert min(scales) < 1.0  # it said it was not doing all of it
     assert reached is not None and reached < 500
     assert result.position_error <= EXACT and np.abs(result.qdot).max() <= 1e-9  # at rest
+
+
+def test_a_joint_running_at_its_limit_brakes_before_the_end_of_its_range():
+    import projik
+
+    robot = projik.load_robot("cobot7")  # its own copy: the range is changed below
+    robot.model.lowerPositionLimit[2] = -0.05
+    config = TrackingConfig(limits="hard", acceleration_limit=10.0)
+    result = track(robot, LinearTrajectory(duration=0.8), config)
+    h = result.history
+    assert result.status == "ok", result.message
+    assert h.q[:, 2].min() >= -0.05  # never beyond, not even by rounding
+    assert np.all(np.abs(h.qddot) <= 10.0 * (1 + ROUNDING))
+    assert h.q[:, 2].min() <= -0.05 + 1e-6  # it did go to its limit
+    assert result.summary()["max_position_error_m"] <= EXACT

@@ -42,6 +42,13 @@ from .pinv import ActiveSet, WeightedPseudoInverse
 #: Default acceleration limit where the robot file gives none: the speed limit reached
 #: from rest in this time [s] (a joint of limit 2 rad/s then accelerates at 10 rad/s^2).
 DEFAULT_RAMP_TIME = 0.2
+#: The part of the acceleration limit a joint brakes with before the end of its range: the
+#: rest absorbs the coordinate projection's corrections, which move the joint a little
+#: more or less than its command.
+BRAKING_SHARE = 0.95
+#: The largest task scale a motion too fast to slow down to the target's velocity may take
+#: (the path's own time then runs faster than the target's, until the arm has slowed).
+MAX_SCALE = 4.0
 #: A bound beyond this [rad/s or rad/s^2] is no bound.
 _NO_BOUND = 1e12
 
@@ -101,24 +108,30 @@ class MotionLimits:
         upper = robot.upper if ranges else np.full(n, np.inf)
         return cls(v, a, lower, upper)
 
-    def stopping_speed(self, q: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    def stopping_speed(self, q: np.ndarray, h: float, share: float = 1.0
+                       ) -> tuple[np.ndarray, np.ndarray]:
         """The speeds [rad/s] from which each joint can still stop inside its range,
         decelerating at its limit in steps of ``h`` [s]: ``(towards lower, towards upper)``,
         both non-negative, ``inf`` where there is no bound.
 
-        With a step of ``h`` the joint covers :math:`h v` before it starts to brake, and
-        :math:`v^2 / 2a + h v / 2` in all: the largest ``v`` within a distance ``d`` is
-        :math:`\\min(d / h, (\\sqrt{(a h)^2 + 8 a d} - a h) / 2)`.
+        Commanded :math:`v, v - c, v - 2c, \dots` (:math:`c = a h`), each for one step, a
+        joint covers :math:`D(v) = h \sum_j \max(v - j c, 0)`. For
+        :math:`v \in [K c, (K + 1) c)`, :math:`D = h ((K + 1) v - c K (K + 1) / 2)`, so the
+        largest ``v`` with :math:`D(v) \le d` has :math:`K = \lfloor (\sqrt{1 + 8 d /
+        (h c)} - 1) / 2 \rfloor` and :math:`v = (d / h + c K (K + 1) / 2) / (K + 1)`. A
+        joint that runs at that speed is one decrement :math:`c` slower the next step:
+        the braking keeps the acceleration limit exactly. ``share``: of the acceleration
+        limit, the part the braking uses.
         """
-        a = self.acceleration
-        ah = a * h
+        a = share * self.acceleration
+        c = a * h
         out = []
         for d in (q - self.lower, self.upper - q):
             d = np.maximum(d, 0.0)
-            with np.errstate(invalid="ignore"):  # inf - inf where a joint has no limit
-                v = 0.5 * (np.sqrt(ah * ah + 8.0 * a * d) - ah)
-            v = np.where(np.isfinite(v), v, np.inf)
-            out.append(np.minimum(v, d / h) if h > 0.0 else v)
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                K = np.floor(0.5 * (np.sqrt(1.0 + 8.0 * d / (h * c)) - 1.0))
+                v = (d / h + 0.5 * c * K * (K + 1.0)) / (K + 1.0)
+            out.append(np.where(np.isfinite(v), v, np.inf))
         return out[0], out[1]
 
     def velocity_box(self, q: np.ndarray, previous: np.ndarray | None, h: float,
@@ -134,7 +147,7 @@ class MotionLimits:
         v = self.velocity
         lo, hi = -v, v.copy()
         if self.braking:
-            down, up = self.stopping_speed(q, h_next)
+            down, up = self.stopping_speed(q, h_next, BRAKING_SHARE)
             lo, hi = np.maximum(lo, -down), np.minimum(hi, up)
         if previous is not None and h > 0.0:
             reach = (share * h) * self.acceleration
@@ -268,7 +281,8 @@ class Saturation(NamedTuple):
 
     Attributes:
         u: The joint motion [rad/s or rad/s^2], (n,), inside the box.
-        scale: The task scale :math:`s \\in [0, 1]`: :math:`J u = s\\, y`.
+        scale: The task scale :math:`s`: :math:`J u = s\\, y`; in :math:`[0, 1]`, or up
+            to :data:`MAX_SCALE` when the motion cannot slow down to ``y`` in one step.
         saturated: The joints fixed at a bound of the box (beyond the ones held).
         with_z: Whether the null-space vector was kept.
     """
@@ -281,10 +295,12 @@ class Saturation(NamedTuple):
 
 def _scale(a: list[float], c: list[float], lo: list[float], hi: list[float],
            fixed: set[int]) -> tuple[float, int, float]:
-    """The largest ``s`` in ``[0, 1]`` with ``lo <= c + s a <= hi`` on the free joints
-    (``-1`` when none: ``c`` itself is outside), the joint that bounds it (-1 when ``s`` is
-    1) and the bound it reaches."""
-    s_up, s_lo, joint, bound = 1.0, 0.0, -1, 0.0
+    """The largest ``s`` in ``[0, 1]`` with ``lo <= c + s a <= hi`` on the free joints, or,
+    when every fitting ``s`` is above 1 (a motion too fast to slow down to the target's
+    velocity within the acceleration limits), the smallest one up to :data:`MAX_SCALE`;
+    ``-1`` when none fits. Then the joint that bounds it (-1 when none) and the bound it
+    reaches."""
+    s_up, s_lo, joint, bound = MAX_SCALE, 0.0, -1, 0.0
     for i, (ai, ci, li, hi_i) in enumerate(zip(a, c, lo, hi)):  # noqa: B905
         if i in fixed:
             continue
@@ -301,6 +317,10 @@ def _scale(a: list[float], c: list[float], lo: list[float], hi: list[float],
         s_lo = max(s_lo, bottom)
     if s_up < s_lo:
         return -1.0, joint, bound
+    if s_lo > 1.0:  # only faster than the target: as slow as fits
+        return s_lo, -1, 0.0
+    if s_up >= 1.0:
+        return 1.0, -1, 0.0
     return s_up, joint, bound
 
 
@@ -330,11 +350,17 @@ def saturate(J: np.ndarray, W_inv: np.ndarray | None, y: np.ndarray, z: np.ndarr
     best = None
     for candidate in candidates:
         found = _sns(J, W_inv, y, candidate, lo, hi, held, singular_threshold, damping)
-        if best is None or found.scale > best.scale:
+        if best is None or _merit(found.scale) > _merit(best.scale):
             best = found
         if best.scale >= 1.0:
             break
     return best
+
+
+def _merit(s: float) -> float:
+    """How good a scale is: the nearer to 1 the better (below 1 the path slows, above it
+    the motion runs ahead of the target's velocity); -1: none fits."""
+    return s if s <= 1.0 else 1.0 / s
 
 
 def _sns(J, W_inv, y, z, lo, hi, held, threshold, damping) -> Saturation:
@@ -352,7 +378,7 @@ def _sns(J, W_inv, y, z, lo, hi, held, threshold, damping) -> Saturation:
         a = pinv.apply(y)
         c = u_N + (pinv.solve(-J.dot(u_N), z) if z is not None else pinv.apply(-J.dot(u_N)))
         s, joint, bound = _scale(a.tolist(), c.tolist(), lo_l, hi_l, set(fixed))
-        if not pinv.singular and (best is None or s > best[0]):
+        if not pinv.singular and (best is None or _merit(s) > _merit(best[0])):
             best = (s, c, a, tuple(i for i in fixed if i not in held))
         if s >= 1.0 or joint < 0:
             break
@@ -362,8 +388,7 @@ def _sns(J, W_inv, y, z, lo, hi, held, threshold, damping) -> Saturation:
     if best is None or best[0] < 0.0:  # nothing fits: stop the task, keep what fits best
         s, c, a, saturated = (0.0, *best[1:]) if best is not None else (0.0, c, a, ())
         return Saturation(np.clip(c, lo, hi), 0.0, saturated, z is not None)
-    s, c, a, saturated = best
-    s = min(s, 1.0)  # the bounds exactly, whatever the rounding of c + s a
+    s, c, a, saturated = best  # the bounds exactly, whatever the rounding of c + s a
     return Saturation(np.minimum(np.maximum(c + s * a, lo), hi), s, saturated, z is not None)
 
 
