@@ -15,6 +15,7 @@ from projik._fast import error_floats
 from projik.model.robot import Robot
 from projik.paths.targets import Target
 from projik.solve.correctors import (
+    DAMPED_ITERATIONS,
     MAX_ITERATIONS,
     TOLERANCE,
     CoordinateProjection,
@@ -126,9 +127,10 @@ def test_coordinate_projection_of_an_unreachable_target(cobot7):
     assert result.converged is False
     assert np.isfinite(result.residual)
     assert result.residual > 1.5
-    assert 0 < result.iterations <= MAX_ITERATIONS
+    assert MAX_ITERATIONS < result.iterations <= MAX_ITERATIONS + DAMPED_ITERATIONS
     assert np.all(np.isfinite(result.q))
-    few = project_coordinates(cobot7, cobot7.nominal, target, max_iterations=3)
+    few = project_coordinates(cobot7, cobot7.nominal, target, max_iterations=3,
+                              damped_iterations=0)
     assert few.iterations == 3 and few.converged is False
 
 

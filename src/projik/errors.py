@@ -83,7 +83,8 @@ class StepError(ProjikError):
     before the step.
 
     Attributes:
-        status: Why, in one word: ``unreachable``, ``diverged`` or ``joint_limit``.
+        status: Why, in one word: ``unreachable``, ``singular``, ``diverged`` or
+            ``joint_limit``.
         time: Time [s] of the target that could not be reached.
         result: What the failed step computed (e.g. the non-converged projection).
     """
@@ -97,9 +98,32 @@ class StepError(ProjikError):
 
 
 class ProjectionError(StepError):
-    """The coordinate projection did not converge: the target is out of reach."""
+    """The coordinate projection did not converge: the target is out of reach (the
+    single-pose solver does not reach it either). Its subclass
+    :class:`SingularityError` is the other reason a projection fails."""
 
     status = "unreachable"
+
+
+class SingularityError(ProjectionError):
+    """The coordinate projection did not converge although the target is within reach
+    (the single-pose solver reaches it): the arm is at or near a singularity, where the
+    tracker cannot follow the path. A :class:`ProjectionError` too, so that a caller that
+    catches the projection's failure catches this one.
+
+    Attributes:
+        sigma_min: Smallest singular value of the task Jacobian at the posture the step
+            started from [m/rad for position rows].
+        manipulability: :math:`\\sqrt{\\det J J^T}` there.
+    """
+
+    status = "singular"
+
+    def __init__(self, message: str, time: float | None = None, result=None,
+                 sigma_min: float = float("nan"), manipulability: float = float("nan")):
+        self.sigma_min = sigma_min
+        self.manipulability = manipulability
+        super().__init__(message, time, result)
 
 
 class DivergenceError(StepError):

@@ -38,6 +38,15 @@ TOLERANCE = 1e-13
 MAX_ITERATIONS = 20
 #: Task error [m / rad] below which the next Newton iterate is expected to be the last.
 _LAST_STEP = 1e-6
+#: Iterations at most of the damped fallback of the coordinate projection.
+DAMPED_ITERATIONS = 100
+#: Iterations whose task error does not decrease after which the Newton iteration is
+#: taken as stalled (and the damped fallback takes over).
+_STALLS = 3
+#: Damping the fallback starts with, relative to the mean eigenvalue of J P^-1 J^T.
+_MU0 = 1e-3
+#: Damping growth on a rejected iterate, and its decrease on an accepted one.
+_MU_UP, _MU_DOWN = 8.0, 4.0
 # the Newton step (13) for one task vector, looked up once
 _newton_step = WeightedPseudoInverse.apply_once
 
@@ -63,7 +72,8 @@ class CoordinateProjection(NamedTuple):
 
     Attributes:
         q: Projected configuration [rad].
-        iterations: Newton iterations taken (0 when ``q*`` was already on the manifold).
+        iterations: Iterations taken, the Newton ones then the damped fallback's (0 when
+            ``q*`` was already on the manifold).
         residual: Final task error norm [m] (position) or max(position [m], angle [rad]).
         converged: Whether ``residual <= tol``.
         state: Kinematics at ``q`` (reused by the velocity projection and the next step).
@@ -82,7 +92,8 @@ class CoordinateProjection(NamedTuple):
 def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=None,
                         tol=TOLERANCE, max_iterations=MAX_ITERATIONS, state=None,
                         hessian=False, rows=None, singular_threshold=SINGULAR_THRESHOLD,
-                        damping=DAMPING, bounds=None) -> CoordinateProjection:
+                        damping=DAMPING, bounds=None,
+                        damped_iterations=DAMPED_ITERATIONS) -> CoordinateProjection:
     """Coordinate projection (14): the point of :math:`f(q) = x` nearest to :math:`q^*` in
     the metric :math:`P`, by the Newton/Lagrange iteration of the module docstring.
 
@@ -100,6 +111,9 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
         singular_threshold, damping: Of the Newton step's pseudo-inverse (13).
         bounds: ``(lower, upper)`` joint ranges [rad] every iterate is clipped to, or
             ``None`` (a projection that converges with bounds lies inside them).
+        damped_iterations: Iterations at most of the damped fallback (module docstring)
+            when the Newton iteration stalls, diverges or runs out of iterations; 0 for
+            none.
 
     The iterates are evaluated by :meth:`Robot.chain_pass` (no state made for them), the
     one returned completed (:meth:`Robot.complete`): the data then holds it in full.
@@ -113,8 +127,9 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
     else:
         J6 = state.jacobian
         error, residual = state.error(floats)
-    q, iterations = q_star, 0
+    q, iterations, stalls, start = q_star, 0, 0, (J6, error, residual)
     while residual > tol and iterations < max_iterations and math.isfinite(residual):
+        previous = residual
         J = J6 if rows == 6 else J6[:3]
         # the right-hand side x - f(q) - J (q* - q): at q = q*, the error itself
         y = (np.array(error) + J.dot(q - q_star)).tolist() if iterations else error
@@ -128,6 +143,15 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
         else:
             state, J6 = None, robot.chain_pass(q)
         error, residual = robot.ee_error(floats)
+        if not residual < previous:  # the Newton iteration stalls or diverges
+            stalls += 1
+            if stalls == _STALLS:
+                break
+    if not residual <= tol and damped_iterations:  # rare: near a singularity, or far
+        q, J6, error, residual, extra = _damped_projection(
+            robot, (q_star, *start) if not start[2] > residual else (q, J6, error, residual),
+            floats, rows, P_inv, tol, damped_iterations, bounds)
+        iterations, state = iterations + extra, None
     if state is None:
         state = robot.state_of_pass(q, J6)
     if not state.complete or (hessian and state.hessian_matrix is None):
@@ -135,6 +159,49 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
     # the record made as a tuple: the named tuple's own constructor is a Python call
     return tuple.__new__(CoordinateProjection,
                          (q, iterations, residual, residual <= tol, state, error))
+
+
+def _damped_projection(robot: Robot, start: tuple, floats, rows: int, P_inv, tol: float,
+                       budget: int, bounds) -> tuple:
+    """The damped fallback of :func:`project_coordinates` (module docstring), from
+    ``start = (q, J6, error, residual)``: ``(q, J6, error, residual, iterations)``, the
+    data left holding the chain pass of ``q``.
+
+    Each iterate is :math:`q + \\Delta q`, :math:`\\Delta q = P^{-1}J^T(JP^{-1}J^T +
+    \\mu I)^{-1}(x - f(q))` (:class:`~projik.solve.pinv.WeightedPseudoInverse`'s damped
+    solve, damping :math:`\\sqrt\\mu`), kept only when it lowers the task error; ``mu``
+    shrinks on success and grows on failure. Below :data:`_LAST_STEP` the step is
+    undamped (:math:`\\mu = 0`) until the tolerance, so that the result is exact.
+    """
+    q, J6, error, residual = start
+    mu, undamped, iterations, most = -1.0, True, 0, math.inf
+    while residual > tol and iterations < budget:
+        J = J6 if rows == 6 else J6[:3]
+        if mu < 0.0:  # scaled to the metric's own size of J P^-1 J^T
+            JW = J if P_inv is None else J.dot(P_inv)
+            mu = _MU0 * float(np.einsum("ij,ij->", JW, J)) / rows + 1e-300
+            most = mu * 1e15  # beyond: the steps are below rounding, the error a minimum
+        if undamped and residual <= _LAST_STEP:
+            dq = _newton_step(J, P_inv, error, 0.0, 0.0)
+        else:
+            dq = WeightedPseudoInverse(J, P_inv, math.inf, math.sqrt(mu)).apply(
+                np.array(error))
+        trial = q + dq
+        if bounds is not None:
+            clip(trial, bounds[0], bounds[1], trial)
+        iterations += 1
+        trial_J6 = robot.chain_pass(trial)
+        trial_error, trial_residual = robot.ee_error(floats)
+        if trial_residual < residual:
+            q, J6, error, residual = trial, trial_J6, trial_error, trial_residual
+            mu, undamped = max(mu / _MU_DOWN, 1e-300), True
+        else:  # rejected: damp more (and no undamped step from here until one succeeds)
+            mu, undamped = mu * _MU_UP, False
+            if not mu < most:
+                break
+    J6 = robot.chain_pass(q)  # the data holds the returned iterate
+    error, residual = robot.ee_error(floats)
+    return q, J6, error, residual, iterations
 
 
 class VelocityProjection(NamedTuple):

@@ -42,6 +42,7 @@ from ..errors import (
     InvalidParameter,
     JointLimitError,
     ProjectionError,
+    SingularityError,
 )
 from ..model.robot import TASKS, KinematicState, Robot
 from ..paths.targets import Target
@@ -511,9 +512,11 @@ class ProjectedIK:
 
     def _raise_unreachable(self, q_star, proj, target, W_inv, t, iterations, start,
                            held: list[int]) -> None:
-        """Raise why the projection failed: the ranges (:class:`JointLimitError`), or the
-        target itself (:class:`ProjectionError`; the arm without its ranges, and with soft
-        limits and nothing held that is the projection that just failed)."""
+        """Raise why the projection failed: the ranges (:class:`JointLimitError`), the
+        target itself (:class:`ProjectionError`: the single-pose solver does not reach it
+        from the current posture either) or a singularity (:class:`SingularityError`: the
+        solver reaches it; the message gives the smallest singular value of J and the
+        manipulability at the current posture)."""
         free = proj if not (self._bounds is not None or held) else project_coordinates(
             self.robot, q_star, target, W_inv, self._tol, iterations, None, False, self.rows,
             self._threshold, self._damping)
@@ -528,15 +531,46 @@ class ProjectedIK:
                 f"{'their limits' if len(held) > 1 else 'its limit'} (residual "
                 f"{proj.residual:.2e}; without the ranges it would reach it)", t, proj,
                 names[held[0]])
+        seed = q_star if start or self._q is None else self._q  # the current posture
+        solution = self._solve_single(seed, target)
+        point = np.round(target.position, 4).tolist()
+        failed = f"residual {free.residual:.2e} after {free.iterations} iterations"
+        if solution.success:
+            sigma, w = self._singular_values(seed)
+            distance = float(np.max(np.abs(solution.q - seed)))
+            where = "the start point" if start else f"at t = {t:.4f} s the target"
+            raise SingularityError(
+                f"{where} {point} m is within reach (the single-pose solver reaches it "
+                f"{distance:.3g} rad away) but the coordinate projection did not converge "
+                f"({failed}) near a singularity: smallest singular value of J {sigma:.2e}, "
+                f"manipulability {w:.2e}", t, free, sigma, w)
+        solver = (f"the single-pose solver does not reach it either (residual "
+                  f"{solution.position_error:.2e})")
         if start:
             raise ProjectionError(
-                f"the start point {np.round(target.position, 4).tolist()} m is out of "
-                f"reach from the given posture (residual {free.residual:.2e} after "
-                f"{free.iterations} iterations)", t, free)
+                f"the start point {point} m is out of reach from the given posture "
+                f"({failed}; {solver})", t, free)
         raise ProjectionError(
-            f"coordinate projection did not converge at t = {t:.4f} s (residual "
-            f"{free.residual:.2e} after {free.iterations} iterations): the target "
-            f"{np.round(target.position, 4).tolist()} m is out of reach", t, free)
+            f"coordinate projection did not converge at t = {t:.4f} s ({failed}): the "
+            f"target {point} m is out of reach ({solver})", t, free)
+
+    def _singular_values(self, q: np.ndarray) -> tuple[float, float]:
+        """The smallest singular value of the task Jacobian at ``q`` and the
+        manipulability :math:`\\sqrt{\\det J J^T}` there."""
+        J = self.robot.kinematics(q).jacobian[:self.rows]
+        sigma = np.linalg.svd(J, compute_uv=False)
+        return float(sigma[-1]), float(np.prod(sigma))
+
+    def _solve_single(self, seed: np.ndarray, target: Target):
+        """The single-pose solver (:func:`projik.solve.ik.solve_ik`) on ``target`` from
+        ``seed``, to the tracker's tolerance, the solution nearest to the seed.
+        Deterministic: an iteration budget (:data:`START_SOLVER_ITERATIONS`), not a time
+        budget, and a fixed random state."""
+        goal = target if self.rows == 6 else Target(target.position)
+        return solve_ik(self.robot, goal, seed, position_tolerance=self._tol,
+                        orientation_tolerance=self._tol, timeout=None,
+                        max_iterations=START_SOLVER_ITERATIONS, objective="seed",
+                        random_state=0)
 
     def _start_from_solver(self, q0: np.ndarray, target: Target,
                            iterations: int):
@@ -545,11 +579,7 @@ class ProjectedIK:
         nearest to it, then the projection of that solution (to the tracker's tolerance,
         with the state it needs). Deterministic (an iteration budget, not a time budget).
         Returns ``(projection or None, the solver's solution)``."""
-        goal = target if self.rows == 6 else Target(target.position)
-        solution = solve_ik(self.robot, goal, q0, position_tolerance=self._tol,
-                            orientation_tolerance=self._tol, timeout=None,
-                            max_iterations=START_SOLVER_ITERATIONS, objective="seed",
-                            random_state=0)
+        solution = self._solve_single(q0, target)
         if not solution.success:
             return None, solution
         proj = self._project(solution.q, target, None, iterations, None)
