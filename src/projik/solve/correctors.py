@@ -98,25 +98,19 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
     the metric :math:`P`, by the Newton/Lagrange iteration of the module docstring.
 
     Args:
-        robot: The robot.
-        q_star: Configuration to project [rad].
+        robot: The robot. q_star: Configuration to project [rad].
         target: Task target (position, and orientation for the pose task).
         P_inv: :math:`P^{-1}` (n, n), ``None`` for P = I, or a constrained metric
             (:meth:`~projik.solve.pinv.ActiveSet.metric`: held joints at rest).
-        tol: Tolerance on the task error [m] / [rad].
-        max_iterations: Newton iterations at most.
+        tol: Tolerance on the task error [m] / [rad]. max_iterations: Newton iterations.
         state: Kinematics already computed at ``q_star`` (saves one evaluation).
         hessian: Attach the kinematic Hessian to the returned state (same Pinocchio pass).
         rows: 3 (position) or 6 (pose); by default 6 when the target has a rotation.
         singular_threshold, damping: Of the Newton step's pseudo-inverse (13).
         bounds: ``(lower, upper)`` joint ranges [rad] every iterate is clipped to, or
             ``None`` (a projection that converges with bounds lies inside them).
-        damped_iterations: Iterations at most of the damped fallback (module docstring)
-            when the Newton iteration stalls, diverges or runs out of iterations; 0 for
-            none.
-
-    The iterates are evaluated by :meth:`Robot.chain_pass` (no state made for them), the
-    one returned completed (:meth:`Robot.complete`): the data then holds it in full.
+        damped_iterations: Iterations of the damped fallback (module docstring) when
+            the Newton iteration stalls, diverges or runs out of iterations; 0: none.
     """
     if rows is None:
         rows = 3 if target.rotation is None else 6
@@ -143,17 +137,13 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
         else:
             state, J6 = None, robot.chain_pass(q)
         error, residual = robot.ee_error(floats)
-        if not residual < previous:  # the Newton iteration stalls or diverges
-            stalls += 1
-            if stalls == _STALLS:
-                break
+        if not residual < previous and (stalls := stalls + 1) == _STALLS:
+            break  # the Newton iteration stalls or diverges
     if not residual <= tol and damped_iterations:  # rare: near a singularity, or far
-        q, J6, error, residual, extra = _damped_projection(
-            robot, (q_star, *start) if not start[2] > residual else (q, J6, error, residual),
-            floats, rows, P_inv, tol, damped_iterations, bounds)
-        iterations, state = iterations + extra, None
-    if state is None:
-        state = robot.state_of_pass(q, J6)
+        q, J6, error, residual, iterations, state = _damped_projection(
+            robot, (q_star, *start), (q, J6, error, residual), iterations, floats, rows,
+            P_inv, tol, damped_iterations, bounds)
+    state = robot.state_of_pass(q, J6) if state is None else state
     if not state.complete or (hessian and state.hessian_matrix is None):
         robot.complete(state, hessian)
     # the record made as a tuple: the named tuple's own constructor is a Python call
@@ -161,11 +151,13 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
                          (q, iterations, residual, residual <= tol, state, error))
 
 
-def _damped_projection(robot: Robot, start: tuple, floats, rows: int, P_inv, tol: float,
-                       budget: int, bounds) -> tuple:
-    """The damped fallback of :func:`project_coordinates` (module docstring), from
-    ``start = (q, J6, error, residual)``: ``(q, J6, error, residual, iterations)``, the
-    data left holding the chain pass of ``q``.
+def _damped_projection(robot: Robot, start: tuple, last: tuple, iterations: int, floats,
+                       rows: int, P_inv, tol: float, budget: int, bounds) -> tuple:
+    """The damped fallback of :func:`project_coordinates` (module docstring), from the
+    better of ``start`` (at ``q*``) and ``last`` (the last Newton iterate), each ``(q,
+    J6, error, residual)``: ``(q, J6, error, residual, iterations, None)`` (``iterations``: the
+    Newton ones given, and the fallback's), the data left
+    holding the chain pass of ``q``.
 
     Each iterate is :math:`q + \\Delta q`, :math:`\\Delta q = P^{-1}J^T(JP^{-1}J^T +
     \\mu I)^{-1}(x - f(q))` (:class:`~projik.solve.pinv.WeightedPseudoInverse`'s damped
@@ -173,8 +165,8 @@ def _damped_projection(robot: Robot, start: tuple, floats, rows: int, P_inv, tol
     shrinks on success and grows on failure. Below :data:`_LAST_STEP` the step is
     undamped (:math:`\\mu = 0`) until the tolerance, so that the result is exact.
     """
-    q, J6, error, residual = start
-    mu, undamped, iterations, most = -1.0, True, 0, math.inf
+    q, J6, error, residual = last if last[3] < start[3] else start
+    mu, undamped, most, budget = -1.0, True, math.inf, iterations + budget
     while residual > tol and iterations < budget:
         J = J6 if rows == 6 else J6[:3]
         if mu < 0.0:  # scaled to the metric's own size of J P^-1 J^T
@@ -201,7 +193,7 @@ def _damped_projection(robot: Robot, start: tuple, floats, rows: int, P_inv, tol
                 break
     J6 = robot.chain_pass(q)  # the data holds the returned iterate
     error, residual = robot.ee_error(floats)
-    return q, J6, error, residual, iterations
+    return q, J6, error, residual, iterations, None
 
 
 class VelocityProjection(NamedTuple):

@@ -64,8 +64,15 @@ PROJECTIONS = ("both", "coordinate", "velocity", "none")
 LIMITS = ("hard", "soft")
 #: Iterations the start projection may take (it may start far from the path).
 START_ITERATIONS = 100
-#: Iteration budget of the single-pose solver when the start projection finds no posture.
+#: Iteration budget of the single-pose solver when the start projection finds no posture,
+#: and of its check of a step's target before it is called out of reach.
 START_SOLVER_ITERATIONS = 5000
+#: A singular start posture is moved off the singularity in steps of this size [rad] ...
+LEAVE_STEP = 0.1
+#: ... at most this many times ...
+LEAVE_ROUNDS = 8
+#: ... until the smallest singular value of J is this many times ``singular_threshold``.
+LEAVE_FACTOR = 10.0
 
 
 @dataclass(frozen=True)
@@ -348,6 +355,7 @@ class ProjectedIK:
         held = ()
         if not proj.converged:
             proj, held = self._recover(q0, proj, target, None, t, iterations, True)
+        proj = proj if held else self._leave_singularity(proj, target, iterations, t)
         self.last = self._evaluate(proj, target, qdot0, t, 0.0, True, held)
         return self.last
 
@@ -560,6 +568,57 @@ class ProjectedIK:
         J = self.robot.kinematics(q).jacobian[:self.rows]
         sigma = np.linalg.svd(J, compute_uv=False)
         return float(sigma[-1]), float(np.prod(sigma))
+
+    def _leave_singularity(self, proj: CoordinateProjection, target: Target,
+                           iterations: int, t: float) -> CoordinateProjection:
+        """A start posture off the singularity: when the smallest singular value of J at
+        the start projection is below ``singular_threshold``, a few deterministic moves
+        in the null space (and along J's weakest directions), each projected back onto
+        the first target (14), keeping the one with the largest smallest singular value,
+        until it is :data:`LEAVE_FACTOR` times the threshold or no move improves it.
+
+        Raises:
+            SingularityError: when no such move leaves the singularity (the first target
+                is then where every nearby posture that reaches it is singular, e.g. at
+                the edge of the workspace, the arm stretched).
+        """
+        threshold, rows = self._threshold, self.rows
+        sigma = np.linalg.svd(proj.state.jacobian[:rows], compute_uv=False)[-1]
+        if sigma >= threshold or threshold <= 0.0:
+            return proj
+        start_sigma, best = sigma, proj
+        for _ in range(LEAVE_ROUNDS):
+            _, singular, Vt = np.linalg.svd(best.state.jacobian[:rows])
+            weak = [k for k in range(len(Vt)) if k >= rows or singular[k] < threshold]
+            found = None
+            for k in weak:
+                for sign in (1.0, -1.0):
+                    trial = self._project(best.q + sign * LEAVE_STEP * Vt[k], target, None,
+                                          iterations, None)
+                    if not trial.converged:
+                        continue
+                    s = np.linalg.svd(trial.state.jacobian[:rows], compute_uv=False)[-1]
+                    if s > sigma:
+                        sigma, found = s, trial
+            if found is None:
+                break
+            best = found
+            if sigma >= LEAVE_FACTOR * threshold:
+                break
+        if sigma >= threshold:
+            if best.state is not self.robot.current:  # the data holds the kept posture
+                self.robot.complete(best.state, self._hessian)
+            return best
+        w = float(np.prod(np.linalg.svd(proj.state.jacobian[:rows], compute_uv=False)))
+        why = (f"the arm has {self._n} joints for a task of {rows} rows: its Jacobian is "
+               "singular at every posture" if self._n < rows else
+               f"no posture near it that reaches the first target "
+               f"{np.round(target.position, 4).tolist()} m is less so (the target is at the "
+               "edge of the workspace from there): start from another posture")
+        raise SingularityError(
+            f"the start posture is singular (smallest singular value of J "
+            f"{start_sigma:.2e}, manipulability {w:.2e}) and {why}", t, proj,
+            float(start_sigma), w)
 
     def _solve_single(self, seed: np.ndarray, target: Target):
         """The single-pose solver (:func:`projik.solve.ik.solve_ik`) on ``target`` from
