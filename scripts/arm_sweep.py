@@ -80,12 +80,12 @@ def run_one(robot, name: str, path_name: str, level: str) -> Row:
     with np.errstate(all="ignore"):
         result = track(robot, path, config, Manipulability())
     h = result.history
-    errors = np.linalg.norm(h.error, axis=1) if len(h) else np.array([math.nan])
+    errors = np.linalg.norm(h.error, axis=1) if len(h) else np.array([math.nan])  # none
     last_t = float(h.t[-1]) if len(h) else 0.0
     finished = len(h) > 0 and last_t >= path.duration - 1e-9
     stop_time, solver = math.nan, ""
     if not finished:
-        stop_time = min(last_t + config.dt, path.duration)
+        stop_time = min(last_t + config.dt, path.duration) if len(h) else 0.0
         seed = h.q[-1] if len(h) else robot.nominal
         goal = Target(path.sample(stop_time)[0])
         solution = solve_ik(robot, goal, seed, position_tolerance=1e-12, timeout=None,
@@ -95,7 +95,7 @@ def run_one(robot, name: str, path_name: str, level: str) -> Row:
     reason = " ".join(result.message.split()) if not finished else ""
     return Row(name, robot.dof, path_name, level, result.status if not finished else
                ("ok" if result.status in ("ok", "singular") else result.status),
-               float(errors[-1]), float(np.nanmax(errors)), stop_time, solver, reason)
+               float(errors[-1]), float(np.max(errors)), stop_time, solver, reason)
 
 
 def markdown(rows: list[Row]) -> str:
