@@ -29,7 +29,7 @@ PUBLIC = {
     # errors
     "ProjikError", "DimensionError", "DivergenceError", "FrameNotFound", "InvalidParameter",
     "JointLimitError", "PathFileError", "PreflightError", "ProjectionError", "RetimingError",
-    "RobotFileError", "StateError", "StepError", "UnknownRobot",
+    "RobotFileError", "SingularityError", "StateError", "StepError", "UnknownRobot",
 }
 
 

@@ -124,7 +124,8 @@ class TrackingResult:
             ``joint_limit`` (the joints left free by the ranges could not reach the
             target: the run stopped), ``diverged`` (without coordinate projection, the
             integration blew up) or
-            ``singular`` (it finished, but the damped fallback was needed).
+            ``singular`` (it finished, but the damped fallback was needed; or a step
+            stopped at a singularity, :class:`~projik.errors.SingularityError`).
         message: Why the run stopped early, or ``""``.
         config: The tracking configuration.
         steps: Integration steps completed.
