@@ -17,6 +17,20 @@ from :math:`q_0 = q^*` until :math:`\\lVert x - f(q_k)\\rVert \\le` ``tol``. At 
 point :math:`P(q - q^*) = J^T\\lambda`: the optimality condition of (14). Every iterate's
 error is read from Pinocchio's data (:attr:`Robot.ee_error`), and a kinematic state is made
 only for the iterate that is returned.
+
+**Damped fallback** (projik's own choice: the paper is silent). Near a singularity the
+Newton iteration can stall or diverge. When it has not converged within its iterations,
+damped ones take over (Levenberg-Marquardt in the projection's metric :math:`P`, from the
+better of :math:`q^*` and the last Newton iterate):
+
+.. math::
+
+    q \\leftarrow q + P^{-1}J^T(JP^{-1}J^T + \\mu I)^{-1}(x - f(q)),
+
+an iterate kept only when it lowers the task error, :math:`\\mu` adapted (smaller after a
+kept iterate, larger after a rejected one). Below :data:`_LAST_STEP` the steps are undamped
+(:math:`\\mu = 0`) until the tolerance: the result is exact, on the manifold near
+:math:`q^*` though not necessarily the nearest point in :math:`P`.
 """
 
 from __future__ import annotations
@@ -40,9 +54,6 @@ MAX_ITERATIONS = 20
 _LAST_STEP = 1e-6
 #: Iterations at most of the damped fallback of the coordinate projection.
 DAMPED_ITERATIONS = 100
-#: Iterations whose task error does not decrease after which the Newton iteration is
-#: taken as stalled (and the damped fallback takes over).
-_STALLS = 3
 #: Damping the fallback starts with, relative to the mean eigenvalue of J P^-1 J^T.
 _MU0 = 1e-3
 #: Damping growth on a rejected iterate, and its decrease on an accepted one.
@@ -110,7 +121,7 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
         bounds: ``(lower, upper)`` joint ranges [rad] every iterate is clipped to, or
             ``None`` (a projection that converges with bounds lies inside them).
         damped_iterations: Iterations of the damped fallback (module docstring) when
-            the Newton iteration stalls, diverges or runs out of iterations; 0: none.
+            the Newton iteration has not converged (stalled, diverged); 0: none.
     """
     if rows is None:
         rows = 3 if target.rotation is None else 6
@@ -121,9 +132,8 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
     else:
         J6 = state.jacobian
         error, residual = state.error(floats)
-    q, iterations, stalls, start = q_star, 0, 0, (J6, error, residual)
+    q, iterations = q_star, 0
     while residual > tol and iterations < max_iterations and math.isfinite(residual):
-        previous = residual
         J = J6 if rows == 6 else J6[:3]
         # the right-hand side x - f(q) - J (q* - q): at q = q*, the error itself
         y = (np.array(error) + J.dot(q - q_star)).tolist() if iterations else error
@@ -137,12 +147,10 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
         else:
             state, J6 = None, robot.chain_pass(q)
         error, residual = robot.ee_error(floats)
-        if not residual < previous and (stalls := stalls + 1) == _STALLS:
-            break  # the Newton iteration stalls or diverges
     if not residual <= tol and damped_iterations:  # rare: near a singularity, or far
         q, J6, error, residual, iterations, state = _damped_projection(
-            robot, (q_star, *start), (q, J6, error, residual), iterations, floats, rows,
-            P_inv, tol, damped_iterations, bounds)
+            robot, q_star, (q, J6, error, residual), iterations, floats, rows, P_inv, tol,
+            damped_iterations, bounds)
     state = robot.state_of_pass(q, J6) if state is None else state
     if not state.complete or (hessian and state.hessian_matrix is None):
         robot.complete(state, hessian)
@@ -151,11 +159,11 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
                          (q, iterations, residual, residual <= tol, state, error))
 
 
-def _damped_projection(robot: Robot, start: tuple, last: tuple, iterations: int, floats,
-                       rows: int, P_inv, tol: float, budget: int, bounds) -> tuple:
+def _damped_projection(robot: Robot, q_star: np.ndarray, last: tuple, iterations: int,
+                       floats, rows: int, P_inv, tol: float, budget: int, bounds) -> tuple:
     """The damped fallback of :func:`project_coordinates` (module docstring), from the
-    better of ``start`` (at ``q*``) and ``last`` (the last Newton iterate), each ``(q,
-    J6, error, residual)``: ``(q, J6, error, residual, iterations, None)`` (``iterations``: the
+    better of ``q*`` and ``last`` = ``(q, J6, error, residual)``, the last Newton
+    iterate: ``(q, J6, error, residual, iterations, None)`` (``iterations``: the
     Newton ones given, and the fallback's), the data left
     holding the chain pass of ``q``.
 
@@ -165,6 +173,7 @@ def _damped_projection(robot: Robot, start: tuple, last: tuple, iterations: int,
     shrinks on success and grows on failure. Below :data:`_LAST_STEP` the step is
     undamped (:math:`\\mu = 0`) until the tolerance, so that the result is exact.
     """
+    start = (q_star, robot.chain_pass(q_star), *robot.ee_error(floats))
     q, J6, error, residual = last if last[3] < start[3] else start
     mu, undamped, most, budget = -1.0, True, math.inf, iterations + budget
     while residual > tol and iterations < budget:
