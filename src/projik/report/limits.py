@@ -346,8 +346,8 @@ def stop_report(result, duration: float | None = None) -> StopReport:
         time_s = getattr(result, "stop_time_s", None)
         return StopReport(own, time_s if time_s is not None else _next(last, dt, duration),
                           message)
-    finished = result.status in ("ok", "singular")
-    if finished and duration is not None and last is not None:
+    finished = result.status in ("ok", "singular") and last is not None  # none: the start
+    if finished and duration is not None:
         finished = last >= duration - 1e-9 * max(1.0, duration)
     diverged = ("diverge" in message.lower()
                 or (len(h) > 0 and not np.isfinite(h.q[-1]).all()))
