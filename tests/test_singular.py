@@ -13,6 +13,7 @@ import pytest
 import projik
 from projik import Manipulability, ProjectedIK, Target, TrackingConfig, solve_ik
 from projik.errors import ProjectionError, SingularityError
+from projik.report.limits import stop_report
 from projik.solve.correctors import TOLERANCE, project_coordinates
 from projik.solve.pinv import SINGULAR_THRESHOLD
 
@@ -108,6 +109,12 @@ def test_a_start_that_cannot_leave_the_singularity_says_why():
         ik.reset(q0, Target(kinova.kinematics(q0).position.copy()))
     assert info.value.status == "singular" and info.value.sigma_min < 1e-9
     assert "start from another posture" in str(info.value)
+    path = projik.relative_trajectory("linear", kinova.kinematics(q0).position, 1.0)
+    result = projik.track(kinova, path, TrackingConfig(), Manipulability())
+    assert result.status == "singular" and len(result.history) == 0
+    for duration in (None, 1.0):  # a start refused is a run stopped, not a finished one
+        stop = stop_report(result, duration)
+        assert stop.reason == "singular" and "singular" in stop.message
 
 
 @pytest.mark.parametrize("arm, path, level", [
