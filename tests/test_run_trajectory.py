@@ -160,8 +160,8 @@ def test_readme_commands(tmp_path, args):
 # -------------------------------------------------------------------------- unreachable
 def test_unreachable_end_stops_with_the_history_so_far(tmp_path):
     out = tmp_path / "far"
-    proc = _run("--traj", "linear", "--end", "3,0,0", "--out", str(out),
-                cwd=tmp_path)
+    proc = _run("--traj", "linear", "--end", "3,0,0", "--limits", "soft", "--out", str(out),
+                cwd=tmp_path)  # soft: out of the arm's reach, not only of its ranges
     assert proc.returncode == 1, proc.stderr
     # the arm speeds up before it stops: its limit warnings come first, then one error
     lines = [line for line in proc.stderr.splitlines() if line.strip()]

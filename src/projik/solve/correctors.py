@@ -54,6 +54,9 @@ MAX_ITERATIONS = 20
 _LAST_STEP = 1e-6
 #: Iterations at most of the damped fallback of the coordinate projection.
 DAMPED_ITERATIONS = 100
+#: A task error within this factor of the tolerance that an undamped step no longer lowers
+#: is at the rounding floor of float64 there: the tolerance, not the target, is the limit.
+ROUNDING_MARGIN = 10.0
 #: Damping the fallback starts with, relative to the mean eigenvalue of J P^-1 J^T.
 _MU0 = 1e-3
 #: Damping growth on a rejected iterate, and its decrease on an accepted one.
@@ -163,9 +166,9 @@ def _damped_projection(robot: Robot, q_star: np.ndarray, last: tuple, iterations
                        floats, rows: int, P_inv, tol: float, budget: int, bounds) -> tuple:
     """The damped fallback of :func:`project_coordinates` (module docstring), from the
     better of ``q*`` and ``last`` = ``(q, J6, error, residual)``, the last Newton
-    iterate: ``(q, J6, error, residual, iterations, None)`` (``iterations``: the
-    Newton ones given, and the fallback's), the data left
-    holding the chain pass of ``q``.
+    iterate (returned when the fallback does not converge either): ``(q, J6, error,
+    residual, iterations, None)`` (``iterations``: the Newton ones given, and the
+    fallback's), the data left holding the chain pass of ``q``.
 
     Each iterate is :math:`q + \\Delta q`, :math:`\\Delta q = P^{-1}J^T(JP^{-1}J^T +
     \\mu I)^{-1}(x - f(q))` (:class:`~projik.solve.pinv.WeightedPseudoInverse`'s damped
@@ -196,10 +199,14 @@ def _damped_projection(robot: Robot, q_star: np.ndarray, last: tuple, iterations
         if trial_residual < residual:
             q, J6, error, residual = trial, trial_J6, trial_error, trial_residual
             mu, undamped = max(mu / _MU_DOWN, 1e-300), True
+        elif undamped and residual <= ROUNDING_MARGIN * tol:  # at the rounding floor
+            break
         else:  # rejected: damp more (and no undamped step from here until one succeeds)
             mu, undamped = mu * _MU_UP, False
             if not mu < most:
                 break
+    if not residual <= tol:  # not converged either: the Newton iteration's result stands
+        q = last[0]  # (the joint ranges' recovery reads which joints it pushed on a limit)
     J6 = robot.chain_pass(q)  # the data holds the returned iterate
     error, residual = robot.ee_error(floats)
     return q, J6, error, residual, iterations, None

@@ -48,6 +48,7 @@ from ..model.robot import TASKS, KinematicState, Robot
 from ..paths.targets import Target
 from .correctors import (
     MAX_ITERATIONS,
+    ROUNDING_MARGIN,
     TOLERANCE,
     CoordinateProjection,
     project_coordinates,
@@ -539,10 +540,14 @@ class ProjectedIK:
                 f"{'their limits' if len(held) > 1 else 'its limit'} (residual "
                 f"{proj.residual:.2e}; without the ranges it would reach it)", t, proj,
                 names[held[0]])
-        seed = q_star if start or self._q is None else self._q  # the current posture
-        solution = self._solve_single(seed, target)
         point = np.round(target.position, 4).tolist()
         failed = f"residual {free.residual:.2e} after {free.iterations} iterations"
+        if free.residual <= ROUNDING_MARGIN * self._tol:  # the rounding floor, not the target
+            raise ProjectionError(
+                f"coordinate projection did not converge at t = {t:.4f} s ({failed}): the "
+                f"tolerance {self._tol:.1e} is below what float64 keeps there", t, free)
+        seed = q_star if start or self._q is None else self._q  # the current posture
+        solution = self._solve_single(seed, target)
         if solution.success:
             sigma, w = self._singular_values(seed)
             distance = float(np.max(np.abs(solution.q - seed)))
