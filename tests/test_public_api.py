@@ -29,7 +29,8 @@ PUBLIC = {
     # errors
     "ProjikError", "DimensionError", "DivergenceError", "FrameNotFound", "InvalidParameter",
     "JointLimitError", "PathFileError", "PreflightError", "ProjectionError", "RetimingError",
-    "RobotFileError", "StalledError", "StateError", "StepError", "UnknownRobot",
+    "RobotFileError", "SingularityError", "StalledError", "StateError", "StepError",
+    "UnknownRobot",
 }
 
 

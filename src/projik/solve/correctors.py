@@ -17,6 +17,20 @@ from :math:`q_0 = q^*` until :math:`\\lVert x - f(q_k)\\rVert \\le` ``tol``. At 
 point :math:`P(q - q^*) = J^T\\lambda`: the optimality condition of (14). Every iterate's
 error is read from Pinocchio's data (:attr:`Robot.ee_error`), and a kinematic state is made
 only for the iterate that is returned.
+
+**Damped fallback** (projik's own choice: the paper is silent). Near a singularity the
+Newton iteration can stall or diverge. When it has not converged within its iterations,
+damped ones take over (Levenberg-Marquardt in the projection's metric :math:`P`, from the
+better of :math:`q^*` and the last Newton iterate):
+
+.. math::
+
+    q \\leftarrow q + P^{-1}J^T(JP^{-1}J^T + \\mu I)^{-1}(x - f(q)),
+
+an iterate kept only when it lowers the task error, :math:`\\mu` adapted (smaller after a
+kept iterate, larger after a rejected one). Below :data:`_LAST_STEP` the steps are undamped
+(:math:`\\mu = 0`) until the tolerance: the result is exact, on the manifold near
+:math:`q^*` though not necessarily the nearest point in :math:`P`.
 """
 
 from __future__ import annotations
@@ -38,6 +52,15 @@ TOLERANCE = 1e-13
 MAX_ITERATIONS = 20
 #: Task error [m / rad] below which the next Newton iterate is expected to be the last.
 _LAST_STEP = 1e-6
+#: Iterations at most of the damped fallback of the coordinate projection.
+DAMPED_ITERATIONS = 100
+#: A task error within this factor of the tolerance that an undamped step no longer lowers
+#: is at the rounding floor of float64 there: the tolerance, not the target, is the limit.
+ROUNDING_MARGIN = 10.0
+#: Damping the fallback starts with, relative to the mean eigenvalue of J P^-1 J^T.
+_MU0 = 1e-3
+#: Damping growth on a rejected iterate, and its decrease on an accepted one.
+_MU_UP, _MU_DOWN = 8.0, 4.0
 # the Newton step (13) for one task vector, looked up once
 _newton_step = WeightedPseudoInverse.apply_once
 
@@ -63,7 +86,8 @@ class CoordinateProjection(NamedTuple):
 
     Attributes:
         q: Projected configuration [rad].
-        iterations: Newton iterations taken (0 when ``q*`` was already on the manifold).
+        iterations: Iterations taken, the Newton ones then the damped fallback's (0 when
+            ``q*`` was already on the manifold).
         residual: Final task error norm [m] (position) or max(position [m], angle [rad]).
         converged: Whether ``residual <= tol``.
         state: Kinematics at ``q`` (reused by the velocity projection and the next step).
@@ -82,27 +106,25 @@ class CoordinateProjection(NamedTuple):
 def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=None,
                         tol=TOLERANCE, max_iterations=MAX_ITERATIONS, state=None,
                         hessian=False, rows=None, singular_threshold=SINGULAR_THRESHOLD,
-                        damping=DAMPING, bounds=None) -> CoordinateProjection:
+                        damping=DAMPING, bounds=None,
+                        damped_iterations=DAMPED_ITERATIONS) -> CoordinateProjection:
     """Coordinate projection (14): the point of :math:`f(q) = x` nearest to :math:`q^*` in
     the metric :math:`P`, by the Newton/Lagrange iteration of the module docstring.
 
     Args:
-        robot: The robot.
-        q_star: Configuration to project [rad].
+        robot: The robot. q_star: Configuration to project [rad].
         target: Task target (position, and orientation for the pose task).
         P_inv: :math:`P^{-1}` (n, n), ``None`` for P = I, or a constrained metric
             (:meth:`~projik.solve.pinv.ActiveSet.metric`: held joints at rest).
-        tol: Tolerance on the task error [m] / [rad].
-        max_iterations: Newton iterations at most.
+        tol: Tolerance on the task error [m] / [rad]. max_iterations: Newton iterations.
         state: Kinematics already computed at ``q_star`` (saves one evaluation).
         hessian: Attach the kinematic Hessian to the returned state (same Pinocchio pass).
         rows: 3 (position) or 6 (pose); by default 6 when the target has a rotation.
         singular_threshold, damping: Of the Newton step's pseudo-inverse (13).
         bounds: ``(lower, upper)`` joint ranges [rad] every iterate is clipped to, or
             ``None`` (a projection that converges with bounds lies inside them).
-
-    The iterates are evaluated by :meth:`Robot.chain_pass` (no state made for them), the
-    one returned completed (:meth:`Robot.complete`): the data then holds it in full.
+        damped_iterations: Iterations of the damped fallback (module docstring) when
+            the Newton iteration has not converged (stalled, diverged); 0: none.
     """
     if rows is None:
         rows = 3 if target.rotation is None else 6
@@ -128,13 +150,66 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
         else:
             state, J6 = None, robot.chain_pass(q)
         error, residual = robot.ee_error(floats)
-    if state is None:
-        state = robot.state_of_pass(q, J6)
+    if not residual <= tol and damped_iterations:  # rare: near a singularity, or far
+        q, J6, error, residual, iterations, state = _damped_projection(
+            robot, q_star, (q, J6, error, residual), iterations, floats, rows, P_inv, tol,
+            damped_iterations, bounds)
+    state = robot.state_of_pass(q, J6) if state is None else state
     if not state.complete or (hessian and state.hessian_matrix is None):
         robot.complete(state, hessian)
     # the record made as a tuple: the named tuple's own constructor is a Python call
     return tuple.__new__(CoordinateProjection,
                          (q, iterations, residual, residual <= tol, state, error))
+
+
+def _damped_projection(robot: Robot, q_star: np.ndarray, last: tuple, iterations: int,
+                       floats, rows: int, P_inv, tol: float, budget: int, bounds) -> tuple:
+    """The damped fallback of :func:`project_coordinates` (module docstring), from the
+    better of ``q*`` and ``last`` = ``(q, J6, error, residual)``, the last Newton
+    iterate (returned when the fallback does not converge either): ``(q, J6, error,
+    residual, iterations, None)`` (``iterations``: the Newton ones given, and the
+    fallback's), the data left holding the chain pass of ``q``.
+
+    Each iterate is :math:`q + \\Delta q`, :math:`\\Delta q = P^{-1}J^T(JP^{-1}J^T +
+    \\mu I)^{-1}(x - f(q))` (:class:`~projik.solve.pinv.WeightedPseudoInverse`'s damped
+    solve, damping :math:`\\sqrt\\mu`), kept only when it lowers the task error; ``mu``
+    shrinks on success and grows on failure. Below :data:`_LAST_STEP` the step is
+    undamped (:math:`\\mu = 0`) until the tolerance, so that the result is exact.
+    """
+    start = (q_star, robot.chain_pass(q_star), *robot.ee_error(floats))
+    q, J6, error, residual = last if last[3] < start[3] else start
+    mu, undamped, most, budget = -1.0, True, math.inf, iterations + budget
+    while residual > tol and iterations < budget:
+        J = J6 if rows == 6 else J6[:3]
+        if mu < 0.0:  # scaled to the metric's own size of J P^-1 J^T
+            JW = J if P_inv is None else J.dot(P_inv)
+            mu = _MU0 * float(np.einsum("ij,ij->", JW, J)) / rows + 1e-300
+            most = mu * 1e15  # beyond: the steps are below rounding, the error a minimum
+        if undamped and residual <= _LAST_STEP:
+            dq = _newton_step(J, P_inv, error, 0.0, 0.0)
+        else:
+            dq = WeightedPseudoInverse(J, P_inv, math.inf, math.sqrt(mu)).apply(
+                np.array(error))
+        trial = q + dq
+        if bounds is not None:
+            clip(trial, bounds[0], bounds[1], trial)
+        iterations += 1
+        trial_J6 = robot.chain_pass(trial)
+        trial_error, trial_residual = robot.ee_error(floats)
+        if trial_residual < residual:
+            q, J6, error, residual = trial, trial_J6, trial_error, trial_residual
+            mu, undamped = max(mu / _MU_DOWN, 1e-300), True
+        elif undamped and residual <= ROUNDING_MARGIN * tol:  # at the rounding floor
+            break
+        else:  # rejected: damp more (and no undamped step from here until one succeeds)
+            mu, undamped = mu * _MU_UP, False
+            if not mu < most:
+                break
+    if not residual <= tol:  # not converged either: the Newton iteration's result stands
+        q = last[0]  # (the joint ranges' recovery reads which joints it pushed on a limit)
+    J6 = robot.chain_pass(q)  # the data holds the returned iterate
+    error, residual = robot.ee_error(floats)
+    return q, J6, error, residual, iterations, None
 
 
 class VelocityProjection(NamedTuple):

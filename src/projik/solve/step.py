@@ -42,11 +42,13 @@ from ..errors import (
     InvalidParameter,
     JointLimitError,
     ProjectionError,
+    SingularityError,
 )
 from ..model.robot import TASKS, KinematicState, Robot
 from ..paths.targets import Target
 from .correctors import (
     MAX_ITERATIONS,
+    ROUNDING_MARGIN,
     TOLERANCE,
     CoordinateProjection,
     project_coordinates,
@@ -64,13 +66,21 @@ PROJECTIONS = ("both", "coordinate", "velocity", "none")
 LIMITS = ("hard", "ranges", "soft")
 #: Iterations the start projection may take (it may start far from the path).
 START_ITERATIONS = 100
-#: Iteration budget of the single-pose solver when the start projection finds no posture.
+#: Iteration budget of the single-pose solver when the start projection finds no posture,
+#: and of its check of a step's target before it is called out of reach.
 START_SOLVER_ITERATIONS = 5000
 #: Of the braking speed towards a target that the limits did not let the step reach.
 APPROACH_MARGIN = 0.8
 #: The part of the change of speed over a step that the acceleration level's plan of the
 #: next velocity may use: the rest is left to the next velocity projection's correction.
 PLAN_SHARE = 0.8
+#: A singular start posture is moved off the singularity in steps of this size [rad] ...
+LEAVE_STEP = 0.1
+#: ... at most this many times ...
+LEAVE_ROUNDS = 8
+#: ... until the smallest singular value of J is this many times ``singular_threshold``.
+LEAVE_FACTOR = 10.0
+
 
 @dataclass(frozen=True)
 class TrackingConfig:
@@ -373,6 +383,7 @@ class ProjectedIK:
         held = ()
         if not proj.converged:
             proj, held = self._recover(q0, proj, target, None, t, iterations, True)
+        proj = proj if held else self._leave_singularity(proj, target, iterations, t)
         self.last = self._evaluate(proj, target, qdot0, t, 0.0, True, held)
         return self.last
 
@@ -582,9 +593,11 @@ class ProjectedIK:
 
     def _raise_unreachable(self, q_star, proj, target, W_inv, t, iterations, start,
                            held: list[int]) -> None:
-        """Raise why the projection failed: the ranges (:class:`JointLimitError`), or the
-        target itself (:class:`ProjectionError`; the arm without its ranges, and with soft
-        limits and nothing held that is the projection that just failed)."""
+        """Raise why the projection failed: the ranges (:class:`JointLimitError`), the
+        target itself (:class:`ProjectionError`: the single-pose solver does not reach it
+        from the current posture either) or a singularity (:class:`SingularityError`: the
+        solver reaches it; the message gives the smallest singular value of J and the
+        manipulability at the current posture)."""
         free = proj if not (self._bounds is not None or held) else project_coordinates(
             self.robot, q_star, target, W_inv, self._tol, iterations, None, False, self.rows,
             self._threshold, self._damping)
@@ -599,15 +612,101 @@ class ProjectedIK:
                 f"{'their limits' if len(held) > 1 else 'its limit'} (residual "
                 f"{proj.residual:.2e}; without the ranges it would reach it)", t, proj,
                 names[held[0]])
+        point = np.round(target.position, 4).tolist()
+        failed = f"residual {free.residual:.2e} after {free.iterations} iterations"
+        if free.residual <= ROUNDING_MARGIN * self._tol:  # the rounding floor, not the target
+            raise ProjectionError(
+                f"coordinate projection did not converge at t = {t:.4f} s ({failed}): the "
+                f"tolerance {self._tol:.1e} is below what float64 keeps there", t, free)
+        seed = q_star if start or self._q is None else self._q  # the current posture
+        solution = self._solve_single(seed, target)
+        if solution.success:
+            sigma, w = self._singular_values(seed)
+            distance = float(np.max(np.abs(solution.q - seed)))
+            where = "the start point" if start else f"at t = {t:.4f} s the target"
+            raise SingularityError(
+                f"{where} {point} m is within reach (the single-pose solver reaches it "
+                f"{distance:.3g} rad away) but the coordinate projection did not converge "
+                f"({failed}) near a singularity: smallest singular value of J {sigma:.2e}, "
+                f"manipulability {w:.2e}", t, free, sigma, w)
+        solver = (f"the single-pose solver does not reach it either (residual "
+                  f"{solution.position_error:.2e})")
         if start:
             raise ProjectionError(
-                f"the start point {np.round(target.position, 4).tolist()} m is out of "
-                f"reach from the given posture (residual {free.residual:.2e} after "
-                f"{free.iterations} iterations)", t, free)
+                f"the start point {point} m is out of reach from the given posture "
+                f"({failed}; {solver})", t, free)
         raise ProjectionError(
-            f"coordinate projection did not converge at t = {t:.4f} s (residual "
-            f"{free.residual:.2e} after {free.iterations} iterations): the target "
-            f"{np.round(target.position, 4).tolist()} m is out of reach", t, free)
+            f"coordinate projection did not converge at t = {t:.4f} s ({failed}): the "
+            f"target {point} m is out of reach ({solver})", t, free)
+
+    def _singular_values(self, q: np.ndarray) -> tuple[float, float]:
+        """The smallest singular value of the task Jacobian at ``q`` and the
+        manipulability :math:`\\sqrt{\\det J J^T}` there."""
+        J = self.robot.kinematics(q).jacobian[:self.rows]
+        sigma = np.linalg.svd(J, compute_uv=False)
+        return float(sigma[-1]), float(np.prod(sigma))
+
+    def _leave_singularity(self, proj: CoordinateProjection, target: Target,
+                           iterations: int, t: float) -> CoordinateProjection:
+        """A start posture off the singularity: when the smallest singular value of J at
+        the start projection is below ``singular_threshold``, a few deterministic moves
+        in the null space (and along J's weakest directions), each projected back onto
+        the first target (14), keeping the one with the largest smallest singular value,
+        until it is :data:`LEAVE_FACTOR` times the threshold or no move improves it.
+
+        Raises:
+            SingularityError: when no such move leaves the singularity (the first target
+                is then where every nearby posture that reaches it is singular, e.g. at
+                the edge of the workspace, the arm stretched).
+        """
+        threshold, rows = self._threshold, self.rows
+        sigma = np.linalg.svd(proj.state.jacobian[:rows], compute_uv=False)[-1]
+        if sigma >= threshold or threshold <= 0.0:
+            return proj
+        start_sigma, best = sigma, proj
+        for _ in range(LEAVE_ROUNDS):
+            _, singular, Vt = np.linalg.svd(best.state.jacobian[:rows])
+            weak = [k for k in range(len(Vt)) if k >= rows or singular[k] < threshold]
+            found = None
+            for k in weak:
+                for sign in (1.0, -1.0):
+                    trial = self._project(best.q + sign * LEAVE_STEP * Vt[k], target, None,
+                                          iterations, None)
+                    if not trial.converged:
+                        continue
+                    s = np.linalg.svd(trial.state.jacobian[:rows], compute_uv=False)[-1]
+                    if s > sigma:
+                        sigma, found = s, trial
+            if found is None:
+                break
+            best = found
+            if sigma >= LEAVE_FACTOR * threshold:
+                break
+        if sigma >= threshold:
+            if best.state is not self.robot.current:  # the data holds the kept posture
+                self.robot.complete(best.state, self._hessian)
+            return best
+        w = float(np.prod(np.linalg.svd(proj.state.jacobian[:rows], compute_uv=False)))
+        why = (f"the arm has {self._n} joints for a task of {rows} rows: its Jacobian is "
+               "singular at every posture" if self._n < rows else
+               f"no posture near it that reaches the first target "
+               f"{np.round(target.position, 4).tolist()} m is less so (the target is at the "
+               "edge of the workspace from there): start from another posture")
+        raise SingularityError(
+            f"the start posture is singular (smallest singular value of J "
+            f"{start_sigma:.2e}, manipulability {w:.2e}) and {why}", t, proj,
+            float(start_sigma), w)
+
+    def _solve_single(self, seed: np.ndarray, target: Target):
+        """The single-pose solver (:func:`projik.solve.ik.solve_ik`) on ``target`` from
+        ``seed``, to the tracker's tolerance, the solution nearest to the seed.
+        Deterministic: an iteration budget (:data:`START_SOLVER_ITERATIONS`), not a time
+        budget, and a fixed random state."""
+        goal = target if self.rows == 6 else Target(target.position)
+        return solve_ik(self.robot, goal, seed, position_tolerance=self._tol,
+                        orientation_tolerance=self._tol, timeout=None,
+                        max_iterations=START_SOLVER_ITERATIONS, objective="seed",
+                        random_state=0)
 
     def _start_from_solver(self, q0: np.ndarray, target: Target,
                            iterations: int):
@@ -616,11 +715,7 @@ class ProjectedIK:
         nearest to it, then the projection of that solution (to the tracker's tolerance,
         with the state it needs). Deterministic (an iteration budget, not a time budget).
         Returns ``(projection or None, the solver's solution)``."""
-        goal = target if self.rows == 6 else Target(target.position)
-        solution = solve_ik(self.robot, goal, q0, position_tolerance=self._tol,
-                            orientation_tolerance=self._tol, timeout=None,
-                            max_iterations=START_SOLVER_ITERATIONS, objective="seed",
-                            random_state=0)
+        solution = self._solve_single(q0, target)
         if not solution.success:
             return None, solution
         proj = self._project(solution.q, target, None, iterations, None)
