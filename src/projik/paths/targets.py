@@ -26,36 +26,107 @@ from ..errors import InvalidParameter
 _ZERO6 = np.zeros(6)
 _ZERO6.flags.writeable = False
 
+#: Largest magnitude accepted for each component of a position [m], and for each joint
+#: position [rad] or [m] given to the solvers (a posture, a seed).
+POSITION_BOUND = 1e6
+#: Largest magnitude accepted for each component of a velocity or an acceleration: a
+#: target's twist and its derivative ([m/s], [rad/s], [m/s^2], [rad/s^2]) and a start's
+#: joint velocity [rad/s]. Within these bounds the laws' products stay finite.
+RATE_BOUND = 1e6
+#: Largest deviation accepted of each entry of :math:`R^T R` from the identity's, for a
+#: rotation matrix (a matrix rounded to six decimals passes).
+ROTATION_TOLERANCE = 1e-5
 
-def _vector(value, size: int, name: str, unit: str) -> np.ndarray:
-    v = np.array(value, dtype=float).reshape(-1) if value is not None else None
-    if v is None or v.shape != (size,) or not np.all(np.isfinite(v)):
-        raise InvalidParameter(f"{name} must be {size} finite numbers {unit}, got {value!r}")
+
+def real_array(value, name: str, expected: str) -> np.ndarray:
+    """``value`` as a float array, or :class:`~projik.errors.InvalidParameter` naming
+    ``name`` and what was ``expected``: strings, booleans, complex numbers, ragged
+    nestings and objects that are not numbers are refused (neither parsed nor truncated).
+    The shape and the values are the caller's to check (see :func:`bounded_vector`)."""
+    if isinstance(value, (str, bytes)):
+        raise InvalidParameter(f"{name} must be {expected}, got the string {value!r}")
+    try:
+        arr = np.asarray(value)
+        kind = arr.dtype.kind
+        if kind == "O":
+            arr, kind = arr.astype(float), "f"
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidParameter(f"{name} must be {expected}, got {_shown(value)}") from None
+    if kind not in "iuf":
+        what = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "strings"}
+        raise InvalidParameter(f"{name} must be {expected}, got "
+                               f"{what.get(kind, arr.dtype.name)}: {_shown(value)}")
+    return np.array(arr, dtype=float)
+
+
+def bounded_vector(value, size: int, name: str, unit: str, bound: float,
+                   error=InvalidParameter) -> np.ndarray:
+    """``value`` as a new float array of shape ``(size,)`` whose entries are finite and at
+    most ``bound`` in magnitude; ``error`` (a wrong shape) or
+    :class:`~projik.errors.InvalidParameter` (anything else) otherwise."""
+    v = real_array(value, name, f"{size} numbers {unit}".rstrip()).reshape(-1)
+    if v.shape != (size,):
+        raise error(f"{name} must be {size} numbers {unit}, got {v.size}: {_shown(value)}")
+    _check_bounded(v, name, unit, bound)
     return v
 
 
-def as_rotation(value) -> np.ndarray:
-    """``value`` as a (3, 3) float array, checked to be a finite proper rotation matrix
-    (:math:`R^T R = I`, :math:`\\det R = +1`); :class:`~projik.errors.InvalidParameter`
-    otherwise."""
-    R = np.array(value, dtype=float)
+def _check_bounded(v: np.ndarray, name: str, unit: str, bound: float) -> None:
+    if not np.all(np.isfinite(v)):
+        raise InvalidParameter(f"{name} is not finite: {_shown(v)}")
+    if v.size and float(np.max(np.abs(v))) > bound:
+        raise InvalidParameter(f"{name} must be at most {bound:g} {unit} in magnitude, "
+                               f"got {_shown(v)}".replace("  ", " "))
+
+
+def _shown(value) -> str:
+    """``value`` for a message, cut short."""
+    text = repr(value.tolist() if isinstance(value, np.ndarray) else value)
+    return text if len(text) <= 120 else text[:117] + "..."
+
+
+def _vector(value, size: int, name: str, unit: str) -> np.ndarray:
+    if value is None:
+        raise InvalidParameter(f"{name} must be {size} numbers {unit}, got None")
+    return bounded_vector(value, size, name, unit, POSITION_BOUND)
+
+
+def as_rotation(value, name: str = "rotation") -> np.ndarray:
+    """``value`` as a new (3, 3) float array, checked to be a finite proper rotation
+    matrix: every entry of :math:`R^T R - I` within :data:`ROTATION_TOLERANCE`, and
+    :math:`\\det R > 0` (so :math:`\\det R = +1`); :class:`~projik.errors.InvalidParameter`
+    otherwise (a scaled matrix, a reflection, zeros, ...)."""
+    R = real_array(value, name, "a 3x3 rotation matrix")
     if R.shape != (3, 3) or not np.all(np.isfinite(R)):
-        raise InvalidParameter(f"rotation must be a finite 3x3 matrix, got shape {R.shape}")
-    if not (np.allclose(R.T @ R, np.eye(3), atol=1e-9) and np.linalg.det(R) > 0.0):
-        raise InvalidParameter("rotation must be a proper rotation matrix (R^T R = I, "
-                               "det R = +1)")
+        raise InvalidParameter(f"{name} must be a finite 3x3 matrix, got shape {R.shape}")
+    check_rotation_floats(R.ravel().tolist(), name)
     return R
+
+
+def check_rotation_floats(r: list, name: str = "rotation") -> None:
+    """Check the 9 finite floats ``r`` (a matrix row by row) to be a proper rotation (the
+    test of :func:`as_rotation`, on Python floats: cheaper than numpy at this size)."""
+    a, b, c, d, e, f, g, h, i = r
+    tol = ROTATION_TOLERANCE
+    gram = (a * a + d * d + g * g - 1.0, b * b + e * e + h * h - 1.0,
+            c * c + f * f + i * i - 1.0, a * b + d * e + g * h, a * c + d * f + g * i,
+            b * c + e * f + h * i)
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if not (max(map(abs, gram)) <= tol and det > 0.0):
+        raise InvalidParameter(f"{name} must be a proper rotation matrix (R^T R = I within "
+                               f"{tol:g}, det R = +1), got {_shown(r)} (det {det:.3g})")
 
 
 def _twist(value, name: str, unit: str) -> np.ndarray:
     if value is None:
         return _ZERO6
-    v = np.array(value, dtype=float).reshape(-1)
+    expected = f"3 (linear) or 6 (linear, angular) numbers {unit}"
+    v = real_array(value, name, expected).reshape(-1)
     if v.shape == (3,):
         v = np.concatenate((v, np.zeros(3)))
-    if v.shape != (6,) or not np.all(np.isfinite(v)):
-        raise InvalidParameter(f"{name} must be 3 (linear) or 6 (linear, angular) finite "
-                               f"numbers {unit}, got {value!r}")
+    if v.shape != (6,):
+        raise InvalidParameter(f"{name} must be {expected}, got {v.size}: {_shown(value)}")
+    _check_bounded(v, name, unit, RATE_BOUND)
     return v
 
 
@@ -71,6 +142,13 @@ class Target:
             (3,) value is the linear part alone (zero angular velocity). Default zero.
         acceleration: Its time derivative ``[a; alpha]`` [m/s^2], [rad/s^2], (6,) or (3,).
             Default zero.
+
+    Raises:
+        InvalidParameter: for anything but real numbers of these shapes (a string, a
+            complex number, booleans, ``None`` for the position), a non-finite value, a
+            position component beyond :data:`POSITION_BOUND` [m], a velocity or
+            acceleration component beyond :data:`RATE_BOUND`, or a rotation that is not a
+            proper rotation matrix (see :func:`as_rotation`).
 
     Attributes:
         velocity, acceleration: Always (6,), read-only.
@@ -142,11 +220,12 @@ class Target:
                         acceleration=None) -> Target:
         """A pose target from a position [m] and a unit quaternion ``(w, x, y, z)``
         (normalized here; a quaternion of zero norm is an error)."""
-        q = _vector(quaternion_wxyz, 4, "quaternion (w, x, y, z)", "")
-        norm = math.sqrt(float(q @ q))
-        if not norm > 1e-12:
+        q = bounded_vector(quaternion_wxyz, 4, "quaternion (w, x, y, z)", "", math.inf)
+        scale = float(np.max(np.abs(q)))  # scaled first: a huge one's norm stays finite
+        if not scale > 1e-12:
             raise InvalidParameter("quaternion has zero norm")
-        w, x, y, z = (q / norm).tolist()
+        u = q / scale
+        w, x, y, z = (u / math.sqrt(float(u @ u))).tolist()
         R = pin.Quaternion(w, x, y, z).toRotationMatrix()
         return cls(position, R, velocity, acceleration)
 
@@ -280,4 +359,6 @@ def make_targets(x, rotations, v, w, a, alpha) -> list[Target]:
     return list(map(make, x, rotations, v6, a6))
 
 
-__all__ = ["Path", "Target", "anchor", "as_rotation", "make_targets", "sample_targets", "skew"]
+__all__ = ["POSITION_BOUND", "RATE_BOUND", "ROTATION_TOLERANCE", "Path", "Target", "anchor",
+           "as_rotation", "bounded_vector", "check_rotation_floats", "make_targets",
+           "real_array", "sample_targets", "skew"]

@@ -61,7 +61,7 @@ import pinocchio as pin
 from .. import _fast
 from ..errors import DimensionError, InvalidParameter
 from ..model.robot import Robot
-from ..paths.targets import Target
+from ..paths.targets import POSITION_BOUND, Target, check_rotation_floats, real_array
 from .attempt import attempt, improve, objective_function
 from .starts import UNBOUNDED, chain_of
 
@@ -106,40 +106,72 @@ class IKSolution:
     message: str
 
 
-def _finite(a: np.ndarray) -> bool:
-    """Whether every entry of a small array is finite (cheaper than ``np.isfinite().all()``
-    at these sizes)."""
-    return all(map(math.isfinite, a.ravel().tolist()))
-
-
 def _se3_matrix(target: pin.SE3) -> np.ndarray:
-    """The homogeneous matrix of a placement (one copy), checked finite."""
+    """The homogeneous matrix of a placement (one copy), checked (see
+    :func:`check_homogeneous`)."""
     H = target.homogeneous
-    if not _finite(H):
-        raise InvalidParameter("target placement must be finite")
+    check_homogeneous(H, "target placement")
     return H
+
+
+def check_homogeneous(H: np.ndarray, name: str = "target") -> None:
+    """Check a (4, 4) float matrix to be a placement as a :class:`Target` is: finite, last
+    row exactly ``[0, 0, 0, 1]``, translation components within
+    :data:`~projik.paths.targets.POSITION_BOUND` [m], and a proper rotation (see
+    :func:`~projik.paths.targets.as_rotation`); :class:`InvalidParameter` otherwise."""
+    h = H.ravel().tolist()
+    if not all(map(math.isfinite, h)):
+        raise InvalidParameter(f"{name} must be finite, got {np.round(H, 6).tolist()}")
+    if h[12:] != [0.0, 0.0, 0.0, 1.0]:
+        raise InvalidParameter(f"{name} is not a homogeneous matrix: its last row must be "
+                               f"[0, 0, 0, 1], got {h[12:]}")
+    if max(abs(h[3]), abs(h[7]), abs(h[11])) > POSITION_BOUND:
+        raise InvalidParameter(f"{name}'s position must be at most {POSITION_BOUND:g} [m] "
+                               f"in magnitude, got {[h[3], h[7], h[11]]}")
+    check_rotation_floats(h[0:3] + h[4:7] + h[8:11], f"{name}'s rotation")
 
 
 def pose_arrays(target) -> tuple[np.ndarray, np.ndarray | None]:
     """(position (3,), rotation (3, 3) or None) of a Target, an SE3, a (4, 4) homogeneous
-    matrix or a 3-vector."""
+    matrix or a 3-vector, checked as a :class:`Target` is (a placement also by
+    :func:`check_homogeneous`); :class:`InvalidParameter` otherwise."""
     if isinstance(target, Target):
         return target.position, target.rotation
     if isinstance(target, pin.SE3):
         H = _se3_matrix(target)  # position and rotation are views of it
         return H[:3, 3], H[:3, :3]
-    arr = np.asarray(target, dtype=float)
+    expected = ("a projik Target, a pinocchio.SE3, a (4, 4) homogeneous matrix or a "
+                "position (3,) [m]")
+    arr = real_array(target, "target", expected)
     if arr.shape == (4, 4):
-        return Target(arr[:3, 3], arr[:3, :3]).position, np.array(arr[:3, :3])
+        check_homogeneous(arr)
+        return arr[:3, 3].copy(), arr[:3, :3].copy()
     if arr.shape == (3,):
         return Target(arr).position, None
-    raise InvalidParameter("target must be a projik Target, a pinocchio.SE3, a (4, 4) "
-                           f"homogeneous matrix or a position (3,) [m]; got shape {arr.shape}")
+    raise InvalidParameter(f"target must be {expected}; got shape {arr.shape}")
+
+
+def check_random_state(value, name: str = "random_state"):
+    """``value`` if numpy can seed restarts with it: ``None``, a non-negative integer, a
+    non-empty sequence of them, or a ``numpy.random`` Generator, BitGenerator or
+    SeedSequence; :class:`InvalidParameter` otherwise (a negative or a float seed, a
+    string, a boolean)."""
+    if value is None or isinstance(value, (np.random.Generator, np.random.BitGenerator,
+                                           np.random.SeedSequence)):
+        return value
+    ints = value if isinstance(value, (tuple, list)) and value else (value,)
+    for v in ints:
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise InvalidParameter(f"{name} must be None, a non-negative integer or a "
+                                   f"numpy.random.Generator, got {value!r}")
+    return value
 
 
 def _positive(value, name: str, unit: str, allow_none: bool = False):
     if value is None and allow_none:
         return None
+    if isinstance(value, (bool, np.bool_)):
+        raise InvalidParameter(f"{name} must be a positive number {unit}, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -233,6 +265,15 @@ class IKSolver:
 
         Returns:
             The :class:`IKSolution`.
+
+        Raises:
+            InvalidParameter: for a target that is not a pose (a placement or a matrix
+                whose rotation is not a proper rotation, a (4, 4) matrix whose last row is
+                not ``[0, 0, 0, 1]``, a non-finite value or a position beyond
+                :data:`~projik.paths.targets.POSITION_BOUND`), a non-finite seed or one
+                beyond that bound, or a ``random_state`` numpy cannot seed with (see
+                :func:`check_random_state`), all before any iteration.
+            DimensionError: for a seed of the wrong length.
         """
         start = time.perf_counter()
         if isinstance(target, pin.SE3):  # pose_arrays' views, and the matrix for the table
@@ -258,6 +299,8 @@ class IKSolver:
         """
         if start is None:
             start = time.perf_counter()
+        if random_state.__class__ is not int or random_state < 0:  # checked before a restart
+            check_random_state(random_state)
         q0, q = self._first_start(position, rotation, seed, homogeneous)
         deadline = math.inf if self.timeout is None else start + self.timeout
         max_it = math.inf if self.max_iterations is None else self.max_iterations
@@ -289,8 +332,8 @@ class IKSolver:
         table's best stored configuration when it is nearer the target."""
         chain = self.chain
         q0 = self.robot.nominal if seed is None else seed
-        q0 = np.array(q0, dtype=float).reshape(-1) if not isinstance(q0, np.ndarray) or \
-            q0.dtype != float else q0
+        if not isinstance(q0, np.ndarray) or q0.dtype != float:
+            q0 = real_array(q0, "seed", f"{chain.n} joint positions [rad]").reshape(-1)
         if q0.shape != (chain.n,):
             raise DimensionError(f"seed has shape {q0.shape}, robot '{self.robot.name}' "
                                  f"expects ({chain.n},)")
@@ -298,8 +341,9 @@ class IKSolver:
         if q0_list == self._last_seed[0]:  # the same seed again (a common case): as checked
             q = self._last_seed[1]
         else:
-            if not all(map(math.isfinite, q0_list)):
-                raise InvalidParameter("seed must be finite")
+            if not all(-POSITION_BOUND <= v <= POSITION_BOUND for v in q0_list):
+                raise InvalidParameter(f"seed must be finite, each joint within "
+                                       f"{POSITION_BOUND:g} [rad] in magnitude, got {q0_list}")
             clipped = [lo if v < lo else (hi if v > hi else v) for v, lo, hi in
                        zip(q0_list, chain.lower_list, chain.upper_list, strict=True)]
             q = np.array(clipped)  # a copy: the caller may change its seed later
@@ -378,6 +422,10 @@ def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POS
         An :class:`IKSolution`; ``success`` is false when the budget ran out, and then ``q``
         is the configuration with the smallest residual found.
 
+    Raises:
+        InvalidParameter, DimensionError: for a bad option, target, seed or random state
+            (see :meth:`IKSolver.solve`), before any iteration.
+
     Example:
         >>> from projik.model.loading import load_robot
         >>> robot = load_robot("panda")
@@ -392,5 +440,6 @@ def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POS
     return solver.solve(target, seed, random_state)
 
 
-__all__ = ["UNBOUNDED", "IKSolution", "IKSolver", "pose_arrays", "solve_ik"]
+__all__ = ["UNBOUNDED", "IKSolution", "IKSolver", "check_homogeneous", "check_random_state",
+           "pose_arrays", "solve_ik"]
 
