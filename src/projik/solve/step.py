@@ -29,6 +29,7 @@ iteration, no more.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -44,7 +45,7 @@ from ..errors import (
     ProjectionError,
 )
 from ..model.robot import TASKS, KinematicState, Robot
-from ..paths.targets import Target
+from ..paths.targets import POSITION_BOUND, RATE_BOUND, Target, bounded_vector, real_array
 from .correctors import (
     MAX_ITERATIONS,
     TOLERANCE,
@@ -65,6 +66,8 @@ LIMITS = ("hard", "soft")
 START_ITERATIONS = 100
 #: Iteration budget of the single-pose solver when the start projection finds no posture.
 START_SOLVER_ITERATIONS = 5000
+#: The time steps :meth:`ProjectedIK.step` accepts [s]: ``MIN_DT <= dt <= MAX_DT``.
+MIN_DT, MAX_DT = 1e-9, 1e6
 
 
 @dataclass(frozen=True)
@@ -266,7 +269,10 @@ class ProjectedIK:
     :class:`~projik.errors.ProjectionError` when the target is out of reach,
     :class:`~projik.errors.JointLimitError` when the joints left free by the ranges cannot
     reach it, :class:`~projik.errors.DivergenceError` when, without projection, the
-    integration blew up.
+    integration blew up, or the law's motion is not finite. Arguments that are not what
+    a step takes (see :meth:`step` and :meth:`reset`) raise
+    :class:`~projik.errors.InvalidParameter` or :class:`~projik.errors.DimensionError`, and
+    leave the tracker as it was too.
     """
 
     def __init__(self, robot: Robot, config: TrackingConfig | None = None,
@@ -324,17 +330,27 @@ class ProjectedIK:
 
         Raises:
             DimensionError: for a posture or velocity of the wrong size.
+            InvalidParameter: for a posture or velocity that is not real numbers, not
+                finite, or beyond :data:`~projik.paths.targets.POSITION_BOUND` [rad] or
+                :data:`~projik.paths.targets.RATE_BOUND` [rad/s] in a joint; a ``t`` that
+                is not a finite number [s]; a negative ``max_iterations``; a target that is
+                not a :class:`~projik.paths.targets.Target` (or has no rotation for the
+                pose task).
             ProjectionError: when ``target`` is out of reach from ``q0``.
             JointLimitError: when no start posture inside the joint ranges reaches it.
+            DivergenceError: when the law's motion at the start is not finite.
+
+        A reset that raises leaves the tracker as it was.
         """
         robot, n = self.robot, self.robot.dof
         q0, qdot0 = self._check_start(q0, qdot0)
-        self._W_inv = None
-        self._held = ()
-        self._qddot = np.zeros(n)  # at rest: what the first step integrates
+        t, max_iterations = _checked_start_time(t, max_iterations)
         if target is None:
             state = robot.kinematics(q0, self._hessian)
             nan = np.full(3, math.nan)
+            self._W_inv = None
+            self._held = ()
+            self._qddot = np.zeros(n)  # at rest: what the first step integrates
             self.last = StepResult(t, q0, qdot0, self._qddot, nan, np.full(self.rows, math.nan),
                                    state.placement, state.jacobian, 0, False, math.nan,
                                    math.nan, (), (math.nan,) * self.rows, None, 0.0)
@@ -351,19 +367,25 @@ class ProjectedIK:
         return self.last
 
     def _check_start(self, q0, qdot0) -> tuple[np.ndarray, np.ndarray]:
-        """``q0`` and ``qdot0`` (zeros by default) as arrays of the robot's size, finite."""
+        """``q0`` and ``qdot0`` (zeros by default) as new arrays of the robot's size, finite
+        and within the bounds (see :meth:`reset`)."""
         n = self._n
-        q0 = np.array(q0, dtype=float).reshape(-1)
-        qdot0 = np.zeros(n) if qdot0 is None else np.array(qdot0, dtype=float).reshape(-1)
-        for name, v in (("q0", q0), ("qdot0", qdot0)):
+        checked = []
+        for name, value, unit, bound in (("q0", q0, "[rad]", POSITION_BOUND),
+                                         ("qdot0", qdot0, "[rad/s]", RATE_BOUND)):
+            if value is None and name == "qdot0":
+                checked.append(np.zeros(n))
+                continue
+            v = real_array(value, name, f"{n} joint values {unit}").reshape(-1)
             if v.shape != (n,):
                 raise DimensionError(f"{name} has {v.size} values, robot "
                                      f"'{self.robot.name}' has {n} joints")
-            if not np.all(np.isfinite(v)):
-                raise InvalidParameter(f"{name} must be finite, got {v.tolist()}")
-        return q0, qdot0
+            checked.append(bounded_vector(v, n, name, unit, bound))
+        return checked[0], checked[1]
 
     def _check_target(self, target) -> None:
+        """Refuse what is not a :class:`Target`, and a position target for the pose task
+        (a :class:`Target` checks its own values when it is made)."""
         if not isinstance(target, Target):
             raise InvalidParameter(f"a target must be a projik Target, got "
                                    f"{type(target).__name__}")
@@ -379,13 +401,23 @@ class ProjectedIK:
             from there.
 
         Raises:
-            StepError: when the step cannot be taken (the tracker stays where it was).
+            InvalidParameter: before :meth:`reset`; for a ``dt`` that is not a real number
+                (a string, a complex number, a boolean, ``None``) or is outside
+                [:data:`MIN_DT`, :data:`MAX_DT`] (zero, negative, ``nan``, ``inf``); for a
+                target that is not a :class:`~projik.paths.targets.Target`, or has no
+                rotation for the pose task.
+            StepError: when the step cannot be taken: the target is out of reach
+                (:class:`~projik.errors.ProjectionError`, :class:`~projik.errors.JointLimitError`)
+                or the motion is not finite (:class:`~projik.errors.DivergenceError`).
+
+        A step that raises leaves the tracker where it was: the next step starts from the
+        last one that succeeded, exactly as if the refused call had not been made.
         """
         last = self.last
         if last is None:
             raise InvalidParameter("call reset(q0) before the first step")
-        if not dt > 0.0:
-            raise InvalidParameter(f"dt must be positive [s], got {dt!r}")
+        if dt.__class__ is not float or not MIN_DT <= dt <= MAX_DT:
+            dt = _checked_dt(dt)
         if target.__class__ is not Target or (self.rows == 6 and target.rotation is None):
             self._check_target(target)
         # the last record's t, q and qdot, kept as attributes too: a named tuple's field
@@ -593,6 +625,9 @@ class ProjectedIK:
             pushing = self._pushing(q, qdot, qddot, held)
             if pushing:
                 return self._evaluate(proj, target, qdot_star, t, h, start, held, pushing)
+        size = qdot.dot(qdot) if qddot is None else qdot.dot(qdot) + qddot.dot(qddot)
+        if not math.isfinite(size):  # or so large its square is not: refused, nothing kept
+            raise DivergenceError(f"the law's joint motion is not finite at t = {t:.4f} s", t)
         self._held = () if hold is None else tuple(hold)
         self._qddot = qddot
         self._W_inv = W_inv  # the metric of the next step's projection: W at its start
@@ -625,6 +660,31 @@ class ProjectedIK:
         return [i for i in held if outward(i, v[i]) or (v[i] == 0.0 and outward(i, a[i]))]
 
 
+def _checked_dt(dt) -> float:
+    """``dt`` [s] as a float within [MIN_DT, MAX_DT]; :class:`InvalidParameter` otherwise."""
+    if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, numbers.Real):
+        raise InvalidParameter(f"dt must be a positive number [s], got {dt!r} "
+                               f"({type(dt).__name__})")
+    value = float(dt)
+    if not MIN_DT <= value <= MAX_DT:
+        raise InvalidParameter(f"dt must be positive [s], from {MIN_DT:g} to {MAX_DT:g}, "
+                               f"got {dt!r}")
+    return value
+
+
+def _checked_start_time(t, max_iterations) -> tuple[float, int]:
+    """:meth:`ProjectedIK.reset`'s ``t`` [s] as a finite float and ``max_iterations`` as a
+    non-negative int; :class:`InvalidParameter` otherwise."""
+    if isinstance(t, (bool, np.bool_)) or not isinstance(t, numbers.Real) or \
+            not math.isfinite(t):
+        raise InvalidParameter(f"t must be a finite number [s], got {t!r}")
+    if isinstance(max_iterations, (bool, np.bool_)) or not isinstance(
+            max_iterations, (int, np.integer)) or max_iterations < 0:
+        raise InvalidParameter(f"max_iterations must be a non-negative integer, got "
+                               f"{max_iterations!r}")
+    return float(t), int(max_iterations)
+
+
 def _reach_bound(robot: Robot) -> tuple[np.ndarray, float]:
     """The first joint's origin [m] and an upper bound of the distance from it to the
     tool [m] (``inf`` with a prismatic joint)."""
@@ -641,5 +701,5 @@ def _reach_bound(robot: Robot) -> tuple[np.ndarray, float]:
                                  for a, b in zip(origins, origins[1:], strict=False)))
 
 
-__all__ = ["LEVELS", "LIMITS", "PROJECTIONS", "WEIGHTS", "ProjectedIK", "StepResult",
-           "TrackingConfig"]
+__all__ = ["LEVELS", "LIMITS", "MAX_DT", "MIN_DT", "PROJECTIONS", "WEIGHTS", "ProjectedIK",
+           "StepResult", "TrackingConfig"]
