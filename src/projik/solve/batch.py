@@ -20,15 +20,17 @@ cut short by its time budget).
 
 from __future__ import annotations
 
+import inspect
 import math
 import pickle
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ..errors import InvalidParameter
+from ..errors import DimensionError, InvalidParameter, ProjikError
 from ..model.loading import load_robot
 from ..model.robot import Robot
+from ..paths.targets import POSITION_BOUND, bounded_vector, real_array
 from .ik import IKSolution, IKSolver, pose_arrays
 
 #: The joblib backends :func:`solve_many` runs on besides one process.
@@ -46,21 +48,68 @@ def _process_robot(spec) -> Robot:
     return robot
 
 
-def _plain_targets(targets) -> list[tuple[np.ndarray, np.ndarray | None]]:
-    """Targets as picklable (position, rotation or None) pairs, validated."""
-    return [pose_arrays(t) for t in targets]
+def _plain_targets(targets, first_index: int) -> list[tuple[np.ndarray, np.ndarray | None]]:
+    """Targets as picklable (position, rotation or None) pairs, validated; the error of a
+    bad one names its index (``first_index`` for the first)."""
+    plain = []
+    for i, target in enumerate(targets):
+        try:
+            plain.append(pose_arrays(target))
+        except ProjikError as exc:
+            raise InvalidParameter(f"target {first_index + i}: {exc}") from None
+    return plain
 
 
-def _seeds(seeds, count: int, n: int | None) -> list:
+def _seeds(seeds, count: int, n: int, first_index: int) -> list:
+    """``seeds`` as one checked configuration per target (``None``: the nominal posture);
+    the error of a bad row names its index."""
     if seeds is None:
         return [None] * count
-    arr = np.asarray(seeds, dtype=float)
-    if arr.ndim == 1:
-        return [arr] * count
-    if arr.ndim != 2 or arr.shape[0] != count:
-        raise InvalidParameter(f"seeds must be one configuration or one per target ({count}), "
-                               f"got shape {arr.shape}")
-    return list(arr)
+    try:
+        arr = real_array(seeds, "seeds", f"one configuration or one per target ({count})")
+    except InvalidParameter:
+        if not isinstance(seeds, (list, tuple)):  # a ragged list: each row checked below
+            raise
+        arr = None
+    if arr is not None and arr.ndim == 1:
+        return [_seed(arr, "seeds", n)] * count
+    if arr is not None and arr.ndim != 2:
+        raise DimensionError(f"seeds must be one configuration or one per target ({count}), "
+                             f"got shape {arr.shape}")
+    rows = list(seeds) if arr is None else list(arr)
+    if len(rows) != count:
+        raise DimensionError(f"seeds must be one configuration or one per target ({count}), "
+                             f"got {len(rows)} rows")
+    return [_seed(row, f"seed {first_index + i}", n) for i, row in enumerate(rows)]
+
+
+def _seed(row, name: str, n: int) -> np.ndarray:
+    """One seed [rad], (n,), finite, within the bound."""
+    v = real_array(row, name, f"{n} joint positions [rad]").reshape(-1)
+    if v.shape != (n,):
+        raise DimensionError(f"{name} has {v.size} values, the robot has {n} joints")
+    return bounded_vector(v, n, name, "[rad]", POSITION_BOUND)
+
+
+def _check_batch(random_state, chunk_size, first_index, progress, options: dict) -> None:
+    """Refuse, before any solve, the arguments of :func:`solve_many` that would only fail
+    in a worker."""
+    for name, value, least in (("random_state", random_state, 0),
+                               ("chunk_size", chunk_size, 1), ("first_index", first_index, 0)):
+        if value is None and name != "first_index":
+            continue
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) \
+                or value < least:
+            what = "a non-negative" if least == 0 else "a positive"
+            none = " or None" if name != "first_index" else ""
+            raise InvalidParameter(f"{name} must be {what} integer{none}, got {value!r}")
+    if progress is not None and not callable(progress):
+        raise InvalidParameter(f"progress must be callable or None, got {progress!r}")
+    known = set(inspect.signature(IKSolver).parameters) - {"robot"}
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise InvalidParameter(f"unknown solver option{'s' if len(unknown) > 1 else ''} "
+                               f"{', '.join(unknown)}; choose from {', '.join(sorted(known))}")
 
 
 def _solve_chunk(spec, items, options: dict, start: int, random_state) -> list[IKSolution]:
@@ -105,28 +154,34 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
             budgets, objective).
 
     Raises:
-        InvalidParameter: for a bad worker count, backend or seeds, or a Robot instance with
-            several workers.
+        InvalidParameter: for a bad worker count, backend, chunk size, random state (an
+            integer is needed to derive the per-target states), solver option or robot
+            spec, a Robot instance with several workers, or a bad target or seed (its
+            index in the message: ``target 17: ...``, ``seed 3 ...``).
+        DimensionError: for seeds of the wrong shape.
+
+    Everything is checked before the first solve, and before any worker starts.
     """
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise InvalidParameter(f"workers must be a positive integer, got {workers!r}")
     if backend not in BACKENDS:
         raise InvalidParameter(f"unknown backend {backend!r}; choose one of "
                                f"{', '.join(BACKENDS)}")
-    plain = _plain_targets(targets)
+    _check_batch(random_state, chunk_size, first_index, progress, solver_options)
+    if workers > 1:
+        _check_spec(robot)
+    robot_obj = load_robot(robot)
+    plain = _plain_targets(targets, first_index)
     total = len(plain)
-    items = list(zip(plain, _seeds(seeds, total, None), strict=True))
+    items = list(zip(plain, _seeds(seeds, total, robot_obj.dof, first_index), strict=True))
     if total == 0:
         return []
+    IKSolver(robot_obj, **solver_options)  # validate the options before the first solve
     if workers == 1:
-        robot_obj = load_robot(robot)
-        IKSolver(robot_obj, **solver_options)  # validate the options before the first solve
         size = chunk_size or max(1, min(total, 256))
         chunks = (_solve_chunk(robot_obj, items[s:s + size], solver_options, first_index + s,
                                random_state) for s in range(0, total, size))
         return _gather(chunks, total, progress)
-    _check_spec(robot)
-    IKSolver(load_robot(robot), **solver_options)  # fail here, not in a worker
     size = chunk_size or max(1, math.ceil(total / (4 * workers)))
     return _gather(_on_workers(robot, items, size, solver_options, first_index, random_state,
                                workers, backend), total, progress)
