@@ -45,6 +45,8 @@ def real_array(value, name: str, expected: str) -> np.ndarray:
     The shape and the values are the caller's to check (see :func:`bounded_vector`)."""
     if isinstance(value, (str, bytes)):
         raise InvalidParameter(f"{name} must be {expected}, got the string {value!r}")
+    if value is None:
+        raise InvalidParameter(f"{name} must be {expected}, got None")
     try:
         arr = np.asarray(value)
         kind = arr.dtype.kind
@@ -86,8 +88,6 @@ def _shown(value) -> str:
 
 
 def _vector(value, size: int, name: str, unit: str) -> np.ndarray:
-    if value is None:
-        raise InvalidParameter(f"{name} must be {size} numbers {unit}, got None")
     return bounded_vector(value, size, name, unit, POSITION_BOUND)
 
 
