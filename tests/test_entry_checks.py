@@ -12,6 +12,7 @@ import pinocchio as pin
 import pytest
 
 import projik
+from projik import _fast
 from projik.errors import (
     DimensionError,
     DivergenceError,
@@ -343,3 +344,17 @@ def test_a_checked_batch_still_solves_every_row(cobot7):
     seeds = [cobot7.nominal.tolist()] * 4
     sols = solve_many("cobot7", _batch(4), seeds, random_state=np.int64(3), **BUDGET)
     assert [s.success for s in sols] == [True] * 4
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("n", [3, 6, 7, 9])
+def test_the_finiteness_test_of_the_step_sees_every_entry(n, bad):
+    """The step's test of the law's motion (the BLAS norm) is not finite as soon as one
+    entry is not, wherever it is, and is the norm otherwise."""
+    x = np.linspace(-1.0, 1.0, n)
+    assert _fast.dnrm2(x) == pytest.approx(np.linalg.norm(x), rel=1e-15)
+    assert _fast.dnrm2(np.full(n, 1e300)) == pytest.approx(math.sqrt(n) * 1e300)
+    for i in range(n):
+        y = x.copy()
+        y[i] = bad
+        assert not math.isfinite(_fast.dnrm2(y))

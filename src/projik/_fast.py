@@ -181,11 +181,20 @@ def dposv(*args):
     return dposv(*args)
 
 
+def dnrm2(*args):
+    """``dnrm2(x)``: the Euclidean norm of ``x`` as a float (scaled: finite entries do not
+    overflow before the norm does), ``inf`` or ``nan`` when an entry is not finite (the
+    step's finiteness test); scipy's BLAS wrapper, which replaces this function on the
+    first call."""
+    load_blas()
+    return dnrm2(*args)
+
+
 def load_blas() -> None:
     """Import scipy's BLAS and LAPACK wrappers now (the first kernel call does
     otherwise): before anything that measures the memory or the time of a step."""
-    global daxpy, dgemv, dsyrk, dposv
-    from scipy.linalg.blas import daxpy, dgemv, dsyrk  # noqa: F811
+    global daxpy, dgemv, dnrm2, dsyrk, dposv
+    from scipy.linalg.blas import daxpy, dgemv, dnrm2, dsyrk  # noqa: F811
     from scipy.linalg.lapack import dposv  # noqa: F811
 
 

@@ -625,8 +625,8 @@ class ProjectedIK:
             pushing = self._pushing(q, qdot, qddot, held)
             if pushing:
                 return self._evaluate(proj, target, qdot_star, t, h, start, held, pushing)
-        size = qdot.dot(qdot) if qddot is None else qdot.dot(qdot) + qddot.dot(qddot)
-        if not math.isfinite(size):  # or so large its square is not: refused, nothing kept
+        size = _fast.dnrm2(qdot) if qddot is None else _fast.dnrm2(qdot) + _fast.dnrm2(qddot)
+        if not math.isfinite(size):  # an inf or a NaN in the motion: refused, nothing kept
             raise DivergenceError(f"the law's joint motion is not finite at t = {t:.4f} s", t)
         self._held = () if hold is None else tuple(hold)
         self._qddot = qddot
