@@ -53,7 +53,7 @@ def test_closed_loop_example():
 def test_step_api_is_the_full_path_runner(cobot7, level):
     """Handing the targets over one at a time gives the runner's history bit for bit."""
     path = projik.LinearTrajectory(duration=0.3)
-    config = projik.TrackingConfig(level=level, weight="mass", dt=0.01)
+    config = projik.TrackingConfig(level=level, weight="mass", dt=0.01, limits="hard")
     history = projik.track(cobot7, path, config, projik.Manipulability()).history
     ik = projik.ProjectedIK(cobot7, config, projik.Manipulability())
     results = [ik.reset(cobot7.nominal, path.target(0.0))]
@@ -71,7 +71,9 @@ def test_step_api_is_the_full_path_runner(cobot7, level):
     np.testing.assert_array_equal(np.array([r.qdot for r in results]), history.qdot)
     np.testing.assert_allclose(np.array([r.qddot for r in results]), history.qddot,
                                rtol=0, atol=1e-9)
-    assert max(r.velocity_residual for r in results) <= 1e-12
+    # J qdot = s xdot where a scale fits (where none does, the step keeps the limits and
+    # the path, not the velocity: docs/limits.md)
+    assert max(r.velocity_residual for r in results if r.scale > 0.0) <= 1e-12
     assert max(r.position_error for r in results) <= 1e-12
 
 
