@@ -358,3 +358,13 @@ def test_the_finiteness_test_of_the_step_sees_every_entry(n, bad):
         y = x.copy()
         y[i] = bad
         assert not math.isfinite(_fast.dnrm2(y))
+
+
+@pytest.mark.parametrize("field, value", [("dt", True), ("alpha", False), ("tol", True),
+                                          ("acceleration_limit", True),
+                                          ("acceleration_limit", 0.0),
+                                          ("max_iterations", True)])
+def test_tracking_config_refuses_booleans_and_bad_limits(field, value):
+    from projik.solve.step import TrackingConfig
+    with pytest.raises(InvalidParameter, match=field):
+        TrackingConfig(**{field: value})

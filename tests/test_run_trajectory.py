@@ -185,6 +185,7 @@ def test_unreachable_end_stops_with_the_history_so_far(tmp_path):
 # -------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize(("args", "message"), [
     (["--traj", "spiral"], "invalid choice: 'spiral'"),
+    (["--duration", "1e308"], "more than any run can take"),
     (["--start", "1,2"], "3 finite comma-separated numbers, got '1,2'"),
     (["--start", "1,a,2"], "3 comma-separated numbers, got '1,a,2'"),
     (["--dt", "-0.01"], "expected a positive number, got '-0.01'"),

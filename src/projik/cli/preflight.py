@@ -118,6 +118,10 @@ def check_tolerance(tol: float, points, task: str = "position") -> float:
 
 
 # ----------------------------------------------------------------------------- memory
+#: More steps than this is no run (the memory check would overflow first).
+MAX_STEPS = 1e15
+
+
 def step_count(duration: float, dt: float) -> int:
     """Integration steps of a run of ``duration`` [s] at ``dt`` [s] (the last one
     shortened to end at ``duration``), as the tracking loop counts them."""
@@ -240,6 +244,10 @@ def check_steps(duration: float, dt: float, dof: int, rows: int = 3, runs: int =
     Raises:
         PreflightError: with the step count and the memory it would need.
     """
+    if not math.isfinite(duration / dt) or duration / dt > MAX_STEPS:
+        raise PreflightError(f"{duration:g} s at dt = {dt:g} s is {duration / dt:.3g} steps, "
+                             f"more than any run can take ({MAX_STEPS:.0e}); shorten the path "
+                             "or lengthen --dt")
     steps = step_count(duration, dt)
     need = run_memory_bytes(steps, dof, rows, runs)
     if row_bytes is not None:  # measured; never below the fields' estimate

@@ -280,6 +280,11 @@ def _table(summary: dict) -> str:
     if summary.get("stop_reason"):
         rows.append(("stopped", f"{summary['stop_reason']} at t = "
                                 f"{fmt(summary.get('stop_time_s'), '.4f')} s"))
+    if summary.get("slowed"):
+        rows.append(("duration [s], slowed", f"{summary['duration_s']:.4f} (path: "
+                                             f"{summary['nominal_duration_s']:g}; smallest "
+                                             f"scale {summary['min_scale']:.3f} at t = "
+                                             f"{summary['min_scale_time_s']:.3f} s)"))
     if summary.get("retimed_duration_s") is not None:
         rows.append(("duration [s], retimed", f"{summary['retimed_duration_s']:.4f} (path: "
                                               f"{summary['original_duration_s']:g})"))

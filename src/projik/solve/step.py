@@ -137,7 +137,8 @@ class TrackingConfig:
                                        f"{', '.join(choices)}")
         for name in ("alpha", "kd", "dt", "tol", "singular_threshold", "damping"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+            if (isinstance(value, bool) or not isinstance(value, (int, float))
+                    or not math.isfinite(value)):
                 raise InvalidParameter(f"{name} must be a finite number, got {value!r}")
         if self.dt <= 0:
             raise InvalidParameter(f"dt must be positive [s], got {self.dt}")
@@ -146,10 +147,12 @@ class TrackingConfig:
         if self.kd < 0:
             raise InvalidParameter(f"kd must be non-negative [1/s], got {self.kd}")
         a = self.acceleration_limit
-        if a is not None and not (isinstance(a, (int, float)) and a > 0):
+        if a is not None and (isinstance(a, bool) or not isinstance(a, (int, float))
+                              or not a > 0):
             raise InvalidParameter(f"acceleration_limit must be a positive number "
                                    f"[rad/s^2] or None, got {a!r}")
-        if not (isinstance(self.max_iterations, int) and self.max_iterations >= 0):
+        if (isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int)
+                or self.max_iterations < 0):
             raise InvalidParameter(f"max_iterations must be a non-negative integer, got "
                                    f"{self.max_iterations!r}")
 
