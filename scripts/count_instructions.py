@@ -16,10 +16,11 @@ and prints instructions per step:
   targets[0])`` then ``result = ik.step(targets[k], dt)`` per target (made ahead), with
   collection toggled around that loop.
 
-``*-soft`` cases use ``TrackingConfig(limits="soft")`` (the joint ranges not held); the
-others the default ``"ranges"``. ``panda-turning`` turns the tool by ``rotate`` =
-``benchmark.PANDA_ROTATE`` [rad] over the Panda's line (scaled like the line when the run
-is shorter than 5000 steps).
+``*-soft`` cases use ``TrackingConfig(limits="soft")`` (the joint ranges not held),
+``*-hard`` ones ``limits="hard"`` (the speed and acceleration limits held too; on this path
+none binds, so they count the tests of every step); the others the default ``"ranges"``.
+``panda-turning`` turns the tool by ``rotate`` = ``benchmark.PANDA_ROTATE`` [rad] over the
+Panda's line (scaled like the line when the run is shorter than 5000 steps).
 
 Needs ``valgrind`` (Debian: ``apt-get install valgrind``, which brings the header) and a C
 compiler. Usage::
@@ -71,6 +72,10 @@ CASES = {
     "cobot7-acceleration-mass-soft": Case("cobot7", "position", "acceleration", "mass",
                                           limits="soft"),
     "panda-turning": Case("panda", "pose", "velocity", "identity", turning=True),
+    "cobot7-velocity-identity-hard": Case("cobot7", "position", "velocity", "identity",
+                                          limits="hard"),
+    "cobot7-acceleration-mass-hard": Case("cobot7", "position", "acceleration", "mass",
+                                          limits="hard"),
 }
 
 

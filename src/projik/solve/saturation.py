@@ -114,14 +114,13 @@ class MotionLimits:
         decelerating at its limit in steps of ``h`` [s]: ``(towards lower, towards upper)``,
         both non-negative, ``inf`` where there is no bound.
 
-        Commanded :math:`v, v - c, v - 2c, \\dots` (:math:`c = a h`), each for one step, a
-        joint covers :math:`D(v) = h \\sum_j \\max(v - j c, 0)`. For
-        :math:`v \\in [K c, (K + 1) c)`, :math:`D = h ((K + 1) v - c K (K + 1) / 2)`, so the
-        largest ``v`` with :math:`D(v) \\le d` has :math:`K = \\lfloor (\\sqrt{1 + 8 d /
-        (h c)} - 1) / 2 \rfloor` and :math:`v = (d / h + c K (K + 1) / 2) / (K + 1)`. A
-        joint that runs at that speed is one decrement :math:`c` slower the next step:
-        the braking keeps the acceleration limit exactly. ``share``: of the acceleration
-        limit, the part the braking uses.
+        A joint commanded :math:`v`, then one decrement :math:`c = a h` less each step,
+        covers :math:`D(v) = h \\sum_j \\max(v - j c, 0)`. For :math:`K c \\le v < (K + 1) c`
+        that is :math:`D = h ((K + 1) v - c K (K + 1) / 2)`, so the largest speed within a
+        distance :math:`d` has :math:`K = \\lfloor (\\sqrt{1 + 8 d / (h c)} - 1) / 2 \\rfloor`
+        and :math:`v = (d / h + c K (K + 1) / 2) / (K + 1)`. A joint that runs at that
+        speed is one decrement slower the next step: the braking keeps the acceleration
+        limit exactly. ``share``: of the acceleration limit, the part the braking uses.
         """
         a = share * self.acceleration
         c = a * h

@@ -332,7 +332,6 @@ class ProjectedIK:
         self._alpha, self._kd = config.alpha, config.kd
         self._hessian = self.objective.needs_hessian
         self._reuse_pinv = getattr(self.objective, "reuses_pinv", False)
-        self._steered = not isinstance(self.objective, NoObjective)  # z0 is not zero
         # the clearance is read from the objective when it is the obstacle distance
         # the clearance: None (no obstacles), "phi" (the obstacle objective's value) or
         # "scene" (asked of the obstacle scene)
@@ -344,17 +343,25 @@ class ProjectedIK:
         # the speed and acceleration limits, tested on every law's output (None: not held)
         self._guard = (Guard(MotionLimits.from_robot(robot, config.acceleration_limit))
                        if config.limits == "hard" else None)
-        self._range = (robot.lower.tolist(), robot.upper.tolist())
+        self._plain = self._guard is None and not self._acceleration
         self._held: tuple[int, ...] = ()  # joints held at a limit by the last law
-        # an upper bound of the reach from the first joint [m]: the sum of the distances
-        # between consecutive joint origins and to the tool (rigid for revolute joints;
-        # a prismatic joint makes it unbounded)
-        self._reach = _reach_bound(robot)  # (origin [m], distance [m])
         self.last: StepResult | None = None
         self._W_inv = None
         self._qddot = None
         self._n = robot.dof
         self._t, self._q, self._qdot = 0.0, None, None  # of the last record (see step)
+
+    @property
+    def _range(self) -> tuple[list[float], list[float]]:
+        """The joint ranges [rad] as Python floats, for the rare paths (the joints on a
+        limit, the ones pushed further out)."""
+        return self._bounds[0].tolist(), self._bounds[1].tolist()
+
+    @property
+    def holds_speeds(self) -> bool:
+        """Whether the step holds the joint speed and acceleration limits
+        (``limits="hard"``): only then may a step scale the task (:attr:`StepResult.scale`)."""
+        return self._guard is not None
 
     # ------------------------------------------------------------------ start
     def reset(self, q0, target: Target | None = None, qdot0=None, t: float = 0.0,
@@ -555,11 +562,12 @@ class ProjectedIK:
         ``(projection, converged)``."""
         n = self._n
         q_fixed = q_star.copy()
+        lower, upper = self._range
         new = [i for i in self._at_limits(proj.q) + self._at_limits(q_star) if i not in held]
         while new and len(held) + len(set(new)) < n:
             for i in dict.fromkeys(new):  # each once, onto the limit it reached
                 held.append(i)
-                q_fixed[i] = min(max(proj.q[i], self._range[0][i]), self._range[1][i])
+                q_fixed[i] = min(max(proj.q[i], lower[i]), upper[i])
             proj = self._project(q_fixed, target, ActiveSet(tuple(held)).metric(W_inv, n),
                                  iterations, None)
             if proj.converged:
@@ -613,7 +621,7 @@ class ProjectedIK:
     def _raise_no_start(self, target: Target, best, t: float) -> None:
         """Raise :class:`JointLimitError` when the single-pose solver's best start posture
         is within the reach but not inside the ranges (otherwise return)."""
-        origin, reach = self._reach
+        origin, reach = _reach_bound(self.robot)
         distance = float(np.linalg.norm(target.position - origin))
         if not (self._bounds is not None and distance <= reach):
             return
@@ -781,9 +789,12 @@ class ProjectedIK:
                        else objective.evaluate(robot, state, self._alpha))
             clearance = self._clearance(state, phi) if self._clearance_from else math.nan
         xdot = target._v3 if rows == 3 else target.velocity
-        qdot, qddot, scale, saturated = self._law(
-            pinv, J, W_inv, state, q, target, xdot if proj.converged else None, z0,
-            qdot_star, h, start, hold, proj)
+        if self._plain:  # the velocity law alone (no speed limit to hold): no call more
+            qdot, qddot, scale, saturated = velocity_law(pinv, xdot, z0), None, 1.0, ()
+        else:
+            qdot, qddot, scale, saturated = self._law(
+                pinv, J, W_inv, state, q, target, xdot if proj.converged else None, z0,
+                qdot_star, h, start, hold, proj)
         if held and hold is None:  # keep at rest the held joints the law moves further out
             pushing = self._pushing(q, qdot, qddot, held)
             if pushing:
@@ -820,7 +831,7 @@ class ProjectedIK:
             qdot = velocity_law(pinv, xdot, z0)
             if guard is not None and not guard.velocity(qdot, previous, h, q):
                 qdot, scale, saturated = self._saturate(
-                    J, W_inv, xdot, z0 if self._steered else None,
+                    J, W_inv, xdot, None if isinstance(self.objective, NoObjective) else z0,
                     guard.limits.velocity_box(q, previous, h, h_next), hold, qdot, True,
                     previous)
             return qdot, None, scale, saturated

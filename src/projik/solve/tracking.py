@@ -325,6 +325,10 @@ class Tracker:
                  step_sizes: list[float]) -> None:
         """The steps on the nominal time grid, until the path ends or a step is slowed."""
         step, append = self.ik.step, done.append
+        if not self.ik.holds_speeds:  # every step does all of its target's velocity
+            for k, h in enumerate(step_sizes):
+                append(step(targets[k + 1], h))
+            return
         if done[0].scale != 1.0:
             return
         for k, h in enumerate(step_sizes):
