@@ -200,7 +200,7 @@ class Guard:
         self.limits = limits
         self.v = limits.velocity.tolist()
         self.a = limits.acceleration.tolist()
-        self._h = None
+        self._h = -1.0
         self._ah = self._low = self._high = None
 
     def _for_step(self, h: float) -> None:
@@ -223,7 +223,7 @@ class Guard:
         """Whether ``qdot`` [rad/s] is inside the speed limits, within the acceleration
         limit of ``previous`` over ``h`` [s], and away from the range ends at ``q``
         (``False`` may be a false alarm, ``True`` never is)."""
-        if h != self._h:
+        if h != self._h and abs(h - self._h) > 1e-12 * h:  # not the rounding of one step
             self._for_step(h)
         x = qdot.tolist()
         if previous is None:
@@ -240,7 +240,7 @@ class Guard:
         """Whether the motion from ``q_before`` to ``q`` [rad] over ``h`` [s] stays within
         the speed limits and, at its mean speed, within what the acceleration limits
         allow from the last command ``qdot`` [rad/s] (:meth:`MotionLimits.motion_box`)."""
-        if h != self._h:
+        if h != self._h and abs(h - self._h) > 1e-12 * h:  # not the rounding of one step
             self._for_step(h)
         for x, y, w, vi, ahi in zip(q.tolist(), q_before.tolist(), qdot.tolist(),  # noqa: B905
                                     self.v, self._ah):
@@ -254,7 +254,7 @@ class Guard:
         """Whether ``qddot`` [rad/s^2] is inside the acceleration limits and leads, over
         ``h`` [s], to a velocity inside the speed limits, away from the range ends at
         ``q`` (``False`` may be a false alarm)."""
-        if h != self._h:
+        if h != self._h and abs(h - self._h) > 1e-12 * h:  # not the rounding of one step
             self._for_step(h)
         for ai, vi, wi, amax, qi, lo, hi in zip(qddot.tolist(), qdot.tolist(), self.v,  # noqa: B905
                                                 self.a, q.tolist(), self._low, self._high):
