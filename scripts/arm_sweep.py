@@ -39,6 +39,7 @@ from projik import Manipulability, ProjikError, TrackingConfig, load_robot, solv
 from projik.model.loading import ARMS, example_robot_data_dir
 from projik.paths.targets import Target
 from projik.paths.trajectories import relative_trajectory
+from projik.solve.step import LIMITS
 
 PATHS = ("linear", "curve")
 LEVELS = {"velocity": "identity", "acceleration": "mass"}
@@ -73,9 +74,9 @@ def load_arm(name: str):
                           locked=dict(entry.locked) or None, geometry=False)
 
 
-def run_one(robot, name: str, path_name: str, level: str) -> Row:
+def run_one(robot, name: str, path_name: str, level: str, limits: str = "ranges") -> Row:
     """Track one relative path at one level and check a stop with the single-pose solver."""
-    config = TrackingConfig(level=level, weight=LEVELS[level])
+    config = TrackingConfig(level=level, weight=LEVELS[level], limits=limits)
     path = relative_trajectory(path_name, robot.ee_pose(robot.nominal).translation)
     with np.errstate(all="ignore"):
         result = track(robot, path, config, Manipulability())
@@ -118,6 +119,8 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help=f"arms of the catalogue (default: all of {', '.join(ARMS)})")
     p.add_argument("--paths", nargs="+", choices=PATHS, default=list(PATHS))
     p.add_argument("--levels", nargs="+", choices=list(LEVELS), default=list(LEVELS))
+    p.add_argument("--limits", choices=LIMITS, default="ranges",
+                   help="TrackingConfig.limits of every run (default: ranges)")
     p.add_argument("--out", type=Path, default=Path("arm_sweep.md"),
                    help="Markdown file of the table (default: arm_sweep.md)")
     return p.parse_args(argv)
@@ -138,7 +141,7 @@ def main(argv=None) -> int:
             for path_name in args.paths:
                 for level in args.levels:
                     t0 = time.perf_counter()
-                    row = run_one(robot, name, path_name, level)
+                    row = run_one(robot, name, path_name, level, args.limits)
                     rows.append(row)
                     print(f"{name:12s} {path_name:7s} {level:12s} {row.status:12s} "
                           f"final {row.final_error:.1e} max {row.max_error:.1e} "

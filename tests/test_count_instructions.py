@@ -16,7 +16,7 @@ from dh_models import REPO
 SCRIPT = REPO / "scripts" / "count_instructions.py"
 CASES = ["cobot7-velocity-identity", "cobot7-acceleration-mass", "panda-velocity-identity",
          "cobot7-step-api", "cobot7-velocity-identity-soft", "cobot7-acceleration-mass-soft",
-         "panda-turning"]
+         "panda-turning", "cobot7-velocity-identity-hard", "cobot7-acceleration-mass-hard"]
 
 
 @pytest.mark.parametrize("args, fragment", [
