@@ -61,7 +61,11 @@ def test_child_runs_every_case_and_the_bracket_holds(case, tmp_path):
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr  # else: the bracket did not hold
     words = out.stdout.split()
-    assert words[:2] == ["STEPS", "20"] and words[2] == "ERROR" and words[4] == "ORIENTATION"
+    assert words[2] == "ERROR" and words[4] == "ORIENTATION"
+    if case.endswith("-hard"):  # a 20 ms line is too fast for the limits: it is slowed
+        assert words[0] == "STEPS" and int(words[1]) > 20
+    else:
+        assert words[:2] == ["STEPS", "20"]
     assert float(words[3]) <= 1e-12  # both projections: exact
     orientation = float(words[5])
     if case.startswith("panda"):
