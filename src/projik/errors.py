@@ -51,6 +51,26 @@ class PathFileError(ProjikError):
         super().__init__(f"{where}: {problem}")
 
 
+class SceneFileError(ProjikError):
+    """A scene file (TOML or YAML) is malformed or cannot be read.
+
+    The message reads ``FILE: object 'NAME', field 'FIELD': problem`` (the object when the
+    problem is inside one: its name, or ``#K`` for the K-th when it has no usable name).
+
+    Attributes:
+        path: The file. field: The field. problem: What is wrong. obj: The object, or
+            ``None``.
+    """
+
+    def __init__(self, path, field: str, problem: str, obj: str | None = None):
+        self.path = str(path)
+        self.field = field
+        self.problem = problem
+        self.obj = obj
+        where = f"object '{obj}', " if obj is not None else ""
+        super().__init__(f"{self.path}: {where}field '{field}': {problem}")
+
+
 class FrameNotFound(ProjikError):
     """A frame name does not exist in the model; the message lists the frames that do."""
 

@@ -1,0 +1,288 @@
+"""Distances between the robot's collision geometry and itself or the world, by coal.
+
+- :func:`self_collision_pairs`: the robot's own body. Every pair of collision geometries
+  on two bodies is kept, except those on one body or on two adjacent bodies (a joint
+  between them) and those the SRDF's ``disable_collisions`` lists (Pinocchio's
+  ``removeCollisionPairs``). The SRDF is found beside the URDF (:func:`find_srdf`) or given.
+- :func:`scene_pairs`: the robot's moving geometries against every object of a
+  :class:`~projik.model.scene.Scene`.
+
+Both are :class:`CollisionPairs`: :meth:`CollisionPairs.closest` gives the smallest signed
+distance [m] at one posture, with its pair named by links (and objects);
+:meth:`CollisionPairs.along` gives the smallest over a recorded path. The path minimum is
+exact over the recorded samples but skips the pairs that cannot have come closer: between
+two samples no point of a body moves, relative to another, more than
+:math:`\\sum_i 2R\\,|\\Delta q_i|` over the joints between them, :math:`R` bounding every
+point's distance from the base, so a pair at distance :math:`d` is computed again only
+once that bound reaches :math:`d - \\max(d_{\\min}, 0)`, :math:`d_{\\min}` the smallest
+distance found so far.
+"""
+
+from __future__ import annotations
+
+import heapq
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ProjikError
+from .robot import Robot
+from .scene import Scene
+
+
+class ClosestPair(NamedTuple):
+    """The closest pair at one posture.
+
+    Attributes:
+        distance: Signed distance [m] (negative: the two penetrate this deep).
+        first: The robot link of the pair.
+        second: The other link (self-collision) or the scene object (world).
+        first_geometry, second_geometry: The geometry objects of the pair.
+    """
+
+    distance: float
+    first: str
+    second: str
+    first_geometry: str
+    second_geometry: str
+
+
+class PathClearance(NamedTuple):
+    """The smallest distance along a recorded path.
+
+    Attributes:
+        distance: Smallest signed distance over the samples [m].
+        first, second: Its pair (robot link, then the other link or the object).
+        time_s: When it is reached [s].
+        contact_time_s: First recorded time of a negative distance [s], or ``None``.
+        pairs: Number of pairs checked.
+        evaluations: Pair distances computed (the others were skipped by the bound).
+    """
+
+    distance: float
+    first: str
+    second: str
+    time_s: float
+    contact_time_s: float | None
+    pairs: int
+    evaluations: int
+
+
+def find_srdf(urdf) -> Path | None:
+    """The SRDF beside a URDF file: ``NAME.srdf`` in its folder or in ``../srdf/``, then
+    the file there whose name is the URDF's up to its first ``_`` (``ur5_robot.urdf`` ->
+    ``ur5.srdf``), then the only ``.srdf`` of ``../srdf/``; ``None`` when there is none
+    (or ``urdf`` is not a file)."""
+    if urdf is None:
+        return None
+    try:
+        path = Path(urdf)
+        if not path.is_file():
+            return None
+    except (OSError, ValueError):  # URDF text, not a path
+        return None
+    folders = [path.parent, path.parent.parent / "srdf"]
+    stem = path.stem
+    for name in (stem, stem.split("_")[0]):
+        for folder in folders:
+            candidate = folder / f"{name}.srdf"
+            if candidate.is_file():
+                return candidate
+    found = sorted(folders[1].glob("*.srdf")) if folders[1].is_dir() else []
+    return found[0] if len(found) == 1 else None
+
+
+class CollisionPairs:
+    """Pairs of geometries of one Pinocchio geometry model, with their distance by coal.
+
+    Args:
+        robot: The robot the geometry is attached to.
+        geometry_model: The geometry model, its collision pairs set.
+        labels: ``(first, second)`` names of each pair (links, or link and object).
+        spans: Per pair, the boolean mask (n,) of the joints that move one of its
+            geometries relative to the other.
+        kind: ``self`` or ``scene``. srdf: The SRDF its pairs were filtered by, if any.
+    """
+
+    def __init__(self, robot: Robot, geometry_model: pin.GeometryModel, labels, spans,
+                 kind: str, srdf: Path | None = None):
+        self.geometry_model = geometry_model
+        self.geometry_data = geometry_model.createData()
+        self.labels = list(labels)
+        self.spans = np.asarray(spans, dtype=float).reshape(len(self.labels), robot.dof)
+        self.kind = kind
+        self.srdf = srdf
+        self.reach = reach_bound(robot)
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def _pair(self, k: int, distance: float) -> ClosestPair:
+        pair = self.geometry_model.collisionPairs[k]
+        objects = self.geometry_model.geometryObjects
+        return ClosestPair(float(distance), *self.labels[k], objects[pair.first].name,
+                           objects[pair.second].name)
+
+    def closest(self, robot: Robot, q) -> ClosestPair | None:
+        """The closest pair at the posture ``q`` [rad or m] (``None`` without pairs);
+        overwrites the robot's Pinocchio data."""
+        if not self.labels:
+            return None
+        gm, gd = self.geometry_model, self.geometry_data
+        pin.updateGeometryPlacements(robot.model, robot.data, gm, gd,
+                                     np.asarray(q, dtype=float))
+        best = pin.computeDistances(gm, gd)
+        return self._pair(best, gd.distanceResults[best].min_distance)
+
+    def distance(self, robot: Robot, q, k: int) -> float:
+        """Signed distance [m] of pair ``k`` at ``q``."""
+        gm, gd = self.geometry_model, self.geometry_data
+        pin.updateGeometryPlacements(robot.model, robot.data, gm, gd,
+                                     np.asarray(q, dtype=float))
+        return float(pin.computeDistance(gm, gd, k).min_distance)
+
+    def along(self, robot: Robot, t, q) -> PathClearance | None:
+        """The smallest distance over the recorded postures ``q`` (N, n) at times ``t``
+        (N,) [s] (rows with a non-finite value are left out); ``None`` without pairs or
+        samples. Skips what the motion bound of the module docstring rules out."""
+        t = np.asarray(t, dtype=float).reshape(-1)
+        q = np.asarray(q, dtype=float)
+        keep = np.isfinite(q).all(axis=1) if q.ndim == 2 else np.zeros(0, bool)
+        t, q = t[keep], q[keep]
+        if not self.labels or not len(q):
+            return None
+        moved = np.vstack((np.zeros((1, q.shape[1])), np.cumsum(np.abs(np.diff(q, axis=0)),
+                                                                 axis=0)))
+        travel = 2.0 * max(self.reach, 0.5) * (moved @ self.spans.T)  # (N, P) [m]
+        gm, gd = self.geometry_model, self.geometry_data
+        due = [(0, k) for k in range(len(self.labels))]
+        best, best_at, contact, count, placed = np.inf, (0, 0), None, 0, -1
+        while due:
+            i, k = heapq.heappop(due)
+            if i != placed:
+                pin.updateGeometryPlacements(robot.model, robot.data, gm, gd, q[i])
+                placed = i
+            d = float(pin.computeDistance(gm, gd, k).min_distance)
+            count += 1
+            if d < best:
+                best, best_at = d, (i, k)
+            if d < 0.0 and (contact is None or i < contact):
+                contact = i
+            floor = max(best, 0.0)
+            nxt = int(np.searchsorted(travel[:, k], travel[i, k] + (d - floor), "left"))
+            nxt = max(nxt, i + 1)
+            if nxt < len(q):
+                heapq.heappush(due, (nxt, k))
+        i, k = best_at
+        return PathClearance(best, *self.labels[k], float(t[i]),
+                             None if contact is None else float(t[contact]),
+                             len(self.labels), count)
+
+
+def reach_bound(robot: Robot) -> float:
+    """A bound [m] on the distance of any point of the robot's collision geometry from
+    the base origin, at any posture: the joint offsets, the prismatic travel and the
+    largest geometry's offset and radius."""
+    model = robot.model
+    total = sum(float(np.linalg.norm(model.jointPlacements[j].translation))
+                for j in range(1, model.njoints))
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    for j in range(1, model.njoints):
+        if model.joints[j].shortname().startswith("JointModelP"):
+            i = model.joints[j].idx_q
+            total += max(abs(lo[i]), abs(hi[i])) if np.isfinite([lo[i], hi[i]]).all() else 0.0
+    extent = 0.0
+    for g in robot.collision_model.geometryObjects:
+        g.geometry.computeLocalAABB()
+        extent = max(extent, float(np.linalg.norm(g.placement.translation))
+                     + float(g.geometry.aabb_radius))
+    return total + extent
+
+
+def _link(model: pin.Model, geometry: pin.GeometryObject) -> str:
+    frame = geometry.parentFrame
+    if 0 <= frame < len(model.frames) and model.frames[frame].name:
+        return model.frames[frame].name
+    return model.names[geometry.parentJoint]
+
+
+def _span(model: pin.Model, a: int, b: int) -> np.ndarray:
+    """Mask of the joints (by coordinate) on the tree path between joints ``a`` and ``b``."""
+    mask = np.zeros(model.nq)
+    for j in set(model.supports[a]) ^ set(model.supports[b]):
+        if j > 0:
+            mask[model.joints[j].idx_q] = 1.0
+    return mask
+
+
+def self_collision_pairs(robot: Robot, srdf=None) -> CollisionPairs:
+    """The self-collision pairs of ``robot``'s collision geometry.
+
+    Args:
+        robot: The robot (its ``collision_model``; its ``urdf`` path to find the SRDF).
+        srdf: The SRDF file whose ``disable_collisions`` are left out; ``None`` looks for
+            one beside the URDF (:func:`find_srdf`); ``False`` uses none.
+
+    Returns:
+        The :class:`CollisionPairs` (kind ``self``), its ``srdf`` the file used. Pairs on
+        one body or on two bodies joined by a joint are never kept.
+
+    Raises:
+        ProjikError: an SRDF that does not exist or that Pinocchio cannot read.
+    """
+    model, source = robot.model, robot.collision_model
+    gm = source.copy()
+    gm.removeAllCollisionPairs()
+    objects = list(gm.geometryObjects)
+    for a in range(len(objects)):
+        for b in range(a + 1, len(objects)):
+            ja, jb = objects[a].parentJoint, objects[b].parentJoint
+            if ja == jb or model.parents[ja] == jb or model.parents[jb] == ja:
+                continue
+            gm.addCollisionPair(pin.CollisionPair(a, b))
+    path = find_srdf(robot.urdf) if srdf is None else (None if srdf is False else Path(srdf))
+    if path is not None:
+        if not path.is_file():
+            raise ProjikError(f"SRDF file not found: {path}")
+        try:
+            pin.removeCollisionPairs(model, gm, str(path))
+        except (RuntimeError, ValueError) as exc:
+            raise ProjikError(f"{path}: Pinocchio cannot read this SRDF: {exc}") from None
+    labels, spans = [], []
+    for pair in gm.collisionPairs:
+        ga, gb = objects[pair.first], objects[pair.second]
+        labels.append((_link(model, ga), _link(model, gb)))
+        spans.append(_span(model, ga.parentJoint, gb.parentJoint))
+    return CollisionPairs(robot, gm, labels, spans, "self", path)
+
+
+def scene_pairs(robot: Robot, scene: Scene) -> CollisionPairs:
+    """Every geometry of ``robot`` on a moving body against every object of ``scene``.
+
+    Raises:
+        ProjikError: a scene with objects and a robot without collision geometry on its
+            moving links (no distance can be computed).
+    """
+    model = robot.model
+    gm = robot.collision_model.copy()
+    gm.removeAllCollisionPairs()
+    moving = [i for i, g in enumerate(gm.geometryObjects) if g.parentJoint != 0]
+    if scene.objects and not moving:
+        raise ProjikError(f"robot '{robot.name}' has no collision geometry on its moving "
+                          "links (missing meshes, or loaded without geometry): its distance "
+                          "to the scene cannot be computed")
+    labels, spans = [], []
+    for obj in scene.objects:
+        j = gm.addGeometryObject(obj.geometry_object())
+        for i in moving:
+            g = gm.geometryObjects[i]
+            gm.addCollisionPair(pin.CollisionPair(i, j))
+            labels.append((_link(model, g), obj.name))
+            spans.append(_span(model, 0, g.parentJoint))
+    return CollisionPairs(robot, gm, labels, spans, "scene")
+
+
+__all__ = ["ClosestPair", "CollisionPairs", "PathClearance", "find_srdf", "reach_bound",
+           "scene_pairs", "self_collision_pairs"]
