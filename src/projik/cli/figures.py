@@ -272,6 +272,7 @@ class Visuals:
         self.html = not args.no_html and len(result.history) > 0
         self.points = trajectory.points(200)
         self.obstacles = obstacles
+        self.scene_objects = list(getattr(args, "scene_objects", ()))  # drawn on the page
         c = result.config
         self.figure_args = dict(
             title=(f"{robot.name}, {trajectory.name} path, {c.level} level, "
@@ -306,7 +307,8 @@ class Visuals:
             from ..report.viewer import write_animation_html  # meshcat: only when written
 
             write_animation_html(self.robot, self.result, self.out / "animation.html",
-                                 trajectory_points=self.points, obstacles=self.obstacles)
+                                 trajectory_points=self.points,
+                                 obstacles=list(self.obstacles) + self.scene_objects)
         if self.worker is not None:
             PROGRESS.stage("writing figures")
             self.worker.join()  # interrupted, :meth:`abandon` still reaps it
@@ -333,7 +335,8 @@ def live_view(args, robot, trajectory, result, obstacles) -> None:
     try:
         if interactive:  # give the user time to open the page before it plays
             input("open the URL in a browser, then press Enter to play ")
-        viewer.play(result, speed=args.speed, trajectory_points=points, obstacles=obstacles)
+        viewer.play(result, speed=args.speed, trajectory_points=points,
+                    obstacles=list(obstacles) + list(getattr(args, "scene_objects", ())))
         if interactive:
             input("press Enter to close the viewer ")
     except EOFError:

@@ -29,7 +29,9 @@ import warnings
 from pathlib import Path
 
 from ..errors import ProjikError, ProjikWarning
+from ..model.collision import scene_pairs, self_collision_pairs
 from ..model.loading import list_robots, load_robot
+from ..model.scene import Scene, load_scene
 from ..paths.trajectories import TRAJECTORIES, Trajectory, make_trajectory, relative_trajectory
 from ..paths.waypoints import load_waypoints
 from ..report.limits import limit_warnings
@@ -229,6 +231,13 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                    metavar="X,Y,Z,R",
                    help="obstacle sphere [m], repeatable; --objective obstacle without one "
                         "uses the default scene of the linear path")
+    p.add_argument("--scene", type=Path, default=None, metavar="FILE",
+                   help="world scene (TOML or YAML: boxes, spheres, cylinders, capsules, "
+                        "meshes; see docs/scene.md): drawn, and the smallest distance to it "
+                        "reported in summary.json")
+    p.add_argument("--srdf", type=Path, default=None, metavar="FILE",
+                   help="SRDF whose disable_collisions leave self-collision pairs out "
+                        "(default: the SRDF beside the URDF, if any)")
     p.add_argument("--tol", type=positive_number, default=1e-13,
                    help="coordinate-projection tolerance [m] (default: 1e-13)")
     p.add_argument("--retime", action="store_true",
@@ -305,6 +314,12 @@ def _table(summary: dict) -> str:
         ("min obstacle clearance [m]", _flag(fmt(summary["min_obstacle_clearance_m"], ".4f"),
                                              _below(summary["min_obstacle_clearance_m"]),
                                              "inside an obstacle")),
+        ("min self distance [m]", _flag(fmt(summary.get("min_self_distance_m"), ".4f"),
+                                        _below(summary.get("min_self_distance_m")),
+                                        "self-collision")),
+        ("min scene distance [m]", _flag(fmt(summary.get("min_scene_distance_m"), ".4f"),
+                                         _below(summary.get("min_scene_distance_m")),
+                                         "inside a scene object")),
         ("max projection iterations", summary["max_projection_iterations"]),
     ]
     if "unprojected_max_position_error_m" in summary:
@@ -392,7 +407,8 @@ def _figure_robot(args: argparse.Namespace):
 def _load(args: argparse.Namespace):
     """The robot of ``args``; each projik warning of the loading is one ``warning:`` line."""
     needs_geometry = (not args.no_html or args.viz or args.objective == "obstacle"
-                      or bool(args.obstacle))
+                      or bool(args.obstacle) or args.scene is not None
+                      or args.srdf is not None)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ProjikWarning)
         robot = load_robot(args.robot, args.ee, base=args.base, package_dirs=args.package_dir,
@@ -431,6 +447,20 @@ def _obstacles(args: argparse.Namespace) -> list:
             raise ProjikError("--objective obstacle on this path needs --obstacle X,Y,Z,R")
         obstacles = list(DEFAULT_OBSTACLES[args.traj])
     return obstacles
+
+
+def _collision_pairs(args, robot, obstacles) -> None:
+    """Read ``--scene`` and build the pairs whose distances the summary reports, into
+    ``args.clearance_pairs`` (``self_pairs``, ``scene_pairs``) and ``args.scene_objects``
+    (drawn in animation.html): the robot's own body when its collision geometry is
+    loaded, the scene and the ``--obstacle`` spheres."""
+    scene = load_scene(args.scene) if args.scene is not None else Scene()
+    args.scene_objects = list(scene.objects)
+    world = scene.plus_spheres(obstacles)
+    has_geometry = robot.collision_model.ngeoms > 0
+    args.clearance_pairs = {
+        "self_pairs": (self_collision_pairs(robot, args.srdf) if has_geometry else None),
+        "scene_pairs": scene_pairs(robot, world) if len(world) else None}
 
 
 def _track(args, robot, trajectory, config, obstacles, with_baseline, meta, checked):
@@ -510,7 +540,7 @@ def _write_interrupted(args, robot, trajectory, result, obstacles, out, meta) ->
     PROGRESS.stage("writing trajectory.csv and summary.json")
     summary = write_results(out, result, meta, robot.joint_names,
                             joint_units=robot.joint_units, robot=robot, obstacles=obstacles,
-                            duration=trajectory.duration)
+                            duration=trajectory.duration, **args.clearance_pairs)
     summary["skipped"] = _skipped(args, out)
     summary["interrupted_by"] = signal_name
     write_summary(out / "summary.json", summary)
@@ -535,7 +565,8 @@ def _write(args, robot, trajectory, result, baseline, obstacles, out, meta, work
         PROGRESS.stage("writing trajectory.csv and summary.json")
         summary = write_results(out, result, meta, robot.joint_names, baseline,
                                 joint_units=robot.joint_units, robot=robot,
-                                obstacles=obstacles, duration=trajectory.duration)
+                                obstacles=obstacles, duration=trajectory.duration,
+                                **args.clearance_pairs)
         PROGRESS.done()
         print(f"projik: {robot.name}, {trajectory.name} path, {len(result.history)} samples "
               f"-> {out}/", flush=True)
@@ -566,6 +597,7 @@ def run(args: argparse.Namespace, worker: figures.Worker | None = None) -> int:
                           f"has {rows} rows and needs at least {rows} joints")
     trajectory = _desired_path(args, robot)
     obstacles = _obstacles(args)
+    _collision_pairs(args, robot, obstacles)
     config = TrackingConfig(task=args.task, level=args.level, weight=args.weight,
                             projection=args.projection, alpha=args.alpha, kd=args.kd,
                             dt=args.dt, tol=args.tol, limits=args.limits)

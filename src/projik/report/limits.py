@@ -304,6 +304,53 @@ def collision_report(t, q, clearance, robot, obstacles, scene=None) -> Collision
                      float(-clearance[worst]), float(t[worst]))
 
 
+def clearance_summary(t, q, robot, self_pairs=None, scene_pairs=None) -> dict:
+    """The self and scene distance fields of ``summary.json``, computed on the recorded
+    postures (the run's own cost is unchanged).
+
+    Args:
+        t: Times [s], (N,). q: Joint positions [rad or m], (N, n).
+        robot: The robot (its Pinocchio data is overwritten).
+        self_pairs, scene_pairs: :class:`~projik.model.collision.CollisionPairs` of the
+            robot's own body and of the scene, or ``None`` when not checked.
+
+    Returns:
+        For ``self`` and ``scene``: ``min_<kind>_distance_m`` (signed [m], negative in
+        contact), ``<kind>_pair`` (``[link, link]`` or ``[link, object]``),
+        ``min_<kind>_distance_time_s``, ``<kind>_contact_time_s`` (first time below 0)
+        and ``<kind>_pairs`` (how many pairs were checked; ``None`` when not checked);
+        ``srdf``: the SRDF the self pairs were filtered by.
+    """
+    fields = {}
+    for kind, pairs in (("self", self_pairs), ("scene", scene_pairs)):
+        c = pairs.along(robot, t, q) if pairs is not None else None
+        fields[f"min_{kind}_distance_m"] = None if c is None else c.distance
+        fields[f"{kind}_pair"] = None if c is None else [c.first, c.second]
+        fields[f"min_{kind}_distance_time_s"] = None if c is None else c.time_s
+        fields[f"{kind}_contact_time_s"] = None if c is None else c.contact_time_s
+        fields[f"{kind}_pairs"] = None if pairs is None else len(pairs)
+    srdf = getattr(self_pairs, "srdf", None)
+    fields["srdf"] = None if srdf is None else str(srdf)
+    return fields
+
+
+def clearance_warnings(summary: dict) -> list[str]:
+    """The ``warning:`` lines of :func:`clearance_summary`'s fields: one per kind whose
+    smallest distance is below 0 (a contact)."""
+    lines = []
+    d, pair = summary.get("min_self_distance_m"), summary.get("self_pair")
+    if d is not None and d < 0.0:
+        lines.append(f"warning: links '{pair[0]}' and '{pair[1]}' are {-d:.4f} m inside "
+                     f"each other at t = {summary['min_self_distance_time_s']:.3f} s "
+                     f"(self-collision from t = {summary['self_contact_time_s']:.3f} s)")
+    d, pair = summary.get("min_scene_distance_m"), summary.get("scene_pair")
+    if d is not None and d < 0.0:
+        lines.append(f"warning: link '{pair[0]}' is {-d:.4f} m inside scene object "
+                     f"'{pair[1]}' at t = {summary['min_scene_distance_time_s']:.3f} s "
+                     f"(in contact from t = {summary['scene_contact_time_s']:.3f} s)")
+    return lines
+
+
 # ------------------------------------------------------------------------------- stops
 @dataclass(frozen=True)
 class StopReport:
@@ -420,7 +467,8 @@ def limit_summary(result, robot, obstacles=None, duration: float | None = None,
 
 def limit_warnings(summary: dict) -> list[str]:
     """The ``warning:`` lines of a summary that holds :func:`limit_summary`'s fields:
-    velocity above its limit, range crossings, collision (one line each)."""
+    velocity above its limit, range crossings, collision, self and scene contacts (one
+    line each)."""
     lines = []
     ratio = summary.get("max_joint_velocity_ratio")
     if ratio is not None and ratio > 1.0:
@@ -441,10 +489,10 @@ def limit_warnings(summary: dict) -> list[str]:
         lines.append(f"warning: link '{col['link']}' enters obstacle {col['obstacle']} "
                      f"(centre {cen} m, radius {col['radius']:.3f} m) at t = "
                      f"{col['first_time_s']:.3f} s, {col['depth_m']:.4f} m deep at worst")
-    return lines
+    return lines + clearance_warnings(summary)
 
 
 __all__ = ["STOP_REASONS", "Collision", "RangeCrossing", "RangeReport",
-           "StopReport", "VelocityExcess", "VelocityReport", "closest_link",
-           "collision_report", "limit_summary", "limit_warnings", "range_report",
-           "stop_report", "velocity_report"]
+           "StopReport", "VelocityExcess", "VelocityReport", "clearance_summary",
+           "clearance_warnings", "closest_link", "collision_report", "limit_summary",
+           "limit_warnings", "range_report", "stop_report", "velocity_report"]

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..solve.tracking import TrackingResult
-from .limits import limit_summary
+from .limits import clearance_summary, limit_summary
 
 
 def csv_header(dof: int, joint_units: list[str] | None = None) -> list[str]:
@@ -95,7 +95,7 @@ def _json_ready(value):
 def write_results(out: Path, result: TrackingResult, meta: dict, joint_names: list[str],
                   baseline: TrackingResult | None = None,
                   joint_units: list[str] | None = None, *, robot=None, obstacles=None,
-                  duration: float | None = None) -> dict:
+                  duration: float | None = None, self_pairs=None, scene_pairs=None) -> dict:
     """Write ``trajectory.csv`` and ``summary.json`` into ``out``; return the summary.
 
     Args:
@@ -115,6 +115,8 @@ def write_results(out: Path, result: TrackingResult, meta: dict, joint_names: li
     summary = {**meta, **result.summary(), "joints": list(joint_names)}
     if robot is not None:
         summary.update(limit_summary(result, robot, obstacles, duration))
+        summary.update(clearance_summary(result.history.t, result.history.q, robot,
+                                         self_pairs, scene_pairs))
     if baseline is not None:
         b = baseline.summary()
         summary["unprojected_max_position_error_m"] = b["max_position_error_m"]

@@ -389,8 +389,9 @@ def _polyline(ids: _Ids, node: str, points, colour: int, radius: float,
 
 def scene_commands(trajectory_points=None, trace=None, obstacles=(),
                    ids: _Ids | None = None) -> list[dict]:
-    """Commands that draw the desired path (green), the end-effector trace (red) and the
-    obstacle spheres under ``/meshcat/projik``, replacing what was drawn there before."""
+    """Commands that draw the desired path (green), the end-effector trace (red), the
+    obstacle spheres and the scene objects (:class:`~projik.model.scene.SceneObject`, in
+    ``obstacles`` too) under ``/meshcat/projik``, replacing what was drawn there before."""
     ids = ids or _Ids()
     root = f"/meshcat/{SCENE_NODE}"
     commands = [{"type": "delete", "path": root}]
@@ -398,11 +399,24 @@ def scene_commands(trajectory_points=None, trace=None, obstacles=(),
                           PATH_RADIUS, 0.4)
     commands += _polyline(ids, f"{root}/ee_trace", trace, TRACE_COLOUR, TRACE_RADIUS)
     for k, sphere in enumerate(obstacles):
+        if hasattr(sphere, "geometry_object"):  # a scene object: drawn as its shape
+            commands += _scene_object(ids, f"{root}/scene/{sphere.name}", sphere)
+            continue
         node = f"{root}/obstacle_{k}"
         commands.append(_set_object(node, _mesh(ids, _sphere(ids, float(sphere.radius)),
                                                 _material(ids, OBSTACLE_COLOUR, 0.5))))
         commands.append(_set_transform(node, _translation(np.asarray(sphere.centre, float))))
     return commands
+
+
+def _scene_object(ids: _Ids, node: str, item) -> list[dict]:
+    """The commands that draw one :class:`~projik.model.scene.SceneObject` at its pose."""
+    geometry = item.geometry_object()
+    obj = _geometry_object(ids, geometry)
+    if obj is None:
+        return []
+    return [_set_object(node, obj),
+            _set_transform(node, _node_matrix(geometry.placement, geometry.meshScale))]
 
 
 def scene_bounds(robot, configurations, extra_points=(), obstacles=()
@@ -419,8 +433,13 @@ def scene_bounds(robot, configurations, extra_points=(), obstacles=()
         points.append(np.array([M.translation for M in data.oMi]))
     points.append(_finite_rows(extra_points))
     for sphere in obstacles:
-        c = np.asarray(sphere.centre, float)
-        points.append(c + float(sphere.radius) * np.vstack((np.eye(3), -np.eye(3))))
+        if hasattr(sphere, "geometry_object"):  # a scene object: its bounding sphere
+            shape = sphere.geometry()
+            shape.computeLocalAABB()
+            c, r = np.asarray(sphere.position, float), float(shape.aabb_radius)
+        else:
+            c, r = np.asarray(sphere.centre, float), float(sphere.radius)
+        points.append(c + r * np.vstack((np.eye(3), -np.eye(3))))
     p = np.concatenate(points)
     centre = 0.5 * (p.min(axis=0) + p.max(axis=0))
     radius = float(np.max(np.linalg.norm(p - centre, axis=1))) + 0.06
