@@ -3,7 +3,8 @@
 - :func:`self_collision_pairs`: the robot's own body. Every pair of collision geometries
   on two bodies is kept, except those on one body or on two adjacent bodies (a joint
   between them) and those the SRDF's ``disable_collisions`` lists (Pinocchio's
-  ``removeCollisionPairs``). The SRDF is found beside the URDF (:func:`find_srdf`) or given.
+  ``removeCollisionPairs``). The SRDF is found beside the URDF (:func:`find_srdf`) or given;
+  without one, the pairs in contact at the robot's nominal posture are left out too.
 - :func:`scene_pairs`: the robot's moving geometries against every object of a
   :class:`~projik.model.scene.Scene`.
 
@@ -227,7 +228,9 @@ def self_collision_pairs(robot: Robot, srdf=None) -> CollisionPairs:
 
     Returns:
         The :class:`CollisionPairs` (kind ``self``), its ``srdf`` the file used. Pairs on
-        one body or on two bodies joined by a joint are never kept.
+        one body or on two bodies joined by a joint are never kept; without an SRDF, nor
+        are those already in contact at the robot's ``nominal`` posture (as MoveIt's
+        setup assistant disables the pairs in collision in the default state).
 
     Raises:
         ProjikError: an SRDF that does not exist or that Pinocchio cannot read.
@@ -250,12 +253,28 @@ def self_collision_pairs(robot: Robot, srdf=None) -> CollisionPairs:
             pin.removeCollisionPairs(model, gm, str(path))
         except (RuntimeError, ValueError) as exc:
             raise ProjikError(f"{path}: Pinocchio cannot read this SRDF: {exc}") from None
+    else:
+        _drop_default_contacts(robot, gm)
     labels, spans = [], []
     for pair in gm.collisionPairs:
         ga, gb = objects[pair.first], objects[pair.second]
         labels.append((_link(model, ga), _link(model, gb)))
         spans.append(_span(model, ga.parentJoint, gb.parentJoint))
     return CollisionPairs(robot, gm, labels, spans, "self", path)
+
+
+def _drop_default_contacts(robot: Robot, gm: pin.GeometryModel) -> None:
+    """Remove from ``gm`` the pairs whose distance at ``robot.nominal`` is not positive."""
+    if not len(gm.collisionPairs):
+        return
+    gd = gm.createData()
+    pin.updateGeometryPlacements(robot.model, robot.data, gm, gd, robot.nominal)
+    pin.computeDistances(gm, gd)
+    touching = [pin.CollisionPair(pair.first, pair.second)  # copies: removal shifts them
+                for pair, result in zip(gm.collisionPairs, gd.distanceResults, strict=True)
+                if result.min_distance <= 0.0]
+    for pair in touching:
+        gm.removeCollisionPair(pair)
 
 
 def scene_pairs(robot: Robot, scene: Scene) -> CollisionPairs:

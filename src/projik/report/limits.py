@@ -336,7 +336,8 @@ def clearance_summary(t, q, robot, self_pairs=None, scene_pairs=None) -> dict:
 
 def clearance_warnings(summary: dict) -> list[str]:
     """The ``warning:`` lines of :func:`clearance_summary`'s fields: one per kind whose
-    smallest distance is below 0 (a contact)."""
+    smallest distance is below 0 (a contact); none for an ``--obstacle`` sphere whose
+    ``collision`` (:func:`collision_report`) has its line already."""
     lines = []
     d, pair = summary.get("min_self_distance_m"), summary.get("self_pair")
     if d is not None and d < 0.0:
@@ -344,6 +345,9 @@ def clearance_warnings(summary: dict) -> list[str]:
                      f"each other at t = {summary['min_self_distance_time_s']:.3f} s "
                      f"(self-collision from t = {summary['self_contact_time_s']:.3f} s)")
     d, pair = summary.get("min_scene_distance_m"), summary.get("scene_pair")
+    col = summary.get("collision")
+    if col and pair is not None and pair[1] == f"obstacle_{col['obstacle']}":
+        d = None  # that obstacle sphere's collision has its own line
     if d is not None and d < 0.0:
         lines.append(f"warning: link '{pair[0]}' is {-d:.4f} m inside scene object "
                      f"'{pair[1]}' at t = {summary['min_scene_distance_time_s']:.3f} s "
