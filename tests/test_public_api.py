@@ -16,6 +16,8 @@ import projik
 PUBLIC = {
     # robots
     "load_robot", "list_robots",
+    # the world and the robot's own body
+    "Scene", "SceneObject", "load_scene", "scene_pairs", "self_collision_pairs",
     # paths and waypoints
     "Target", "Path", "LinearTrajectory", "CircleTrajectory", "MotionLaw", "WaypointPath",
     "load_waypoints", "make_trajectory", "relative_trajectory",
@@ -29,7 +31,8 @@ PUBLIC = {
     # errors
     "ProjikError", "DimensionError", "DivergenceError", "FrameNotFound", "InvalidParameter",
     "JointLimitError", "PathFileError", "PreflightError", "ProjectionError", "RetimingError",
-    "RobotFileError", "SingularityError", "StalledError", "StateError", "StepError",
+    "RobotFileError", "SceneFileError", "SingularityError", "StalledError", "StateError",
+    "StepError",
     "UnknownRobot",
 }
 

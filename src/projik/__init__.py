@@ -33,13 +33,16 @@ from .errors import (
     ProjikError,
     RetimingError,
     RobotFileError,
+    SceneFileError,
     SingularityError,
     StalledError,
     StateError,
     StepError,
     UnknownRobot,
 )
+from .model.collision import scene_pairs, self_collision_pairs
 from .model.loading import list_robots, load_robot
+from .model.scene import Scene, SceneObject, load_scene
 from .paths.targets import Path, Target
 from .paths.trajectories import (
     CircleTrajectory,
@@ -69,6 +72,12 @@ __all__ = [
     # robots
     "list_robots",
     "load_robot",
+    # the world and the robot's own body
+    "Scene",
+    "SceneObject",
+    "load_scene",
+    "scene_pairs",
+    "self_collision_pairs",
     # paths
     "CircleTrajectory",
     "LinearTrajectory",
@@ -111,6 +120,7 @@ __all__ = [
     "ProjikError",
     "RetimingError",
     "RobotFileError",
+    "SceneFileError",
     "SingularityError",
     "StalledError",
     "StateError",
