@@ -238,6 +238,9 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--srdf", type=Path, default=None, metavar="FILE",
                    help="SRDF whose disable_collisions leave self-collision pairs out "
                         "(default: the SRDF beside the URDF, if any)")
+    p.add_argument("--no-self-collision", action="store_true",
+                   help="do not compute the smallest distance between the robot's own links "
+                        "(nor load its collision geometry for it)")
     p.add_argument("--tol", type=positive_number, default=1e-13,
                    help="coordinate-projection tolerance [m] (default: 1e-13)")
     p.add_argument("--retime", action="store_true",
@@ -408,7 +411,7 @@ def _load(args: argparse.Namespace):
     """The robot of ``args``; each projik warning of the loading is one ``warning:`` line."""
     needs_geometry = (not args.no_html or args.viz or args.objective == "obstacle"
                       or bool(args.obstacle) or args.scene is not None
-                      or args.srdf is not None)
+                      or not args.no_self_collision)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ProjikWarning)
         robot = load_robot(args.robot, args.ee, base=args.base, package_dirs=args.package_dir,
@@ -452,14 +455,17 @@ def _obstacles(args: argparse.Namespace) -> list:
 def _collision_pairs(args, robot, obstacles) -> None:
     """Read ``--scene`` and build the pairs whose distances the summary reports, into
     ``args.clearance_pairs`` (``self_pairs``, ``scene_pairs``) and ``args.scene_objects``
-    (drawn in animation.html): the robot's own body when its collision geometry is
-    loaded, the scene and the ``--obstacle`` spheres."""
+    (drawn in animation.html): the robot's own body (unless ``--no-self-collision``, or
+    it has no collision geometry), the scene and the ``--obstacle`` spheres."""
     scene = load_scene(args.scene) if args.scene is not None else Scene()
     args.scene_objects = list(scene.objects)
     world = scene.plus_spheres(obstacles)
-    has_geometry = robot.collision_model.ngeoms > 0
+    if args.srdf is not None and args.no_self_collision:
+        raise ProjikError("--srdf gives the self-collision pairs; --no-self-collision "
+                          "turns them off: use one or the other")
+    checked = robot.collision_model.ngeoms > 0 and not args.no_self_collision
     args.clearance_pairs = {
-        "self_pairs": (self_collision_pairs(robot, args.srdf) if has_geometry else None),
+        "self_pairs": self_collision_pairs(robot, args.srdf) if checked else None,
         "scene_pairs": scene_pairs(robot, world) if len(world) else None}
 
 
