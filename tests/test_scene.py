@@ -334,3 +334,26 @@ def test_the_viewer_draws_boxes_cylinders_and_capsules(panda):
     assert moved["shelf"][12:15] == pytest.approx([0.6, 0.0, 0.85])
     centre, radius = scene_bounds(panda, [panda.nominal], obstacles=list(scene.objects))
     assert np.linalg.norm(centre - np.array([0.3, 0.0, 0.0])) < radius
+
+
+def test_reachability_reports_each_solution_distance_to_the_scene(tmp_path, capsys):
+    from projik.cli.reachability import main as reach_main
+    from projik.model.loading import load_robot
+
+    out = tmp_path / "map.png"
+    assert reach_main(["--robot", "cobot7", "--resolution", "3", "--half-width", "0.4",
+                       "--scene", str(EXAMPLE),
+                       "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    rows = np.genfromtxt(out.with_suffix(".csv"), delimiter=",", names=True)
+    reached = rows[rows["success"] == 1]
+    assert reached.size > 0
+    cobot = load_robot("cobot7")
+    pairs = scene_pairs(cobot, load_scene(EXAMPLE))
+    names = [n for n in rows.dtype.names if n.startswith("q_")]
+    for row in reached:
+        q = np.array([row[n] for n in names])
+        assert row["scene_distance_m"] == pytest.approx(pairs.closest(cobot, q).distance,
+                                                        abs=1e-9)
+    inside = int(np.sum(reached["scene_distance_m"] < 0))
+    assert f"{inside} of the reached points have a solution inside the scene" in printed

@@ -23,7 +23,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidParameter, ProjikError
+from ..model.collision import scene_pairs, self_collision_pairs
 from ..model.loading import load_robot
+from ..model.scene import load_scene
 from ..paths.targets import Target
 from ..solve.batch import solve_many
 from ..solve.objectives import manipulability as jacobian_manipulability
@@ -176,17 +178,21 @@ def _replacing(path: Path):
         raise
 
 
-def write_grid_csv(grid: ReachabilityGrid, path: Path, joint_names: list[str]) -> Path:
-    """The grid as CSV, one row per point (written through a temporary file)."""
+def write_grid_csv(grid: ReachabilityGrid, path: Path, joint_names: list[str],
+                   extra: dict[str, np.ndarray] | None = None) -> Path:
+    """The grid as CSV, one row per point (written through a temporary file); ``extra``:
+    more columns, by name, each an (n, n) array (NaN written as an empty cell)."""
+    extra = extra or {}
     with io.StringIO(newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["x", "y", "z", "success", "manipulability", "position_error_m",
-                    *[f"q_{n}" for n in joint_names]])
+                    *[f"q_{n}" for n in joint_names], *extra])
         for idx in np.ndindex(grid.success.shape):
             m = grid.manipulability[idx]
+            more = ["" if math.isnan(v[idx]) else float(v[idx]) for v in extra.values()]
             w.writerow([*grid.points[idx].tolist(), int(grid.success[idx]),
                         "" if math.isnan(m) else m, grid.position_error[idx],
-                        *grid.q[idx].tolist()])
+                        *grid.q[idx].tolist(), *more])
         with _replacing(path) as tmp:
             tmp.write_text(fh.getvalue(), newline="")
     return path
@@ -219,6 +225,13 @@ def build_parser():
     p.add_argument("--timeout", type=positive_number, default=0.02,
                    help="time budget per point [s] (default 0.02)")
     p.add_argument("--workers", type=integer_at_least(1), default=1, help="processes (default 1)")
+    p.add_argument("--scene", type=Path, default=None, metavar="FILE",
+                   help="world scene (TOML or YAML): the CSV gets each solution's smallest "
+                        "distance to it and to the robot's own body, and the solutions in "
+                        "contact are counted")
+    p.add_argument("--srdf", type=Path, default=None, metavar="FILE",
+                   help="SRDF of the self-collision pairs to leave out (default: the one "
+                        "beside the URDF); with it, the self distances are reported too")
     p.add_argument("--out", type=Path, default=Path("results/reachability/reachability.png"),
                    help="PNG to write; the grid goes to the same name with .csv "
                         "(default results/reachability/reachability.png)")
@@ -260,9 +273,27 @@ def main(argv=None) -> int:
             return SIGNALS.exit_code()
 
 
+def clearances(robot, grid: ReachabilityGrid, scene=None, srdf=None) -> dict:
+    """The smallest self distance (``self_distance_m``) and, with a
+    :class:`~projik.model.scene.Scene`, scene distance (``scene_distance_m``) [m] of each
+    solution of ``grid``, (n, n) arrays, NaN where the point was not reached."""
+    kinds = {"self_distance_m": self_collision_pairs(robot, srdf)}
+    if scene is not None:
+        kinds["scene_distance_m"] = scene_pairs(robot, scene)
+    out = {}
+    for name, pairs in kinds.items():
+        values = np.full(grid.success.shape, math.nan)
+        for idx in zip(*np.nonzero(grid.success), strict=True):
+            found = pairs.closest(robot, grid.q[idx])
+            values[idx] = math.nan if found is None else found.distance
+        out[name] = values
+    return out
+
+
 def _run(args) -> int:
     spec = args.robot if args.ee is None else (args.robot, args.ee)
     robot = load_robot(spec)
+    scene = load_scene(args.scene) if args.scene is not None else None
     reach, height = _reach(robot)
     half = args.half_width or 1.15 * reach
     centre = args.centre or ((0.0, height) if args.plane != "xy" else (0.0, 0.0))
@@ -276,11 +307,17 @@ def _run(args) -> int:
     title = (f"{robot.name}: {task} IK on the plane {args.plane}, "
              f"{'xyz'[PLANES[args.plane][2]]} = {args.offset:g} m, tol {args.tol:g}")
     png = plot_reachability(grid, args.out, title)
-    csv_path = write_grid_csv(grid, args.out.with_suffix(".csv"), robot.joint_names)
+    extra = (clearances(robot, grid, scene, args.srdf)
+             if scene is not None or args.srdf is not None else {})
+    csv_path = write_grid_csv(grid, args.out.with_suffix(".csv"), robot.joint_names, extra)
     finite = grid.manipulability[np.isfinite(grid.manipulability)]
     print(f"projik: {robot.name}, {grid.success.size} points on the {args.plane} plane: "
           f"{int(grid.success.sum())} reached ({100 * grid.reachable_fraction:.1f} %)")
     if finite.size:
         print(f"  manipulability  min {finite.min():.4f}, max {finite.max():.4f}")
+    for name, values in extra.items():
+        inside = int(np.sum(values < 0.0))
+        what = "the scene" if name.startswith("scene") else "the robot's own body"
+        print(f"  {inside} of the reached points have a solution inside {what}")
     print(f"  wrote {png} and {csv_path}")
     return 0
