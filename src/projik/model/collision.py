@@ -156,7 +156,8 @@ class CollisionPairs:
             return None
         moved = np.vstack((np.zeros((1, q.shape[1])), np.cumsum(np.abs(np.diff(q, axis=0)),
                                                                  axis=0)))
-        travel = 2.0 * max(self.reach, 0.5) * (moved @ self.spans.T)  # (N, P) [m]
+        # per pair, the bound on how much closer it may have come since the first sample [m]
+        travel = np.ascontiguousarray(2.0 * max(self.reach, 0.5) * (self.spans @ moved.T))
         gm, gd = self.geometry_model, self.geometry_data
         due = [(0, k) for k in range(len(self.labels))]
         best, best_at, contact, count, placed = np.inf, (0, 0), None, 0, -1
@@ -172,7 +173,7 @@ class CollisionPairs:
             if d < 0.0 and (contact is None or i < contact):
                 contact = i
             floor = max(best, 0.0)
-            nxt = int(np.searchsorted(travel[:, k], travel[i, k] + (d - floor), "left"))
+            nxt = int(np.searchsorted(travel[k], travel[k, i] + (d - floor), "left"))
             nxt = max(nxt, i + 1)
             if nxt < len(q):
                 heapq.heappush(due, (nxt, k))
