@@ -46,6 +46,9 @@ STALL_STEPS = 500
 STALL_SHARE = 0.01
 #: A run stops (``stalled``) when it takes more than this many times the nominal steps.
 MAX_SLOWDOWN = 100
+#: A step whose tool is farther from the path than this [m] / [rad] stops a run with the
+#: speed limits held (a target the limits did not let the step reach).
+OFF_PATH = 1e-9
 #: A joint this close to an end of its range [rad] is at it, for the reason of a stop.
 RANGE_END = 1e-3
 
@@ -331,8 +334,9 @@ class Tracker:
             return
         if done[0].scale != 1.0:
             return
+        on_path = self._on_path
         for k, h in enumerate(step_sizes):
-            result = step(targets[k + 1], h)
+            result = on_path(step(targets[k + 1], h))
             append(result)
             if result.scale != 1.0:
                 return
@@ -357,7 +361,7 @@ class Tracker:
                     raise self._stalled(done[-1], tau, duration, source)
                 window, since = tau, len(done)
             tau = duration if advance == duration - tau else tau + advance
-            done.append(self.ik.step(source(tau), h))
+            done.append(self._on_path(self.ik.step(source(tau), h)))
             self._tau.append(tau)
 
     def _stalled(self, last: StepResult, tau: float, duration: float, source) -> StepError:
@@ -391,6 +395,17 @@ class Tracker:
                             f"speed within the joint speed and acceleration limits "
                             f"(manipulability {w:.3g}; task scale {last.scale:.3g}; joints "
                             f"saturated: {joints})", last.t, last)
+
+    def _on_path(self, result: StepResult) -> StepResult:
+        """``result``, when the step kept the tool on the path (within :data:`OFF_PATH`);
+        else the run stops: the limits did not let the projection reach the target, and
+        a path is followed, not approached (:class:`~projik.errors.StalledError`)."""
+        if result.position_error <= OFF_PATH and result.orientation_error <= OFF_PATH:
+            return result
+        raise StalledError(f"at t = {result.t:.4f} s the joint speed and acceleration limits "
+                           f"do not let the tool stay on the path (position error "
+                           f"{result.position_error:.2e} m, orientation error "
+                           f"{result.orientation_error:.2e} rad)", result.t, result)
 
     def _path_times(self, done: list[StepResult], times: np.ndarray) -> np.ndarray:
         """The path time [s] of every recorded step's target."""
