@@ -288,13 +288,13 @@ def _batch(n: int = 20) -> list[np.ndarray]:
 
 @pytest.fixture
 def no_workers(monkeypatch):
-    """joblib's pool, made to fail if a batch reaches it."""
-    import joblib
+    """joblib's loky pool, made to fail if a batch reaches it."""
+    from joblib.externals import loky
 
     def refuse(*args, **kwargs):
         raise AssertionError("a worker was started")
 
-    monkeypatch.setattr(joblib, "Parallel", refuse)
+    monkeypatch.setattr(loky, "get_reusable_executor", refuse)
 
 
 @pytest.mark.parametrize("workers", [1, 2])

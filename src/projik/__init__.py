@@ -22,6 +22,7 @@ The names here are what a user calls; everything else lives in its subpackage
 from __future__ import annotations
 
 from .errors import (
+    BatchError,
     DimensionError,
     DivergenceError,
     FrameNotFound,
@@ -100,6 +101,7 @@ __all__ = [
     "solve_ik",
     "solve_many",
     # errors
+    "BatchError",
     "DimensionError",
     "DivergenceError",
     "FrameNotFound",

@@ -51,6 +51,37 @@ class PathFileError(ProjikError):
         super().__init__(f"{where}: {problem}")
 
 
+class BatchError(ProjikError):
+    """Some chunks of a batch failed twice (their worker was lost, or they raised); every
+    other target was solved.
+
+    Attributes:
+        failed: The indices of the targets not solved, increasing.
+        results: One entry per target, in order: its solution, or ``None`` for a failed one.
+        causes: What ended each failed chunk, one line each.
+    """
+
+    def __init__(self, failed, results: list, causes: list[str]):
+        self.failed = sorted(failed)
+        self.results = results
+        self.causes = list(causes)
+        shown = ", ".join(_index_runs(self.failed))
+        super().__init__(f"{len(self.failed)} of {len(results)} targets not solved: their "
+                         f"chunks failed twice (targets {shown}; {self.causes[0]}); the "
+                         "others are solved, in .results")
+
+
+def _index_runs(indices: list[int]) -> list[str]:
+    """Increasing indices as runs ``a-b`` (or ``a``)."""
+    runs: list[list[int]] = []
+    for i in indices:
+        if runs and i == runs[-1][1] + 1:
+            runs[-1][1] = i
+        else:
+            runs.append([i, i])
+    return [f"{a}-{b}" if b > a else f"{a}" for a, b in runs]
+
+
 class FrameNotFound(ProjikError):
     """A frame name does not exist in the model; the message lists the frames that do."""
 

@@ -1,21 +1,33 @@
-"""Many IK solves at once, on one process, several (joblib) or a Ray cluster.
+"""Many IK solves at once, on one process, several (loky) or a Ray cluster.
 
 :func:`solve_many` solves a list of targets and returns the :class:`~projik.solve.ik.IKSolution`
-of each, in the order of the targets, whatever the number of workers. Pinocchio objects do
-not travel well between processes, so the robot is given as a *spec* that each worker loads
-itself (once per process): a bundled robot name (``"cobot7"``, ``"panda"``, ``"ur5"``), a
+of each, in the order of the targets, whatever the number of workers; :func:`solve_chunks`
+hands them back chunk by chunk, in order, as they are solved (to write them as they come).
+Pinocchio objects do not travel well between processes, so the robot is given as a *spec*
+that each worker loads itself: a bundled robot name (``"cobot7"``, ``"panda"``, ``"ur5"``), a
 robot file (``.toml``), a ``(urdf_path, ee)`` pair, a dict of
 :func:`~projik.model.loading.load_robot` arguments, or any picklable zero-argument callable that
 returns a :class:`~projik.model.robot.Robot` (e.g. a ``functools.partial`` or a module-level
 function): whatever :func:`~projik.model.loading.load_robot` resolves.
 
-Backends: ``"loky"`` (joblib's default process pool) and ``"ray"`` (joblib's Ray backend,
-the optional ``ray`` extra: ``pip install "projik[ray]"``; it connects to the cluster that
-``ray.init`` or ``RAY_ADDRESS`` names, or starts a local one).
+Each process loads the robot and builds its solver (and the solver's table of stored starts)
+once, on its first chunk, and keeps them for the chunks that follow, of this batch and of the
+next ones with the same spec and options (:func:`process_robot`); the pool of worker
+processes is kept between batches as well.
+
+Backends: ``"loky"`` (joblib's process pool) and ``"ray"`` (Ray tasks, the optional ``ray``
+extra: ``pip install "projik[ray]"``; it uses the cluster that ``ray.init`` connected to, or
+starts one as ``ray.init()`` does, which reads ``RAY_ADDRESS``; from a thread other than the
+main one, Ray must have been started first).
+
+A chunk whose worker is lost (the process killed or crashed) or that raises is solved again
+once, alone on a fresh worker, and the chunks already solved are kept; a chunk that fails a
+second time is given up, the others are solved, and :func:`solve_many` raises a
+:class:`~projik.errors.BatchError` with the indices of its targets and every other result.
 
 Each target gets its own random state for the restarts, derived from ``random_state`` and
-its index, so a batch gives the same results on 1, 2 or 20 workers (as long as no solve is
-cut short by its time budget).
+its index, so a batch gives the same results on 1, 2 or 20 workers, and after a retry (as
+long as no solve is cut short by its time budget).
 """
 
 from __future__ import annotations
@@ -23,29 +35,87 @@ from __future__ import annotations
 import inspect
 import math
 import pickle
-from collections.abc import Callable, Sequence
+import threading
+from collections import deque
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, wait
+from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import DimensionError, InvalidParameter, ProjikError
+from ..errors import BatchError, DimensionError, InvalidParameter, ProjikError
 from ..model.loading import load_robot
 from ..model.robot import Robot
 from ..paths.targets import POSITION_BOUND, bounded_vector, real_array
 from .ik import IKSolution, IKSolver, pose_arrays
 
-#: The joblib backends :func:`solve_many` runs on besides one process.
+#: The backends :func:`solve_many` runs on besides one process.
 BACKENDS = ("loky", "ray")
+#: Largest default chunk [targets]: a chunk costs a few milliseconds of transport, a
+#: thousand solves a few hundred.
+CHUNK_MAX = 1024
+#: Solvers kept per process (by robot spec and options).
+_SOLVERS_KEPT = 4
+#: How often [s] a wait for the workers wakes up (so that a signal is handled at once).
+_POLL = 0.2
+#: Longest wait [s] for the other chunks of a pool that broke to be failed with it.
+_BROKEN_WAIT = 30.0
 
 _PROCESS_ROBOTS: dict[bytes, Robot] = {}
+_PROCESS_SOLVERS: dict[bytes, IKSolver] = {}
 
 
-def _process_robot(spec) -> Robot:
-    """The robot of ``spec`` in this process, loaded on first use."""
-    key = pickle.dumps(spec)
+def process_robot(spec) -> Robot:
+    """The robot of ``spec`` in this process, loaded on first use and kept (the one that
+    the batches of this process solve with, in it: loading it here first saves a load).
+
+    Raises:
+        UnknownRobot, RobotFileError, InvalidParameter: as
+            :func:`~projik.model.loading.load_robot`.
+    """
+    if isinstance(spec, Robot):
+        return spec
+    try:
+        key = pickle.dumps(spec)
+    except Exception:  # noqa: BLE001 - an unpicklable spec is loaded each time
+        return load_robot(spec)
     robot = _PROCESS_ROBOTS.get(key)
     if robot is None:
         robot = _PROCESS_ROBOTS[key] = load_robot(spec)
     return robot
+
+
+def _process_solver(spec, options: dict) -> IKSolver:
+    """The solver of ``spec`` with ``options`` in this process, made on first use and kept
+    (its table of stored starts with it)."""
+    if isinstance(spec, Robot):
+        return IKSolver(spec, **options)
+    try:
+        key = pickle.dumps((spec, sorted(options.items())))
+    except Exception:  # noqa: BLE001 - an unpicklable option: a solver for this chunk
+        return IKSolver(process_robot(spec), **options)
+    solver = _PROCESS_SOLVERS.get(key)
+    if solver is None:
+        if len(_PROCESS_SOLVERS) >= _SOLVERS_KEPT:
+            del _PROCESS_SOLVERS[next(iter(_PROCESS_SOLVERS))]
+        solver = _PROCESS_SOLVERS[key] = IKSolver(process_robot(spec), **options)
+    return solver
+
+
+class ChunkResult(NamedTuple):
+    """One chunk of a batch, as :func:`solve_chunks` hands it back.
+
+    Attributes:
+        first: Index of its first target (counted from ``first_index``).
+        count: Number of its targets.
+        solutions: Their solutions, in order; ``None`` when the chunk failed twice.
+        error: What ended it the second time (``None`` when solved).
+    """
+
+    first: int
+    count: int
+    solutions: list[IKSolution] | None
+    error: str | None
 
 
 def _plain_targets(targets, first_index: int) -> list[tuple[np.ndarray, np.ndarray | None]]:
@@ -115,12 +185,11 @@ def _check_batch(random_state, chunk_size, first_index, progress, options: dict)
 def _solve_chunk(spec, items, options: dict, start: int, random_state) -> list[IKSolution]:
     """Solve ``items`` (target, seed) in this process; target ``start + i`` uses the random
     state ``(random_state, start + i)``."""
-    robot = _process_robot(spec) if not isinstance(spec, Robot) else spec
-    solver = IKSolver(robot, **options)
+    solver = _process_solver(spec, options)
     out = []
     for i, ((position, rotation), seed) in enumerate(items):
         out.append(solver.solve_arrays(position, rotation, seed,
-                                 _child_state(random_state, start + i)))
+                                       _child_state(random_state, start + i)))
     return out
 
 
@@ -142,9 +211,10 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
         targets: Targets as :func:`~projik.solve.ik.solve_ik` takes them.
         seeds: ``None`` (each robot's nominal posture), one configuration [rad] for all,
             or one per target, shape (len(targets), n).
-        workers: Number of processes (1: in this process, no joblib).
-        backend: ``"loky"`` or ``"ray"`` (joblib's Ray backend, needs the ``ray`` extra).
-        chunk_size: Targets per task (default: about four tasks per worker).
+        workers: Number of processes (1: in this process, no pool).
+        backend: ``"loky"`` or ``"ray"`` (Ray tasks, needs the ``ray`` extra).
+        chunk_size: Targets per task (default: about four tasks per worker, at most
+            :data:`CHUNK_MAX`; 256 on one process).
         random_state: Base of the per-target random states (``None``: fresh entropy):
             target ``i`` restarts from ``numpy.random.default_rng((random_state,
             first_index + i))``.
@@ -157,44 +227,71 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
         InvalidParameter: for a bad worker count, backend, chunk size, random state (an
             integer is needed to derive the per-target states), solver option or robot
             spec, a Robot instance with several workers, or a bad target or seed (its
-            index in the message: ``target 17: ...``, ``seed 3 ...``).
+            index in the message: ``target 17: ...``, ``seed 3 ...``); for Ray not
+            installed, or not started and called from a thread other than the main one.
         DimensionError: for seeds of the wrong shape.
+        BatchError: some chunk failed twice (its worker lost, or it raised); its
+            ``failed`` are the indices of its targets, its ``results`` every solution
+            (``None`` for those).
 
     Everything is checked before the first solve, and before any worker starts.
     """
+    if progress is not None and not callable(progress):
+        raise InvalidParameter(f"progress must be callable or None, got {progress!r}")
+    chunks = solve_chunks(robot, targets, seeds, workers=workers, backend=backend,
+                          chunk_size=chunk_size, random_state=random_state,
+                          first_index=first_index, **solver_options)
+    results: list[IKSolution | None] = []
+    failed, causes = [], []
+    for chunk in chunks:
+        if chunk.solutions is None:
+            failed += range(chunk.first, chunk.first + chunk.count)
+            causes.append(chunk.error)
+            results += [None] * chunk.count
+        else:
+            results += chunk.solutions
+        if progress is not None:
+            progress(len(results), len(targets))
+    if failed:
+        raise BatchError(failed, results, causes)
+    return results
+
+
+def solve_chunks(robot, targets: Sequence, seeds=None, *, workers: int = 1,
+                 backend: str = "loky", chunk_size: int | None = None,
+                 random_state: int = 0, first_index: int = 0,
+                 **solver_options) -> Iterator[ChunkResult]:
+    """The targets solved chunk by chunk: an iterator of :class:`ChunkResult`, in the order
+    of the targets, each as soon as it and those before it are solved (a chunk that failed
+    twice comes in its place with ``solutions=None``). The arguments are those of
+    :func:`solve_many`, and are all checked by this call, before any worker starts; the
+    solving starts with the iteration. Ending the iteration early cancels the chunks not
+    started; an exception in it (a ``KeyboardInterrupt``) also stops the workers."""
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise InvalidParameter(f"workers must be a positive integer, got {workers!r}")
     if backend not in BACKENDS:
         raise InvalidParameter(f"unknown backend {backend!r}; choose one of "
                                f"{', '.join(BACKENDS)}")
-    _check_batch(random_state, chunk_size, first_index, progress, solver_options)
+    _check_batch(random_state, chunk_size, first_index, None, solver_options)
     if workers > 1:
         _check_spec(robot)
-    robot_obj = load_robot(robot)
+    robot_obj = process_robot(robot)
     plain = _plain_targets(targets, first_index)
     total = len(plain)
     items = list(zip(plain, _seeds(seeds, total, robot_obj.dof, first_index), strict=True))
-    if total == 0:
-        return []
-    IKSolver(robot_obj, **solver_options)  # validate the options before the first solve
+    # the options checked without the table of stored starts, which the workers build
+    IKSolver(robot_obj, **{**solver_options, "warm_start": False})
     if workers == 1:
         size = chunk_size or max(1, min(total, 256))
-        chunks = (_solve_chunk(robot_obj, items[s:s + size], solver_options, first_index + s,
-                               random_state) for s in range(0, total, size))
-        return _gather(chunks, total, progress)
-    size = chunk_size or max(1, math.ceil(total / (4 * workers)))
-    return _gather(_on_workers(robot, items, size, solver_options, first_index, random_state,
-                               workers, backend), total, progress)
-
-
-def _gather(chunks, total: int, progress) -> list[IKSolution]:
-    """The solutions of the ``chunks`` in order, ``progress(done, total)`` after each."""
-    results: list[IKSolution] = []
-    for chunk in chunks:
-        results += chunk
-        if progress is not None:
-            progress(len(results), total)
-    return results
+    else:
+        size = chunk_size or max(1, min(CHUNK_MAX, math.ceil(total / (4 * workers))))
+    tasks = [(first_index + s, items[s:s + size]) for s in range(0, total, size)]
+    if workers == 1:
+        return (ChunkResult(first, len(part), _solve_chunk(robot_obj, part, solver_options,
+                                                           first, random_state), None)
+                for first, part in tasks)
+    pool = _RayPool(_ray_module()) if backend == "ray" else _LokyPool(workers)
+    return _scheduled(pool, robot, tasks, solver_options, random_state, 2 * workers)
 
 
 def _check_spec(robot) -> None:
@@ -210,23 +307,156 @@ def _check_spec(robot) -> None:
                                f"({exc}); use a name, a file or a module-level factory") from None
 
 
-def _on_workers(robot, items, size, options, first_index, random_state, workers, backend):
-    """The chunks of ``size`` items solved by joblib's ``backend`` on ``workers`` processes,
-    in order (loky hands them back one by one; Ray's backend only returns the whole list)."""
-    import joblib  # imported when workers are asked for: most runs need none
+class _LokyPool:
+    """joblib's loky pool of ``workers`` processes (the one kept between batches), started
+    on the first chunk; a lost worker breaks it, and :meth:`renew` starts a fresh one."""
 
-    calls = (joblib.delayed(_solve_chunk)(robot, items[s:s + size], options, first_index + s,
-                                          random_state) for s in range(0, len(items), size))
-    if backend == "ray":
-        try:
-            from ray.util.joblib import register_ray  # the optional ray extra
-        except ImportError:
-            raise InvalidParameter("backend 'ray' needs Ray: pip install \"projik[ray]\"") \
-                from None
-        register_ray()
-    return_as = "list" if backend == "ray" else "generator"
-    with joblib.parallel_config(backend=backend, n_jobs=workers):
-        yield from joblib.Parallel(return_as=return_as)(calls)
+    def __init__(self, workers: int):
+        self.workers, self.executor = workers, None
+
+    def submit(self, *args) -> Future:
+        if self.executor is None:
+            self.renew()
+        return self.executor.submit(_solve_chunk, *args)
+
+    def renew(self) -> None:
+        # imported when workers are asked for: most runs need none
+        from joblib.externals.loky import get_reusable_executor
+
+        self.executor = get_reusable_executor(max_workers=self.workers)
+
+    def stop(self) -> None:
+        if self.executor is not None:
+            self.executor.shutdown(wait=False, kill_workers=True)
 
 
-__all__ = ["BACKENDS", "solve_many"]
+def _ray_module():
+    """Ray, ready to take tasks: refused when it is not installed, or not started and this
+    is not the main thread (its start there is not safe)."""
+    try:
+        import ray  # the optional ray extra, imported only for this backend
+    except ImportError:
+        raise InvalidParameter("backend 'ray' needs Ray: pip install \"projik[ray]\"") \
+            from None
+    if not ray.is_initialized() and threading.current_thread() is not threading.main_thread():
+        raise InvalidParameter("backend 'ray' from a thread other than the main one needs "
+                               "Ray started first: call ray.init() (with the cluster's "
+                               "address, or none for a local one) in the main thread")
+    return ray
+
+
+_RAY_TASKS: dict = {}
+
+
+class _RayPool:
+    """Ray tasks (no retry of Ray's own: :func:`_scheduled` retries); each task's failure
+    is its own, so :meth:`renew` has nothing to do."""
+
+    def __init__(self, ray):
+        self.ray = ray
+
+    def submit(self, *args) -> Future:
+        if not self.ray.is_initialized():
+            self.ray.init()
+        task = _RAY_TASKS.get("chunk")
+        if task is None:
+            task = _RAY_TASKS["chunk"] = self.ray.remote(num_cpus=1, max_retries=0)(
+                _solve_chunk)
+        return task.remote(*args).future()
+
+    def renew(self) -> None:
+        pass
+
+    def stop(self) -> None:
+        pass
+
+
+def _scheduled(pool, spec, tasks, options, random_state, window) -> Iterator[ChunkResult]:
+    """The ``tasks`` (first index, items) solved on ``pool``, at most ``window`` at a time,
+    handed back in order. A failed chunk (and, when the pool broke, every chunk that was
+    in it then) is solved again alone on the renewed pool; one that fails alone as well
+    comes back with ``solutions=None``."""
+    done: dict[int, ChunkResult] = {}
+    queue, alone = deque(range(len(tasks))), deque()
+    running: dict[Future, int] = {}
+    failures = [0] * len(tasks)
+    following = 0
+    try:
+        while following < len(tasks):
+            source = alone if alone else queue
+            while source and len(running) < (1 if source is alone else window):
+                k = source.popleft()
+                first, part = tasks[k]
+                running[pool.submit(spec, part, options, first, random_state)] = k
+            finished, _ = wait(running, timeout=_POLL, return_when=FIRST_COMPLETED)
+            lost = _collect(finished, running, tasks, done)
+            if lost:
+                _retry(lost, failures, tasks, done, alone, pool)
+            while following in done:
+                yield done.pop(following)
+                following += 1
+    except GeneratorExit:  # the caller stopped early: the chunks not started are dropped
+        for future in running:
+            future.cancel()
+        raise
+    except BaseException:  # an interrupt: the workers are stopped too
+        for future in running:
+            future.cancel()
+        if running:
+            pool.stop()
+        raise
+
+
+def _collect(finished, running: dict, tasks, done: dict) -> list[tuple[int, str]]:
+    """Move the ``finished`` futures out of ``running``: the solved chunks into ``done``;
+    returns the failed ones as (chunk, what happened). A broken pool fails all of its
+    chunks: those still running are waited for and failed with it."""
+    lost = []
+    for future in finished:
+        k = running.pop(future)
+        exc = future.exception()
+        if exc is None:
+            first, part = tasks[k]
+            done[k] = ChunkResult(first, len(part), future.result(), None)
+        else:
+            lost.append((k, _cause(exc)))
+    if lost and any(_pool_broke(future) for future in finished):
+        wait(running, timeout=_BROKEN_WAIT)  # the broken pool fails them at once
+        for future in list(running):
+            k = running.pop(future)
+            if future.done() and future.exception() is None:
+                first, part = tasks[k]
+                done[k] = ChunkResult(first, len(part), future.result(), None)
+            else:
+                future.cancel()
+                exc = future.exception() if future.done() else None
+                lost.append((k, _cause(exc) if exc is not None else "its pool broke"))
+    return lost
+
+
+def _pool_broke(future: Future) -> bool:
+    exc = future.exception()
+    return exc is not None and type(exc).__name__ in ("TerminatedWorkerError",
+                                                      "BrokenProcessPool", "ShutdownExecutorError")
+
+
+def _cause(exc: BaseException) -> str:
+    """One line on what ended a chunk."""
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
+
+
+def _retry(lost, failures: list[int], tasks, done: dict, alone: deque, pool) -> None:
+    """Count one failure for each ``lost`` chunk: solve it again alone, or give it up at
+    the second; renew the pool."""
+    for k, cause in sorted(lost):
+        failures[k] += 1
+        if failures[k] >= 2:
+            first, part = tasks[k]
+            done[k] = ChunkResult(first, len(part), None, cause)
+        else:
+            alone.append(k)
+    pool.renew()
+
+
+__all__ = ["BACKENDS", "CHUNK_MAX", "ChunkResult", "process_robot", "solve_chunks", "solve_many"]
