@@ -38,10 +38,9 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidParameter, ProjikError
-from ..model.loading import load_robot
 from ..paths.targetfiles import read_targets
 from ..paths.targets import Target
-from ..solve.batch import BACKENDS, solve_many
+from ..solve.batch import BACKENDS, ChunkResult, process_robot, solve_chunks
 from ..solve.ik import IKSolution, IKSolver
 from .interrupts import SIGNALS, OutputLock, quiet_numerics, signals_kept_from_children
 from .parsing import Parser, integer_at_least, number_vector, positive_number, vector_type
@@ -288,36 +287,45 @@ class _Tally:
 
 
 def _solve_rows(args, robot, spec, options, targets, seed, output: BatchOutput,
-                tally: _Tally) -> None:
-    """Solve the targets that ``output`` lacks, chunk by chunk, writing each chunk's rows
-    as they come and the bar after each chunk; ``tally`` counts them."""
+                tally: _Tally) -> list[ChunkResult]:
+    """Solve the targets that ``output`` lacks, each run of consecutive ones in one batch
+    whose chunks are written as they come, in order, and the bar after each chunk;
+    ``tally`` counts them. Returns the chunks that failed twice (not written)."""
     total = len(targets)
-    chunk = max(16, 64 * args.workers)
     todo = [i for i in range(total) if i not in output.done]
     progress = PROGRESS.bar(total, total >= PROGRESS_MIN and not args.no_progress, "targets")
     progress.update(total - len(todo), solved=tally.solved)
     joint_columns = [f"q_{name}" for name in robot.joint_names]
+    failed = []
     try:
-        for piece in _pieces(todo, chunk):
-            start = piece[0]
-            part = targets[start:start + len(piece)]
-            with (signals_kept_from_children() if args.workers > 1
-                  else contextlib.nullcontext()):
-                sols = solve_many(robot if args.workers == 1 else spec, part, seed,
-                                  workers=args.workers, backend=args.backend,
-                                  random_state=args.random_seed, first_index=start,
-                                  **options)
-                rows = []
-                for i, (target, sol) in enumerate(zip(part, sols, strict=True)):
-                    row = solution_row(start + i, target, sol)
-                    row.update(zip(joint_columns, sol.q.tolist(), strict=True))
-                    rows.append(row)
-                    tally.add(start + i, sol.success, sol.time_s, sol.position_error,
-                              sol.orientation_error)
-                output.write(rows)
-            progress.update(len(part), solved=tally.solved)
+        with (signals_kept_from_children() if args.workers > 1
+              else contextlib.nullcontext()):
+            for piece in _pieces(todo, total):
+                start = piece[0]
+                part = targets[start:start + len(piece)]
+                for chunk in solve_chunks(robot if args.workers == 1 else spec, part, seed,
+                                          workers=args.workers, backend=args.backend,
+                                          random_state=args.random_seed, first_index=start,
+                                          **options):
+                    if chunk.solutions is None:
+                        failed.append(chunk)
+                    else:
+                        output.write(_chunk_rows(chunk, targets, joint_columns, tally))
+                    progress.update(chunk.count, solved=tally.solved)
     finally:
         progress.close()
+    return failed
+
+
+def _chunk_rows(chunk: ChunkResult, targets, joint_columns, tally: _Tally) -> list[dict]:
+    """The output rows of a solved chunk; ``tally`` counts them."""
+    rows = []
+    for index, sol in enumerate(chunk.solutions, start=chunk.first):
+        row = solution_row(index, targets[index], sol)
+        row.update(zip(joint_columns, sol.q.tolist(), strict=True))
+        rows.append(row)
+        tally.add(index, sol.success, sol.time_s, sol.position_error, sol.orientation_error)
+    return rows
 
 
 def run_batch(args, robot, spec, options) -> int:
@@ -329,7 +337,9 @@ def run_batch(args, robot, spec, options) -> int:
     if seed is not None and seed.shape != (robot.dof,):
         raise InvalidParameter(f"--seed-q has {seed.size} values, robot '{robot.name}' has "
                                f"{robot.dof} joints")
-    IKSolver(robot, **options)  # the options are checked before any row is written
+    # the options are checked before any row is written (the table of stored starts is
+    # the workers' to build, when there are some)
+    IKSolver(robot, **options, warm_start=args.workers == 1)
     total = len(targets)
     started = time.perf_counter()
     output = BatchOutput.open(out, _batch_columns(robot, targets), total, resume=args.resume,
@@ -341,7 +351,7 @@ def run_batch(args, robot, spec, options) -> int:
         raise
     kept = output.rows
     try:
-        _solve_rows(args, robot, spec, options, targets, seed, output, tally)
+        failed = _solve_rows(args, robot, spec, options, targets, seed, output, tally)
     except KeyboardInterrupt:
         return _interrupted(out, output.rows, total)
     except Exception:
@@ -352,6 +362,13 @@ def run_batch(args, robot, spec, options) -> int:
     finally:
         output.close()
     _print_batch(args, robot, out, total, kept, tally, time.perf_counter() - started)
+    if failed:
+        lost = sum(chunk.count for chunk in failed)
+        runs = ", ".join(f"{c.first}-{c.first + c.count - 1}" for c in failed)
+        sys.stderr.write(f"error: {lost} of {total} targets not solved: their chunks failed "
+                         f"twice (rows {runs}; {failed[0].error}); they are not in {out}, "
+                         "--resume solves them\n")
+        return 1
     if tally.solved < total:
         index, (dp, dr) = tally.worst_failed
         sys.stderr.write(f"error: {total - tally.solved} of {total} targets not solved "
@@ -468,7 +485,7 @@ def run(args) -> int:
     if args.targets is None and args.out is not None and args.out.exists() and not args.force:
         raise InvalidParameter(f"{args.out} exists: --force overwrites it")
     spec = args.robot if args.ee is None else (args.robot, args.ee)
-    robot = load_robot(spec)
+    robot = process_robot(spec)  # the one the batch solves with, in this process
     options = dict(position_tolerance=args.tol, orientation_tolerance=args.tol,
                    timeout=args.timeout, objective=None if args.objective == "none"
                    else args.objective)

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import os
 import pickle
 import threading
 from collections import deque
@@ -67,7 +68,8 @@ _PROCESS_SOLVERS: dict[bytes, IKSolver] = {}
 
 def process_robot(spec) -> Robot:
     """The robot of ``spec`` in this process, loaded on first use and kept (the one that
-    the batches of this process solve with, in it: loading it here first saves a load).
+    the batches of this process solve with, in it: loading it here first saves a load);
+    loaded again when a file it names has changed.
 
     Raises:
         UnknownRobot, RobotFileError, InvalidParameter: as
@@ -76,7 +78,7 @@ def process_robot(spec) -> Robot:
     if isinstance(spec, Robot):
         return spec
     try:
-        key = pickle.dumps(spec)
+        key = pickle.dumps((spec, _file_stamps(spec)))
     except Exception:  # noqa: BLE001 - an unpicklable spec is loaded each time
         return load_robot(spec)
     robot = _PROCESS_ROBOTS.get(key)
@@ -85,13 +87,25 @@ def process_robot(spec) -> Robot:
     return robot
 
 
+def _file_stamps(spec) -> list:
+    """(path, modification time [ns], size [bytes]) of each existing file ``spec`` names."""
+    names = list(spec.values()) if isinstance(spec, dict) else \
+        list(spec) if isinstance(spec, (tuple, list)) else [spec]
+    stamps = []
+    for name in names:
+        if isinstance(name, (str, os.PathLike)) and os.path.isfile(name):
+            st = os.stat(name)
+            stamps.append((os.fspath(name), st.st_mtime_ns, st.st_size))
+    return stamps
+
+
 def _process_solver(spec, options: dict) -> IKSolver:
     """The solver of ``spec`` with ``options`` in this process, made on first use and kept
     (its table of stored starts with it)."""
     if isinstance(spec, Robot):
         return IKSolver(spec, **options)
     try:
-        key = pickle.dumps((spec, sorted(options.items())))
+        key = pickle.dumps((spec, _file_stamps(spec), sorted(options.items())))
     except Exception:  # noqa: BLE001 - an unpicklable option: a solver for this chunk
         return IKSolver(process_robot(spec), **options)
     solver = _PROCESS_SOLVERS.get(key)
