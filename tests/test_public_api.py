@@ -27,7 +27,8 @@ PUBLIC = {
     # one pose, many poses
     "solve_ik", "IKSolver", "IKSolution", "solve_many",
     # errors
-    "ProjikError", "BatchError", "DimensionError", "DivergenceError", "FrameNotFound", "InvalidParameter",
+    "ProjikError", "BatchError", "DimensionError", "DivergenceError", "FrameNotFound",
+    "InvalidParameter",
     "JointLimitError", "PathFileError", "PreflightError", "ProjectionError", "RetimingError",
     "RobotFileError", "SingularityError", "StalledError", "StateError", "StepError",
     "UnknownRobot",
