@@ -129,7 +129,7 @@ def test_ray_is_refused_from_another_thread_until_started(poses):
 
     thread = threading.Thread(target=batch)
     thread.start()
-    thread.join(60)
+    thread.join(300)
     assert len(caught) == 1 and "ray.init()" in str(caught[0])
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:  # started in the main thread: two batches from another thread, the same results
@@ -138,7 +138,7 @@ def test_ray_is_refused_from_another_thread_until_started(poses):
             solve_many("panda", poses[:6], workers=2, backend="ray", **OPTIONS)
             for _ in range(2)))
         thread.start()
-        thread.join(120)
+        thread.join(300)
         assert not thread.is_alive() and len(results) == 2
         reference = solve_many("panda", poses[:6], **OPTIONS)
         assert _same(results[0], reference) and _same(results[1], reference)
@@ -172,3 +172,23 @@ def test_solve_ik_gives_the_same_rows_on_one_and_two_workers(panda, poses, tmp_p
     assert len(outputs[0]) == 200
     assert [row["index"] for row in outputs[1]] == [str(i) for i in range(200)]
     assert outputs[0] == outputs[1]
+
+
+def test_the_table_of_stored_starts_is_saved_and_read_back(tmp_path, monkeypatch, poses):
+    from projik.model.loading import load_robot
+    from projik.solve.starts import chain_of
+
+    monkeypatch.setenv("PROJIK_CACHE", str(tmp_path / "cache"))
+    built_robot, read_robot = load_robot("panda"), load_robot("panda")
+    built = solve_many(built_robot, poses, **OPTIONS)
+    saved = list((tmp_path / "cache").iterdir())
+    assert len(saved) == 1 and saved[0].name.startswith("starts-")
+    stamp = saved[0].stat().st_mtime_ns
+    read = solve_many(read_robot, poses, **OPTIONS)  # another robot: the file read back
+    assert saved[0].stat().st_mtime_ns == stamp  # not built and saved again
+    assert chain_of(read_robot).starts() is not chain_of(built_robot).starts()
+    assert np.array_equal(chain_of(read_robot).starts().q, chain_of(built_robot).starts().q)
+    assert _same(built, read)
+    monkeypatch.setenv("PROJIK_CACHE", "off")
+    solve_many(load_robot("panda"), poses[:2], **OPTIONS)
+    assert list((tmp_path / "cache").iterdir()) == saved

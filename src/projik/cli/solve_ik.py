@@ -338,8 +338,8 @@ def run_batch(args, robot, spec, options) -> int:
         raise InvalidParameter(f"--seed-q has {seed.size} values, robot '{robot.name}' has "
                                f"{robot.dof} joints")
     # the options are checked before any row is written (the table of stored starts is
-    # the workers' to build, when there are some)
-    IKSolver(robot, **options, warm_start=args.workers == 1)
+    # the batch's to read or build, where it solves)
+    IKSolver(robot, **options, warm_start=False)
     total = len(targets)
     started = time.perf_counter()
     output = BatchOutput.open(out, _batch_columns(robot, targets), total, resume=args.resume,

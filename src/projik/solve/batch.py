@@ -32,14 +32,17 @@ long as no solve is cut short by its time budget).
 
 from __future__ import annotations
 
+import hashlib
 import inspect
 import math
 import os
 import pickle
 import threading
+import weakref
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, wait
+from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -48,6 +51,7 @@ from ..errors import BatchError, DimensionError, InvalidParameter, ProjikError
 from ..model.loading import load_robot
 from ..model.robot import Robot
 from ..paths.targets import POSITION_BOUND, bounded_vector, real_array
+from . import starts
 from .ik import IKSolution, IKSolver, pose_arrays
 
 #: The backends :func:`solve_many` runs on besides one process.
@@ -62,7 +66,11 @@ _POLL = 0.2
 #: Longest wait [s] for the other chunks of a pool that broke to be failed with it.
 _BROKEN_WAIT = 30.0
 
+#: Where the tables of stored starts are saved (see :func:`table_folder`).
+CACHE_VARIABLE = "PROJIK_CACHE"
+
 _PROCESS_ROBOTS: dict[bytes, Robot] = {}
+_TABLES_READY: weakref.WeakSet = weakref.WeakSet()
 _PROCESS_SOLVERS: dict[bytes, IKSolver] = {}
 
 
@@ -101,8 +109,9 @@ def _file_stamps(spec) -> list:
 
 def _process_solver(spec, options: dict) -> IKSolver:
     """The solver of ``spec`` with ``options`` in this process, made on first use and kept
-    (its table of stored starts with it)."""
+    (its table of stored starts with it, read from :func:`table_folder` when saved there)."""
     if isinstance(spec, Robot):
+        _ready_table(spec, options)
         return IKSolver(spec, **options)
     try:
         key = pickle.dumps((spec, _file_stamps(spec), sorted(options.items())))
@@ -112,8 +121,56 @@ def _process_solver(spec, options: dict) -> IKSolver:
     if solver is None:
         if len(_PROCESS_SOLVERS) >= _SOLVERS_KEPT:
             del _PROCESS_SOLVERS[next(iter(_PROCESS_SOLVERS))]
-        solver = _PROCESS_SOLVERS[key] = IKSolver(process_robot(spec), **options)
+        robot = process_robot(spec)
+        _ready_table(robot, options)
+        solver = _PROCESS_SOLVERS[key] = IKSolver(robot, **options)
     return solver
+
+
+def table_folder() -> Path | None:
+    """The folder where batches save the tables of stored starts they build, and read them
+    back (a read takes a few hundredths of a second, a build 0.5-1 s per process): the
+    variable ``PROJIK_CACHE``, else ``$XDG_CACHE_HOME/projik``, else ``~/.cache/projik``;
+    ``None`` (build every time) when ``PROJIK_CACHE`` is ``off``. A table's file is named
+    by a digest of the robot's model and of the code that builds it, so another robot or
+    another version builds its own."""
+    value = os.environ.get(CACHE_VARIABLE, "")
+    if value.lower() == "off":
+        return None
+    if value:
+        return Path(value)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "projik"
+
+
+def _ready_table(robot: Robot, options: dict) -> None:
+    """Give ``robot`` its saved table of stored starts, or build it and save it (once per
+    robot in this process; nothing when the solver has no warm start)."""
+    if not options.get("warm_start", True) or robot in _TABLES_READY:
+        return
+    _TABLES_READY.add(robot)
+    folder = table_folder()
+    if folder is None:
+        return
+    chain = starts.chain_of(robot)
+    digest = hashlib.sha256(pickle.dumps((robot.model, robot.ee_frame_id, starts.TABLE_SIZE)))
+    digest.update(Path(starts.__file__).read_bytes())
+    path = folder / f"starts-{digest.hexdigest()[:24]}.pickle"
+    try:
+        table = pickle.loads(path.read_bytes())
+        if isinstance(table, starts.StartTable):
+            chain.use_starts(table)
+            return
+    except Exception:  # noqa: BLE001 - missing or unreadable: built below
+        pass
+    data = pickle.dumps(chain.starts(), protocol=pickle.HIGHEST_PROTOCOL)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        part = path.with_name(f"{path.name}.{os.getpid()}.part")
+        part.write_bytes(data)
+        os.replace(part, path)
+    except OSError:  # a folder that cannot be written: the table is not saved
+        pass
 
 
 class ChunkResult(NamedTuple):
@@ -473,4 +530,5 @@ def _retry(lost, failures: list[int], tasks, done: dict, alone: deque, pool) -> 
     pool.renew()
 
 
-__all__ = ["BACKENDS", "CHUNK_MAX", "ChunkResult", "process_robot", "solve_chunks", "solve_many"]
+__all__ = ["BACKENDS", "CACHE_VARIABLE", "CHUNK_MAX", "ChunkResult", "process_robot",
+           "solve_chunks", "solve_many", "table_folder"]

@@ -115,6 +115,11 @@ class Chain:
             self._starts = StartTable(self, TABLE_SIZE)
         return self._starts
 
+    def use_starts(self, table: StartTable) -> None:
+        """Take ``table``, a :class:`StartTable` made for this same model (e.g. saved in a
+        file and read back), as the table of stored configurations from now on."""
+        self._starts = table
+
 
 
 class _Index:
