@@ -396,7 +396,8 @@ class _LokyPool:
 
         self.executor = get_reusable_executor(max_workers=self.workers)
 
-    def stop(self) -> None:
+    def stop(self, running) -> None:
+        """Stop the workers (the pool fails the ``running`` futures itself)."""
         if self.executor is not None:
             self.executor.shutdown(wait=False, kill_workers=True)
 
@@ -438,8 +439,10 @@ class _RayPool:
     def renew(self) -> None:
         pass
 
-    def stop(self) -> None:
-        pass
+    def stop(self, running) -> None:
+        """Cancel the ``running`` tasks."""
+        for future in running:
+            future.cancel()
 
 
 def _scheduled(pool, spec, tasks, options, random_state, window) -> Iterator[ChunkResult]:
@@ -471,10 +474,8 @@ def _scheduled(pool, spec, tasks, options, random_state, window) -> Iterator[Chu
             future.cancel()
         raise
     except BaseException:  # an interrupt: the workers are stopped too
-        for future in running:
-            future.cancel()
         if running:
-            pool.stop()
+            pool.stop(running)
         raise
 
 
