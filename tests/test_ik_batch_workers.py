@@ -3,7 +3,9 @@ results as an undisturbed run), a chunk lost twice is named by a BatchError that
 other results, and solve_ik.py gives the same rows on one and two workers.
 
 A worker is lost by SIGKILL from inside its own solve (tests/batch_faults.py), on loky's
-pool and, when Ray is installed, on Ray tasks.
+pool and, when Ray is installed, on Ray tasks. loky's pool and its resource trackers stay
+up after these tests (the pool is kept between batches), so this file runs after
+test_cli.py, which checks that the scripts it runs in process leave no child behind.
 """
 
 from __future__ import annotations
