@@ -1,12 +1,19 @@
 """Shared fixtures: the two bundled robots, loaded once per test session.
 
-Tests only read them (Pinocchio's data is scratch space that every call overwrites).
+Tests only read them (Pinocchio's data is scratch space that every call overwrites). The
+batches' saved start tables go to a folder of the session, not the user's cache (the
+scripts the tests run inherit it).
 """
+
+import os
+import tempfile
 
 import pytest
 
 from projik.model.loading import load_robot
 from projik.model.robot import Robot
+
+os.environ.setdefault("PROJIK_CACHE", tempfile.mkdtemp(prefix="projik-cache-"))
 
 
 @pytest.fixture(scope="session")
