@@ -26,15 +26,20 @@ geometry are coal's (:mod:`projik.model.collision`).
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import coal
 import numpy as np
 import pinocchio as pin
-import tomllib
 
 from ..errors import ProjikError, SceneFileError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 #: The shapes a scene object can have.
 SHAPES = ("box", "sphere", "cylinder", "capsule", "mesh")
