@@ -131,7 +131,8 @@ def factor_spd(A: np.ndarray) -> SPDFactor | None:
         if cofactors is None:
             return None
         det, adj = cofactors
-        return SPDFactor(det, det / (adj[0] + adj[3] + adj[5]), adj, 1.0 / det)
+        trace = adj[0] + adj[3] + adj[5]  # tr adj(A) > 0 for an SPD A, unless it underflows
+        return SPDFactor(det, det / trace if trace > 0.0 else 0.0, adj, 1.0 / det)
     if _LDLT is not None:
         ldlt = _LDLT(A)
         d = ldlt.vectorD().tolist()

@@ -512,18 +512,20 @@ class ProjectedIK:
         error = state.error(target.floats if self.rows == 6 else target.position_floats)[0]
         return CoordinateProjection(q_star, 0, math.nan, True, state, error), held
 
-    def _project(self, q_star, target, metric, iterations, state) -> CoordinateProjection:
+    def _project(self, q_star, target, metric, iterations, state,
+                 box=None) -> CoordinateProjection:
         """The coordinate projection (14) of the step, its iterates kept inside the joint
-        ranges when they are held."""
+        ranges when they are held (or inside ``box``, (lower, upper) [rad])."""
         return project_coordinates(self.robot, q_star, target, metric, self._tol, iterations,
                                    state, self._hessian, self.rows, self._threshold,
-                                   self._damping, self._bounds)
+                                   self._damping, self._bounds if box is None else box)
 
     # ----------------------------------------------------------- joint ranges
-    def _at_limits(self, q: np.ndarray) -> list[int]:
-        """The joints of ``q`` on or beyond a limit of their range (Python floats: the
-        rare path, after a projection that did not converge)."""
-        lower, upper = self._range
+    def _at_limits(self, q: np.ndarray, box=None) -> list[int]:
+        """The joints of ``q`` on or beyond a limit of their range, or of ``box`` (lower,
+        upper [rad]) (Python floats: the rare path, after a projection that did not
+        converge)."""
+        lower, upper = self._range if box is None else (box[0].tolist(), box[1].tolist())
         return [i for i, (lo, x, hi) in enumerate(zip(lower, q.tolist(), upper,
                                                       strict=True))
                 if not lo < x < hi]
@@ -556,23 +558,24 @@ class ProjectedIK:
         self._raise_unreachable(q_star, proj, target, W_inv, t, iterations, start, held)
 
     def _hold_and_project(self, q_star, proj, target, W_inv, iterations,
-                          held: list[int]) -> tuple[CoordinateProjection, bool]:
+                          held: list[int], box=None) -> tuple[CoordinateProjection, bool]:
         """Hold (in ``held``, in place) the joints that the iterates pushed onto a limit
-        and project again, until it converges or no new joint reaches a limit:
-        ``(projection, converged)``."""
+        of their range (or of ``box``, (lower, upper) [rad]) and project again, until it
+        converges or no new joint reaches a limit: ``(projection, converged)``."""
         n = self._n
         q_fixed = q_star.copy()
-        lower, upper = self._range
-        new = [i for i in self._at_limits(proj.q) + self._at_limits(q_star) if i not in held]
+        lower, upper = self._range if box is None else (box[0].tolist(), box[1].tolist())
+        new = [i for i in self._at_limits(proj.q, box) + self._at_limits(q_star, box)
+               if i not in held]
         while new and len(held) + len(set(new)) < n:
             for i in dict.fromkeys(new):  # each once, onto the limit it reached
                 held.append(i)
                 q_fixed[i] = min(max(proj.q[i], lower[i]), upper[i])
             proj = self._project(q_fixed, target, ActiveSet(tuple(held)).metric(W_inv, n),
-                                 iterations, None)
+                                 iterations, None, box)
             if proj.converged:
                 return proj, True
-            new = [i for i in self._at_limits(proj.q) if i not in held]
+            new = [i for i in self._at_limits(proj.q, box) if i not in held]
         return proj, False
 
     def _within_speed(self, q_star, q_before, target, W_inv, h, held) -> CoordinateProjection:
@@ -599,24 +602,14 @@ class ProjectedIK:
 
     def _project_in_box(self, q_star, target, W_inv, held, box) -> CoordinateProjection:
         """The coordinate projection (14) with every iterate inside ``box`` (lower, upper
-        [rad]), holding on it the joints that reach it, one set at a time."""
-        lower, upper = box
-        n, fixed = self._n, list(held)
-        q_fixed = clip(q_star, lower, upper)
-        while True:
-            metric = ActiveSet(tuple(fixed)).metric(W_inv, n) if fixed else W_inv
-            proj = project_coordinates(
-                self.robot, q_fixed, target, metric, self._tol, self._max_iterations, None,
-                self._hessian, self.rows, self._threshold, self._damping, box)
-            if proj.converged:
-                return proj
-            new = [i for i in range(n) if i not in fixed
-                   and not lower[i] < proj.q[i] < upper[i]]
-            if not new or len(fixed) + len(new) > n - self.rows:
-                return proj
-            for i in new:
-                fixed.append(i)
-                q_fixed[i] = proj.q[i]
+        [rad]), holding on it the joints that reach it (:meth:`_hold_and_project`)."""
+        q_star, fixed = clip(q_star, box[0], box[1]), list(held)
+        metric = ActiveSet(tuple(fixed)).metric(W_inv, self._n) if fixed else W_inv
+        proj = self._project(q_star, target, metric, self._max_iterations, None, box)
+        if not proj.converged:
+            proj = self._hold_and_project(q_star, proj, target, W_inv, self._max_iterations,
+                                          fixed, box)[0]
+        return proj
 
     def _raise_no_start(self, target: Target, best, t: float) -> None:
         """Raise :class:`JointLimitError` when the single-pose solver's best start posture
