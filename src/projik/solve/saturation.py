@@ -69,7 +69,7 @@ class MotionLimits:
             speed towards a range end is then bounded so that it can stop in time).
     """
 
-    __slots__ = ("velocity", "acceleration", "lower", "upper", "braking", "_v_list")
+    __slots__ = ("velocity", "acceleration", "lower", "upper", "braking")
 
     def __init__(self, velocity, acceleration, lower, upper):
         def bound(values):
@@ -82,10 +82,9 @@ class MotionLimits:
         self.upper = np.array(upper, dtype=float).reshape(-1)
         self.braking = bool(np.any(np.isfinite(self.acceleration)
                                    & (np.isfinite(self.lower) | np.isfinite(self.upper))))
-        self._v_list = self.velocity.tolist()
 
     @classmethod
-    def from_robot(cls, robot, acceleration=None, ranges: bool = True) -> MotionLimits:
+    def from_robot(cls, robot, acceleration=None) -> MotionLimits:
         """The limits of ``robot``: its speed limits, its acceleration limits (the robot
         file's ``acceleration``; where it gives none, the speed limit over
         :data:`DEFAULT_RAMP_TIME`), and its ranges.
@@ -94,8 +93,6 @@ class MotionLimits:
             robot: A :class:`~projik.model.robot.Robot`.
             acceleration: Acceleration limits [rad/s^2] that replace the robot's: a number
                 for every joint, or (n,); ``inf``: no acceleration limit.
-            ranges: Whether the ranges bound the speed (the braking); ``False`` when they
-                are not held (``limits="soft"``).
         """
         v = velocity_limits(robot)
         n = v.size
@@ -104,9 +101,7 @@ class MotionLimits:
             a = np.where(np.isfinite(a) & (a > 0.0), a, v / DEFAULT_RAMP_TIME)
         else:
             a = np.broadcast_to(np.asarray(acceleration, dtype=float), (n,))
-        lower = robot.lower if ranges else np.full(n, -np.inf)
-        upper = robot.upper if ranges else np.full(n, np.inf)
-        return cls(v, a, lower, upper)
+        return cls(v, a, robot.lower, robot.upper)
 
     def stopping_speed(self, q: np.ndarray, h: float, share: float = 1.0
                        ) -> tuple[np.ndarray, np.ndarray]:
@@ -167,22 +162,6 @@ class MotionLimits:
         hi = np.minimum(self.velocity, qdot + reach)
         lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
         return (np.maximum(q + h * lo, self.lower), np.minimum(q + h * hi, self.upper))
-
-    def acceleration_box(self, q: np.ndarray, qdot: np.ndarray,
-                         h_next: float) -> tuple[np.ndarray, np.ndarray]:
-        """The box [rad/s^2] of the joint acceleration commanded at ``(q, qdot)`` and
-        integrated over the next step ``h_next`` [s]: the acceleration limit, and the
-        velocity it leads to, :math:`\\dot q + h \\ddot q`, inside the speed limit and the
-        stopping speed. Where they do not meet, the velocity bound wins."""
-        a = self.acceleration
-        lo_v, hi_v = self.velocity_box(q, None, 0.0, h_next)
-        lo = np.maximum(-a, (lo_v - qdot) / h_next)
-        hi = np.minimum(a, (hi_v - qdot) / h_next)
-        apart = lo > hi
-        if apart.any():
-            mid = np.clip(0.0, (lo_v - qdot) / h_next, (hi_v - qdot) / h_next)
-            lo, hi = np.where(apart, mid, lo), np.where(apart, mid, hi)
-        return lo, hi
 
 
 class Guard:
@@ -266,15 +245,6 @@ class Guard:
         return True
 
 
-def inside(u: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
-    """Whether every entry of ``u`` lies in ``[lo, hi]`` (Python floats: cheaper than
-    numpy's reductions on a few joints)."""
-    for x, a, b in zip(u.tolist(), lo.tolist(), hi.tolist()):  # noqa: B905 (same sizes)
-        if not a <= x <= b:
-            return False
-    return True
-
-
 class Saturation(NamedTuple):
     """The motion found by :func:`saturate`.
 
@@ -283,13 +253,11 @@ class Saturation(NamedTuple):
         scale: The task scale :math:`s`: :math:`J u = s\\, y`; in :math:`[0, 1]`, or up
             to :data:`MAX_SCALE` when the motion cannot slow down to ``y`` in one step.
         saturated: The joints fixed at a bound of the box (beyond the ones held).
-        with_z: Whether the null-space vector was kept.
     """
 
     u: np.ndarray
     scale: float
     saturated: tuple[int, ...]
-    with_z: bool
 
 
 def _scale(a: list[float], c: list[float], lo: list[float], hi: list[float],
@@ -386,9 +354,9 @@ def _sns(J, W_inv, y, z, lo, hi, held, threshold, damping) -> Saturation:
         fixed[joint] = bound
     if best is None or best[0] < 0.0:  # nothing fits: stop the task, keep what fits best
         s, c, a, saturated = (0.0, *best[1:]) if best is not None else (0.0, c, a, ())
-        return Saturation(np.clip(c, lo, hi), 0.0, saturated, z is not None)
+        return Saturation(np.clip(c, lo, hi), 0.0, saturated)
     s, c, a, saturated = best  # the bounds exactly, whatever the rounding of c + s a
-    return Saturation(np.minimum(np.maximum(c + s * a, lo), hi), s, saturated, z is not None)
+    return Saturation(np.minimum(np.maximum(c + s * a, lo), hi), s, saturated)
 
 
-__all__ = ["DEFAULT_RAMP_TIME", "Guard", "MotionLimits", "Saturation", "inside", "saturate"]
+__all__ = ["DEFAULT_RAMP_TIME", "Guard", "MotionLimits", "Saturation", "saturate"]

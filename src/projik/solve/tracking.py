@@ -303,19 +303,20 @@ class Tracker:
         rotation = robot.kinematics(q0).rotation.copy() if self.rows == 6 else None
         targets = _path_targets(self.trajectory, times, self.rows, rotation)
         steps_done: list[StepResult] = []
+        taus: list[float] = []  # the path time of each step, once the limits slowed it
         status, message = "ok", ""
         t0 = time.perf_counter()
         try:
             steps_done.append(self.ik.reset(q0, targets[0]))
             self._on_grid(steps_done, targets, np.diff(times).tolist())
             if len(steps_done) < steps + 1 or steps_done[-1].scale != 1.0:
-                self._slowed(steps_done, times, rotation)
+                self._slowed(steps_done, times, rotation, taus)
         except StepError as exc:
             status, message = exc.status, str(exc)
         except KeyboardInterrupt:  # Ctrl-C (or a signal made into it): keep the steps taken
             status, message = "interrupted", "interrupted"
         loop_time = time.perf_counter() - t0
-        path_time = self._path_times(steps_done, times)
+        path_time = np.array(taus[:len(steps_done)]) if taus else times[:len(steps_done)]
         history = TrackingHistory.from_steps(steps_done, robot.dof, self.rows, path_time)
         if status == "ok" and history.singular.any():
             status = "singular"
@@ -341,13 +342,15 @@ class Tracker:
             if result.scale != 1.0:
                 return
 
-    def _slowed(self, done: list[StepResult], times: np.ndarray, rotation) -> None:
+    def _slowed(self, done: list[StepResult], times: np.ndarray, rotation,
+                taus: list[float]) -> None:
         """The steps after the limits first slowed the path: each advances the path time
         by the last step's scale times the step (the last one shortened so that the path
-        ends at its duration), the targets taken at that time."""
+        ends at its duration), the targets taken at that time. ``taus`` gets the path time
+        [s] of every step, those on the grid included."""
         dt, duration = self.config.dt, float(times[-1])
         tau = float(times[len(done) - 1])
-        self._tau = [float(x) for x in times[:len(done)]]
+        taus.extend(times[:len(done)].tolist())
         source = _target_source(self.trajectory, self.rows, rotation)
         budget = MAX_SLOWDOWN * len(times) + STALL_STEPS
         window, since = tau, len(done)
@@ -361,8 +364,9 @@ class Tracker:
                     raise self._stalled(done[-1], tau, duration, source)
                 window, since = tau, len(done)
             tau = duration if advance == duration - tau else tau + advance
-            done.append(self._on_path(self.ik.step(source(tau), h)))
-            self._tau.append(tau)
+            result = self._on_path(self.ik.step(source(tau), h))
+            taus.append(tau)  # before the record: an interrupt between leaves one more
+            done.append(result)  # path time, never one less
 
     def _stalled(self, last: StepResult, tau: float, duration: float, source) -> StepError:
         """Why the path no longer advances: it leaves the workspace ahead (the projection
@@ -406,14 +410,6 @@ class Tracker:
                            f"do not let the tool stay on the path (position error "
                            f"{result.position_error:.2e} m, orientation error "
                            f"{result.orientation_error:.2e} rad)", result.t, result)
-
-    def _path_times(self, done: list[StepResult], times: np.ndarray) -> np.ndarray:
-        """The path time [s] of every recorded step's target."""
-        tau = getattr(self, "_tau", None)
-        if tau is None:
-            return times[:len(done)]
-        self._tau = None
-        return np.array(tau[:len(done)])
 
 
 def _target_source(path, rows: int, rotation):
