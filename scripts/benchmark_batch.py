@@ -6,31 +6,46 @@ Usage::
 
     python scripts/benchmark_batch.py                   # 20,000 poses, 3 rounds
     python scripts/benchmark_batch.py --poses 2000 --rounds 1
+    python scripts/benchmark_batch.py --ray             # also Ray: local, and two nodes
 
 The poses are those of configurations drawn uniformly within the joint limits (seed 7), the
 seed the middle of the ranges, 1e-5 m and rad, 5 ms per solve. ``solve_many``: solves per
 second of a batch after a first small one (which starts the workers and builds their
 tables). ``solve_ik.py``: solves per second of the whole run as a user starts it (the
 process start, the robot, the workers and their tables included). Each round runs every
-case once; the medians over the rounds are printed. Exit codes: 0 done, 2 bad arguments.
+case once; the medians over the rounds are printed. The solver's own rate is the inverse of
+its mean time per solve (:class:`~projik.solve.ik.IKSolver` in this process, on the same
+poses): a batch cannot be faster per worker, and the ratio to it is the batch's overhead.
+
+``--ray`` adds the Ray backend: on a local Ray started with two CPUs, and on a local
+cluster of two nodes of one CPU each (``ray.cluster_utils.Cluster``), which is how a
+cluster of two machines schedules the chunks. Writes ``bench_batch.json`` to ``--out``.
+Exit codes: 0 done, 2 bad arguments.
 """
 
 from __future__ import annotations
 
-import argparse
-import csv
-import statistics
-import subprocess
-import sys
-import tempfile
-import time
-from pathlib import Path
+import os
 
-import numpy as np
-import pinocchio as pin
+for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_variable] = "1"  # tiny arrays: BLAS threads only add noise (as in workers)
 
-from projik.model.loading import load_robot
-from projik.solve.batch import solve_many
+import argparse  # noqa: E402
+import csv  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+import pinocchio as pin  # noqa: E402
+
+from projik.model.loading import load_robot  # noqa: E402
+from projik.solve.batch import solve_many  # noqa: E402
+from projik.solve.ik import IKSolver  # noqa: E402
 
 OPTIONS = dict(position_tolerance=1e-5, orientation_tolerance=1e-5, timeout=0.005)
 SOLVE_IK = Path(__file__).with_name("solve_ik.py")
@@ -42,11 +57,57 @@ def poses(count: int):
     return [robot.ee_pose(qi) for qi in q], 0.5 * (robot.lower + robot.upper)
 
 
-def batch_rate(targets, seed, workers: int) -> float:
-    solve_many("panda", targets[:16 * workers], seed, workers=workers, **OPTIONS)
-    start = time.perf_counter()
-    solve_many("panda", targets, seed, workers=workers, **OPTIONS)
+#: The calling process's CPU time per solve [s] of the last batch on workers, by backend:
+#: what it spends sending targets and receiving solutions, the ceiling of a batch's rate
+#: however many workers there are.
+PARENT_CPU: dict[str, float] = {}
+
+
+def batch_rate(targets, seed, workers: int, backend: str = "loky") -> float:
+    solve_many("panda", targets[:16 * workers], seed, workers=workers, backend=backend,
+               **OPTIONS)
+    start, cpu = time.perf_counter(), time.process_time()
+    solve_many("panda", targets, seed, workers=workers, backend=backend, **OPTIONS)
+    if workers > 1:
+        PARENT_CPU[backend] = (time.process_time() - cpu) / len(targets)
     return len(targets) / (time.perf_counter() - start)
+
+
+def solver_rate(targets, seed) -> float:
+    """The inverse of the solver's mean time per solve [1/s], in this process."""
+    solver = IKSolver(load_robot("panda"), **OPTIONS)
+    solver.solve(targets[0], seed)  # its table of stored starts
+    start = time.perf_counter()
+    for target in targets:
+        solver.solve(target, seed)
+    return len(targets) / (time.perf_counter() - start)
+
+
+def ray_rates(targets, seed) -> dict[str, float]:
+    """Ray's rates on 1 and 2 workers of a local Ray, and on 2 workers of a local cluster
+    of two one-CPU nodes."""
+    import ray
+    from ray.cluster_utils import Cluster
+
+    rates = {}
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        for workers in (1, 2):
+            rates[f"solve_many ray, {workers} worker(s)"] = batch_rate(targets, seed, workers,
+                                                                      "ray")
+    finally:
+        ray.shutdown()
+    cluster = Cluster(initialize_head=True, head_node_args=dict(num_cpus=1,
+                                                                include_dashboard=False))
+    try:
+        cluster.add_node(num_cpus=1)
+        ray.init(address=cluster.address, log_to_driver=False)
+        cluster.wait_for_nodes()
+        rates["solve_many ray, 2 nodes x 1"] = batch_rate(targets, seed, 2, "ray")
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+    return rates
 
 
 def script_rate(path: Path, count: int, workers: int) -> float:
@@ -63,6 +124,8 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--poses", type=int, default=20000)
     p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--ray", action="store_true", help="also the Ray backend")
+    p.add_argument("--out", type=Path, default=Path("results/bench_batch"))
     args = p.parse_args()
     if args.poses < 32 or args.rounds < 1:
         p.exit(2, "error: --poses must be at least 32 and --rounds at least 1\n")
@@ -77,15 +140,26 @@ def main() -> int:
                 x, y, z, w = pin.Quaternion(T.rotation).coeffs()
                 writer.writerow([*T.translation, w, x, y, z])
         for _ in range(args.rounds):
+            rates.setdefault("solver, 1 / mean time", []).append(solver_rate(targets, seed))
             for workers in (1, 2):
                 rates.setdefault(f"solve_many, {workers} worker(s)", []).append(
                     batch_rate(targets, seed, workers))
                 rates.setdefault(f"solve_ik.py, {workers} worker(s)", []).append(
                     script_rate(path, args.poses, workers))
-    print(f"Panda, {args.poses} poses, median of {args.rounds} round(s) [solves/s]:")
+            if args.ray:
+                for name, value in ray_rates(targets, seed).items():
+                    rates.setdefault(name, []).append(value)
+            for backend, cpu in PARENT_CPU.items():
+                rates.setdefault(f"ceiling {backend}, 1 / parent CPU", []).append(1.0 / cpu)
+    medians = {name: statistics.median(values) for name, values in rates.items()}
+    print(f"Panda, {args.poses} poses, median of {args.rounds} round(s) [solves/s], "
+          f"load average {os.getloadavg()[0]:.1f}:")
     for name, values in rates.items():
-        print(f"  {name:<26} {statistics.median(values):8.0f}   "
-              f"({', '.join(f'{v:.0f}' for v in values)})")
+        print(f"  {name:<30} {medians[name]:8.0f}   ({', '.join(f'{v:.0f}' for v in values)})")
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bench_batch.json").write_text(json.dumps(
+        {"poses": args.poses, "rounds": args.rounds, "rates": rates, "medians": medians,
+         "cpus": os.cpu_count()}, indent=2))
     return 0
 
 

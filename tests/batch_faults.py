@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import signal
+import time
 
 import numpy as np
 
@@ -41,3 +42,28 @@ class LoseWorker(Objective):
         except FileExistsError:
             return False
         return True
+
+
+class MarkNode(Objective):
+    """phi = 0, with two side effects in a Ray worker: every worker leaves an empty file
+    named after its node in ``folder`` (so that a test sees which nodes took chunks), and
+    each evaluation sleeps ``delay`` [s], ``slow_delay`` on the node ``slow`` (a node id),
+    so that a chunk there is still running when that node is taken away. Outside Ray it is
+    the plain objective."""
+
+    name = "mark-node"
+
+    def __init__(self, folder: str, delay: float = 0.0, slow: str | None = None,
+                 slow_delay: float = 0.05):
+        self.folder, self.delay, self.slow, self.slow_delay = folder, delay, slow, slow_delay
+
+    def evaluate(self, robot, state, gain=1.0, pinv=None):
+        import ray  # only in a Ray worker
+
+        if ray.is_initialized():
+            node = ray.get_runtime_context().get_node_id()
+            open(os.path.join(self.folder, node), "a").close()
+            pause = self.slow_delay if node == self.slow else self.delay
+            if pause > 0.0:
+                time.sleep(pause)
+        return 0.0, np.zeros(robot.dof)

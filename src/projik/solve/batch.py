@@ -181,12 +181,15 @@ class ChunkResult(NamedTuple):
         count: Number of its targets.
         solutions: Their solutions, in order; ``None`` when the chunk failed twice.
         error: What ended it the second time (``None`` when solved).
+        retried_after: What ended its first attempt when it was solved again (a lost
+            worker or node, ``None`` when the first attempt succeeded).
     """
 
     first: int
     count: int
     solutions: list[IKSolution] | None
     error: str | None
+    retried_after: str | None = None
 
 
 def _plain_targets(targets, first_index: int) -> list[tuple[np.ndarray, np.ndarray | None]]:
@@ -454,6 +457,7 @@ def _scheduled(pool, spec, tasks, options, random_state, window) -> Iterator[Chu
     queue, alone = deque(range(len(tasks))), deque()
     running: dict[Future, int] = {}
     failures = [0] * len(tasks)
+    first_causes: dict[int, str] = {}
     following = 0
     try:
         while following < len(tasks):
@@ -463,9 +467,9 @@ def _scheduled(pool, spec, tasks, options, random_state, window) -> Iterator[Chu
                 first, part = tasks[k]
                 running[pool.submit(spec, part, options, first, random_state)] = k
             finished, _ = wait(running, timeout=_POLL, return_when=FIRST_COMPLETED)
-            lost = _collect(finished, running, tasks, done)
+            lost = _collect(finished, running, tasks, done, first_causes)
             if lost:
-                _retry(lost, failures, tasks, done, alone, pool)
+                _retry(lost, failures, tasks, done, alone, pool, first_causes)
             while following in done:
                 yield done.pop(following)
                 following += 1
@@ -479,17 +483,20 @@ def _scheduled(pool, spec, tasks, options, random_state, window) -> Iterator[Chu
         raise
 
 
-def _collect(finished, running: dict, tasks, done: dict) -> list[tuple[int, str]]:
-    """Move the ``finished`` futures out of ``running``: the solved chunks into ``done``;
-    returns the failed ones as (chunk, what happened). A broken pool fails all of its
-    chunks: those still running are waited for and failed with it."""
+def _collect(finished, running: dict, tasks, done: dict,
+             first_causes: dict) -> list[tuple[int, str]]:
+    """Move the ``finished`` futures out of ``running``: the solved chunks into ``done``
+    (with what ended their first attempt, from ``first_causes``); returns the failed ones
+    as (chunk, what happened). A broken pool fails all of its chunks: those still running
+    are waited for and failed with it."""
     lost = []
     for future in finished:
         k = running.pop(future)
         exc = future.exception()
         if exc is None:
             first, part = tasks[k]
-            done[k] = ChunkResult(first, len(part), future.result(), None)
+            done[k] = ChunkResult(first, len(part), future.result(), None,
+                                  first_causes.get(k))
         else:
             lost.append((k, _cause(exc)))
     if lost and any(_pool_broke(future) for future in finished):
@@ -498,7 +505,8 @@ def _collect(finished, running: dict, tasks, done: dict) -> list[tuple[int, str]
             k = running.pop(future)
             if future.done() and future.exception() is None:
                 first, part = tasks[k]
-                done[k] = ChunkResult(first, len(part), future.result(), None)
+                done[k] = ChunkResult(first, len(part), future.result(), None,
+                                      first_causes.get(k))
             else:
                 future.cancel()
                 exc = future.exception() if future.done() else None
@@ -518,15 +526,17 @@ def _cause(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
 
 
-def _retry(lost, failures: list[int], tasks, done: dict, alone: deque, pool) -> None:
-    """Count one failure for each ``lost`` chunk: solve it again alone, or give it up at
-    the second; renew the pool."""
+def _retry(lost, failures: list[int], tasks, done: dict, alone: deque, pool,
+           first_causes: dict) -> None:
+    """Count one failure for each ``lost`` chunk: solve it again alone (its cause kept in
+    ``first_causes``), or give it up at the second; renew the pool."""
     for k, cause in sorted(lost):
         failures[k] += 1
         if failures[k] >= 2:
             first, part = tasks[k]
-            done[k] = ChunkResult(first, len(part), None, cause)
+            done[k] = ChunkResult(first, len(part), None, cause, first_causes.get(k))
         else:
+            first_causes[k] = cause
             alone.append(k)
     pool.renew()
 
