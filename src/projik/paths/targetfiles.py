@@ -18,8 +18,11 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import PathFileError, ProjikError
-from .tables import TableFormat, read_table
-from .targets import Target
+from .tables import Table, TableFormat, read_table
+from .targets import POSITION_BOUND, Target
+
+_ZERO6 = np.zeros(6)
+_ZERO6.flags.writeable = False
 
 #: The quaternion columns ``(w, x, y, z)``.
 QUATERNION = ("qw", "qx", "qy", "qz")
@@ -46,35 +49,74 @@ def read_targets(path) -> tuple[list[Target], list[str]]:
     """The targets of a targets file, and its orientation columns (``[]``, the quaternion
     or roll, pitch, yaw).
 
+    The rows are checked together (positions within
+    :data:`~projik.paths.targets.POSITION_BOUND`, quaternions of non-zero norm) and the
+    targets made from the checked arrays; the first row that fails is read alone again,
+    for its message.
+
     Raises:
         PathFileError: The file cannot be read or breaks a convention (see
             :mod:`projik.paths.tables`), or a row is not a target (a quaternion of zero
-            norm); the message names the file, the line and the column.
+            norm, a position beyond the bound); the message names the file, the line and
+            the column.
     """
     table = read_table(path, TARGETS_FORMAT)
     orientation = (list(QUATERNION) if table.has(*QUATERNION)
                    else list(RPY) if table.has(*RPY) else [])
-    positions = table.column("x", "y", "z")
+    positions = np.array(table.column("x", "y", "z"), dtype=float).reshape(-1, 3)
     angles = table.column(*orientation) if orientation else None
-    targets = []
-    for row, (line, p) in enumerate(zip(table.lines, positions, strict=True)):
-        try:
-            if orientation == list(QUATERNION):
-                q = unit_quaternion(angles[row])
-                if q is None:
-                    raise PathFileError(table.path, "a quaternion of zero norm: expected "
-                                                    "w, x, y, z of a rotation", line=line,
-                                        column=",".join(QUATERNION))
-                targets.append(Target.from_quaternion(p, q))
-            elif orientation:
-                targets.append(Target(p, pin.rpy.rpyToMatrix(*angles[row].tolist())))
-            else:
-                targets.append(Target(p))
-        except PathFileError:
-            raise
-        except ProjikError as exc:
-            raise PathFileError(table.path, str(exc), line=line) from None
-    return targets, orientation
+    bad = ~np.all(np.abs(positions) <= POSITION_BOUND, axis=1)
+    if orientation == list(QUATERNION):
+        units, zero = _unit_quaternions(angles)
+        bad |= zero
+    if bad.any():  # the first row that fails, read alone: its error
+        row = int(np.argmax(bad))
+        _row_target(table, orientation, row, positions[row], angles)
+    positions.flags.writeable = False
+    make = Target.from_arrays
+    if orientation == list(QUATERNION):
+        rotations = [pin.Quaternion(*u).toRotationMatrix() for u in units.tolist()]
+    elif orientation:
+        rotations = [pin.rpy.rpyToMatrix(*a) for a in angles.tolist()]
+    else:
+        return [make(p, None, _ZERO6, _ZERO6) for p in positions], orientation
+    for R in rotations:
+        R.flags.writeable = False
+    return ([make(p, R, _ZERO6, _ZERO6) for p, R in zip(positions, rotations, strict=True)],
+            orientation)
+
+
+def _unit_quaternions(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of ``q`` (N, 4) divided by their norms (each scaled first by its largest
+    magnitude, as :func:`unit_quaternion`), and which rows are zero."""
+    scale = np.max(np.abs(q), axis=1)
+    zero = ~(scale > 0.0)
+    u = q / np.where(zero, 1.0, scale)[:, None]
+    norm = np.sqrt(np.einsum("ij,ij->i", u, u))
+    u /= np.where(zero, 1.0, norm)[:, None]
+    return u, zero
+
+
+def _row_target(table: Table, orientation: list[str], row: int, p: np.ndarray,
+                angles) -> Target:
+    """The target of one row, every check made: raises the :class:`PathFileError` of a
+    row that is not a target, naming its line."""
+    line = table.lines[row]
+    try:
+        if orientation == list(QUATERNION):
+            q = unit_quaternion(angles[row])
+            if q is None:
+                raise PathFileError(table.path, "a quaternion of zero norm: expected "
+                                                "w, x, y, z of a rotation", line=line,
+                                    column=",".join(QUATERNION))
+            return Target.from_quaternion(p, q)
+        if orientation:
+            return Target(p, pin.rpy.rpyToMatrix(*angles[row].tolist()))
+        return Target(p)
+    except PathFileError:
+        raise
+    except ProjikError as exc:
+        raise PathFileError(table.path, str(exc), line=line) from None
 
 
 __all__ = ["QUATERNION", "RPY", "TARGETS_FORMAT", "read_targets", "unit_quaternion"]
