@@ -17,7 +17,7 @@ case once; the medians over the rounds are printed. The solver's own rate is the
 its mean time per solve (:class:`~projik.solve.ik.IKSolver` in this process, on the same
 poses): a batch cannot be faster per worker, and the ratio to it is the batch's overhead.
 
-``--ray`` adds the Ray backend: on a local Ray started with two CPUs, and on a local
+``--ray`` adds the Ray backend on two workers: on a local Ray started with two CPUs, and on a local
 cluster of two nodes of one CPU each (``ray.cluster_utils.Cluster``), which is how a
 cluster of two machines schedules the chunks. Writes ``bench_batch.json`` to ``--out``.
 Exit codes: 0 done, 2 bad arguments.
@@ -84,17 +84,15 @@ def solver_rate(targets, seed) -> float:
 
 
 def ray_rates(targets, seed) -> dict[str, float]:
-    """Ray's rates on 1 and 2 workers of a local Ray, and on 2 workers of a local cluster
-    of two one-CPU nodes."""
+    """Ray's rates on 2 workers of a local Ray, and on 2 workers of a local cluster of two
+    one-CPU nodes (one worker is the calling process, whatever the backend)."""
     import ray
     from ray.cluster_utils import Cluster
 
     rates = {}
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        for workers in (1, 2):
-            rates[f"solve_many ray, {workers} worker(s)"] = batch_rate(targets, seed, workers,
-                                                                      "ray")
+        rates["solve_many ray, 2 worker(s)"] = batch_rate(targets, seed, 2, "ray")
     finally:
         ray.shutdown()
     cluster = Cluster(initialize_head=True, head_node_args=dict(num_cpus=1,
