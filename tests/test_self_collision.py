@@ -117,9 +117,13 @@ def test_the_path_minimum_is_that_of_every_sample(fold, panda_module, pairs):
 
 def test_a_robot_without_srdf_leaves_out_the_pairs_touching_at_its_nominal_posture():
     cobot = load_robot("cobot7")
-    pairs = self_collision_pairs(cobot)
+    pairs = self_collision_pairs(cobot, srdf=False)  # no SRDF at all, none generated
     assert pairs.srdf is None and len(pairs) > 0
     assert pairs.closest(cobot, cobot.nominal).distance > 0.0
+    shipped = self_collision_pairs(cobot)  # robots/cobot7.srdf, found beside its file
+    assert shipped.srdf is not None and shipped.srdf.name == "cobot7.srdf"
+    assert 0 < len(shipped) < len(pairs)
+    assert shipped.closest(cobot, cobot.nominal).distance > 0.0
 
 
 @pytest.mark.parametrize("name", ["ur5", "xarm7", "z1", "baxter_left", "pr2_left"])

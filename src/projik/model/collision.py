@@ -31,6 +31,7 @@ import pinocchio as pin
 from ..errors import ProjikError
 from .robot import Robot
 from .scene import Scene
+from .srdf import generated_srdf, robot_file
 
 
 class ClosestPair(NamedTuple):
@@ -225,13 +226,16 @@ def self_collision_pairs(robot: Robot, srdf=None) -> CollisionPairs:
     Args:
         robot: The robot (its ``collision_model``; its ``urdf`` path to find the SRDF).
         srdf: The SRDF file whose ``disable_collisions`` are left out; ``None`` looks for
-            one beside the URDF (:func:`find_srdf`); ``False`` uses none.
+            one beside the robot's file (:func:`find_srdf`), and without one generates it
+            once by sampling (:func:`~projik.model.srdf.generated_srdf`); ``False`` uses
+            none.
 
     Returns:
         The :class:`CollisionPairs` (kind ``self``), its ``srdf`` the file used. Pairs on
-        one body or on two bodies joined by a joint are never kept; without an SRDF, nor
-        are those already in contact at the robot's ``nominal`` posture (as MoveIt's
-        setup assistant disables the pairs in collision in the default state).
+        one body or on two bodies joined by a joint are never kept; with ``srdf=False``
+        (or nowhere to write a generated one), nor are those already in contact at the
+        robot's ``nominal`` posture (as MoveIt's setup assistant disables the pairs in
+        collision in the default state).
 
     Raises:
         ProjikError: an SRDF that does not exist or that Pinocchio cannot read.
@@ -246,7 +250,10 @@ def self_collision_pairs(robot: Robot, srdf=None) -> CollisionPairs:
             if ja == jb or model.parents[ja] == jb or model.parents[jb] == ja:
                 continue
             gm.addCollisionPair(pin.CollisionPair(a, b))
-    path = find_srdf(robot.urdf) if srdf is None else (None if srdf is False else Path(srdf))
+    if srdf is None:  # beside the robot's file, else the one generated for it
+        path = find_srdf(robot_file(robot)) or generated_srdf(robot)
+    else:
+        path = None if srdf is False else Path(srdf)
     if path is not None:
         if not path.is_file():
             raise ProjikError(f"SRDF file not found: {path}")

@@ -59,6 +59,8 @@ from .robot import Robot
 
 #: The package name example-robot-data's URDFs use in their ``package://`` URIs.
 ERD_PACKAGE = "example-robot-data"
+#: The environment variable naming projik's cache folder (see :func:`cache_folder`).
+CACHE_VARIABLE = "PROJIK_CACHE"
 #: Radius of the capsules drawn for links whose meshes are missing [m].
 STICK_RADIUS = 0.025
 #: Joint ranges wider than this [rad or m] count as unbounded for the default posture.
@@ -705,13 +707,29 @@ def _load_arm(entry: ArmEntry, ee, *, base, package_dirs, locked, q0, geometry) 
     return robot
 
 
+def cache_folder() -> Path | None:
+    """The folder where projik keeps what it computes once for a robot and reads back (the
+    single-pose solver's table of stored starts, the self-collision pairs of an arm without
+    an SRDF): the variable ``PROJIK_CACHE``, else ``$XDG_CACHE_HOME/projik``, else
+    ``~/.cache/projik``; ``None`` (compute every time) when ``PROJIK_CACHE`` is ``off``."""
+    value = os.environ.get(CACHE_VARIABLE, "")
+    if value.lower() == "off":
+        return None
+    if value:
+        return Path(value)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "projik"
+
+
 __all__ = [
     "ARMS",
+    "CACHE_VARIABLE",
     "ArmEntry",
     "PreparedURDF",
     "RobotInfo",
     "add_stick_figure",
     "bundled_robot_file",
+    "cache_folder",
     "check_posture",
     "default_posture",
     "example_robot_data_dir",

@@ -48,7 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import BatchError, DimensionError, InvalidParameter, ProjikError
-from ..model.loading import load_robot
+from ..model.loading import CACHE_VARIABLE, cache_folder, load_robot
 from ..model.robot import Robot
 from ..paths.targets import POSITION_BOUND, bounded_vector, real_array
 from . import starts
@@ -66,8 +66,6 @@ _POLL = 0.2
 #: Longest wait [s] for the other chunks of a pool that broke to be failed with it.
 _BROKEN_WAIT = 30.0
 
-#: Where the tables of stored starts are saved (see :func:`table_folder`).
-CACHE_VARIABLE = "PROJIK_CACHE"
 
 _PROCESS_ROBOTS: dict[bytes, Robot] = {}
 _TABLES_READY: weakref.WeakSet = weakref.WeakSet()
@@ -134,13 +132,7 @@ def table_folder() -> Path | None:
     ``None`` (build every time) when ``PROJIK_CACHE`` is ``off``. A table's file is named
     by a digest of the robot's model and of the code that builds it, so another robot or
     another version builds its own."""
-    value = os.environ.get(CACHE_VARIABLE, "")
-    if value.lower() == "off":
-        return None
-    if value:
-        return Path(value)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "projik"
+    return cache_folder()
 
 
 def _ready_table(robot: Robot, options: dict) -> None:
