@@ -29,7 +29,8 @@ PUBLIC = {
     # one pose, many poses
     "solve_ik", "IKSolver", "IKSolution", "solve_many",
     # errors
-    "ProjikError", "BatchError", "DimensionError", "DivergenceError", "FrameNotFound",
+    "ProjikError", "BatchError", "CollisionError", "DimensionError", "DivergenceError",
+    "FrameNotFound",
     "InvalidParameter",
     "JointLimitError", "PathFileError", "PreflightError", "ProjectionError", "RetimingError",
     "RobotFileError", "SceneFileError", "SingularityError", "StalledError", "StateError",

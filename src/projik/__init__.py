@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from .errors import (
     BatchError,
+    CollisionError,
     DimensionError,
     DivergenceError,
     FrameNotFound,
@@ -125,6 +126,7 @@ __all__ = [
     "SceneFileError",
     "SingularityError",
     "StalledError",
+    "CollisionError",
     "StateError",
     "StepError",
     "UnknownRobot",

@@ -134,8 +134,8 @@ class StepError(ProjikError):
     before the step.
 
     Attributes:
-        status: Why, in one word: ``unreachable``, ``singular``, ``diverged`` or
-            ``joint_limit``.
+        status: Why, in one word: ``unreachable``, ``singular``, ``diverged``,
+            ``joint_limit``, ``stalled`` or ``collision``.
         time: Time [s] of the target that could not be reached.
         result: What the failed step computed (e.g. the non-converged projection).
     """
@@ -203,6 +203,27 @@ class StalledError(StepError):
     run was slowed to a stop (or far below the path's speed)."""
 
     status = "stalled"
+
+
+class CollisionError(StepError):
+    """The path would bring a collision pair (two links, or a link and a scene object)
+    closer than the margin: no motion that reaches the target keeps every pair at least
+    the margin apart.
+
+    Attributes:
+        first, second: The pair: a robot link, then the other link or the scene object.
+        distance: Their distance [m] at the posture the step found without that pair held.
+        margin: The margin the pair had to keep [m].
+    """
+
+    status = "collision"
+
+    def __init__(self, message: str, time: float | None = None, result=None,
+                 first: str = "", second: str = "", distance: float = float("nan"),
+                 margin: float = float("nan")):
+        self.first, self.second = first, second
+        self.distance, self.margin = distance, margin
+        super().__init__(message, time, result)
 
 
 class ProjikWarning(UserWarning):

@@ -105,6 +105,11 @@ class CollisionPairs:
         spans: Per pair, the boolean mask (n,) of the joints that move one of its
             geometries relative to the other.
         kind: ``self`` or ``scene``. srdf: The SRDF its pairs were filtered by, if any.
+
+    Attributes:
+        lipschitz: (k, n) bounds [m/rad, or m/m for a prismatic joint]: the distance of
+            pair ``k`` changes by at most ``lipschitz[k] @ abs(q' - q)`` from ``q`` to
+            ``q'`` (:func:`lipschitz_bounds`).
     """
 
     def __init__(self, robot: Robot, geometry_model: pin.GeometryModel, labels, spans,
@@ -116,6 +121,7 @@ class CollisionPairs:
         self.kind = kind
         self.srdf = srdf
         self.reach = reach_bound(robot)
+        self.lipschitz = lipschitz_bounds(robot, geometry_model)
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -143,6 +149,56 @@ class CollisionPairs:
         pin.updateGeometryPlacements(robot.model, robot.data, gm, gd,
                                      np.asarray(q, dtype=float))
         return float(pin.computeDistance(gm, gd, k).min_distance)
+
+    def witness(self, robot: Robot, data: pin.Data, q, k: int):
+        """``(distance, p_first, p_second)`` of pair ``k`` at ``q``: the signed distance
+        [m] and the two witness points [m] in the world frame, the nearest points of the
+        two geometries (coal), their placements updated into ``data`` (a Pinocchio data
+        of the robot's model: the robot's own is left alone); every pair of this object
+        is placed at ``q`` by the call."""
+        gm, gd = self.geometry_model, self.geometry_data
+        pin.updateGeometryPlacements(robot.model, data, gm, gd, np.asarray(q, dtype=float))
+        result = pin.computeDistance(gm, gd, int(k))
+        return (float(result.min_distance), np.array(result.getNearestPoint1()),
+                np.array(result.getNearestPoint2()))
+
+    def joints(self, k: int) -> tuple[int, int]:
+        """The Pinocchio joints (indices) carrying the two geometries of pair ``k`` (0: the
+        world, for a scene object)."""
+        pair = self.geometry_model.collisionPairs[k]
+        objects = self.geometry_model.geometryObjects
+        return objects[pair.first].parentJoint, objects[pair.second].parentJoint
+
+    def clear(self, robot: Robot, q, margin: float) -> ClosestPair | None:
+        """Whether every pair keeps ``margin`` [m] at ``q``: ``None`` when it does, else the
+        closest pair (its distance below ``margin``); overwrites the robot's Pinocchio
+        data."""
+        closest = self.closest(robot, q)
+        return None if closest is None or closest.distance >= margin else closest
+
+    def profile(self, robot: Robot, t, q, cap: float) -> np.ndarray:
+        """The smallest distance [m] over the pairs at every recorded posture ``q`` (N,
+        n), capped at ``cap`` [m]: a sample where no pair is nearer than ``cap`` reads
+        ``cap``. Only the pairs that the motion bound (:attr:`lipschitz`) does not keep
+        beyond ``cap`` are computed; rows with a non-finite value read ``nan``."""
+        q = np.asarray(q, dtype=float).reshape(len(t), -1)
+        finite = np.isfinite(q).all(axis=1)
+        out = np.where(finite, float(cap), np.nan)
+        keep = np.flatnonzero(finite)
+        qk = q[keep]
+        if not self.labels:
+            return out
+        gm, gd = self.geometry_model, self.geometry_data
+        for k in range(len(self.labels)):
+            i = 0
+            while i < len(qk):
+                pin.updateGeometryPlacements(robot.model, robot.data, gm, gd, qk[i])
+                d = float(pin.computeDistance(gm, gd, k).min_distance)
+                out[keep[i]] = min(out[keep[i]], d)
+                moved = np.abs(qk[i + 1:] - qk[i]).dot(self.lipschitz[k])
+                later = np.flatnonzero(moved >= d - cap)
+                i = i + 1 + int(later[0]) if len(later) else len(qk)
+        return out
 
     def along(self, robot: Robot, t, q) -> PathClearance | None:
         """The smallest distance over the recorded postures ``q`` (N, n) at times ``t``
@@ -201,6 +257,36 @@ def reach_bound(robot: Robot) -> float:
         extent = max(extent, float(np.linalg.norm(g.placement.translation))
                      + float(g.geometry.aabb_radius))
     return total + extent
+
+
+def lipschitz_bounds(robot: Robot, gm: pin.GeometryModel) -> np.ndarray:
+    """Per pair of ``gm`` and per coordinate, a bound [m/rad] on how fast the pair's
+    distance can change with that coordinate, at any posture: a joint on the chain between
+    the two geometries turns the one on its far side about its axis, so no point of it
+    moves more than :math:`r_i |\Delta q_i|`, :math:`r_i` the chain's length from the
+    joint to the geometry's joint plus the geometry's own offset and bounding radius (1
+    for a prismatic joint [m/m]); the other joints move both geometries alike (0).
+    Summed over the joints, the bound holds for any change of posture."""
+    model, objects = robot.model, list(gm.geometryObjects)
+    offset = [float(np.linalg.norm(model.jointPlacements[j].translation))
+              for j in range(model.njoints)]
+    extent = []
+    for g in objects:
+        g.geometry.computeLocalAABB()
+        centre = g.placement.act(np.asarray(g.geometry.aabb_center, dtype=float))
+        extent.append(float(np.linalg.norm(centre)) + float(g.geometry.aabb_radius))
+    bounds = np.zeros((len(gm.collisionPairs), model.nq))
+    for k, pair in enumerate(gm.collisionPairs):
+        for a, b in ((pair.first, pair.second), (pair.second, pair.first)):
+            ja, jb = objects[a].parentJoint, objects[b].parentJoint
+            chain = [j for j in model.supports[ja] if j > 0 and j not in model.supports[jb]]
+            for j in chain:  # the joints that move geometry a relative to b
+                joint = model.joints[j]
+                beyond = [i for i in model.supports[ja] if i > j]
+                r = (1.0 if joint.shortname().startswith("JointModelP")
+                     else sum(offset[i] for i in beyond) + extent[a])
+                bounds[k, joint.idx_q:joint.idx_q + joint.nq] = r
+    return bounds
 
 
 def _link(model: pin.Model, geometry: pin.GeometryObject) -> str:
@@ -304,5 +390,6 @@ def scene_pairs(robot: Robot, scene: Scene) -> CollisionPairs:
     return CollisionPairs(robot, gm, labels, spans, "scene")
 
 
-__all__ = ["ClosestPair", "CollisionPairs", "PathClearance", "find_srdf", "reach_bound",
+__all__ = ["ClosestPair", "CollisionPairs", "PathClearance", "find_srdf", "lipschitz_bounds",
+           "reach_bound",
            "scene_pairs", "self_collision_pairs"]

@@ -38,6 +38,7 @@ import numpy as np
 from .. import _fast
 from .._fast import clip
 from ..errors import (
+    CollisionError,
     DimensionError,
     DivergenceError,
     InvalidParameter,
@@ -55,6 +56,7 @@ from .correctors import (
     project_coordinates,
     projected_velocity,
 )
+from .clearance import DEFAULT_CLEARANCE, DEFAULT_INFLUENCE, Clearance
 from .ik import solve_ik
 from .laws import acceleration_law, velocity_law
 from .objectives import NoObjective, Objective, ObstacleDistance, ObstacleScene, Sphere
@@ -81,6 +83,8 @@ LEAVE_STEP = 0.1
 LEAVE_ROUNDS = 8
 #: ... until the smallest singular value of J is this many times ``singular_threshold``.
 LEAVE_FACTOR = 10.0
+#: Rounds at most of holding the collision pairs below the margin and projecting again.
+HOLD_ROUNDS = 4
 #: The time steps :meth:`ProjectedIK.step` accepts [s]: ``MIN_DT <= dt <= MAX_DT``.
 MIN_DT, MAX_DT = 1e-9, 1e6
 
@@ -112,6 +116,10 @@ class TrackingConfig:
             the robot file's; ``None``: the robot file's, and where it gives none the
             speed limit reached in :data:`~projik.solve.saturation.DEFAULT_RAMP_TIME`;
             ``inf``: none (only with ``limits="hard"``).
+        clearance: The margin :math:`d_s` [m] every collision pair keeps when the step
+            has pairs and ``limits`` is not ``soft`` (:mod:`projik.solve.clearance`).
+        influence: How far beyond the margin [m] the velocity damper starts slowing a
+            pair down (:math:`d_i - d_s`).
     """
 
     task: str = "position"
@@ -127,6 +135,8 @@ class TrackingConfig:
     damping: float = DAMPING
     limits: str = "ranges"
     acceleration_limit: float | None = None
+    clearance: float = DEFAULT_CLEARANCE
+    influence: float = DEFAULT_INFLUENCE
 
     def __post_init__(self):
         for name, choices in (("task", TASKS), ("level", LEVELS), ("weight", WEIGHTS),
@@ -135,7 +145,8 @@ class TrackingConfig:
             if value not in choices:
                 raise InvalidParameter(f"unknown {name} {value!r}; choose one of "
                                        f"{', '.join(choices)}")
-        for name in ("alpha", "kd", "dt", "tol", "singular_threshold", "damping"):
+        for name in ("alpha", "kd", "dt", "tol", "singular_threshold", "damping",
+                     "clearance", "influence"):
             value = getattr(self, name)
             if (isinstance(value, bool) or not isinstance(value, (int, float))
                     or not math.isfinite(value)):
@@ -144,6 +155,9 @@ class TrackingConfig:
             raise InvalidParameter(f"dt must be positive [s], got {self.dt}")
         if self.tol <= 0:
             raise InvalidParameter(f"tol must be positive, got {self.tol}")
+        if self.clearance <= 0 or self.influence <= 0:
+            raise InvalidParameter(f"clearance and influence must be positive [m], got "
+                                   f"{self.clearance} and {self.influence}")
         if self.kd < 0:
             raise InvalidParameter(f"kd must be non-negative [1/s], got {self.kd}")
         a = self.acceleration_limit
@@ -282,6 +296,10 @@ class ProjectedIK:
             is only the default of a full-path run: every :meth:`step` takes its own).
         objective: Null-space objective (default: none); bound to ``config.task``.
         obstacles: Obstacle spheres; their clearance is recorded whatever the objective.
+        pairs: Collision pairs (:class:`~projik.model.collision.CollisionPairs`, e.g. the
+            robot's own body and a scene) held in the step unless ``config.limits`` is
+            ``soft``: no pair goes below ``config.clearance`` and the velocity damper
+            slows the pairs that come near (:mod:`projik.solve.clearance`).
 
     Example::
 
@@ -303,7 +321,8 @@ class ProjectedIK:
     tracker where it was, so that the caller can try another target:
     :class:`~projik.errors.ProjectionError` when the target is out of reach,
     :class:`~projik.errors.JointLimitError` when the joints left free by the ranges cannot
-    reach it, :class:`~projik.errors.DivergenceError` when, without projection, the
+    reach it, :class:`~projik.errors.CollisionError` when no posture that reaches it
+    keeps every collision pair at the margin, :class:`~projik.errors.DivergenceError` when, without projection, the
     integration blew up, or the law's motion is not finite. Arguments that are not what
     a step takes (see :meth:`step` and :meth:`reset`) raise
     :class:`~projik.errors.InvalidParameter` or :class:`~projik.errors.DimensionError`, and
@@ -311,13 +330,14 @@ class ProjectedIK:
     """
 
     def __init__(self, robot: Robot, config: TrackingConfig | None = None,
-                 objective: Objective | None = None, obstacles: list[Sphere] | None = None):
+                 objective: Objective | None = None, obstacles: list[Sphere] | None = None,
+                 pairs=None):
         self.robot = robot
         self.config = config = config or TrackingConfig()
         self.objective = (objective or NoObjective()).for_task(config.task)
         self.obstacles = list(obstacles or [])
         scene = getattr(self.objective, "scene", None)
-        self.scene = scene if scene is not None else (
+        scene = scene if scene is not None else (
             ObstacleScene(robot, self.obstacles) if self.obstacles else None)
         self.rows = config.rows
         # the configuration, read once: the step reads plain attributes (at most 30 of
@@ -332,11 +352,14 @@ class ProjectedIK:
         self._alpha, self._kd = config.alpha, config.kd
         self._hessian = self.objective.needs_hessian
         self._reuse_pinv = getattr(self.objective, "reuses_pinv", False)
-        # the clearance is read from the objective when it is the obstacle distance
-        # the clearance: None (no obstacles), "phi" (the obstacle objective's value) or
-        # "scene" (asked of the obstacle scene)
+        # the clearance of the obstacle spheres: None (no obstacles), "phi" (the obstacle
+        # objective's value) or the obstacle scene it is asked of
         self._clearance_from = ("phi" if isinstance(self.objective, ObstacleDistance) else
-                                "scene" if self.scene is not None else None)
+                                scene)
+        # the collision pairs held in the step (None: none, or limits "soft")
+        collision = Clearance(robot, pairs, config.clearance, config.influence) \
+            if pairs and config.limits != "soft" else None
+        self._collision = collision if collision is not None and len(collision) else None
         # the joint ranges: arrays held by the projection (None: not held, "soft") and
         # Python floats for the rare paths
         self._bounds = (robot.lower, robot.upper) if config.limits != "soft" else None
@@ -356,6 +379,19 @@ class ProjectedIK:
         """The joint ranges [rad] as Python floats, for the rare paths (the joints on a
         limit, the ones pushed further out)."""
         return self._bounds[0].tolist(), self._bounds[1].tolist()
+
+    @property
+    def scene(self) -> ObstacleScene | None:
+        """The obstacle spheres' scene the clearance is read from (``None`` without
+        obstacles)."""
+        scene = self._clearance_from
+        return getattr(self.objective, "scene", None) if scene == "phi" else scene
+
+    @property
+    def collision(self) -> Clearance | None:
+        """The collision pairs held in the step (:class:`~projik.solve.clearance.Clearance`),
+        or ``None``."""
+        return self._collision
 
     @property
     def holds_speeds(self) -> bool:
@@ -410,6 +446,8 @@ class ProjectedIK:
         if not proj.converged:
             proj, held = self._recover(q0, proj, target, None, t, iterations, True)
         proj = proj if held else self._leave_singularity(proj, target, iterations, t)
+        if self._collision is not None:
+            proj = self._keep_clear(q0, proj, target, None, t, held, iterations)
         self.last = self._evaluate(proj, target, qdot0, t, 0.0, True, held)
         return self.last
 
@@ -492,6 +530,8 @@ class ProjectedIK:
                 proj = self._within_speed(q_star, q, target, W_inv, dt, held)
         else:
             proj, held = self._unprojected(q_star, target, t, held)
+        if self._collision is not None:  # no pair below the margin
+            proj = self._keep_clear(q_star, proj, target, self._W_inv, t, held)
         # 3-4. velocity projection (16) and the law at the new posture
         self.last = self._evaluate(proj, target, qdot_star, t, dt, False, held)
         return self.last
@@ -792,6 +832,8 @@ class ProjectedIK:
             pushing = self._pushing(q, qdot, qddot, held)
             if pushing:
                 return self._evaluate(proj, target, qdot_star, t, h, start, held, pushing)
+        if self._collision is not None:  # the velocity damper
+            qdot, qddot = self._damp(q, J, W_inv, hold, qdot, qddot)
         size = _fast.dnrm2(qdot) if qddot is None else _fast.dnrm2(qdot) + _fast.dnrm2(qddot)
         if not math.isfinite(size):  # an inf or a NaN in the motion: refused, nothing kept
             raise DivergenceError(f"the law's joint motion is not finite at t = {t:.4f} s", t)
@@ -887,7 +929,68 @@ class ProjectedIK:
         obstacle objective), when there are obstacles."""
         if self._clearance_from == "phi":
             return phi
-        return self.scene.closest(self.robot, state).distance
+        return self._clearance_from.closest(self.robot, state).distance
+
+    # ------------------------------------------------------------ collisions
+    def _keep_clear(self, q_star, proj, target, W_inv, t, held,
+                    iterations: int | None = None) -> CoordinateProjection:
+        """The projection itself when it keeps every collision pair at the margin; else
+        the pairs below it held (active distance rows, at the margin) and the projection
+        done again from a :math:`q^*` moved onto their margin
+        (:meth:`~projik.solve.clearance.Clearance.shift`), with the held joints at rest,
+        until no pair is below it.
+
+        Raises:
+            CollisionError: when no such projection reaches the target (the path itself
+                goes below the margin).
+        """
+        c, n = self._collision, self._n
+        near = c.near(proj.q)
+        below = c.below(near)
+        if not below:
+            return proj
+        worst = min(below, key=lambda i: near.distance[i])
+        reason = (near.labels[worst], float(near.distance[worst]))
+        free = ActiveSet(tuple(held)).metric(W_inv, n) if held else W_inv
+        keys = [near.keys[i] for i in below]
+        for _ in range(HOLD_ROUNDS):
+            active = c.select(near, keys)
+            try:
+                q_fixed = c.shift(q_star, near, active, free)
+                metric = ActiveSet(tuple(held), near.rows[active]).metric(W_inv, n)
+            except np.linalg.LinAlgError:
+                break
+            proj = self._project(q_fixed, target, metric,
+                                 iterations or self._max_iterations, None)
+            if not proj.converged:
+                break
+            near = c.near(proj.q)
+            below = c.below(near)
+            if not below:
+                return proj
+            keys.extend(near.keys[i] for i in below if near.keys[i] not in keys)
+        (first, second), d = reason
+        raise CollisionError(
+            f"at t = {t:.4f} s the path brings '{first}' and '{second}' to {d:.4f} m, "
+            f"below the margin of {c.margin:g} m, and no posture that reaches the target "
+            "keeps them apart", t, proj, first, second, d, c.margin)
+
+    def _damp(self, q, J, W_inv, hold, qdot, qddot):
+        """``(qdot, qddot)`` of the law moved, where they break the velocity damper (or,
+        at the acceleration level, its second-order form), to the nearest motion in the
+        law's metric that keeps their task part (:mod:`projik.solve.clearance`)."""
+        c = self._collision
+        near = c.near(q)
+        if not len(near.keys):
+            return qdot, qddot
+        metric = ActiveSet(tuple(hold)).metric(W_inv, self._n) if hold else W_inv
+        qdot, _ = c.correct(qdot, J, metric, near.rows, c.rate_bounds(near),
+                            self._threshold, self._damping)
+        if qddot is not None:
+            qddot, _ = c.correct(qddot, J, metric, near.rows,
+                                 c.acceleration_bounds(near, qdot), self._threshold,
+                                 self._damping)
+        return qdot, qddot
 
     def _pushing(self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray | None,
                  held: tuple[int, ...]) -> list[int]:

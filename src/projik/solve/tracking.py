@@ -38,7 +38,7 @@ from .objectives import Objective, Sphere
 from .step import LEVELS, LIMITS, PROJECTIONS, WEIGHTS, ProjectedIK, StepResult, TrackingConfig
 
 STATUSES = ("ok", "unreachable", "joint_limit", "diverged", "singular", "stalled",
-            "interrupted")
+            "interrupted", "collision")
 #: A run stops when its path advances by less than :data:`STALL_SHARE` of its nominal
 #: advance over this many steps in a row.
 STALL_STEPS = 500
@@ -157,7 +157,9 @@ class TrackingResult:
             target: the run stopped), ``diverged`` (without coordinate projection, the
             integration blew up) or
             ``singular`` (it finished, but the damped fallback was needed; or a step
-            stopped at a singularity, :class:`~projik.errors.SingularityError`).
+            stopped at a singularity, :class:`~projik.errors.SingularityError`),
+            ``collision`` (a step would have brought a collision pair below the margin,
+            :class:`~projik.errors.CollisionError`: the run stopped).
         message: Why the run stopped early, or ``""``.
         config: The tracking configuration.
         steps: Integration steps completed.
@@ -277,14 +279,18 @@ class Tracker:
         config: Tracking options.
         objective: Null-space objective (default: none).
         obstacles: Obstacle spheres; their clearance is recorded whatever the objective.
+        pairs: Collision pairs held in every step (see
+            :class:`~projik.solve.step.ProjectedIK`); a run that would go below the
+            margin stops with status ``collision``.
     """
 
     def __init__(self, robot: Robot, trajectory: Path, config: TrackingConfig,
-                 objective: Objective | None = None, obstacles: list[Sphere] | None = None):
+                 objective: Objective | None = None, obstacles: list[Sphere] | None = None,
+                 pairs=None):
         self.robot = robot
         self.trajectory = trajectory
         self.config = config
-        self.ik = ProjectedIK(robot, config, objective, obstacles)
+        self.ik = ProjectedIK(robot, config, objective, obstacles, pairs)
         self.objective = self.ik.objective
         self.rows = config.rows
 

@@ -1,0 +1,227 @@
+r"""Collision pairs held in the step: a margin :math:`d_s` no pair goes below, and the
+velocity damper that slows the pairs that come near.
+
+A :class:`Clearance` owns the collision pairs of a run
+(:class:`~projik.model.collision.CollisionPairs`: the robot's own body and the scene), a
+bound on each pair's distance that saves computing the far ones, and the distance rows of
+the pairs within the influence distance :math:`d_i = d_s + ` ``influence``.
+
+**Distance rows.** For a pair at distance :math:`d > 0` with witness points :math:`p_a`
+(on the robot link) and :math:`p_b` (on the other link, or on the scene object), the
+normal :math:`n = (p_a - p_b) / \lVert p_a - p_b\rVert` and the point Jacobians
+:math:`J_a(p_a)`, :math:`J_b(p_b)` (zero for a scene object),
+
+.. math::
+
+    \dot d = n^T \big(J_a(p_a) - J_b(p_b)\big)\, \dot q = C\, \dot q .
+
+**Velocity damper** (Faverjon and Tournassoud). Within :math:`d_i` a pair may not close
+faster than
+
+.. math::
+
+    \dot d \ge -\xi\, \frac{d - d_s}{d_i - d_s} = -\lambda (d - d_s), \qquad
+    \lambda = \frac{\xi}{d_i - d_s},
+
+:math:`\xi` [m/s] the speed allowed at :math:`d_i` (``speed``, default
+:data:`DAMPER_SPEED`). At the acceleration level its second-order form bounds
+:math:`\ddot d \approx C \ddot q` (the curvature term :math:`\dot C \dot q` left out: the
+velocity damper on the next velocity and the margin in the coordinate projection hold
+what it misses): keeping :math:`h = \dot d + \lambda (d - d_s) \ge 0` by
+:math:`\dot h \ge -\lambda h`,
+
+.. math::
+
+    \ddot d \ge -2\lambda\, \dot d - \lambda^2 (d - d_s).
+
+A row that the law's motion :math:`u` breaks is made active: the motion is moved to the
+nearest one, in the law's own metric :math:`W` (the held joints at rest), that keeps the
+task's part :math:`J u` and meets the active rows with equality,
+:math:`u' = u + M A^T (A M A^T)^{-1} [0;\ b - C u]`, :math:`A = [J; C]`,
+:math:`M = W_C^{-1}` of the held joints (:meth:`Clearance.correct`); the rows it then
+breaks join, until none does.
+
+**Margin.** The coordinate projection must not put a pair below :math:`d_s`; when it
+would, the pair's distance is held as an active row of the projection (the metric of
+:class:`~projik.solve.pinv.ActiveSet` with the rows :math:`C`) from a :math:`q^*` moved
+so that the linearised distance is :math:`d_s` (:meth:`Clearance.shift`), and the
+projection is done again with the other directions, as the joint ranges are held
+(:meth:`projik.solve.step.ProjectedIK.step`).
+
+**Cost.** A pair's distance changes by at most :math:`L_k^T |q - q_k|` from the posture
+:math:`q_k` where it was last computed
+(:attr:`~projik.model.collision.CollisionPairs.lipschitz`); a pair is computed again
+only when that bound lets it be nearer than :math:`d_i`, so a far pair costs one row of
+a matrix product per step.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import InvalidParameter
+from ..model.collision import CollisionPairs
+from ..model.robot import Robot
+from .pinv import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse
+
+#: Default margin :math:`d_s` every pair keeps [m].
+DEFAULT_CLEARANCE = 0.01
+#: Default influence: the damper acts on the pairs nearer than :math:`d_s` plus this [m].
+DEFAULT_INFLUENCE = 0.05
+#: Speed :math:`\xi` [m/s] at which a pair may close at the influence distance.
+DAMPER_SPEED = 0.5
+#: A held pair is aimed this far above the margin [m] (the linearisation's second order).
+HOLD_ABOVE = 1e-6
+#: A damper row counts as broken below its bound by more than this [m/s or m/s^2].
+ROW_SLACK = 1e-12
+
+
+class NearPairs(NamedTuple):
+    """The pairs within the influence distance at one posture.
+
+    Attributes:
+        q: The posture [rad].
+        keys: ``(set, pair)`` of each: the index of its
+            :class:`~projik.model.collision.CollisionPairs` and of the pair in it.
+        distance: Their distances [m], (k,).
+        rows: Their distance rows :math:`C` (:math:`\\dot d = C \\dot q`), (k, n) [m/rad].
+        labels: Their ``(link, link or object)`` names.
+    """
+
+    q: np.ndarray
+    keys: list
+    distance: np.ndarray
+    rows: np.ndarray
+    labels: list
+
+
+class Clearance:
+    """The collision pairs of a run, held in the step (module docstring).
+
+    Args:
+        robot: The robot.
+        pairs: Its :class:`~projik.model.collision.CollisionPairs` (``None`` and empty
+            ones are left out).
+        margin: :math:`d_s` [m], positive.
+        influence: :math:`d_i - d_s` [m], positive.
+        speed: :math:`\\xi` [m/s], positive.
+    """
+
+    def __init__(self, robot: Robot, pairs, margin: float = DEFAULT_CLEARANCE,
+                 influence: float = DEFAULT_INFLUENCE, speed: float = DAMPER_SPEED):
+        for name, value in (("margin", margin), ("influence", influence), ("speed", speed)):
+            if not (isinstance(value, (int, float)) and 0.0 < value < np.inf):
+                raise InvalidParameter(f"{name} must be a positive number, got {value!r}")
+        self.robot = robot
+        self.sets: list[CollisionPairs] = [p for p in (pairs or ()) if p is not None and len(p)]
+        self.margin, self.influence = float(margin), float(margin) + float(influence)
+        self.rate = float(speed) / float(influence)  # lambda [1/s]
+        self.data = robot.model.createData()  # the robot's own data is left to the step
+        n = robot.dof
+        self._last = [np.full(len(p), -np.inf) for p in self.sets]  # d at _at [m]
+        self._at = [np.zeros((len(p), n)) for p in self.sets]
+        self._near: NearPairs | None = None
+
+    def __len__(self) -> int:
+        return sum(len(p) for p in self.sets)
+
+    def near(self, q: np.ndarray) -> NearPairs:
+        """The pairs nearer than the influence distance at ``q`` [rad], with their rows
+        (the last answer again when ``q`` is the same array). Computes only the pairs
+        whose motion bound lets them be that near."""
+        cached = self._near
+        if cached is not None and cached.q is q:
+            return cached
+        keys, distance, points = [], [], []
+        reach = self.influence
+        for s, pairs in enumerate(self.sets):
+            bound = self._last[s] - np.einsum("kn,kn->k", pairs.lipschitz,
+                                              np.abs(q - self._at[s]))
+            for k in np.flatnonzero(bound < reach).tolist():
+                d, pa, pb = pairs.witness(self.robot, self.data, q, k)
+                self._last[s][k], self._at[s][k] = d, q
+                if d < reach:
+                    keys.append((s, k))
+                    distance.append(d)
+                    points.append((pa, pb))
+        rows = self._rows(q, keys, points) if keys else np.zeros((0, len(q)))
+        labels = [self.sets[s].labels[k] for s, k in keys]
+        self._near = NearPairs(q, keys, np.array(distance), rows, labels)
+        return self._near
+
+    def _rows(self, q, keys, points) -> np.ndarray:
+        """The distance rows :math:`n^T (J_a(p_a) - J_b(p_b))` of ``keys`` at ``q``."""
+        model, data = self.robot.model, self.data
+        pin.computeJointJacobians(model, data, q)
+        rows = np.zeros((len(keys), model.nv))
+        for i, ((s, k), (pa, pb)) in enumerate(zip(keys, points, strict=True)):
+            gap = pa - pb
+            norm = float(np.linalg.norm(gap))
+            if not norm > 0.0:  # touching: no normal, no row
+                continue
+            normal = gap / norm
+            for joint, point, sign in zip(self.sets[s].joints(k), (pa, pb), (1.0, -1.0),
+                                          strict=True):
+                if joint == 0:
+                    continue
+                J = pin.getJointJacobian(model, data, joint, pin.LOCAL_WORLD_ALIGNED)
+                arm = point - data.oMi[joint].translation
+                rows[i] += sign * (normal.dot(J[:3]) + np.cross(arm, normal).dot(J[3:]))
+        return rows
+
+    def below(self, near: NearPairs) -> list[int]:
+        """Indices (into ``near``) of the pairs below the margin."""
+        return np.flatnonzero(near.distance < self.margin).tolist()
+
+    def select(self, near: NearPairs, keys) -> list[int]:
+        """Indices (into ``near``) of the pairs of ``keys`` that are still near."""
+        wanted = set(keys)
+        return [i for i, key in enumerate(near.keys) if key in wanted]
+
+    def shift(self, q_star: np.ndarray, near: NearPairs, active: list[int],
+              metric: np.ndarray | None) -> np.ndarray:
+        """:math:`q^*` moved, nearest in ``metric`` (:math:`W^{-1}`, the held joints at
+        rest; ``None``: I), so that the distances of ``active`` linearised at
+        ``near.q`` read :math:`d_s` + :data:`HOLD_ABOVE`:
+        :math:`q^* + M C^T (C M C^T)^{-1} (d_s - d - C (q^* - q))`."""
+        C = near.rows[active]
+        goal = self.margin + HOLD_ABOVE
+        rhs = goal - near.distance[active] - C.dot(q_star - near.q)
+        pinv = WeightedPseudoInverse(C, metric, SINGULAR_THRESHOLD, DAMPING)
+        return q_star + pinv.apply(rhs)
+
+    def rate_bounds(self, near: NearPairs) -> np.ndarray:
+        """The velocity damper's lower bounds on :math:`\\dot d` [m/s]:
+        :math:`-\\lambda (d - d_s)`."""
+        return -self.rate * (near.distance - self.margin)
+
+    def acceleration_bounds(self, near: NearPairs, qdot: np.ndarray) -> np.ndarray:
+        """Its second-order form's lower bounds on :math:`\\ddot d` [m/s^2]:
+        :math:`-2\\lambda \\dot d - \\lambda^2 (d - d_s)`, :math:`\\dot d = C \\dot q`."""
+        lam = self.rate
+        return -2.0 * lam * near.rows.dot(qdot) - lam * lam * (near.distance - self.margin)
+
+    def correct(self, u: np.ndarray, J: np.ndarray, metric: np.ndarray | None,
+                rows: np.ndarray, bounds: np.ndarray, threshold: float = SINGULAR_THRESHOLD,
+                damping: float = DAMPING) -> tuple[np.ndarray, list[int]]:
+        """``(u', active)``: ``u`` moved to meet ``rows @ u' >= bounds``, keeping ``J u``
+        (module docstring), nearest in ``metric`` (:math:`W^{-1}`, the held joints at
+        rest; ``None``: I); ``u`` itself when no row is broken."""
+        active: list[int] = []
+        broken = np.flatnonzero(rows.dot(u) < bounds - ROW_SLACK).tolist()
+        corrected = u
+        while broken:
+            active.extend(broken)
+            A = np.vstack((J, rows[active]))
+            rhs = np.concatenate((np.zeros(len(J)), bounds[active] - rows[active].dot(u)))
+            corrected = u + WeightedPseudoInverse(A, metric, threshold, damping).apply(rhs)
+            broken = [i for i in np.flatnonzero(
+                rows.dot(corrected) < bounds - ROW_SLACK).tolist() if i not in active]
+        return corrected, active
+
+
+__all__ = ["DAMPER_SPEED", "DEFAULT_CLEARANCE", "DEFAULT_INFLUENCE", "HOLD_ABOVE",
+           "Clearance", "NearPairs"]
