@@ -41,6 +41,7 @@ from ..report.results import (
     write_results,
     write_summary,
 )
+from ..solve.clearance import DEFAULT_CLEARANCE
 from ..solve.objectives import OBJECTIVES, Sphere, make_objective
 from ..solve.saturation import MotionLimits
 from ..solve.tracking import (
@@ -233,14 +234,21 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                         "uses the default scene of the linear path")
     p.add_argument("--scene", type=Path, default=None, metavar="FILE",
                    help="world scene (TOML or YAML: boxes, spheres, cylinders, capsules, "
-                        "meshes; see docs/scene.md): drawn, and the smallest distance to it "
-                        "reported in summary.json")
+                        "meshes; see docs/scene.md): drawn, every link kept --clearance "
+                        "away from it (unless --limits soft: only reported), its smallest "
+                        "distance in summary.json")
+    p.add_argument("--clearance", type=positive_number, default=DEFAULT_CLEARANCE,
+                   metavar="M",
+                   help="margin every collision pair keeps [m]: the run stops with status "
+                        "collision where the path would need to go below it (default: "
+                        f"{DEFAULT_CLEARANCE:g})")
     p.add_argument("--srdf", type=Path, default=None, metavar="FILE",
                    help="SRDF whose disable_collisions leave self-collision pairs out "
                         "(default: the SRDF beside the URDF, if any)")
     p.add_argument("--no-self-collision", action="store_true",
-                   help="do not compute the smallest distance between the robot's own links "
-                        "(nor load its collision geometry for it)")
+                   help="do not keep the robot's own links apart nor compute their smallest "
+                        "distance (nor load its collision geometry for it); by default they "
+                        "keep --clearance, unless --limits soft (only reported)")
     p.add_argument("--tol", type=positive_number, default=1e-13,
                    help="coordinate-projection tolerance [m] (default: 1e-13)")
     p.add_argument("--retime", action="store_true",
@@ -469,6 +477,12 @@ def _collision_pairs(args, robot, obstacles) -> None:
         "scene_pairs": scene_pairs(robot, world) if len(world) else None}
 
 
+def _held_pairs(args) -> list:
+    """The collision pairs of ``args`` (the robot's own body, the scene) the run holds at
+    the margin (the tracker leaves them alone with ``--limits soft``)."""
+    return [pairs for pairs in args.clearance_pairs.values() if pairs is not None]
+
+
 def _track(args, robot, trajectory, config, obstacles, with_baseline, meta, checked):
     """The run (retimed with ``--retime``) and, when drawn, the same run without
     projection (by a second process from :data:`PARALLEL_BASELINE_STEPS` steps of the
@@ -496,7 +510,8 @@ def _track(args, robot, trajectory, config, obstacles, with_baseline, meta, chec
             meta["retimed_duration_s"] = trajectory.duration if retimed else None
         else:
             objective = make_objective(args.objective, robot, args.task, obstacles)
-            result = Tracker(robot, trajectory, config, objective, obstacles).run()
+            result = Tracker(robot, trajectory, config, objective, obstacles,
+                             _held_pairs(args)).run()
     except BaseException:
         if helper is not None:
             helper.stop()  # it writes nothing: its run is of no use now
@@ -606,7 +621,8 @@ def run(args: argparse.Namespace, worker: figures.Worker | None = None) -> int:
     _collision_pairs(args, robot, obstacles)
     config = TrackingConfig(task=args.task, level=args.level, weight=args.weight,
                             projection=args.projection, alpha=args.alpha, kd=args.kd,
-                            dt=args.dt, tol=args.tol, limits=args.limits)
+                            dt=args.dt, tol=args.tol, limits=args.limits,
+                            clearance=args.clearance)
     out = args.out if args.out is not None else Path("results") / Path(args.traj).stem
     with_baseline = config.projection != "none" and not args.no_plots
     if args.retime:
@@ -679,7 +695,7 @@ def _retimed(args, robot, trajectory, config, obstacles, with_baseline, row_byte
         check_steps(path.duration, args.dt, robot.dof, rows, 3 if with_baseline else 2,
                     row_bytes=row_bytes)
         objective = make_objective(args.objective, robot, args.task, obstacles)
-        return Tracker(robot, path, config, objective, obstacles).run()
+        return Tracker(robot, path, config, objective, obstacles, _held_pairs(args)).run()
 
     geometric = track_path(trajectory)
     h = geometric.history

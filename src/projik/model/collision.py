@@ -25,6 +25,7 @@ import heapq
 from pathlib import Path
 from typing import NamedTuple
 
+import coal
 import numpy as np
 import pinocchio as pin
 
@@ -125,6 +126,23 @@ class CollisionPairs:
 
     def __len__(self) -> int:
         return len(self.labels)
+
+    def hulls(self, robot: Robot) -> CollisionPairs:
+        """The same pairs, each mesh replaced by its convex hull (coal's, built once):
+        a hull contains its mesh, so its distance is never larger (a conservative
+        distance), and coal's GJK computes it many times faster than a mesh's and as a
+        smoother function of the posture. Boxes, spheres, cylinders and capsules stay."""
+        gm = pin.GeometryModel()
+        for g in self.geometry_model.geometryObjects:
+            shape = g.geometry
+            if isinstance(shape, coal.BVHModelBase):
+                shape.buildConvexHull(True, "Qt")
+                shape = shape.convex
+            gm.addGeometryObject(pin.GeometryObject(g.name, g.parentJoint, g.parentFrame,
+                                                    g.placement, shape))
+        for pair in self.geometry_model.collisionPairs:
+            gm.addCollisionPair(pin.CollisionPair(pair.first, pair.second))
+        return CollisionPairs(robot, gm, self.labels, self.spans, self.kind, self.srdf)
 
     def _pair(self, k: int, distance: float) -> ClosestPair:
         pair = self.geometry_model.collisionPairs[k]

@@ -48,6 +48,11 @@ so that the linearised distance is :math:`d_s` (:meth:`Clearance.shift`), and th
 projection is done again with the other directions, as the joint ranges are held
 (:meth:`projik.solve.step.ProjectedIK.step`).
 
+**Geometry.** The distances held are those of each mesh's convex hull
+(:meth:`~projik.model.collision.CollisionPairs.hulls`): it contains the mesh, so a hull
+kept at :math:`d_s` keeps the mesh at :math:`d_s` or more, and coal computes it by GJK
+many times faster, as a smoother function of the posture.
+
 **Cost.** A pair's distance changes by at most :math:`L_k^T |q - q_k|` from the posture
 :math:`q_k` where it was last computed
 (:attr:`~projik.model.collision.CollisionPairs.lipschitz`); a pair is computed again
@@ -73,8 +78,9 @@ DEFAULT_CLEARANCE = 0.01
 DEFAULT_INFLUENCE = 0.05
 #: Speed :math:`\xi` [m/s] at which a pair may close at the influence distance.
 DAMPER_SPEED = 0.5
-#: A held pair is aimed this far above the margin [m] (the linearisation's second order).
-HOLD_ABOVE = 1e-6
+#: A held pair is aimed this far above the margin [m] at first (the linearisation's
+#: second order, and a mesh's distance, smooth only piecewise).
+HOLD_ABOVE = 1e-5
 #: A damper row counts as broken below its bound by more than this [m/s or m/s^2].
 ROW_SLACK = 1e-12
 
@@ -116,7 +122,9 @@ class Clearance:
             if not (isinstance(value, (int, float)) and 0.0 < value < np.inf):
                 raise InvalidParameter(f"{name} must be a positive number, got {value!r}")
         self.robot = robot
-        self.sets: list[CollisionPairs] = [p for p in (pairs or ()) if p is not None and len(p)]
+        # the constraints are on the convex hulls of the meshes (a conservative distance)
+        self.sets: list[CollisionPairs] = [p.hulls(robot) for p in (pairs or ())
+                                           if p is not None and len(p)]
         self.margin, self.influence = float(margin), float(margin) + float(influence)
         self.rate = float(speed) / float(influence)  # lambda [1/s]
         self.data = robot.model.createData()  # the robot's own data is left to the step
@@ -169,7 +177,10 @@ class Clearance:
                     continue
                 J = pin.getJointJacobian(model, data, joint, pin.LOCAL_WORLD_ALIGNED)
                 arm = point - data.oMi[joint].translation
-                rows[i] += sign * (normal.dot(J[:3]) + np.cross(arm, normal).dot(J[3:]))
+                ax, ay, az = arm.tolist()
+                nx, ny, nz = normal.tolist()
+                moment = np.array((ay * nz - az * ny, az * nx - ax * nz, ax * ny - ay * nx))
+                rows[i] += sign * (normal.dot(J[:3]) + moment.dot(J[3:]))
         return rows
 
     def below(self, near: NearPairs) -> list[int]:
@@ -181,17 +192,16 @@ class Clearance:
         wanted = set(keys)
         return [i for i, key in enumerate(near.keys) if key in wanted]
 
-    def shift(self, q_star: np.ndarray, near: NearPairs, active: list[int],
+    def shift(self, q_star: np.ndarray, near: NearPairs, active: list[int], goals,
               metric: np.ndarray | None) -> np.ndarray:
         """:math:`q^*` moved, nearest in ``metric`` (:math:`W^{-1}`, the held joints at
         rest; ``None``: I), so that the distances of ``active`` linearised at
-        ``near.q`` read :math:`d_s` + :data:`HOLD_ABOVE`:
-        :math:`q^* + M C^T (C M C^T)^{-1} (d_s - d - C (q^* - q))`."""
+        ``near.q`` read ``goals`` [m] (the margin and a little more, :data:`HOLD_ABOVE`):
+        :math:`q^* + M C^T (C M C^T)^{-1} (g - d - C (q^* - q))`."""
         C = near.rows[active]
-        goal = self.margin + HOLD_ABOVE
-        rhs = goal - near.distance[active] - C.dot(q_star - near.q)
+        rhs = np.asarray(goals, dtype=float) - near.distance[active] - C.dot(q_star - near.q)
         pinv = WeightedPseudoInverse(C, metric, SINGULAR_THRESHOLD, DAMPING)
-        return q_star + pinv.apply(rhs)
+        return q_star + np.asarray(pinv.apply(rhs)).reshape(-1)
 
     def rate_bounds(self, near: NearPairs) -> np.ndarray:
         """The velocity damper's lower bounds on :math:`\\dot d` [m/s]:

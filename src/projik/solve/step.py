@@ -56,7 +56,7 @@ from .correctors import (
     project_coordinates,
     projected_velocity,
 )
-from .clearance import DEFAULT_CLEARANCE, DEFAULT_INFLUENCE, Clearance
+from .clearance import DEFAULT_CLEARANCE, DEFAULT_INFLUENCE, HOLD_ABOVE, Clearance
 from .ik import solve_ik
 from .laws import acceleration_law, velocity_law
 from .objectives import NoObjective, Objective, ObstacleDistance, ObstacleScene, Sphere
@@ -84,7 +84,7 @@ LEAVE_ROUNDS = 8
 #: ... until the smallest singular value of J is this many times ``singular_threshold``.
 LEAVE_FACTOR = 10.0
 #: Rounds at most of holding the collision pairs below the margin and projecting again.
-HOLD_ROUNDS = 4
+HOLD_ROUNDS = 8
 #: The time steps :meth:`ProjectedIK.step` accepts [s]: ``MIN_DT <= dt <= MAX_DT``.
 MIN_DT, MAX_DT = 1e-9, 1e6
 
@@ -952,11 +952,12 @@ class ProjectedIK:
         worst = min(below, key=lambda i: near.distance[i])
         reason = (near.labels[worst], float(near.distance[worst]))
         free = ActiveSet(tuple(held)).metric(W_inv, n) if held else W_inv
-        keys = [near.keys[i] for i in below]
+        goals = {near.keys[i]: c.margin + HOLD_ABOVE for i in below}  # [m]
         for _ in range(HOLD_ROUNDS):
-            active = c.select(near, keys)
+            active = c.select(near, goals)
             try:
-                q_fixed = c.shift(q_star, near, active, free)
+                q_fixed = c.shift(q_star, near, active,
+                                  [goals[near.keys[i]] for i in active], free)
                 metric = ActiveSet(tuple(held), near.rows[active]).metric(W_inv, n)
             except np.linalg.LinAlgError:
                 break
@@ -968,12 +969,16 @@ class ProjectedIK:
             below = c.below(near)
             if not below:
                 return proj
-            keys.extend(near.keys[i] for i in below if near.keys[i] not in keys)
+            for i in below:  # aim higher by twice what the linearisation missed
+                key = near.keys[i]
+                goals[key] = goals.get(key, c.margin + HOLD_ABOVE) + 2.0 * (
+                    c.margin - float(near.distance[i])) * (key in goals)
         (first, second), d = reason
         raise CollisionError(
             f"at t = {t:.4f} s the path brings '{first}' and '{second}' to {d:.4f} m, "
-            f"below the margin of {c.margin:g} m, and no posture that reaches the target "
-            "keeps them apart", t, proj, first, second, d, c.margin)
+            f"below the margin of {c.margin:g} m, and the coordinate projection that holds "
+            "them at the margin does not reach the target", t, proj, first, second, d,
+            c.margin)
 
     def _damp(self, q, J, W_inv, hold, qdot, qddot):
         """``(qdot, qddot)`` of the law moved, where they break the velocity damper (or,
