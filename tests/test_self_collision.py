@@ -46,12 +46,14 @@ def panda_module():
 
 @pytest.fixture(scope="module")
 def fold(panda_module, tmp_path_factory):
-    """The Panda line from its default posture to :data:`FOLD_END`, run by the script."""
+    """The Panda line from its default posture to :data:`FOLD_END`, run by the script
+    with the pairs only reported (``--limits soft``)."""
     out = tmp_path_factory.mktemp("fold")
     start = ",".join(repr(float(v)) for v in panda_module.ee_pose(panda_module.nominal)
                      .translation)
     proc = run_trajectory("--robot", "panda", "--start", start, "--end", FOLD_END,
-                          "--dt", "0.002", "--no-plots", "--no-html", "--out", out, cwd=out)
+                          "--dt", "0.002", "--limits", "soft", "--no-plots", "--no-html",
+                          "--out", out, cwd=out)
     rows = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
     return proc, json.loads((out / "summary.json").read_text()), rows[:, 0], rows[:, 1:8]
 

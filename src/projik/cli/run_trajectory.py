@@ -29,7 +29,7 @@ import warnings
 from pathlib import Path
 
 from ..errors import ProjikError, ProjikWarning
-from ..model.collision import scene_pairs, self_collision_pairs
+from ..model.collision import DEFAULT_CLEARANCE, scene_pairs, self_collision_pairs
 from ..model.loading import list_robots, load_robot
 from ..model.scene import Scene, load_scene
 from ..paths.trajectories import TRAJECTORIES, Trajectory, make_trajectory, relative_trajectory
@@ -41,7 +41,6 @@ from ..report.results import (
     write_results,
     write_summary,
 )
-from ..solve.clearance import DEFAULT_CLEARANCE
 from ..solve.objectives import OBJECTIVES, Sphere, make_objective
 from ..solve.saturation import MotionLimits
 from ..solve.tracking import (

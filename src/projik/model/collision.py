@@ -4,7 +4,8 @@
   on two bodies is kept, except those on one body or on two adjacent bodies (a joint
   between them) and those the SRDF's ``disable_collisions`` lists (Pinocchio's
   ``removeCollisionPairs``). The SRDF is found beside the URDF (:func:`find_srdf`) or given;
-  without one, the pairs in contact at the robot's nominal posture are left out too.
+  without one, the pairs in contact at the robot's nominal posture (nearer than
+  :data:`DEFAULT_CLEARANCE`, the margin the step holds by default) are left out too.
 - :func:`scene_pairs`: the robot's moving geometries against every object of a
   :class:`~projik.model.scene.Scene`.
 
@@ -32,6 +33,10 @@ import pinocchio as pin
 from ..errors import ProjikError
 from .robot import Robot
 from .scene import Scene
+
+#: The margin [m] the step keeps between the two geometries of every pair by default;
+#: without an SRDF, a pair nearer than this at the nominal posture counts as in contact.
+DEFAULT_CLEARANCE = 0.01
 
 
 class ClosestPair(NamedTuple):
@@ -278,7 +283,7 @@ def reach_bound(robot: Robot) -> float:
 
 
 def lipschitz_bounds(robot: Robot, gm: pin.GeometryModel) -> np.ndarray:
-    """Per pair of ``gm`` and per coordinate, a bound [m/rad] on how fast the pair's
+    r"""Per pair of ``gm`` and per coordinate, a bound [m/rad] on how fast the pair's
     distance can change with that coordinate, at any posture: a joint on the chain between
     the two geometries turns the one on its far side about its axis, so no point of it
     moves more than :math:`r_i |\Delta q_i|`, :math:`r_i` the chain's length from the
@@ -334,8 +339,9 @@ def self_collision_pairs(robot: Robot, srdf=None) -> CollisionPairs:
     Returns:
         The :class:`CollisionPairs` (kind ``self``), its ``srdf`` the file used. Pairs on
         one body or on two bodies joined by a joint are never kept; without an SRDF, nor
-        are those already in contact at the robot's ``nominal`` posture (as MoveIt's
-        setup assistant disables the pairs in collision in the default state).
+        are those already in contact at the robot's ``nominal`` posture, nearer than
+        :data:`DEFAULT_CLEARANCE` (as MoveIt's setup assistant disables the pairs in
+        collision in the default state).
 
     Raises:
         ProjikError: an SRDF that does not exist or that Pinocchio cannot read.
@@ -369,7 +375,8 @@ def self_collision_pairs(robot: Robot, srdf=None) -> CollisionPairs:
 
 
 def _drop_default_contacts(robot: Robot, gm: pin.GeometryModel) -> None:
-    """Remove from ``gm`` the pairs whose distance at ``robot.nominal`` is not positive."""
+    """Remove from ``gm`` the pairs nearer than :data:`DEFAULT_CLEARANCE` [m] at
+    ``robot.nominal``."""
     if not len(gm.collisionPairs):
         return
     gd = gm.createData()
@@ -377,7 +384,7 @@ def _drop_default_contacts(robot: Robot, gm: pin.GeometryModel) -> None:
     pin.computeDistances(gm, gd)
     touching = [pin.CollisionPair(pair.first, pair.second)  # copies: removal shifts them
                 for pair, result in zip(gm.collisionPairs, gd.distanceResults, strict=True)
-                if result.min_distance <= 0.0]
+                if result.min_distance < DEFAULT_CLEARANCE]
     for pair in touching:
         gm.removeCollisionPair(pair)
 
@@ -408,6 +415,5 @@ def scene_pairs(robot: Robot, scene: Scene) -> CollisionPairs:
     return CollisionPairs(robot, gm, labels, spans, "scene")
 
 
-__all__ = ["ClosestPair", "CollisionPairs", "PathClearance", "find_srdf", "lipschitz_bounds",
-           "reach_bound",
-           "scene_pairs", "self_collision_pairs"]
+__all__ = ["DEFAULT_CLEARANCE", "ClosestPair", "CollisionPairs", "PathClearance", "find_srdf",
+           "lipschitz_bounds", "reach_bound", "scene_pairs", "self_collision_pairs"]

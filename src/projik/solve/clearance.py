@@ -68,12 +68,10 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidParameter
-from ..model.collision import CollisionPairs
+from ..model.collision import DEFAULT_CLEARANCE, CollisionPairs
 from ..model.robot import Robot
 from .pinv import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse
 
-#: Default margin :math:`d_s` every pair keeps [m].
-DEFAULT_CLEARANCE = 0.01
 #: Default influence: the damper acts on the pairs nearer than :math:`d_s` plus this [m].
 DEFAULT_INFLUENCE = 0.05
 #: Speed :math:`\xi` [m/s] at which a pair may close at the influence distance.
@@ -132,6 +130,15 @@ class Clearance:
         self._last = [np.full(len(p), -np.inf) for p in self.sets]  # d at _at [m]
         self._at = [np.zeros((len(p), n)) for p in self.sets]
         self._near: NearPairs | None = None
+        model = robot.model
+        self._joints = [[pairs.joints(k) for k in range(len(pairs))] for pairs in self.sets]
+        # per Pinocchio joint, the velocity coordinates of the joints that carry its body
+        self._carries = np.zeros((model.njoints, model.nv), dtype=bool)
+        for j in range(1, model.njoints):
+            for i in model.supports[j]:
+                if i > 0:
+                    joint = model.joints[i]
+                    self._carries[j, joint.idx_v:joint.idx_v + joint.nv] = True
 
     def __len__(self) -> int:
         return sum(len(p) for p in self.sets)
@@ -161,9 +168,13 @@ class Clearance:
         return self._near
 
     def _rows(self, q, keys, points) -> np.ndarray:
-        """The distance rows :math:`n^T (J_a(p_a) - J_b(p_b))` of ``keys`` at ``q``."""
+        """The distance rows :math:`n^T (J_a(p_a) - J_b(p_b))` of ``keys`` at ``q``: with
+        the world-frame joint Jacobian :math:`(v_j, \omega_j)`, the velocity of a point
+        :math:`p` of a body is :math:`\sum_j v_j + \omega_j \times p` over the joints
+        that carry it, so its row is :math:`n^T v_j + (p \times n)^T \omega_j` there."""
         model, data = self.robot.model, self.data
-        pin.computeJointJacobians(model, data, q)
+        J = pin.computeJointJacobians(model, data, q)
+        linear, angular = J[:3], J[3:]
         rows = np.zeros((len(keys), model.nv))
         for i, ((s, k), (pa, pb)) in enumerate(zip(keys, points, strict=True)):
             gap = pa - pb
@@ -171,16 +182,15 @@ class Clearance:
             if not norm > 0.0:  # touching: no normal, no row
                 continue
             normal = gap / norm
-            for joint, point, sign in zip(self.sets[s].joints(k), (pa, pb), (1.0, -1.0),
+            nx, ny, nz = normal.tolist()
+            for joint, point, sign in zip(self._joints[s][k], (pa, pb), (1.0, -1.0),
                                           strict=True):
                 if joint == 0:
                     continue
-                J = pin.getJointJacobian(model, data, joint, pin.LOCAL_WORLD_ALIGNED)
-                arm = point - data.oMi[joint].translation
-                ax, ay, az = arm.tolist()
-                nx, ny, nz = normal.tolist()
-                moment = np.array((ay * nz - az * ny, az * nx - ax * nz, ax * ny - ay * nx))
-                rows[i] += sign * (normal.dot(J[:3]) + moment.dot(J[3:]))
+                px, py, pz = point.tolist()
+                moment = np.array((py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx))
+                row = normal.dot(linear) + moment.dot(angular)
+                rows[i] += sign * np.where(self._carries[joint], row, 0.0)
         return rows
 
     def below(self, near: NearPairs) -> list[int]:
@@ -233,5 +243,5 @@ class Clearance:
         return corrected, active
 
 
-__all__ = ["DAMPER_SPEED", "DEFAULT_CLEARANCE", "DEFAULT_INFLUENCE", "HOLD_ABOVE",
+__all__ = ["DAMPER_SPEED", "DEFAULT_INFLUENCE", "HOLD_ABOVE",
            "Clearance", "NearPairs"]

@@ -46,8 +46,10 @@ from ..errors import (
     ProjectionError,
     SingularityError,
 )
+from ..model.collision import DEFAULT_CLEARANCE
 from ..model.robot import TASKS, KinematicState, Robot
 from ..paths.targets import POSITION_BOUND, RATE_BOUND, Target, bounded_vector, real_array
+from .clearance import DEFAULT_INFLUENCE, HOLD_ABOVE, Clearance
 from .correctors import (
     MAX_ITERATIONS,
     ROUNDING_MARGIN,
@@ -56,7 +58,6 @@ from .correctors import (
     project_coordinates,
     projected_velocity,
 )
-from .clearance import DEFAULT_CLEARANCE, DEFAULT_INFLUENCE, HOLD_ABOVE, Clearance
 from .ik import solve_ik
 from .laws import acceleration_law, velocity_law
 from .objectives import NoObjective, Objective, ObstacleDistance, ObstacleScene, Sphere
@@ -321,9 +322,10 @@ class ProjectedIK:
     tracker where it was, so that the caller can try another target:
     :class:`~projik.errors.ProjectionError` when the target is out of reach,
     :class:`~projik.errors.JointLimitError` when the joints left free by the ranges cannot
-    reach it, :class:`~projik.errors.CollisionError` when no posture that reaches it
-    keeps every collision pair at the margin, :class:`~projik.errors.DivergenceError` when, without projection, the
-    integration blew up, or the law's motion is not finite. Arguments that are not what
+    reach it, :class:`~projik.errors.CollisionError` when the projection that holds the
+    collision pairs at the margin does not reach it,
+    :class:`~projik.errors.DivergenceError` when, without projection, the integration
+    blew up, or the law's motion is not finite. Arguments that are not what
     a step takes (see :meth:`step` and :meth:`reset`) raise
     :class:`~projik.errors.InvalidParameter` or :class:`~projik.errors.DimensionError`, and
     leave the tracker as it was too.
