@@ -169,9 +169,9 @@ class Clearance:
 
     def _rows(self, q, keys, points) -> np.ndarray:
         """The distance rows :math:`n^T (J_a(p_a) - J_b(p_b))` of ``keys`` at ``q``: with
-        the world-frame joint Jacobian :math:`(v_j, \omega_j)`, the velocity of a point
-        :math:`p` of a body is :math:`\sum_j v_j + \omega_j \times p` over the joints
-        that carry it, so its row is :math:`n^T v_j + (p \times n)^T \omega_j` there."""
+        the world-frame joint Jacobian :math:`(v_j, \\omega_j)`, the velocity of a point
+        :math:`p` of a body is :math:`\\sum_j v_j + \\omega_j \times p` over the joints
+        that carry it, so its row is :math:`n^T v_j + (p \times n)^T \\omega_j` there."""
         model, data = self.robot.model, self.data
         J = pin.computeJointJacobians(model, data, q)
         linear, angular = J[:3], J[3:]
