@@ -37,6 +37,9 @@ from .scene import Scene
 #: The margin [m] the step keeps between the two geometries of every pair by default;
 #: without an SRDF, a pair nearer than this at the nominal posture counts as in contact.
 DEFAULT_CLEARANCE = 0.01
+#: Tolerance [m] of coal's GJK on the convex hulls (:meth:`CollisionPairs.hulls`): the
+#: distance, its witness points and their derivative are then steady to far below it.
+GJK_TOLERANCE = 1e-10
 
 
 class ClosestPair(NamedTuple):
@@ -147,7 +150,10 @@ class CollisionPairs:
                                                     g.placement, shape))
         for pair in self.geometry_model.collisionPairs:
             gm.addCollisionPair(pin.CollisionPair(pair.first, pair.second))
-        return CollisionPairs(robot, gm, self.labels, self.spans, self.kind, self.srdf)
+        hulls = CollisionPairs(robot, gm, self.labels, self.spans, self.kind, self.srdf)
+        for request in hulls.geometry_data.distanceRequests:
+            request.gjk_tolerance = GJK_TOLERANCE  # coal's default: 1e-6 m
+        return hulls
 
     def _pair(self, k: int, distance: float) -> ClosestPair:
         pair = self.geometry_model.collisionPairs[k]
