@@ -292,8 +292,8 @@ def _independent_distance(robot, q, link_geometry: str, obj: SceneObject) -> flo
 def test_a_line_into_the_shelf_is_reported_and_checked_by_coal(panda, tmp_path):
     start = ",".join(f"{v:.6f}" for v in panda.ee_pose(panda.nominal).translation)
     proc = run_trajectory("--robot", "panda", "--scene", EXAMPLE, "--start", start,
-                          "--end", "0.6,0,0.88", "--dt", "0.004", "--no-plots",
-                          "--out", tmp_path, cwd=tmp_path)
+                          "--end", "0.6,0,0.88", "--dt", "0.004", "--limits", "soft",
+                          "--no-plots", "--out", tmp_path, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     d, (link, obj) = summary["min_scene_distance_m"], summary["scene_pair"]

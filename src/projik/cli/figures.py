@@ -277,7 +277,8 @@ class Visuals:
         self.figure_args = dict(
             title=(f"{robot.name}, {trajectory.name} path, {c.level} level, "
                    f"W = {'M(q)' if c.weight == 'mass' else 'I'}"),
-            trajectory_points=self.points, baseline=baseline, obstacles=obstacles)
+            trajectory_points=self.points, baseline=baseline, obstacles=obstacles,
+            clearance=getattr(args, "clearance_profile", None))
         self.worker = worker
 
     def start(self) -> None:

@@ -576,9 +576,25 @@ def _write_interrupted(args, robot, trajectory, result, obstacles, out, meta) ->
     return SIGNALS.exit_code()
 
 
+def _clearance_profile(args, robot, result) -> dict | None:
+    """The smallest distance of the self and scene pairs at every recorded step, up to the
+    influence distance (the objective figure's clearance panel), when figures are drawn
+    and there are pairs."""
+    h = result.history
+    pairs = {kind: args.clearance_pairs.get(f"{kind}_pairs") for kind in ("self", "scene")}
+    if args.no_plots or not len(h) or all(p is None for p in pairs.values()):
+        return None
+    c = result.config
+    cap = c.clearance + c.influence
+    profile = {kind: p.profile(robot, h.t, h.q, cap) for kind, p in pairs.items()
+               if p is not None}
+    return {"margin": c.clearance, "cap": cap, **profile}
+
+
 def _write(args, robot, trajectory, result, baseline, obstacles, out, meta, worker) -> dict:
     """Every output of the run: the files, the table, the limit warnings, the figures and
     the page (the figures by ``worker`` when there is one). Returns the summary."""
+    args.clearance_profile = _clearance_profile(args, robot, result)
     visuals = Visuals(args, robot, trajectory, result, baseline, obstacles, out, worker)
     try:
         visuals.start()  # hands the run to the figure process, if there is one

@@ -332,19 +332,50 @@ def objective_label(result: TrackingResult) -> str:
     return f"φ ({name})"
 
 
-def objective_figure(result: TrackingResult, *, title: str = "") -> Figure:
-    """The objective :math:`\\phi(q)` against time, and the obstacle clearance if any."""
+def clearance_panel(ax, t, clearance: dict) -> None:
+    """The smallest distance of the collision pairs against time, against the margin.
+
+    Args:
+        ax: The axes.
+        t: Times [s], (N,).
+        clearance: ``margin`` (:math:`d_s` [m]), ``cap`` [m] (a sample where no pair is
+            nearer reads ``cap``) and, per kind (``self``, ``scene``), the smallest
+            distance [m] at every sample, (N,).
+    """
+    cap, margin = clearance["cap"], clearance["margin"]
+    labels = {"self": "robot's own links", "scene": "robot and scene"}
+    for kind, color in (("self", "tab:green"), ("scene", "tab:brown")):
+        d = clearance.get(kind)
+        if d is not None and np.isfinite(d).any():
+            low = float(np.nanmin(d))
+            note = f"min {low:.4f} m" if low < cap else f"farther than {cap:g} m"
+            ax.plot(t, np.minimum(d, cap), color=color, lw=1.2,
+                    label=f"{labels[kind]} ({note})")
+    ax.axhline(margin, color="tab:red", lw=0.9, ls="--", label=f"margin {margin:g} m")
+    ax.axhline(0.0, color="tab:red", lw=0.8, label="contact")
+    ax.set_ylabel(f"smallest distance [m]\n(shown up to {cap:g} m)")
+    ax.legend(fontsize="small")
+
+
+def objective_figure(result: TrackingResult, *, title: str = "",
+                     clearance: dict | None = None) -> Figure:
+    """The objective :math:`\\phi(q)` against time, the obstacle clearance if any and
+    the smallest distance of the collision pairs against the margin, when given
+    (``clearance``: see :func:`clearance_panel`)."""
     h = result.history
-    clearance = np.isfinite(h.clearance).any() if len(h) else False
-    separate = clearance and result.objective != "obstacle"
-    fig = _new_figure("objective")
-    axes = fig.subplots(2 if separate else 1, 1, sharex=True, squeeze=False).ravel()
+    obstacle = np.isfinite(h.clearance).any() if len(h) else False
+    separate = obstacle and result.objective != "obstacle"
+    pairs = clearance is not None and len(h) > 0
+    fig = _new_figure("objective", FIGSIZE_TALL if pairs else FIGSIZE)
+    axes = fig.subplots(1 + separate + pairs, 1, sharex=True, squeeze=False).ravel()
     marker = "o" if len(h) == 1 else None
     ax = axes[0]
     ax.plot(h.t, h.phi, color="tab:blue", lw=1.4, marker=marker, label="φ(q)")
     ax.set_ylabel(objective_label(result))
     ax.set_title(f"Null-space objective: {result.objective}")
-    if clearance:
+    if pairs:
+        clearance_panel(axes[-1], h.t, clearance)
+    if obstacle:
         target = axes[1] if separate else ax
         target.plot(h.t, h.clearance, "--" if not separate else "-", color="tab:purple",
                     lw=1.2, marker=marker, label="clearance to the nearest obstacle")
@@ -377,7 +408,7 @@ def _save(fig: Figure, path: Path) -> Path:
 
 def write_figures(robot: Robot, result: TrackingResult, out_dir: str | Path, *,
                   title: str, trajectory_points, baseline: TrackingResult | None = None,
-                  obstacles=(), only=None) -> dict[str, Path]:
+                  obstacles=(), only=None, clearance=None) -> dict[str, Path]:
     """Write ``configuration.png``, ``error.png``, ``joints.png`` and ``objective.png``.
 
     Args:
@@ -390,6 +421,8 @@ def write_figures(robot: Robot, result: TrackingResult, out_dir: str | Path, *,
         obstacles: Obstacle spheres to draw in ``configuration.png``.
         only: Names of the figures to write (default: all of :data:`FIGURES`); two
             processes can share the work this way.
+        clearance: The smallest distance of the collision pairs over time, drawn in
+            ``objective.png`` against the margin (:func:`clearance_panel`), or ``None``.
 
     Returns:
         Figure name (``configuration``, ``error``, ``joints``, ``objective``) -> file.
@@ -410,12 +443,13 @@ def write_figures(robot: Robot, result: TrackingResult, out_dir: str | Path, *,
                                                       obstacles=obstacles),
         "error": lambda: error_figure(result, baseline, title=title),
         "joints": lambda: joints_figure(robot, result, title=title),
-        "objective": lambda: objective_figure(result, title=title),
+        "objective": lambda: objective_figure(result, title=title, clearance=clearance),
     }
     return {name: _save(draw[name](), out / f"{name}.png")
             for name in FIGURES if name in names}
 
 
-__all__ = ["write_figures", "error_plot_data", "configuration_figure", "error_figure",
+__all__ = ["write_figures", "error_plot_data", "clearance_panel", "configuration_figure",
+           "error_figure",
            "joints_figure", "velocity_panel", "objective_figure", "arm_points", "instant_indices",
            "objective_label", "ERROR_FLOOR", "FIGURES"]

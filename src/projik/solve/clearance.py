@@ -150,48 +150,46 @@ class Clearance:
         cached = self._near
         if cached is not None and cached.q is q:
             return cached
-        keys, distance, points = [], [], []
-        reach = self.influence
+        keys, distance, first, second = [], [], [], []
+        reach, model, data = self.influence, self.robot.model, self.data
         for s, pairs in enumerate(self.sets):
-            bound = self._last[s] - np.einsum("kn,kn->k", pairs.lipschitz,
-                                              np.abs(q - self._at[s]))
-            for k in np.flatnonzero(bound < reach).tolist():
-                d, pa, pb = pairs.witness(self.robot, self.data, q, k)
-                self._last[s][k], self._at[s][k] = d, q
+            last, at = self._last[s], self._at[s]
+            bound = last - np.einsum("kn,kn->k", pairs.lipschitz, np.abs(q - at))
+            due = np.flatnonzero(bound < reach).tolist()
+            if not due:
+                continue
+            gm, gd = pairs.geometry_model, pairs.geometry_data
+            pin.updateGeometryPlacements(model, data, gm, gd, q)
+            for k in due:
+                result = pin.computeDistance(gm, gd, k)
+                d = result.min_distance
+                last[k], at[k] = d, q
                 if d < reach:
                     keys.append((s, k))
                     distance.append(d)
-                    points.append((pa, pb))
-        rows = self._rows(q, keys, points) if keys else np.zeros((0, len(q)))
+                    first.append(result.getNearestPoint1())
+                    second.append(result.getNearestPoint2())
+        rows = (self._rows(q, keys, np.array(first), np.array(second)) if keys
+                else np.zeros((0, len(q))))
         labels = [self.sets[s].labels[k] for s, k in keys]
         self._near = NearPairs(q, keys, np.array(distance), rows, labels)
         return self._near
 
-    def _rows(self, q, keys, points) -> np.ndarray:
-        """The distance rows :math:`n^T (J_a(p_a) - J_b(p_b))` of ``keys`` at ``q``: with
-        the world-frame joint Jacobian :math:`(v_j, \\omega_j)`, the velocity of a point
-        :math:`p` of a body is :math:`\\sum_j v_j + \\omega_j \times p` over the joints
-        that carry it, so its row is :math:`n^T v_j + (p \times n)^T \\omega_j` there."""
-        model, data = self.robot.model, self.data
-        J = pin.computeJointJacobians(model, data, q)
-        linear, angular = J[:3], J[3:]
-        rows = np.zeros((len(keys), model.nv))
-        for i, ((s, k), (pa, pb)) in enumerate(zip(keys, points, strict=True)):
-            gap = pa - pb
-            norm = float(np.linalg.norm(gap))
-            if not norm > 0.0:  # touching: no normal, no row
-                continue
-            normal = gap / norm
-            nx, ny, nz = normal.tolist()
-            for joint, point, sign in zip(self._joints[s][k], (pa, pb), (1.0, -1.0),
-                                          strict=True):
-                if joint == 0:
-                    continue
-                px, py, pz = point.tolist()
-                moment = np.array((py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx))
-                row = normal.dot(linear) + moment.dot(angular)
-                rows[i] += sign * np.where(self._carries[joint], row, 0.0)
-        return rows
+    def _rows(self, q, keys, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+        """The distance rows :math:`n^T (J_a(p_a) - J_b(p_b))` of ``keys`` at ``q``, the
+        witness points ``first`` and ``second`` (k, 3) [m]: with the world-frame joint
+        Jacobian :math:`(v_j, \\omega_j)`, a point :math:`p` of a body moves at
+        :math:`\\sum_j v_j + \\omega_j \\times p` over the joints that carry it, so
+        its row is :math:`n^T v_j + (p \\times n)^T \\omega_j` on those joints."""
+        J = pin.computeJointJacobians(self.robot.model, self.data, q)
+        gap = first - second
+        norm = np.sqrt(np.einsum("ki,ki->k", gap, gap))
+        normal = gap / np.where(norm > 0.0, norm, np.inf)[:, None]  # touching: no row
+        along = normal.dot(J[:3])
+        joints = np.array([self._joints[s][k] for s, k in keys])
+        carries = self._carries
+        return (carries[joints[:, 0]] * (along + np.cross(first, normal).dot(J[3:]))
+                - carries[joints[:, 1]] * (along + np.cross(second, normal).dot(J[3:])))
 
     def below(self, near: NearPairs) -> list[int]:
         """Indices (into ``near``) of the pairs below the margin."""

@@ -977,7 +977,7 @@ class ProjectedIK:
                     c.margin - float(near.distance[i])) * (key in goals)
         (first, second), d = reason
         raise CollisionError(
-            f"at t = {t:.4f} s the path brings '{first}' and '{second}' to {d:.4f} m, "
+            f"at t = {t:.4f} s the path brings '{first}' and '{second}' to {d:.5f} m, "
             f"below the margin of {c.margin:g} m, and the coordinate projection that holds "
             "them at the margin does not reach the target", t, proj, first, second, d,
             c.margin)
