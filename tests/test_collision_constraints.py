@@ -166,3 +166,21 @@ def test_a_refused_step_raises_collision_error_and_leaves_the_tracker_as_it_was(
         assert mine.t == theirs.t
         np.testing.assert_array_equal(mine.q, theirs.q)
         np.testing.assert_array_equal(mine.qdot, theirs.qdot)
+
+
+def test_the_pairs_found_near_are_every_pair_within_the_influence_distance(panda, pair_sets):
+    clearance = Clearance(panda, pair_sets)
+    rng = np.random.default_rng(6)
+    q = panda.nominal.copy()
+    for _ in range(60):  # a random walk, with jumps, through the workspace
+        q = np.clip(q + rng.normal(size=panda.dof) * rng.choice([0.01, 0.2]), panda.lower,
+                    panda.upper)
+        near = clearance.near(q)
+        every = set()
+        for s, pairs in enumerate(clearance.sets):
+            gm, gd = pairs.geometry_model, pairs.geometry_model.createData()
+            pin.updateGeometryPlacements(panda.model, panda.model.createData(), gm, gd, q)
+            pin.computeDistances(gm, gd)
+            every |= {(s, k) for k, r in enumerate(gd.distanceResults)
+                      if r.min_distance < clearance.influence}
+        assert set(near.keys) == every

@@ -53,11 +53,13 @@ projection is done again with the other directions, as the joint ranges are held
 kept at :math:`d_s` keeps the mesh at :math:`d_s` or more, and coal computes it by GJK
 many times faster, as a smoother function of the posture.
 
-**Cost.** A pair's distance changes by at most :math:`L_k^T |q - q_k|` from the posture
-:math:`q_k` where it was last computed
-(:attr:`~projik.model.collision.CollisionPairs.lipschitz`); a pair is computed again
-only when that bound lets it be nearer than :math:`d_i`, so a far pair costs one row of
-a matrix product per step.
+**Cost.** A pair's distance changes by at most :math:`L_k^T |\Delta q|`
+(:attr:`~projik.model.collision.CollisionPairs.lipschitz`), so from where it was last
+computed it can have come nearer by at most :math:`L_k^T` times the joints' path length
+since then; a pair is computed again only when that lets it be nearer than :math:`d_i`.
+The pairs that share a row :math:`L_k` (one link against every object of a scene) are
+tested together through their smallest threshold, so a far pair costs almost nothing,
+however many objects the scene has.
 """
 
 from __future__ import annotations
@@ -126,9 +128,9 @@ class Clearance:
         self.margin, self.influence = float(margin), float(margin) + float(influence)
         self.rate = float(speed) / float(influence)  # lambda [1/s]
         self.data = robot.model.createData()  # the robot's own data is left to the step
-        n = robot.dof
-        self._last = [np.full(len(p), -np.inf) for p in self.sets]  # d at _at [m]
-        self._at = [np.zeros((len(p), n)) for p in self.sets]
+        self._travel = np.zeros(robot.dof)  # joint path length over the postures seen
+        self._seen: np.ndarray | None = None  # the last posture seen
+        self._bounds = [_MotionBound(p.lipschitz) for p in self.sets]
         self._near: NearPairs | None = None
         model = robot.model
         self._joints = [[pairs.joints(k) for k in range(len(pairs))] for pairs in self.sets]
@@ -152,23 +154,27 @@ class Clearance:
             return cached
         keys, distance, first, second = [], [], [], []
         reach, model, data = self.influence, self.robot.model, self.data
+        if self._seen is not None:
+            self._travel += np.abs(q - self._seen)
+        self._seen = q
         for s, pairs in enumerate(self.sets):
-            last, at = self._last[s], self._at[s]
-            bound = last - np.einsum("kn,kn->k", pairs.lipschitz, np.abs(q - at))
-            due = np.flatnonzero(bound < reach).tolist()
+            bound = self._bounds[s]
+            due = bound.due(self._travel)
             if not due:
                 continue
             gm, gd = pairs.geometry_model, pairs.geometry_data
             pin.updateGeometryPlacements(model, data, gm, gd, q)
+            found = []
             for k in due:
                 result = pin.computeDistance(gm, gd, k)
                 d = result.min_distance
-                last[k], at[k] = d, q
+                found.append(d)
                 if d < reach:
                     keys.append((s, k))
                     distance.append(d)
                     first.append(result.getNearestPoint1())
                     second.append(result.getNearestPoint2())
+            bound.computed(due, np.array(found) - reach, self._travel)
         rows = (self._rows(q, keys, np.array(first), np.array(second)) if keys
                 else np.zeros((0, len(q))))
         labels = [self.sets[s].labels[k] for s, k in keys]
@@ -239,6 +245,40 @@ class Clearance:
             broken = [i for i in np.flatnonzero(
                 rows.dot(corrected) < bounds - ROW_SLACK).tolist() if i not in active]
         return corrected, active
+
+
+class _MotionBound:
+    r"""Which pairs of one set may have come within the influence distance: pair ``k``,
+    at distance :math:`d_k` when the joints had travelled :math:`s_k` (path length per
+    joint), is no nearer than :math:`d_k - L_k^T (s - s_k)` now, so it is due once
+    :math:`L_k^T s \ge (d_k - d_i) + L_k^T s_k`, its threshold. The pairs that share a
+    row :math:`L` (a link against every object of a scene) are tested together through
+    their smallest threshold: a step costs one small product and a comparison per
+    distinct row, however many objects."""
+
+    def __init__(self, lipschitz: np.ndarray):
+        rows, group = np.unique(lipschitz, axis=0, return_inverse=True)
+        self.rows, self.group = rows, group.reshape(-1)
+        self.members = [np.flatnonzero(self.group == g) for g in range(len(rows))]
+        self.threshold = np.full(len(self.group), -np.inf)  # every pair due at first
+        self.lowest = np.full(len(rows), -np.inf)
+
+    def due(self, travel: np.ndarray) -> list[int]:
+        """The pairs the bound does not keep beyond the influence distance."""
+        reached = self.rows.dot(travel)
+        out: list[int] = []
+        for g in np.flatnonzero(reached >= self.lowest).tolist():
+            members = self.members[g]
+            out.extend(members[reached[g] >= self.threshold[members]].tolist())
+        return out
+
+    def computed(self, pairs: list[int], slack: np.ndarray, travel: np.ndarray) -> None:
+        """Record the distances of ``pairs`` less the influence distance (``slack`` [m])
+        at the joint path length ``travel``."""
+        index = np.asarray(pairs)
+        self.threshold[index] = slack + self.rows[self.group[index]].dot(travel)
+        for g in np.unique(self.group[index]).tolist():
+            self.lowest[g] = self.threshold[self.members[g]].min()
 
 
 __all__ = ["DAMPER_SPEED", "DEFAULT_INFLUENCE", "HOLD_ABOVE",
