@@ -194,8 +194,8 @@ class Clearance:
         along = normal.dot(J[:3])
         joints = np.array([self._joints[s][k] for s, k in keys])
         carries = self._carries
-        return (carries[joints[:, 0]] * (along + np.cross(first, normal).dot(J[3:]))
-                - carries[joints[:, 1]] * (along + np.cross(second, normal).dot(J[3:])))
+        return (carries[joints[:, 0]] * (along + _cross(first, normal).dot(J[3:]))
+                - carries[joints[:, 1]] * (along + _cross(second, normal).dot(J[3:])))
 
     def below(self, near: NearPairs) -> list[int]:
         """Indices (into ``near``) of the pairs below the margin."""
@@ -245,6 +245,16 @@ class Clearance:
             broken = [i for i in np.flatnonzero(
                 rows.dot(corrected) < bounds - ROW_SLACK).tolist() if i not in active]
         return corrected, active
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row by row :math:`a \\times b` of two (k, 3) arrays (numpy's ``cross`` costs
+    several times more on small arrays)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 class _MotionBound:
