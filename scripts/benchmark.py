@@ -50,6 +50,12 @@ Rows, all measured by one run on one machine, dt = 1 ms:
   tool turns by ``rotate`` = :data:`PANDA_ROTATE` [rad] (world axes, law (17), anchored at
   the start orientation by ``Tracker``); velocity law, W = I, both projections. Its record
   has the orientation error too.
+- collision pairs held in the step (:mod:`projik.solve.clearance`): the Panda position task
+  on the Panda's line (velocity law, W = I, both projections) without pairs, with its 44
+  SRDF self-collision pairs, and with scenes of 1, 10, 100 and 1000 boxes (10 cm, on a
+  grid behind the robot, :func:`scene_boxes`; the robot's links against every box). The
+  ratios self pairs / none (:data:`SELF_PAIRS_RATIO_TARGET`) and 1000 boxes / 1 box
+  (:data:`BOXES_RATIO_TARGET`) are targets.
 - ``..., limits soft``: the two target rows with ``TrackingConfig(limits="soft")`` (the
   paper's law literally: the joint ranges are not held), next to the default ``"ranges"``
   rows, so that the cost of holding the ranges shows.
@@ -122,9 +128,11 @@ import pinocchio as pin  # noqa: E402
 
 import projik  # noqa: E402
 from projik.errors import ProjikError, StepError  # noqa: E402
+from projik.model.collision import scene_pairs, self_collision_pairs  # noqa: E402
 from projik.model.description import RobotDescription, load_description  # noqa: E402
 from projik.model.loading import bundled_robot_file, load_robot  # noqa: E402
 from projik.model.robot import Robot  # noqa: E402
+from projik.model.scene import Scene, SceneObject  # noqa: E402
 from projik.paths.trajectories import POINT_A, POINT_B, Trajectory, make_trajectory  # noqa: E402
 from projik.solve.objectives import Manipulability, Sphere  # noqa: E402
 from projik.solve.step import ProjectedIK  # noqa: E402
@@ -157,6 +165,11 @@ STEP_API_ROW = "projik step API cobot7"
 STEP_API_FULL_PATH_ROW = TARGETS[0][0]  # same configuration, run by Tracker.run
 STEP_API_TARGET = 25.0          # us per step at most
 STEP_API_RATIO_TARGET = 1.25    # step API / full path, at most
+BOX_COUNTS = (1, 10, 100, 1000)
+BOX_SIZE = 0.1                  # m, edge of the scene's boxes
+COLLISION_ROW = "projik collision panda position"
+SELF_PAIRS_RATIO_TARGET = 2.0   # self pairs / none, at most
+BOXES_RATIO_TARGET = 3.0        # 1000 boxes / 1 box, at most
 SOFT_SUFFIX = ", limits soft"   # the target rows with TrackingConfig(limits="soft")
 
 
@@ -255,6 +268,18 @@ def obstacle_spheres(count: int) -> list[Sphere]:
     return [Sphere(c, SPHERE_RADIUS) for c in centres]
 
 
+def scene_boxes(count: int) -> Scene:
+    """``count`` boxes of :data:`BOX_SIZE` on a grid 0.3 m apart behind the Panda (x from
+    -1 m back, 10 by 10 in y and z, then further back)."""
+    objects = []
+    for i in range(count):
+        layer, row, column = divmod(i, 100)[0], divmod(i % 100, 10)[0], i % 10
+        objects.append(SceneObject(name=f"box{i}", shape="box", size=(BOX_SIZE,) * 3,
+                                   position=(-1.0 - 0.3 * layer, -1.35 + 0.3 * column,
+                                             0.05 + 0.3 * row)))
+    return Scene(objects)
+
+
 def _from_nominal(label: str, robot: Robot, task: str, offset, steps: int,
                   rotate=None) -> Case:
     start = robot.ee_pose(robot.nominal).translation
@@ -298,14 +323,15 @@ class _StampedManipulability(Manipulability):
 
 
 def time_projik(case: Case, config: TrackingConfig, repeats: int,
-                obstacles: list[Sphere] | None = None):
+                obstacles: list[Sphere] | None = None, pairs=None):
     """Warm-up plus ``repeats`` timed runs of ``Tracker.run``: (timing, summary, q_start)."""
     samples, means = [], []
     hooked = True
     summary = q_start = None
     for run in range(repeats + 1):
         objective = _StampedManipulability(case.task)
-        result = Tracker(case.robot, case.trajectory, config, objective, obstacles).run()
+        result = Tracker(case.robot, case.trajectory, config, objective, obstacles,
+                         pairs).run()
         if run == 0:
             summary = result.summary()
             q_start = result.history.q[0].copy() if len(result.history) else None
@@ -542,9 +568,9 @@ def record(name: str, solver: str, case: Case, timing: Timing | None, error, sta
 
 
 def projik_row(name: str, case: Case, config: TrackingConfig, repeats: int,
-               obstacles: list[Sphere] | None = None):
-    """Time one projik configuration: (record, q_start)."""
-    timing, summary, q_start = time_projik(case, config, repeats, obstacles)
+               obstacles: list[Sphere] | None = None, pairs=None):
+    """Time one projik configuration (``pairs``: collision pairs held): (record, q_start)."""
+    timing, summary, q_start = time_projik(case, config, repeats, obstacles, pairs)
     note = summary["message"] or ""
     if summary["max_projection_iterations"] is not None and config.projection != "none":
         note = "; ".join(n for n in (note, f"max projection iterations "
@@ -754,8 +780,49 @@ def run_benchmark(steps: int, repeats: int, progress=print
         row, _ = projik_row(f"projik scaling cobot7 manipulability + clearance to {count} "
                             "spheres", case, scaling, repeats, spheres)
         add(row)
+    for row in collision_rows(panda, steps, repeats):
+        add(row)
     interleaved, step_api = interleaved_target_timings(cases[0], repeats)
     return records, paired, interleaved, step_api
+
+
+def collision_rows(panda: Robot, steps: int, repeats: int) -> list[dict]:
+    """The collision table: the Panda's line without pairs, with its self-collision pairs
+    and with scenes of :data:`BOX_COUNTS` boxes, the pairs held in the step."""
+    case = _from_nominal("panda position", panda, "position", PANDA_OFFSET, steps)
+    config = TrackingConfig(task="position", level="velocity", weight="identity",
+                            projection="both", alpha=ALPHA, dt=DT)
+    body = self_collision_pairs(panda)
+    runs = [("no pairs", None, 0), (f"self pairs ({len(body)})", [body], 0)]
+    runs += [(_boxes_label(n), [scene_pairs(panda, scene_boxes(n))], n) for n in BOX_COUNTS]
+    rows = []
+    for label, pairs, boxes in runs:
+        row, _ = projik_row(f"{COLLISION_ROW}, {label}", case, config, repeats, pairs=pairs)
+        row["obstacles"] = boxes
+        rows.append(row)
+    return rows
+
+
+def _boxes_label(count: int) -> str:
+    return f"scene of {count} box{'es' if count > 1 else ''}"
+
+
+def collision_targets(by_name: dict) -> list[dict]:
+    """The collision table's ratios: self pairs / none and 1000 boxes / 1 box."""
+    def median(label):  # the self pairs' label ends with their count
+        found = [r for name, r in by_name.items() if name == f"{COLLISION_ROW}, {label}"
+                 or name.startswith(f"{COLLISION_ROW}, {label} (")]
+        return found[0]["us_per_step_median"] if found else None
+
+    out = []
+    for (top, bottom), limit in ((("self pairs", "no pairs"), SELF_PAIRS_RATIO_TARGET),
+                                 ((_boxes_label(BOX_COUNTS[-1]), _boxes_label(1)),
+                                  BOXES_RATIO_TARGET)):
+        a, b = median(top), median(bottom)
+        ratio = a / b if a and b else None
+        out.append({"row": f"{COLLISION_ROW}, {top} / {bottom}", "ratio_at_most": limit,
+                    "measured": ratio, "met": ratio is not None and ratio <= limit})
+    return out
 
 
 # --------------------------------------------------------------------------- report
@@ -850,6 +917,7 @@ def comparisons(records: list[dict], paired: dict | None = None,
     targets.append({"row": f"pink / {PANDA_REFERENCE_ROW}", "ratio_at_least":
                     PINK_SPEEDUP_TARGET, "measured": first,
                     "met": first is not None and first >= PINK_SPEEDUP_TARGET})
+    targets.extend(collision_targets(by_name))
     step_ratio = (step_api or {}).get("median")
     targets.append({"row": f"{STEP_API_ROW} / {STEP_API_FULL_PATH_ROW}",
                     "ratio_at_most": STEP_API_RATIO_TARGET, "measured": step_ratio,

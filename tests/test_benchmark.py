@@ -37,6 +37,9 @@ EXPECTED = {
     "projik scaling chain14 velocity/identity/both",
     "projik scaling chain28 velocity/identity/both",
     *(f"projik scaling cobot7 manipulability + clearance to {k} spheres" for k in (0, 1, 4, 16)),
+    *(f"projik collision panda position, {label}" for label in (
+        "no pairs", "self pairs (44)", "scene of 1 box", "scene of 10 boxes",
+        "scene of 100 boxes", "scene of 1000 boxes")),
 }
 FIELDS = {"name", "solver", "robot", "dof", "task", "level", "weight", "projection", "objective",
           "obstacles", "limits", "steps", "us_per_step_median", "us_per_step_p95",
@@ -100,7 +103,8 @@ def test_timings_and_errors_are_finite(quick):
 def test_projected_projik_rows_are_exact(quick):
     _, rows, _ = quick
     both = [r for r in rows.values() if r["solver"] == "projik" and r["projection"] == "both"]
-    assert len(both) == 8 + 3 + 4 + 1 + 1 + 2  # + step API, turning target, limits soft
+    # + step API, turning target, limits soft, collision table
+    assert len(both) == 8 + 3 + 4 + 1 + 1 + 2 + 6
     for row in both:
         assert row["max_position_error_m"] <= 1e-12, (row["name"], row["max_position_error_m"])
         if row["task"] == "pose":
