@@ -24,6 +24,7 @@ _PROJIK = [f"projik {case} {level}/{weight}/{projection}"
            for weight in ("identity", "mass")
            for projection in ("both", "none")]
 STEP_API = "projik step API cobot7"
+COLLISION = "projik collision panda position"
 STEP_API_FULL_PATH = "projik cobot7 position velocity/identity/both"
 TURNING = "projik Panda pose, turning target"
 SOFT = ["projik cobot7 position velocity/identity/both, limits soft",
@@ -149,7 +150,8 @@ def test_step_api_ratio_is_interleaved(quick):
     expected = [s / f for s, f in zip(runs[STEP_API]["medians"],
                                       runs[STEP_API_FULL_PATH]["medians"], strict=True)]
     assert ratio["ratios"] == pytest.approx(expected)
-    [target] = [t for t in bench["targets"] if "ratio_at_most" in t]
+    [target] = [t for t in bench["targets"] if "ratio_at_most" in t
+                and t["row"].startswith(STEP_API)]
     assert target["row"] == f"{STEP_API} / {STEP_API_FULL_PATH}"
     assert target["ratio_at_most"] == 1.25
     assert target["measured"] == ratio["median"]
@@ -196,6 +198,22 @@ def test_machine_facts_and_comparisons(quick):
         assert all(np.isfinite(r) and r > 0 for r in pair["ratios"])
         assert pair["median"] == pytest.approx(float(np.median(pair["ratios"])))
         assert f"{name} / projik panda pose velocity/identity/both, in 2 back-to-back" in stdout
+
+
+def test_the_collision_table_has_its_boxes_and_its_ratios(quick):
+    bench, rows, stdout = quick
+    table = {name: row for name, row in rows.items() if name.startswith(COLLISION)}
+    assert [table[f"{COLLISION}, scene of {n} box{'es' if n > 1 else ''}"]["obstacles"]
+            for n in (1, 10, 100, 1000)] == [1, 10, 100, 1000]
+    ratios = {t["row"]: t for t in bench["targets"] if t["row"].startswith(COLLISION)}
+    assert sorted(t["ratio_at_most"] for t in ratios.values()) == [2.0, 3.0]
+    for name, target in ratios.items():
+        top, bottom = (f"{COLLISION}, {part}" for part in
+                       name.removeprefix(f"{COLLISION}, ").split(" / "))
+        top = next(n for n in table if n.startswith(top))
+        assert target["measured"] == pytest.approx(
+            table[top]["us_per_step_median"] / table[bottom]["us_per_step_median"])
+        assert f"target {name}: <= {target['ratio_at_most']:g}x" in stdout
 
 
 def test_targets_read_the_interleaved_runs(quick):
