@@ -243,8 +243,8 @@ def test_collision_report_names_the_link(cobot7):
 def test_cli_names_the_colliding_link(tmp_path):
     s = ELBOW_SPHERE
     proc = run_trajectory("--obstacle", f"{s.centre[0]},{s.centre[1]},{s.centre[2]},{s.radius}",
-                          "--dt", "0.01", "--no-plots", "--no-html", "--out", str(tmp_path),
-                          cwd=tmp_path)
+                          "--dt", "0.01", "--limits", "soft", "--no-plots", "--no-html",
+                          "--out", str(tmp_path), cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and lines[0].startswith("warning: link '"), proc.stderr

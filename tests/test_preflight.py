@@ -230,7 +230,8 @@ def test_cli_says_the_path_enters_an_obstacle_before_the_run(tmp_path):
     out = tmp_path / "out"
     a = ",".join(str(v) for v in POINT_A)
     proc = run_trajectory("--obstacle", f"{a},0.05", "--objective", "obstacle", "--dt", "0.01",
-                          "--no-plots", "--no-html", "--out", str(out), cwd=tmp_path)
+                          "--limits", "soft", "--no-plots", "--no-html", "--out", str(out),
+                          cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 2, proc.stderr

@@ -140,16 +140,7 @@ class CollisionPairs:
         a hull contains its mesh, so its distance is never larger (a conservative
         distance), and coal's GJK computes it many times faster than a mesh's and as a
         smoother function of the posture. Boxes, spheres, cylinders and capsules stay."""
-        gm = pin.GeometryModel()
-        for g in self.geometry_model.geometryObjects:
-            shape = g.geometry
-            if isinstance(shape, coal.BVHModelBase):
-                shape.buildConvexHull(True, "Qt")
-                shape = shape.convex
-            gm.addGeometryObject(pin.GeometryObject(g.name, g.parentJoint, g.parentFrame,
-                                                    g.placement, shape))
-        for pair in self.geometry_model.collisionPairs:
-            gm.addCollisionPair(pin.CollisionPair(pair.first, pair.second))
+        gm = hull_model(self.geometry_model)
         hulls = CollisionPairs(robot, gm, self.labels, self.spans, self.kind, self.srdf)
         for request in hulls.geometry_data.distanceRequests:
             request.gjk_tolerance = GJK_TOLERANCE  # coal's default: 1e-6 m
@@ -288,6 +279,23 @@ def reach_bound(robot: Robot) -> float:
     return total + extent
 
 
+def hull_model(source: pin.GeometryModel) -> pin.GeometryModel:
+    """A copy of ``source`` (its objects and collision pairs) with each mesh replaced by
+    its convex hull (coal's, built once per mesh)."""
+    gm = pin.GeometryModel()
+    for g in source.geometryObjects:
+        shape = g.geometry
+        if isinstance(shape, coal.BVHModelBase):
+            if shape.convex is None:
+                shape.buildConvexHull(True, "Qt")
+            shape = shape.convex
+        gm.addGeometryObject(pin.GeometryObject(g.name, g.parentJoint, g.parentFrame,
+                                                g.placement, shape))
+    for pair in source.collisionPairs:
+        gm.addCollisionPair(pin.CollisionPair(pair.first, pair.second))
+    return gm
+
+
 def lipschitz_bounds(robot: Robot, gm: pin.GeometryModel) -> np.ndarray:
     r"""Per pair of ``gm`` and per coordinate, a bound [m/rad] on how fast the pair's
     distance can change with that coordinate, at any posture: a joint on the chain between
@@ -382,12 +390,14 @@ def self_collision_pairs(robot: Robot, srdf=None) -> CollisionPairs:
 
 def _drop_default_contacts(robot: Robot, gm: pin.GeometryModel) -> None:
     """Remove from ``gm`` the pairs nearer than :data:`DEFAULT_CLEARANCE` [m] at
-    ``robot.nominal``."""
+    ``robot.nominal``, their meshes taken as their convex hulls (as the step holds them,
+    :meth:`CollisionPairs.hulls`)."""
     if not len(gm.collisionPairs):
         return
-    gd = gm.createData()
-    pin.updateGeometryPlacements(robot.model, robot.data, gm, gd, robot.nominal)
-    pin.computeDistances(gm, gd)
+    hulls = hull_model(gm)
+    gd = hulls.createData()
+    pin.updateGeometryPlacements(robot.model, robot.data, hulls, gd, robot.nominal)
+    pin.computeDistances(hulls, gd)
     touching = [pin.CollisionPair(pair.first, pair.second)  # copies: removal shifts them
                 for pair, result in zip(gm.collisionPairs, gd.distanceResults, strict=True)
                 if result.min_distance < DEFAULT_CLEARANCE]
@@ -422,4 +432,4 @@ def scene_pairs(robot: Robot, scene: Scene) -> CollisionPairs:
 
 
 __all__ = ["DEFAULT_CLEARANCE", "ClosestPair", "CollisionPairs", "PathClearance", "find_srdf",
-           "lipschitz_bounds", "reach_bound", "scene_pairs", "self_collision_pairs"]
+           "hull_model", "lipschitz_bounds", "reach_bound", "scene_pairs", "self_collision_pairs"]
