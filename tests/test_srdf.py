@@ -22,7 +22,9 @@ from dh_models import REPO
 from projik.errors import InvalidParameter
 from projik.model.collision import self_collision_pairs
 from projik.model.loading import bundled_robot_file, cache_folder, load_robot
+from projik.model.collision import DEFAULT_CLEARANCE
 from projik.model.srdf import (
+    CONTACT_MARGIN,
     REASONS,
     generate_srdf,
     robot_file,
@@ -47,6 +49,14 @@ def _link(model, g):
     return model.frames[g.parentFrame].name
 
 
+def _with_margin(gm):
+    """Fresh data of ``gm`` whose collision checks count a distance below the margin."""
+    gd = gm.createData()
+    for request in gd.collisionRequests:
+        request.security_margin = CONTACT_MARGIN
+    return gd
+
+
 def _geometry_pairs(robot, link_pairs):
     """A fresh geometry model with every geometry pair between the given link pairs."""
     gm = robot.collision_model.copy()
@@ -59,6 +69,10 @@ def _geometry_pairs(robot, link_pairs):
                           _link(robot.model, objects[b]))) in wanted:
                 gm.addCollisionPair(pin.CollisionPair(a, b))
     return gm
+
+
+def test_contact_is_nearer_than_the_margin_the_step_keeps():
+    assert CONTACT_MARGIN == DEFAULT_CLEARANCE
 
 
 def test_every_pair_has_one_reason_or_is_kept(generated):
@@ -74,7 +88,7 @@ def test_pairs_never_in_contact_are_not_at_other_postures(cobot7, generated):
     never = [(p.first, p.second) for p in generated.pairs if p.reason == "Never"]
     assert never
     gm = _geometry_pairs(cobot7, never)
-    gd, data = gm.createData(), cobot7.model.createData()
+    gd, data = _with_margin(gm), cobot7.model.createData()
     for q in sample_postures(cobot7, 300, seed=11):
         assert not pin.computeCollisions(cobot7.model, data, gm, gd, q, False)
 
@@ -84,7 +98,7 @@ def test_contact_counts_are_those_of_each_pair_alone(cobot7, generated):
     data = cobot7.model.createData()
     for pair in generated.kept[:3]:
         gm = _geometry_pairs(cobot7, [(pair.first, pair.second)])
-        gd = gm.createData()
+        gd = _with_margin(gm)
         hits = sum(pin.computeCollisions(cobot7.model, data, gm, gd, q, True)
                    for q in postures)
         assert hits == pair.contacts

@@ -4,7 +4,8 @@
   on two bodies is kept, except those on one body or on two adjacent bodies (a joint
   between them) and those the SRDF's ``disable_collisions`` lists (Pinocchio's
   ``removeCollisionPairs``). The SRDF is found beside the URDF (:func:`find_srdf`) or given;
-  without one, the pairs in contact at the robot's nominal posture are left out too.
+  without one, the pairs in contact at the robot's nominal posture (nearer than
+  :data:`DEFAULT_CLEARANCE`, the margin the step holds by default) are left out too.
 - :func:`scene_pairs`: the robot's moving geometries against every object of a
   :class:`~projik.model.scene.Scene`.
 
@@ -25,6 +26,7 @@ import heapq
 from pathlib import Path
 from typing import NamedTuple
 
+import coal
 import numpy as np
 import pinocchio as pin
 
@@ -32,6 +34,13 @@ from ..errors import ProjikError
 from .robot import Robot
 from .scene import Scene
 from .srdf import generated_srdf, robot_file
+
+#: The margin [m] the step keeps between the two geometries of every pair by default;
+#: without an SRDF, a pair nearer than this at the nominal posture counts as in contact.
+DEFAULT_CLEARANCE = 0.01
+#: Tolerance [m] of coal's GJK on the convex hulls (:meth:`CollisionPairs.hulls`): the
+#: distance, its witness points and their derivative are then steady to far below it.
+GJK_TOLERANCE = 1e-10
 
 
 class ClosestPair(NamedTuple):
@@ -106,6 +115,11 @@ class CollisionPairs:
         spans: Per pair, the boolean mask (n,) of the joints that move one of its
             geometries relative to the other.
         kind: ``self`` or ``scene``. srdf: The SRDF its pairs were filtered by, if any.
+
+    Attributes:
+        lipschitz: (k, n) bounds [m/rad, or m/m for a prismatic joint]: the distance of
+            pair ``k`` changes by at most ``lipschitz[k] @ abs(q' - q)`` from ``q`` to
+            ``q'`` (:func:`lipschitz_bounds`).
     """
 
     def __init__(self, robot: Robot, geometry_model: pin.GeometryModel, labels, spans,
@@ -117,9 +131,21 @@ class CollisionPairs:
         self.kind = kind
         self.srdf = srdf
         self.reach = reach_bound(robot)
+        self.lipschitz = lipschitz_bounds(robot, geometry_model)
 
     def __len__(self) -> int:
         return len(self.labels)
+
+    def hulls(self, robot: Robot) -> CollisionPairs:
+        """The same pairs, each mesh replaced by its convex hull (coal's, built once):
+        a hull contains its mesh, so its distance is never larger (a conservative
+        distance), and coal's GJK computes it many times faster than a mesh's and as a
+        smoother function of the posture. Boxes, spheres, cylinders and capsules stay."""
+        gm = hull_model(self.geometry_model)
+        hulls = CollisionPairs(robot, gm, self.labels, self.spans, self.kind, self.srdf)
+        for request in hulls.geometry_data.distanceRequests:
+            request.gjk_tolerance = GJK_TOLERANCE  # coal's default: 1e-6 m
+        return hulls
 
     def _pair(self, k: int, distance: float) -> ClosestPair:
         pair = self.geometry_model.collisionPairs[k]
@@ -144,6 +170,56 @@ class CollisionPairs:
         pin.updateGeometryPlacements(robot.model, robot.data, gm, gd,
                                      np.asarray(q, dtype=float))
         return float(pin.computeDistance(gm, gd, k).min_distance)
+
+    def witness(self, robot: Robot, data: pin.Data, q, k: int):
+        """``(distance, p_first, p_second)`` of pair ``k`` at ``q``: the signed distance
+        [m] and the two witness points [m] in the world frame, the nearest points of the
+        two geometries (coal), their placements updated into ``data`` (a Pinocchio data
+        of the robot's model: the robot's own is left alone); every pair of this object
+        is placed at ``q`` by the call."""
+        gm, gd = self.geometry_model, self.geometry_data
+        pin.updateGeometryPlacements(robot.model, data, gm, gd, np.asarray(q, dtype=float))
+        result = pin.computeDistance(gm, gd, int(k))
+        return (float(result.min_distance), np.array(result.getNearestPoint1()),
+                np.array(result.getNearestPoint2()))
+
+    def joints(self, k: int) -> tuple[int, int]:
+        """The Pinocchio joints (indices) carrying the two geometries of pair ``k`` (0: the
+        world, for a scene object)."""
+        pair = self.geometry_model.collisionPairs[k]
+        objects = self.geometry_model.geometryObjects
+        return objects[pair.first].parentJoint, objects[pair.second].parentJoint
+
+    def clear(self, robot: Robot, q, margin: float) -> ClosestPair | None:
+        """Whether every pair keeps ``margin`` [m] at ``q``: ``None`` when it does, else the
+        closest pair (its distance below ``margin``); overwrites the robot's Pinocchio
+        data."""
+        closest = self.closest(robot, q)
+        return None if closest is None or closest.distance >= margin else closest
+
+    def profile(self, robot: Robot, t, q, cap: float) -> np.ndarray:
+        """The smallest distance [m] over the pairs at every recorded posture ``q`` (N,
+        n), capped at ``cap`` [m]: a sample where no pair is nearer than ``cap`` reads
+        ``cap``. Only the pairs that the motion bound (:attr:`lipschitz`) does not keep
+        beyond ``cap`` are computed; rows with a non-finite value read ``nan``."""
+        q = np.asarray(q, dtype=float).reshape(len(t), -1)
+        finite = np.isfinite(q).all(axis=1)
+        out = np.where(finite, float(cap), np.nan)
+        keep = np.flatnonzero(finite)
+        qk = q[keep]
+        if not self.labels:
+            return out
+        gm, gd = self.geometry_model, self.geometry_data
+        for k in range(len(self.labels)):
+            i = 0
+            while i < len(qk):
+                pin.updateGeometryPlacements(robot.model, robot.data, gm, gd, qk[i])
+                d = float(pin.computeDistance(gm, gd, k).min_distance)
+                out[keep[i]] = min(out[keep[i]], d)
+                moved = np.abs(qk[i + 1:] - qk[i]).dot(self.lipschitz[k])
+                later = np.flatnonzero(moved >= d - cap)
+                i = i + 1 + int(later[0]) if len(later) else len(qk)
+        return out
 
     def along(self, robot: Robot, t, q) -> PathClearance | None:
         """The smallest distance over the recorded postures ``q`` (N, n) at times ``t``
@@ -204,6 +280,53 @@ def reach_bound(robot: Robot) -> float:
     return total + extent
 
 
+def hull_model(source: pin.GeometryModel) -> pin.GeometryModel:
+    """A copy of ``source`` (its objects and collision pairs) with each mesh replaced by
+    its convex hull (coal's, built once per mesh)."""
+    gm = pin.GeometryModel()
+    for g in source.geometryObjects:
+        shape = g.geometry
+        if isinstance(shape, coal.BVHModelBase):
+            if shape.convex is None:
+                shape.buildConvexHull(True, "Qt")
+            shape = shape.convex
+        gm.addGeometryObject(pin.GeometryObject(g.name, g.parentJoint, g.parentFrame,
+                                                g.placement, shape))
+    for pair in source.collisionPairs:
+        gm.addCollisionPair(pin.CollisionPair(pair.first, pair.second))
+    return gm
+
+
+def lipschitz_bounds(robot: Robot, gm: pin.GeometryModel) -> np.ndarray:
+    r"""Per pair of ``gm`` and per coordinate, a bound [m/rad] on how fast the pair's
+    distance can change with that coordinate, at any posture: a joint on the chain between
+    the two geometries turns the one on its far side about its axis, so no point of it
+    moves more than :math:`r_i |\Delta q_i|`, :math:`r_i` the chain's length from the
+    joint to the geometry's joint plus the geometry's own offset and bounding radius (1
+    for a prismatic joint [m/m]); the other joints move both geometries alike (0).
+    Summed over the joints, the bound holds for any change of posture."""
+    model, objects = robot.model, list(gm.geometryObjects)
+    offset = [float(np.linalg.norm(model.jointPlacements[j].translation))
+              for j in range(model.njoints)]
+    extent = []
+    for g in objects:
+        g.geometry.computeLocalAABB()
+        centre = g.placement.act(np.asarray(g.geometry.aabb_center, dtype=float))
+        extent.append(float(np.linalg.norm(centre)) + float(g.geometry.aabb_radius))
+    bounds = np.zeros((len(gm.collisionPairs), model.nq))
+    for k, pair in enumerate(gm.collisionPairs):
+        for a, b in ((pair.first, pair.second), (pair.second, pair.first)):
+            ja, jb = objects[a].parentJoint, objects[b].parentJoint
+            chain = [j for j in model.supports[ja] if j > 0 and j not in model.supports[jb]]
+            for j in chain:  # the joints that move geometry a relative to b
+                joint = model.joints[j]
+                beyond = [i for i in model.supports[ja] if i > j]
+                r = (1.0 if joint.shortname().startswith("JointModelP")
+                     else sum(offset[i] for i in beyond) + extent[a])
+                bounds[k, joint.idx_q:joint.idx_q + joint.nq] = r
+    return bounds
+
+
 def _link(model: pin.Model, geometry: pin.GeometryObject) -> str:
     frame = geometry.parentFrame
     if 0 <= frame < len(model.frames) and model.frames[frame].name:
@@ -234,7 +357,8 @@ def self_collision_pairs(robot: Robot, srdf=None) -> CollisionPairs:
         The :class:`CollisionPairs` (kind ``self``), its ``srdf`` the file used. Pairs on
         one body or on two bodies joined by a joint are never kept; with ``srdf=False``
         (or nowhere to write a generated one), nor are those already in contact at the
-        robot's ``nominal`` posture (as MoveIt's setup assistant disables the pairs in
+        robot's ``nominal`` posture, nearer than :data:`DEFAULT_CLEARANCE` (as MoveIt's
+        setup assistant disables the pairs in
         collision in the default state).
 
     Raises:
@@ -272,15 +396,18 @@ def self_collision_pairs(robot: Robot, srdf=None) -> CollisionPairs:
 
 
 def _drop_default_contacts(robot: Robot, gm: pin.GeometryModel) -> None:
-    """Remove from ``gm`` the pairs whose distance at ``robot.nominal`` is not positive."""
+    """Remove from ``gm`` the pairs nearer than :data:`DEFAULT_CLEARANCE` [m] at
+    ``robot.nominal``, their meshes taken as their convex hulls (as the step holds them,
+    :meth:`CollisionPairs.hulls`)."""
     if not len(gm.collisionPairs):
         return
-    gd = gm.createData()
-    pin.updateGeometryPlacements(robot.model, robot.data, gm, gd, robot.nominal)
-    pin.computeDistances(gm, gd)
+    hulls = hull_model(gm)
+    gd = hulls.createData()
+    pin.updateGeometryPlacements(robot.model, robot.data, hulls, gd, robot.nominal)
+    pin.computeDistances(hulls, gd)
     touching = [pin.CollisionPair(pair.first, pair.second)  # copies: removal shifts them
                 for pair, result in zip(gm.collisionPairs, gd.distanceResults, strict=True)
-                if result.min_distance <= 0.0]
+                if result.min_distance < DEFAULT_CLEARANCE]
     for pair in touching:
         gm.removeCollisionPair(pair)
 
@@ -311,5 +438,5 @@ def scene_pairs(robot: Robot, scene: Scene) -> CollisionPairs:
     return CollisionPairs(robot, gm, labels, spans, "scene")
 
 
-__all__ = ["ClosestPair", "CollisionPairs", "PathClearance", "find_srdf", "reach_bound",
-           "scene_pairs", "self_collision_pairs"]
+__all__ = ["DEFAULT_CLEARANCE", "ClosestPair", "CollisionPairs", "PathClearance", "find_srdf",
+           "hull_model", "lipschitz_bounds", "reach_bound", "scene_pairs", "self_collision_pairs"]

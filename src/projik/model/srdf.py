@@ -4,7 +4,8 @@ MoveIt's setup assistant makes the SRDF of a new robot by sampling its postures;
 does the same from the robot's collision geometry, so that cobot7 (whose capsules come
 from its DH table) and a URDF of one's own get the list example-robot-data ships for its
 arms. Every pair of links that both carry collision geometry is looked at, and is left out
-(a ``disable_collisions`` entry, with its reason) when it is:
+(a ``disable_collisions`` entry, with its reason) when it is, two links counting as in
+contact when they are nearer than the margin the step keeps (:data:`CONTACT_MARGIN`):
 
 - ``Adjacent``: the two links are joined by a joint (Pinocchio puts links joined by a fixed
   joint on one body, which is no pair at all);
@@ -12,9 +13,10 @@ arms. Every pair of links that both carry collision geometry is looked at, and i
 - ``Always``: in contact at every sampled posture;
 - ``Never``: in contact at none of the sampled postures.
 
-A mesh is sampled as its convex hull, which holds it and is much quicker to check: a pair is
-``Never`` only when even the hulls never touch, so no pair that the meshes bring into
-contact is left out; ``Always`` and ``Default`` are checked on the meshes themselves.
+A mesh is sampled as its convex hull, which holds it, is much quicker to check and is what
+the step holds (:meth:`~projik.model.collision.CollisionPairs.hulls`): a pair is ``Never``
+only when even the hulls never come within the margin, so no pair that the meshes bring into
+contact is left out.
 
 The postures are drawn uniformly within the joint ranges (a joint without a finite range
 over :math:`[-\\pi, \\pi]`), ``samples`` of them (10,000 by default) from a seeded generator,
@@ -42,6 +44,10 @@ from .robot import Robot
 
 #: Postures sampled by default.
 SAMPLES = 10000
+#: Two links nearer than this [m] count as in contact: the margin the step keeps between
+#: the two geometries of every pair by default (``projik.model.collision.DEFAULT_CLEARANCE``),
+#: so that a pair always within it, which the step could never hold, is left out as well.
+CONTACT_MARGIN = 0.01
 #: The reasons of a left-out pair, in the order they are checked.
 REASONS = ("Adjacent", "Default", "Always", "Never")
 
@@ -140,13 +146,14 @@ def _candidates(robot: Robot) -> tuple[pin.GeometryModel, list, np.ndarray, list
 
 
 class _Contacts:
-    """Which link pairs are in contact at a posture. A geometry pair is first checked by
-    the spheres that bound its two geometries (coal's local bounding boxes), and by coal
-    only when those overlap; with ``hulls``, a mesh is replaced by its convex hull, which
-    holds it: a pair never in contact as hulls is never in contact as meshes."""
+    """Which link pairs are in contact (nearer than ``margin`` [m]) at a posture. A
+    geometry pair is first checked by the spheres that bound its two geometries (coal's
+    local bounding boxes), and by coal only when those come within the margin; with
+    ``hulls``, a mesh is replaced by its convex hull, which holds it: a pair never in
+    contact as hulls is never in contact as meshes."""
 
     def __init__(self, robot: Robot, gm: pin.GeometryModel, starts: np.ndarray,
-                 hulls: bool):
+                 hulls: bool, margin: float):
         if hulls:
             gm = gm.copy()
             for g in gm.geometryObjects:
@@ -154,6 +161,9 @@ class _Contacts:
                     g.geometry.buildConvexRepresentation(False)
                     g.geometry = g.geometry.convex
         self.robot, self.gm, self.gd, self.starts = robot, gm, gm.createData(), starts
+        for request in self.gd.collisionRequests:
+            request.security_margin = margin  # nearer than the margin: a contact
+        self.margin = margin
         centres, radii = [], []
         for g in gm.geometryObjects:
             g.geometry.computeLocalAABB()
@@ -172,7 +182,7 @@ class _Contacts:
         world = np.array([M.act(c) for M, c in zip(self.gd.oMg, self.centres, strict=True)])
         gap = (np.linalg.norm(world[self.first] - world[self.second], axis=1)
                - self.radii[self.first] - self.radii[self.second])
-        near = gap <= 0.0
+        near = gap < self.margin
         if only is not None:
             near &= only[self.group]
         hit = np.zeros(len(gap), dtype=bool)
@@ -191,12 +201,14 @@ def sample_postures(robot: Robot, samples: int, seed: int = 0) -> np.ndarray:
     return np.random.default_rng(seed).uniform(lower, upper, (samples, robot.dof))
 
 
-def generate_srdf(robot: Robot, samples: int = SAMPLES, seed: int = 0) -> GeneratedSrdf:
+def generate_srdf(robot: Robot, samples: int = SAMPLES, seed: int = 0,
+                  margin: float = CONTACT_MARGIN) -> GeneratedSrdf:
     """Sample ``robot``'s postures and sort its link pairs (see the module's reasons).
 
     Args:
         robot: A robot with collision geometry on at least two bodies.
         samples: Postures to sample (at least 100). seed: The generator's seed.
+        margin: Two links nearer than this [m] are in contact (:data:`CONTACT_MARGIN`).
 
     Raises:
         InvalidParameter: a robot with no pair of collision geometries on two bodies, or
@@ -208,20 +220,12 @@ def generate_srdf(robot: Robot, samples: int = SAMPLES, seed: int = 0) -> Genera
     if not keys:
         raise InvalidParameter(f"robot '{robot.name}' has no two bodies with collision "
                                "geometry: there is no self-collision pair to sort")
-    exact = _Contacts(robot, gm, starts, hulls=False).at
+    contacts_at = _Contacts(robot, gm, starts, True, margin).at
     sampled = ~np.array(adjacent)  # adjacent pairs are left out whatever they do
-    at_default = exact(robot.nominal, sampled)
-    hulls = _Contacts(robot, gm, starts, hulls=True).at
-    postures = sample_postures(robot, samples, seed)
+    at_default = contacts_at(robot.nominal, sampled)
     count = np.zeros(len(keys), dtype=np.int64)
-    for q in postures:
-        count += hulls(q, sampled)
-    always = (count == samples) & sampled  # in contact as hulls every time: as meshes?
-    for q in postures:
-        if not always.any():
-            break
-        always &= exact(q, always)
-    count[(count == samples) & ~always] = samples - 1  # not always: at least one miss
+    for q in sample_postures(robot, samples, seed):
+        count += contacts_at(q, sampled)
     pairs = []
     for k, (first, second) in enumerate(keys):
         contacts = int(count[k])
