@@ -22,15 +22,18 @@ distance found so far.
 from __future__ import annotations
 
 import heapq
+import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
+import coal
 import numpy as np
 import pinocchio as pin
 
 from ..errors import ProjikError
 from .robot import Robot
-from .scene import Scene
+from .scene import Scene, load_scene
 
 
 class ClosestPair(NamedTuple):
@@ -116,6 +119,7 @@ class CollisionPairs:
         self.kind = kind
         self.srdf = srdf
         self.reach = reach_bound(robot)
+        self._hulls: _HullPairs | None = None  # built by the first clear()
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -136,6 +140,22 @@ class CollisionPairs:
                                      np.asarray(q, dtype=float))
         best = pin.computeDistances(gm, gd)
         return self._pair(best, gd.distanceResults[best].min_distance)
+
+    def clear(self, robot: Robot, q, margin: float) -> ClosestPair | None:
+        """The closest pair at ``q`` [rad or m] when every pair is at least ``margin`` [m]
+        apart; otherwise a pair closer than ``margin`` (the first found, not always the
+        closest). ``None`` without pairs. A posture keeps the margin exactly when the
+        returned ``distance >= margin``.
+
+        Faster than :meth:`closest`, with the same distances: a mesh is taken as its convex
+        hull (exact for a convex mesh, as the bundled robots' are; for another, a pair whose
+        hull distance is below the smallest found is computed again on the mesh). Uses its
+        own Pinocchio data (the robot's is left as it is)."""
+        if not self.labels:
+            return None
+        if self._hulls is None:
+            self._hulls = _HullPairs(robot, self)
+        return self._hulls.clear(np.asarray(q, dtype=float))
 
     def distance(self, robot: Robot, q, k: int) -> float:
         """Signed distance [m] of pair ``k`` at ``q``."""
@@ -181,6 +201,51 @@ class CollisionPairs:
         return PathClearance(best, *self.labels[k], float(t[i]),
                              None if contact is None else float(t[contact]),
                              len(self.labels), count)
+
+
+class _HullPairs:
+    """What :meth:`CollisionPairs.clear` reads: a copy of the pairs' geometry with every
+    mesh replaced by its convex hull (coal's GJK on a convex shape is several times faster
+    than the distance of two meshes), its own Pinocchio data, and the pairs whose hull is
+    not their geometry (a non-convex mesh), computed again on the mesh when they count."""
+
+    def __init__(self, robot: Robot, pairs: CollisionPairs):
+        self.owner = pairs
+        self.model, self.data = robot.model, robot.model.createData()
+        gm = pairs.geometry_model.copy()
+        convex = []  # per geometry: its hull is the geometry itself
+        for g in gm.geometryObjects:
+            geo, exact = g.geometry, True
+            if isinstance(geo, coal.BVHModelBase) and geo.num_vertices >= 4:
+                geo = geo.clone()
+                geo.buildConvexHull(False, "Qt")
+                exact = geo.convex.num_points == geo.num_vertices
+                g.geometry = geo.convex
+            convex.append(exact)
+        self.geometry_model, self.geometry_data = gm, gm.createData()
+        self.mesh_data = None  # the owner's geometry, placed only for the pairs below
+        self.hull_only = [k for k, p in enumerate(gm.collisionPairs)
+                          if not (convex[p.first] and convex[p.second])]
+
+    def clear(self, q: np.ndarray) -> ClosestPair:
+        """See :meth:`CollisionPairs.clear`."""
+        gm, gd = self.geometry_model, self.geometry_data
+        pin.updateGeometryPlacements(self.model, self.data, gm, gd, q)
+        best_k = pin.computeDistances(gm, gd)
+        best = gd.distanceResults[best_k].min_distance
+        if self.hull_only:
+            mesh = self.owner.geometry_model
+            if self.mesh_data is None:
+                self.mesh_data = mesh.createData()
+            pin.updateGeometryPlacements(self.model, self.data, mesh, self.mesh_data)
+            best, best_k = math.inf, 0
+            for k, result in enumerate(gd.distanceResults):
+                d = result.min_distance
+                if d < best and k in self.hull_only:
+                    d = pin.computeDistance(mesh, self.mesh_data, k).min_distance
+                if d < best:
+                    best, best_k = d, k
+        return self.owner._pair(best_k, best)
 
 
 def reach_bound(robot: Robot) -> float:
@@ -304,5 +369,70 @@ def scene_pairs(robot: Robot, scene: Scene) -> CollisionPairs:
     return CollisionPairs(robot, gm, labels, spans, "scene")
 
 
-__all__ = ["ClosestPair", "CollisionPairs", "PathClearance", "find_srdf", "reach_bound",
-           "scene_pairs", "self_collision_pairs"]
+def merge_pairs(robot: Robot, *parts: CollisionPairs | None) -> CollisionPairs | None:
+    """One :class:`CollisionPairs` holding the pairs of every part (``None`` parts left
+    out), in the order given: the robot's geometries and every scene object in one
+    geometry model, so that one pass of coal gives all the distances. ``None`` when no
+    part is given; the part itself when only one is.
+
+    Raises:
+        ProjikError: parts built on different collision geometries.
+    """
+    parts = [p for p in parts if p is not None]
+    if len(parts) <= 1:
+        return parts[0] if parts else None
+    gm = robot.collision_model.copy()
+    gm.removeAllCollisionPairs()
+    base = len(gm.geometryObjects)
+    labels, spans, kinds = [], [], []
+    for part in parts:
+        objects = part.geometry_model.geometryObjects
+        if [o.name for o in objects[:base]] != [o.name for o in gm.geometryObjects[:base]]:
+            raise ProjikError("collision pairs of different robots cannot be merged")
+        index = list(range(base))  # the part's geometry index -> the merged one
+        for obj in list(objects)[base:]:
+            index.append(gm.addGeometryObject(obj.copy()))
+        for pair in part.geometry_model.collisionPairs:
+            gm.addCollisionPair(pin.CollisionPair(index[pair.first], index[pair.second]))
+        labels += part.labels
+        spans.append(part.spans)
+        kinds.append(part.kind)
+    srdf = next((p.srdf for p in parts if p.srdf is not None), None)
+    return CollisionPairs(robot, gm, labels, np.vstack(spans), "+".join(kinds), srdf)
+
+
+@dataclass(frozen=True)
+class CollisionSpec:
+    """Which collision pairs to build for a robot, as plain picklable values (what a batch's
+    worker processes receive, each building its pairs once: :meth:`pairs`).
+
+    Attributes:
+        scene: A :class:`~projik.model.scene.Scene`, a scene file (TOML or YAML), or
+            ``None`` for no world.
+        srdf: The SRDF of the self-collision pairs to leave out (``None``: the one beside
+            the URDF, :func:`find_srdf`; ``False``: none).
+        self_collision: Whether the robot's own pairs are checked.
+    """
+
+    scene: Scene | str | Path | None = None
+    srdf: str | Path | bool | None = None
+    self_collision: bool = True
+
+    def pairs(self, robot: Robot) -> CollisionPairs | None:
+        """The self pairs and the scene pairs of ``robot``, merged (:func:`merge_pairs`);
+        ``None`` when neither is asked for.
+
+        Raises:
+            SceneFileError: a scene file that cannot be read.
+            ProjikError: a bad SRDF, or a scene with a robot without collision geometry.
+        """
+        scene = self.scene
+        if scene is not None and not isinstance(scene, Scene):
+            scene = load_scene(scene)
+        own = self_collision_pairs(robot, self.srdf) if self.self_collision else None
+        world = scene_pairs(robot, scene) if scene is not None else None
+        return merge_pairs(robot, own, world)
+
+
+__all__ = ["ClosestPair", "CollisionPairs", "CollisionSpec", "PathClearance", "find_srdf",
+           "merge_pairs", "reach_bound", "scene_pairs", "self_collision_pairs"]

@@ -52,7 +52,9 @@ A solver is not thread-safe: it writes the robot's Pinocchio data.
 from __future__ import annotations
 
 import math
+import os
 import time
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,6 +62,7 @@ import pinocchio as pin
 
 from .. import _fast
 from ..errors import DimensionError, InvalidParameter
+from ..model.collision import CollisionPairs, CollisionSpec
 from ..model.robot import Robot
 from ..paths.targets import POSITION_BOUND, Target, check_rotation_floats, real_array
 from .attempt import attempt, improve, objective_function
@@ -70,6 +73,8 @@ POSITION_TOLERANCE = 1e-12
 ORIENTATION_TOLERANCE = 1e-12
 #: Default time budget of one solve [s].
 TIMEOUT = 0.02
+#: Default clearance [m] every collision pair keeps in a solution.
+CLEARANCE = 0.01
 #: Names accepted for ``objective`` besides a :class:`~projik.solve.objectives.Objective`.
 OBJECTIVE_NAMES = ("seed",)
 
@@ -94,6 +99,13 @@ class IKSolution:
         restarts: Attempts started from a random configuration.
         time_s: Wall time of the solve [s].
         message: What happened, in words.
+        status: ``"solved"``; ``"not solved"`` (a budget ran out before any solution);
+            ``"in collision"`` (with collision pairs: every solution found came closer than
+            the clearance; ``q`` is the one whose closest pair is farthest apart).
+        distance: With collision pairs, the smallest signed distance [m] over the pairs at
+            ``q`` (negative: a penetration depth); ``None`` without pairs.
+        pair: The two names of that closest pair (robot link, then the other link or the
+            scene object); ``None`` without pairs.
     """
 
     q: np.ndarray
@@ -104,6 +116,9 @@ class IKSolution:
     restarts: int
     time_s: float
     message: str
+    status: str = "solved"
+    distance: float | None = None
+    pair: tuple[str, str] | None = None
 
 
 def _se3_matrix(target: pin.SE3) -> np.ndarray:
@@ -167,6 +182,49 @@ def check_random_state(value, name: str = "random_state"):
     return value
 
 
+_PAIRS_BUILT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def collision_pairs_of(robot: Robot, collisions) -> CollisionPairs | None:
+    """The pairs a solver of ``robot`` checks: ``collisions`` itself (a
+    :class:`~projik.model.collision.CollisionPairs`, or ``None``; pairs without any pair
+    count as ``None``), or the pairs of a :class:`~projik.model.collision.CollisionSpec`,
+    built once per robot and spec (and again when its scene file changes).
+
+    Raises:
+        InvalidParameter: ``collisions`` of another type.
+        ProjikError: a scene or SRDF that cannot be read.
+    """
+    if collisions is None or isinstance(collisions, CollisionPairs):
+        return collisions if collisions is not None and len(collisions) else None
+    if not isinstance(collisions, CollisionSpec):
+        raise InvalidParameter("collisions must be None, CollisionPairs or a CollisionSpec "
+                               f"(projik.model.collision), got {collisions!r}")
+    scene = collisions.scene
+    stamp = None
+    if isinstance(scene, (str, os.PathLike)) and os.path.isfile(scene):
+        st = os.stat(scene)
+        stamp = (st.st_mtime_ns, st.st_size)
+    built = _PAIRS_BUILT.setdefault(robot, {})
+    key = (collisions, stamp)
+    if key not in built:
+        pairs = collisions.pairs(robot)
+        built[key] = pairs if pairs is not None and len(pairs) else None
+    return built[key]
+
+
+def _clearance(value) -> float:
+    if isinstance(value, (bool, np.bool_)):
+        raise InvalidParameter(f"clearance must be a distance [m], got {value!r}")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidParameter(f"clearance must be a distance [m], got {value!r}") from None
+    if not (v >= 0.0 and math.isfinite(v)):
+        raise InvalidParameter(f"clearance must be a finite distance >= 0 [m], got {value!r}")
+    return v
+
+
 def _positive(value, name: str, unit: str, allow_none: bool = False):
     if value is None and allow_none:
         return None
@@ -204,10 +262,21 @@ class IKSolver:
             random ones (a table of 40000 configurations per robot, made on first use, about
             0.4-0.5 s). ``False``: the seed, then random restarts only. With
             ``objective="seed"`` the first attempt always starts from the seed.
+        collisions: ``None`` (no collision check: the cost of a solve is unchanged), a
+            :class:`~projik.model.collision.CollisionPairs` (self and scene pairs, e.g.
+            merged by :func:`~projik.model.collision.merge_pairs`) or a
+            :class:`~projik.model.collision.CollisionSpec` (its pairs built here, once per
+            robot and spec). A solution then counts only when every pair is at least
+            ``clearance`` apart: a converged attempt closer than that gives way to the next
+            start, as a failed one does, until the budget is spent.
+        clearance: The margin [m] of every pair (default 0.01).
 
     Raises:
-        InvalidParameter: for a non-positive tolerance or budget, an unknown objective, or
-            no budget at all.
+        InvalidParameter: for a non-positive tolerance or budget, an unknown objective, no
+            budget at all, a non-finite or negative clearance, or ``collisions`` of another
+            type.
+        ProjikError: a :class:`~projik.model.collision.CollisionSpec` whose scene or SRDF
+            cannot be read.
 
     Attributes:
         chain: The robot's :class:`~projik.solve.starts.Chain` (shared by the solvers of one
@@ -219,8 +288,12 @@ class IKSolver:
                  orientation_tolerance: float = ORIENTATION_TOLERANCE,
                  timeout: float | None = TIMEOUT, max_iterations: int | None = None,
                  max_restarts: int | None = None, objective=None,
-                 objective_iterations: int = _OBJECTIVE_ITERATIONS, warm_start: bool = True):
+                 objective_iterations: int = _OBJECTIVE_ITERATIONS, warm_start: bool = True,
+                 collisions: CollisionPairs | CollisionSpec | None = None,
+                 clearance: float = CLEARANCE):
         self.robot = robot
+        self.collisions = collision_pairs_of(robot, collisions)
+        self.clearance = _clearance(clearance)
         self.position_tolerance = _positive(position_tolerance, "position_tolerance", "[m]")
         self.orientation_tolerance = _positive(orientation_tolerance,
                                                "orientation_tolerance", "[rad]")
@@ -306,25 +379,41 @@ class IKSolver:
         max_it = math.inf if self.max_iterations is None else self.max_iterations
         tp2 = self.position_tolerance ** 2
         tr2 = self.orientation_tolerance ** 2 if rotation is not None else math.inf
-        best, iterations, restarts, reason = self._search(q, position, rotation, tp2, tr2,
-                                                          deadline, max_it, random_state)
-        _, q, pe2, re2 = best
-        success = pe2 <= tp2 and re2 <= tr2
+        best, iterations, restarts, reason, near = self._search(
+            q, position, rotation, tp2, tr2, deadline, max_it, random_state)
+        if best is None:  # only converged attempts, each in collision
+            best = near
+        _, q, pe2, re2 = best[:4]
+        success = near is None and pe2 <= tp2 and re2 <= tr2
+        closest = best[4] if len(best) > 4 and success else None
         if success:
             message = "converged" + (f" after {restarts} restarts" if restarts else "")
             if self.objective is not None:
                 phi_of = objective_function(self.objective, self.robot, q0)
-                q, pe2, re2, k = improve(self.chain, phi_of, q, position, rotation, tp2, tr2,
-                                         deadline, max_it - iterations,
-                                         self.objective_iterations)
-                iterations += k
-                message += f", objective improved over {k} iterations"
+                found = improve(self.chain, phi_of, q, position, rotation, tp2, tr2,
+                                deadline, max_it - iterations, self.objective_iterations)
+                iterations += found[3]
+                moved = None if closest is None else self.collisions.clear(
+                    self.robot, found[0], self.clearance)
+                if moved is None or moved.distance >= self.clearance:
+                    q, pe2, re2, closest = *found[:3], moved
+                    message += f", objective improved over {found[3]} iterations"
+        elif near is not None:
+            _, q, pe2, re2, closest = near
+            message = (f"not solved: {reason}; every solution found came closer than the "
+                       f"clearance of {self.clearance:g} m, at best {closest.distance:.4g} m "
+                       f"between {closest.first} and {closest.second}")
         else:
             message = (f"not solved: {reason}; best residual {math.sqrt(pe2):.3e} m"
                        + ("" if rotation is None else f", {math.sqrt(re2):.3e} rad"))
-        return IKSolution(q.copy(), bool(success), math.sqrt(pe2),
-                          None if rotation is None else math.sqrt(re2), int(iterations),
-                          restarts, time.perf_counter() - start, message)
+        sol = IKSolution(q.copy(), bool(success), math.sqrt(pe2),
+                         None if rotation is None else math.sqrt(re2), int(iterations),
+                         restarts, time.perf_counter() - start, message)
+        if not success:
+            sol.status = "not solved" if near is None else "in collision"
+        if closest is not None:
+            sol.distance, sol.pair = closest.distance, (closest.first, closest.second)
+        return sol
 
     def _first_start(self, position, rotation, seed, homogeneous):
         """``(seed, start)``: the seed as an array [rad] (the robot's nominal posture when
@@ -358,20 +447,32 @@ class IKSolver:
 
     def _search(self, q, position, rotation, tp2, tr2, deadline, max_it, random_state):
         """Attempts from ``q``, then from the table's next stored starts, then from random
-        configurations, until one converges or a budget is spent. Returns ``(best, iterations,
-        restarts, reason)``, ``best`` the ``(E, q, |e_p|^2, |e_r|^2)`` of the best attempt."""
+        configurations, until one converges (with collision pairs: one that keeps the
+        clearance) or a budget is spent. Returns ``(best, iterations, restarts, reason,
+        near)``, ``best`` the ``(E, q, |e_p|^2, |e_r|^2)`` of the best attempt (with pairs
+        and a solution: and its closest pair), ``near`` the ``(E, q, |e_p|^2, |e_r|^2,
+        closest pair)`` of the converged attempt whose closest pair is farthest apart when
+        none kept the clearance, else ``None``."""
         chain = self.chain
         starts = chain.starts() if self.warm_start else None
         rng = random_state if isinstance(random_state, np.random.Generator) else None
         max_restarts = math.inf if self.max_restarts is None else self.max_restarts
         iterations = restarts = 0
-        best = None
+        best = near = None
         reason = ""
         while True:
             ok, q, E, pe2, re2, k = attempt(chain, q, position, rotation, tp2, tr2, deadline,
                                             max_it - iterations)
             iterations += k
-            if best is None or E < best[0] or ok:
+            if ok and self.collisions is not None:
+                found = self.collisions.clear(self.robot, q, self.clearance)
+                if found.distance >= self.clearance:
+                    best, near = (E, q, pe2, re2, found), None
+                    break
+                ok = False
+                if near is None or found.distance > near[4].distance:
+                    near = (E, q.copy(), pe2, re2, found)
+            elif best is None or E < best[0] or ok:
                 best = (E, q, pe2, re2)
             if ok:
                 break
@@ -391,14 +492,15 @@ class IKSolver:
             if rng is None:  # made on the first restart: most solves need none
                 rng = np.random.default_rng(random_state)
             q = chain.sample_low + chain.sample_span * rng.random(chain.n)
-        return best, iterations, restarts, reason
+        return best, iterations, restarts, reason, near
 
 
 def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POSITION_TOLERANCE,
              orientation_tolerance: float = ORIENTATION_TOLERANCE,
              timeout: float | None = TIMEOUT, max_iterations: int | None = None,
              max_restarts: int | None = None, objective=None, warm_start: bool = True,
-             random_state=0) -> IKSolution:
+             collisions: CollisionPairs | CollisionSpec | None = None,
+             clearance: float = CLEARANCE, random_state=0) -> IKSolution:
     """Joint angles that put the end effector on ``target``.
 
     Args:
@@ -416,11 +518,15 @@ def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POS
             increase in the null space (see :class:`IKSolver`).
         warm_start: Start from the nearest of a table of stored poses when it is nearer
             than the seed (see :class:`IKSolver`).
+        collisions: ``None``, collision pairs or a
+            :class:`~projik.model.collision.CollisionSpec`: a solution then keeps every pair
+            at least ``clearance`` [m] apart (default 0.01; see :class:`IKSolver`).
         random_state: Seed of the restarts (int, ``numpy.random.Generator`` or ``None``).
 
     Returns:
         An :class:`IKSolution`; ``success`` is false when the budget ran out, and then ``q``
-        is the configuration with the smallest residual found.
+        is the configuration with the smallest residual found (``status`` ``"in
+        collision"``: the solution whose closest pair is farthest apart).
 
     Raises:
         InvalidParameter, DimensionError: for a bad option, target, seed or random state
@@ -436,10 +542,11 @@ def solve_ik(robot: Robot, target, seed=None, *, position_tolerance: float = POS
     solver = IKSolver(robot, position_tolerance=position_tolerance,
                       orientation_tolerance=orientation_tolerance, timeout=timeout,
                       max_iterations=max_iterations, max_restarts=max_restarts,
-                      objective=objective, warm_start=warm_start)
+                      objective=objective, warm_start=warm_start, collisions=collisions,
+                      clearance=clearance)
     return solver.solve(target, seed, random_state)
 
 
-__all__ = ["UNBOUNDED", "IKSolution", "IKSolver", "check_homogeneous", "check_random_state",
-           "pose_arrays", "solve_ik"]
+__all__ = ["CLEARANCE", "UNBOUNDED", "IKSolution", "IKSolver", "check_homogeneous",
+           "check_random_state", "collision_pairs_of", "pose_arrays", "solve_ik"]
 
