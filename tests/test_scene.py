@@ -341,14 +341,14 @@ def test_reachability_reports_each_solution_distance_to_the_scene(tmp_path, caps
     from projik.model.loading import load_robot
 
     out = tmp_path / "map.png"
-    assert reach_main(["--robot", "cobot7", "--resolution", "3", "--half-width", "0.4",
+    assert reach_main(["--robot", "panda", "--resolution", "3", "--half-width", "0.4",
                        "--scene", str(EXAMPLE),
                        "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     rows = np.genfromtxt(out.with_suffix(".csv"), delimiter=",", names=True)
     reached = rows[rows["success"] == 1]
     assert reached.size > 0
-    cobot = load_robot("cobot7")
+    cobot = load_robot("panda")  # the scene's robot (cobot7's base sphere is in its table)
     pairs = scene_pairs(cobot, load_scene(EXAMPLE))
     names = [n for n in rows.dtype.names if n.startswith("q_")]
     for row in reached:

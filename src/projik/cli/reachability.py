@@ -23,11 +23,12 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidParameter, ProjikError
-from ..model.collision import scene_pairs, self_collision_pairs
+from ..model.collision import CollisionSpec, scene_pairs, self_collision_pairs
 from ..model.loading import load_robot
 from ..model.scene import load_scene
 from ..paths.targets import Target
 from ..solve.batch import solve_many
+from ..solve.ik import CLEARANCE
 from ..solve.objectives import manipulability as jacobian_manipulability
 from .interrupts import SIGNALS, quiet_numerics, signals_kept_from_children
 from .parsing import Parser, finite_number, integer_at_least, positive_number, vector_type
@@ -51,6 +52,9 @@ class ReachabilityGrid:
         position_error: Best position residual [m], (n, n).
         q: Solutions [rad], (n, n, dof).
         task: ``"position"`` or ``"pose"``.
+        in_collision: Where the IK found solutions, all closer than the clearance to the
+            scene or to the robot's own body (solved with collision pairs), (n, n) bool;
+            ``None`` without pairs.
     """
 
     plane: str
@@ -63,6 +67,7 @@ class ReachabilityGrid:
     position_error: np.ndarray
     q: np.ndarray
     task: str
+    in_collision: np.ndarray | None = None
 
     @property
     def reachable_fraction(self) -> float:
@@ -92,7 +97,10 @@ def reachability_grid(robot_spec, plane: str = "xz", offset: float = 0.0,
         rotation: ``None`` (position targets, 3 rows) or a (3, 3) orientation held at every
             point (6 rows).
         workers, backend: As in :func:`projik.solve.batch.solve_many`.
-        **solver_options: Options of :class:`projik.solve.ik.IKSolver`.
+        **solver_options: Options of :class:`projik.solve.ik.IKSolver` (with
+            ``collisions``, a point is reached only by a solution that keeps the
+            ``clearance``; with several workers, give them as a
+            :class:`~projik.model.collision.CollisionSpec`).
     """
     if plane not in PLANES:
         raise InvalidParameter(f"unknown plane {plane!r}; choose one of {', '.join(PLANES)}")
@@ -119,8 +127,12 @@ def reachability_grid(robot_spec, plane: str = "xz", offset: float = 0.0,
                       if s.success else math.nan for s in sols]).reshape(resolution, resolution)
     perr = np.array([s.position_error for s in sols]).reshape(resolution, resolution)
     q = np.array([s.q for s in sols]).reshape(resolution, resolution, -1)
+    collided = None
+    if solver_options.get("collisions") is not None:
+        collided = np.array([s.status == "in collision" for s in sols]).reshape(
+            resolution, resolution)
     return ReachabilityGrid(plane, float(offset), u, v, points, success, manip, perr, q,
-                            "position" if rotation is None else "pose")
+                            "position" if rotation is None else "pose", collided)
 
 
 def plot_reachability(grid: ReachabilityGrid, path: Path, title: str = "") -> Path:
@@ -226,12 +238,17 @@ def build_parser():
                    help="time budget per point [s] (default 0.02)")
     p.add_argument("--workers", type=integer_at_least(1), default=1, help="processes (default 1)")
     p.add_argument("--scene", type=Path, default=None, metavar="FILE",
-                   help="world scene (TOML or YAML): the CSV gets each solution's smallest "
-                        "distance to it and to the robot's own body, and the solutions in "
-                        "contact are counted")
+                   help="world scene (TOML or YAML): a point counts as reached only by a "
+                        "solution that keeps --clearance from it and (unless "
+                        "--no-self-collision) between the robot's own links; the CSV gets "
+                        "each solution's smallest distances")
     p.add_argument("--srdf", type=Path, default=None, metavar="FILE",
                    help="SRDF of the self-collision pairs to leave out (default: the one "
-                        "beside the URDF); with it, the self distances are reported too")
+                        "beside the URDF); turns the self-collision check on")
+    p.add_argument("--no-self-collision", action="store_true",
+                   help="with --scene, check only the pairs with the scene")
+    p.add_argument("--clearance", type=finite_number, default=CLEARANCE, metavar="M",
+                   help="smallest distance [m] every checked pair keeps (default 0.01)")
     p.add_argument("--out", type=Path, default=Path("results/reachability/reachability.png"),
                    help="PNG to write; the grid goes to the same name with .csv "
                         "(default results/reachability/reachability.png)")
@@ -273,11 +290,12 @@ def main(argv=None) -> int:
             return SIGNALS.exit_code()
 
 
-def clearances(robot, grid: ReachabilityGrid, scene=None, srdf=None) -> dict:
-    """The smallest self distance (``self_distance_m``) and, with a
-    :class:`~projik.model.scene.Scene`, scene distance (``scene_distance_m``) [m] of each
-    solution of ``grid``, (n, n) arrays, NaN where the point was not reached."""
-    kinds = {"self_distance_m": self_collision_pairs(robot, srdf)}
+def clearances(robot, grid: ReachabilityGrid, scene=None, srdf=None,
+               self_collision: bool = True) -> dict:
+    """The smallest self distance (``self_distance_m``, unless not ``self_collision``) and,
+    with a :class:`~projik.model.scene.Scene`, scene distance (``scene_distance_m``) [m] of
+    each solution of ``grid``, (n, n) arrays, NaN where the point was not reached."""
+    kinds = {"self_distance_m": self_collision_pairs(robot, srdf)} if self_collision else {}
     if scene is not None:
         kinds["scene_distance_m"] = scene_pairs(robot, scene)
     out = {}
@@ -294,6 +312,13 @@ def _run(args) -> int:
     spec = args.robot if args.ee is None else (args.robot, args.ee)
     robot = load_robot(spec)
     scene = load_scene(args.scene) if args.scene is not None else None
+    if args.srdf is not None and args.no_self_collision:
+        raise InvalidParameter("--srdf gives the self-collision pairs; --no-self-collision "
+                               "turns them off: use one or the other")
+    checked = scene is not None or args.srdf is not None
+    srdf = None if args.srdf is None else str(args.srdf.resolve())
+    options = {"collisions": CollisionSpec(scene, srdf, not args.no_self_collision),
+               "clearance": args.clearance} if checked else {}
     reach, height = _reach(robot)
     half = args.half_width or 1.15 * reach
     centre = args.centre or ((0.0, height) if args.plane != "xy" else (0.0, 0.0))
@@ -302,20 +327,27 @@ def _run(args) -> int:
         grid = reachability_grid(spec, args.plane, args.offset, centre, half,
                                  args.resolution, rotation, workers=args.workers,
                                  position_tolerance=args.tol, orientation_tolerance=args.tol,
-                                 timeout=args.timeout)
+                                 timeout=args.timeout, **options)
     task = "position" if rotation is None else "pose (fixed orientation)"
     title = (f"{robot.name}: {task} IK on the plane {args.plane}, "
              f"{'xyz'[PLANES[args.plane][2]]} = {args.offset:g} m, tol {args.tol:g}")
     png = plot_reachability(grid, args.out, title)
-    extra = (clearances(robot, grid, scene, args.srdf)
-             if scene is not None or args.srdf is not None else {})
+    extra = clearances(robot, grid, scene, srdf, not args.no_self_collision) if checked else {}
+    if grid.in_collision is not None:
+        extra["in_collision"] = grid.in_collision.astype(float)
     csv_path = write_grid_csv(grid, args.out.with_suffix(".csv"), robot.joint_names, extra)
     finite = grid.manipulability[np.isfinite(grid.manipulability)]
     print(f"projik: {robot.name}, {grid.success.size} points on the {args.plane} plane: "
-          f"{int(grid.success.sum())} reached ({100 * grid.reachable_fraction:.1f} %)")
+          f"{int(grid.success.sum())} reached{' collision-free' if checked else ''} "
+          f"({100 * grid.reachable_fraction:.1f} %)")
     if finite.size:
         print(f"  manipulability  min {finite.min():.4f}, max {finite.max():.4f}")
+    if grid.in_collision is not None:
+        print(f"  collision-free  every reached point keeps {args.clearance:g} m; "
+              f"{int(grid.in_collision.sum())} more reached only in collision")
     for name, values in extra.items():
+        if name == "in_collision":
+            continue
         inside = int(np.sum(values < 0.0))
         what = "the scene" if name.startswith("scene") else "the robot's own body"
         print(f"  {inside} of the reached points have a solution inside {what}")

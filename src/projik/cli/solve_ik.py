@@ -38,12 +38,21 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidParameter, ProjikError
+from ..model.collision import CollisionSpec
+from ..model.scene import load_scene
 from ..paths.targetfiles import read_targets
 from ..paths.targets import Target
 from ..solve.batch import BACKENDS, ChunkResult, process_robot, solve_chunks
-from ..solve.ik import IKSolution, IKSolver
+from ..solve.ik import CLEARANCE, IKSolution, IKSolver
 from .interrupts import SIGNALS, OutputLock, quiet_numerics, signals_kept_from_children
-from .parsing import Parser, integer_at_least, number_vector, positive_number, vector_type
+from .parsing import (
+    Parser,
+    finite_number,
+    integer_at_least,
+    number_vector,
+    positive_number,
+    vector_type,
+)
 from .progress import PROGRESS
 
 #: A batch at least this long shows a progress bar on stderr.
@@ -62,6 +71,23 @@ def _quat(text):
 
 def _seed_q(text):
     return np.array(number_vector(text, None, "--seed-q q1,...,qn [rad]"))
+
+
+def add_collision_flags(p: argparse.ArgumentParser) -> None:
+    """``--scene``, ``--srdf``, ``--no-self-collision`` and ``--clearance`` (read by
+    :func:`collision_options`)."""
+    p.add_argument("--scene", type=Path, default=None, metavar="FILE",
+                   help="world scene (TOML or YAML, see docs/scene.md): a solution counts only "
+                        "when it keeps --clearance from every object and, unless "
+                        "--no-self-collision, between the robot's own links")
+    p.add_argument("--srdf", type=Path, default=None, metavar="FILE",
+                   help="SRDF whose disable_collisions leave self-collision pairs out; "
+                        "turns the self-collision check on (with --scene it is on anyway, "
+                        "with the SRDF beside the URDF)")
+    p.add_argument("--no-self-collision", action="store_true",
+                   help="with --scene, check only the pairs with the scene")
+    p.add_argument("--clearance", type=finite_number, default=CLEARANCE, metavar="M",
+                   help="smallest distance [m] every checked pair keeps (default: 0.01)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -110,6 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="joblib backend of --workers: loky (processes) or ray (needs the "
                         "'ray' extra) (default: loky)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    add_collision_flags(p)
     again = p.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true",
                        help="batch: keep the rows already in the output file (an interrupted "
@@ -133,7 +160,9 @@ def make_target(position, quat=None, rpy=None) -> Target:
     return Target(position)
 
 
-def solution_row(index: int, target: Target, sol: IKSolution) -> dict:
+def solution_row(index: int, target: Target, sol: IKSolution, collisions: bool = False) -> dict:
+    """The output row of one solve (``collisions``: with the columns of the collision
+    check, :func:`_batch_columns`)."""
     row = {"index": index, "x": target.position[0], "y": target.position[1],
            "z": target.position[2]}
     if target.rotation is not None:
@@ -143,6 +172,9 @@ def solution_row(index: int, target: Target, sol: IKSolution) -> dict:
                orientation_error_rad="" if sol.orientation_error is None
                else sol.orientation_error,
                iterations=sol.iterations, restarts=sol.restarts, time_s=sol.time_s)
+    if collisions:
+        row.update(status=sol.status, distance_m="" if sol.distance is None else sol.distance,
+                   closest_pair="" if sol.pair is None else "|".join(sol.pair))
     return row
 
 
@@ -151,13 +183,17 @@ def _quaternion_wxyz(R) -> tuple[float, float, float, float]:
     return w, x, y, z
 
 
-def _batch_columns(robot, targets) -> list[str]:
-    """The columns of a batch's output CSV: the target, the solve's figures, the joints."""
+def _batch_columns(robot, targets, collisions: bool = False) -> list[str]:
+    """The columns of a batch's output CSV: the target, the solve's figures (with collision
+    checking: the status, the smallest distance [m] and its pair), the joints."""
     head = ["index", "x", "y", "z"]
     if any(t.rotation is not None for t in targets):
         head += ["qw", "qx", "qy", "qz"]
-    return head + ["success", "position_error_m", "orientation_error_rad", "iterations",
-                   "restarts", "time_s", *(f"q_{name}" for name in robot.joint_names)]
+    head += ["success", "position_error_m", "orientation_error_rad", "iterations",
+             "restarts", "time_s"]
+    if collisions:
+        head += ["status", "distance_m", "closest_pair"]
+    return head + [f"q_{name}" for name in robot.joint_names]
 
 
 class BatchOutput:
@@ -268,13 +304,15 @@ class _Tally:
 
     def __init__(self):
         self.solved, self.times, self.worst_failed = 0, [], None
+        self.in_collision = 0  # not solved: every solution found collided
 
     def add(self, index: int, success: bool, time_s: float, position: float,
-            orientation: float | None) -> None:
+            orientation: float | None, status: str = "") -> None:
         self.times.append(time_s)
         if success:
             self.solved += 1
             return
+        self.in_collision += status == "in collision"
         residual = (position, orientation or 0.0)
         if self.worst_failed is None or residual > self.worst_failed[1]:
             self.worst_failed = (index, residual)
@@ -283,7 +321,8 @@ class _Tally:
         """A row read back from an output file (``--resume``)."""
         orientation = row["orientation_error_rad"]
         self.add(index, row["success"] == "1", float(row["time_s"]),
-                 float(row["position_error_m"]), float(orientation) if orientation else None)
+                 float(row["position_error_m"]), float(orientation) if orientation else None,
+                 row.get("status", ""))
 
 
 def _solve_rows(args, robot, spec, options, targets, seed, output: BatchOutput,
@@ -310,21 +349,24 @@ def _solve_rows(args, robot, spec, options, targets, seed, output: BatchOutput,
                     if chunk.solutions is None:
                         failed.append(chunk)
                     else:
-                        output.write(_chunk_rows(chunk, targets, joint_columns, tally))
+                        output.write(_chunk_rows(chunk, targets, joint_columns, tally,
+                                                 options.get("collisions") is not None))
                     progress.update(chunk.count, solved=tally.solved)
     finally:
         progress.close()
     return failed
 
 
-def _chunk_rows(chunk: ChunkResult, targets, joint_columns, tally: _Tally) -> list[dict]:
+def _chunk_rows(chunk: ChunkResult, targets, joint_columns, tally: _Tally,
+                collisions: bool = False) -> list[dict]:
     """The output rows of a solved chunk; ``tally`` counts them."""
     rows = []
     for index, sol in enumerate(chunk.solutions, start=chunk.first):
-        row = solution_row(index, targets[index], sol)
+        row = solution_row(index, targets[index], sol, collisions)
         row.update(zip(joint_columns, sol.q.tolist(), strict=True))
         rows.append(row)
-        tally.add(index, sol.success, sol.time_s, sol.position_error, sol.orientation_error)
+        tally.add(index, sol.success, sol.time_s, sol.position_error, sol.orientation_error,
+                  sol.status)
     return rows
 
 
@@ -342,8 +384,8 @@ def run_batch(args, robot, spec, options) -> int:
     IKSolver(robot, **options, warm_start=False)
     total = len(targets)
     started = time.perf_counter()
-    output = BatchOutput.open(out, _batch_columns(robot, targets), total, resume=args.resume,
-                              force=args.force)
+    columns = _batch_columns(robot, targets, options.get("collisions") is not None)
+    output = BatchOutput.open(out, columns, total, resume=args.resume, force=args.force)
     try:
         tally = _kept_rows(output, targets)
     except BaseException:
@@ -371,8 +413,10 @@ def run_batch(args, robot, spec, options) -> int:
         return 1
     if tally.solved < total:
         index, (dp, dr) = tally.worst_failed
+        collided = (f", {tally.in_collision} of them reached only in collision (status in "
+                    "collision)") if tally.in_collision else ""
         sys.stderr.write(f"error: {total - tally.solved} of {total} targets not solved "
-                         f"(success=0 in {out}); largest best residual {dp:.3e} m, "
+                         f"(success=0 in {out}{collided}); largest best residual {dp:.3e} m, "
                          f"{dr:.3e} rad on row {index}\n")
         return 1
     return 0
@@ -441,11 +485,14 @@ def run_single(args, robot, options) -> int:
     print(f"  position error     {sol.position_error:.3e} m")
     if sol.orientation_error is not None:
         print(f"  orientation error  {sol.orientation_error:.3e} rad")
+    if sol.distance is not None:
+        print(f"  closest pair       {sol.distance:.4f} m, {sol.pair[0]} - {sol.pair[1]} "
+              f"(clearance {args.clearance:g} m)")
     print(f"  iterations {sol.iterations}, restarts {sol.restarts}, "
           f"{sol.time_s * 1e3:.3f} ms")
     print(f"  q = {','.join(repr(v) for v in sol.q.tolist())}")
     if args.out is not None:
-        row = solution_row(0, target, sol)
+        row = solution_row(0, target, sol, options.get("collisions") is not None)
         joint_columns = [f"q_{n}" for n in robot.joint_names]
         row.update(zip(joint_columns, sol.q.tolist(), strict=True))
         _write_one_row(args.out, row)
@@ -471,6 +518,27 @@ def _write_one_row(path: Path, row: dict) -> None:
         raise
 
 
+def collision_options(args) -> dict:
+    """The solver options of ``--scene``, ``--srdf``, ``--no-self-collision`` and
+    ``--clearance``: none without ``--scene`` or ``--srdf``; else ``collisions``, a
+    :class:`~projik.model.collision.CollisionSpec` (the scene read here, once) and
+    ``clearance`` [m].
+
+    Raises:
+        ProjikError: both ``--srdf`` and ``--no-self-collision``, or a scene file that
+            cannot be read (:class:`~projik.errors.SceneFileError`).
+    """
+    if args.srdf is not None and args.no_self_collision:
+        raise InvalidParameter("--srdf gives the self-collision pairs; --no-self-collision "
+                               "turns them off: use one or the other")
+    if args.scene is None and args.srdf is None:
+        return {}
+    scene = load_scene(args.scene) if args.scene is not None else None
+    srdf = None if args.srdf is None else str(args.srdf.resolve())
+    return {"collisions": CollisionSpec(scene, srdf, not args.no_self_collision),
+            "clearance": args.clearance}
+
+
 def run(args) -> int:
     if args.targets is not None and (args.position is not None or args.quat or args.rpy):
         raise InvalidParameter("give either --targets FILE.csv or --position (with --quat or "
@@ -489,6 +557,7 @@ def run(args) -> int:
     options = dict(position_tolerance=args.tol, orientation_tolerance=args.tol,
                    timeout=args.timeout, objective=None if args.objective == "none"
                    else args.objective)
+    options.update(collision_options(args))
     if args.targets is not None:
         return run_batch(args, robot, spec, options)
     return run_single(args, robot, options)

@@ -48,6 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import BatchError, DimensionError, InvalidParameter, ProjikError
+from ..model.collision import CollisionPairs
 from ..model.loading import load_robot
 from ..model.robot import Robot
 from ..paths.targets import POSITION_BOUND, bounded_vector, real_array
@@ -114,7 +115,9 @@ def _process_solver(spec, options: dict) -> IKSolver:
         _ready_table(spec, options)
         return IKSolver(spec, **options)
     try:
-        key = pickle.dumps((spec, _file_stamps(spec), sorted(options.items())))
+        scene = getattr(options.get("collisions"), "scene", None)
+        key = pickle.dumps((spec, _file_stamps(spec), sorted(options.items()),
+                            _file_stamps(scene) if isinstance(scene, (str, Path)) else None))
     except Exception:  # noqa: BLE001 - an unpicklable option: a solver for this chunk
         return IKSolver(process_robot(spec), **options)
     solver = _PROCESS_SOLVERS.get(key)
@@ -292,12 +295,15 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
         first_index: Index of the first target in a longer batch solved piece by piece.
         progress: Called as ``progress(done, total)`` after each finished chunk.
         **solver_options: Options of :class:`~projik.solve.ik.IKSolver` (tolerances, timeout,
-            budgets, objective).
+            budgets, objective, ``collisions`` and ``clearance``: with several workers,
+            the collisions as a :class:`~projik.model.collision.CollisionSpec`, whose pairs
+            each process builds once).
 
     Raises:
         InvalidParameter: for a bad worker count, backend, chunk size, random state (an
             integer is needed to derive the per-target states), solver option or robot
-            spec, a Robot instance with several workers, or a bad target or seed (its
+            spec, a Robot instance (or collision pairs that are not a CollisionSpec) with
+            several workers, or a bad target or seed (its
             index in the message: ``target 17: ...``, ``seed 3 ...``); for Ray not
             installed, or not started and called from a thread other than the main one.
         DimensionError: for seeds of the wrong shape.
@@ -346,6 +352,10 @@ def solve_chunks(robot, targets: Sequence, seeds=None, *, workers: int = 1,
     _check_batch(random_state, chunk_size, first_index, None, solver_options)
     if workers > 1:
         _check_spec(robot)
+        if isinstance(solver_options.get("collisions"), CollisionPairs):
+            raise InvalidParameter("with several workers, give the collision pairs as a "
+                                   "CollisionSpec (projik.model.collision) so that each "
+                                   "worker builds its own")
     robot_obj = process_robot(robot)
     plain = _plain_targets(targets, first_index)
     total = len(plain)

@@ -319,6 +319,8 @@ class IKSolver:
         self.warm_start = bool(warm_start)
         self._last_seed = (None, None)  # (seed as floats, its clipped copy)
         self.chain = chain_of(robot)
+        if self.collisions is not None:  # its convex hulls made here, not in a solve
+            self.collisions.clear(robot, robot.nominal, self.clearance)
         if self.warm_start:
             self.chain.starts()  # made here, once per robot, so no solve's time includes it
         _fast.load_blas()  # scipy's import (a quarter second) is no solve's time either
