@@ -133,6 +133,11 @@ def build_parser():
     p.add_argument("--seed", type=int, default=0, help="random seed of the targets")
     p.add_argument("--out", type=Path, default=Path("results/bench_ik"),
                    help="output folder (default results/bench_ik/)")
+    p.add_argument("--scene", type=Path, default=None, metavar="FILE",
+                   help="instead: the Panda's collision-aware solve against the unaware one "
+                        "on collision-free targets in this scene (bench_ik_collision.json)")
+    p.add_argument("--clearance", type=_positive_float, default=0.01,
+                   help="with --scene: the margin [m] of every pair (default 0.01)")
     return p
 
 
@@ -391,8 +396,136 @@ def package_versions() -> dict:
     return versions
 
 
+# ----------------------------------------------------------------------------- collision-free
+COLLISION_TOLERANCE = 1e-12  # projik's own tolerance [m, rad] in the collision comparison
+
+
+class ClearanceCheck:
+    """The smallest distance [m] over the Panda's self pairs (SRDF) and the scene's pairs,
+    on the collision meshes, with pairs and a Pinocchio data of its own (not the solver's:
+    the solver computes its distances on the meshes' convex hulls, in its own data)."""
+
+    def __init__(self, robot, scene):
+        from projik.model.collision import scene_pairs, self_collision_pairs
+
+        self.robot = robot
+        self.parts = (scene_pairs(robot, scene), self_collision_pairs(robot))
+
+    def distance(self, q, at_least=-math.inf) -> float:
+        """The smallest distance; stops at the first part below ``at_least``."""
+        best = math.inf
+        for part in self.parts:
+            best = min(best, part.closest(self.robot, q).distance)
+            if best < at_least:
+                break
+        return best
+
+
+def collision_free_targets(robot, check, count, seed, clearance):
+    """``count`` configurations uniform within the limits that keep ``clearance`` [m] on
+    every pair, and their poses."""
+    rng = np.random.default_rng(seed)
+    lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+    qs, drawn = [], 0
+    while len(qs) < count:
+        q = lo + (hi - lo) * rng.random(robot.dof)
+        drawn += 1
+        if check.distance(q, clearance) >= clearance:
+            qs.append(q)
+    return qs, [robot.ee_pose(q) for q in qs], drawn
+
+
+def _collision_solvers(robot, spec, clearance, timeout):
+    """The collision-unaware and the collision-aware solver, by name."""
+    options = dict(position_tolerance=COLLISION_TOLERANCE,
+                   orientation_tolerance=COLLISION_TOLERANCE, timeout=timeout)
+    return {"unaware": IKSolver(robot, **options),
+            "aware": IKSolver(robot, **options, collisions=spec, clearance=clearance)}
+
+
+def collision_benchmark(args) -> int:
+    """``--scene FILE``: the Panda's collision-aware solve against the unaware one on the
+    same collision-free targets, by blocks in turn; writes ``bench_ik_collision.json``."""
+    from projik.model.collision import CollisionSpec
+    from projik.model.scene import load_scene
+
+    try:
+        robot, scene = load_robot("panda"), load_scene(args.scene)
+        check = ClearanceCheck(robot, scene)
+        solvers = _collision_solvers(robot, CollisionSpec(scene), args.clearance,
+                                     args.timeout)
+    except ProjikError as exc:
+        sys.stderr.write(f"error: {exc}\n")
+        return 2
+    n = 100 if args.quick else args.poses
+    _, poses, drawn = collision_free_targets(robot, check, n, args.seed, args.clearance)
+    mid = 0.5 * (robot.model.lowerPositionLimit + robot.model.upperPositionLimit)
+    verifier, tol, perf = Verifier(robot), COLLISION_TOLERANCE, time.perf_counter
+    names = list(solvers)
+    for name in names:  # warm-up
+        for target in poses[:5]:
+            solvers[name].solve(target, mid)
+    times = {name: [] for name in names}
+    found = {name: [] for name in names}  # (index, q, in time, claimed status)
+    for b, first in enumerate(range(0, n, args.block)):
+        for name in names[b % 2:] + names[:b % 2]:
+            for i in range(first, min(first + args.block, n)):
+                t0 = perf()
+                sol = solvers[name].solve(poses[i], mid, random_state=i)
+                elapsed = perf() - t0
+                times[name].append(elapsed)
+                found[name].append((i, sol.q.copy(), sol.success, elapsed <= args.timeout,
+                                    sol.status))
+    rows = [_collision_row(name, found[name], times[name], poses, verifier, check, tol,
+                           args.clearance, n) for name in names]
+    ratio = rows[1]["mean_ms"] / rows[0]["mean_ms"]
+    result = {"protocol": {"robot": "panda", "scene": str(args.scene), "poses": n,
+                           "configurations_drawn": drawn, "clearance_m": args.clearance,
+                           "tolerance": tol, "timeout_s": args.timeout, "seed": args.seed,
+                           "block": args.block, "seed_configuration":
+                               "middle of the joint ranges",
+                           "targets": "poses of configurations drawn uniformly within the "
+                                      "limits that keep the clearance on every pair",
+                           "verified": "Pinocchio FK at tol, inside the limits, returned "
+                                       "within the budget, and every pair at least the "
+                                       "clearance apart on the meshes (own pairs and data)"},
+              "rows": rows, "mean_ratio_aware_to_unaware": ratio,
+              "machine": {"python": platform.python_version(), "cpu_count": os.cpu_count(),
+                          "platform": platform.platform(), "versions": package_versions()}}
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "bench_ik_collision.json").write_text(json.dumps(result, indent=2))
+    for r in rows:
+        print(f"panda {r['solver']:<8} collision-free verified {r['collision_free']:>6}/{n} "
+              f"({100 * r['collision_free_rate']:6.2f} %), solved {r['solved']:>6}, "
+              f"in collision {r['in_collision']:>4}; mean {r['mean_ms']:.3f} ms, median "
+              f"{r['median_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms")
+    print(f"mean time aware / unaware: {ratio:.2f}; wrote "
+          f"{args.out / 'bench_ik_collision.json'}")
+    return 0
+
+
+def _collision_row(name, found, times, poses, verifier, check, tol, clearance, n) -> dict:
+    """One solver's record: solved (pose verified, in time), collision-free (and every
+    pair at ``clearance``), reported in collision, and the times [ms]."""
+    solved = free = collided = 0
+    for i, q, success, in_time, status in found:
+        collided += status == "in collision"
+        dp, dr, inside = verifier.residuals(q, poses[i])
+        if success and in_time and inside and dp <= tol and dr <= tol:
+            solved += 1
+            free += check.distance(q, clearance) >= clearance
+    t = np.array(times) * 1e3
+    return {"solver": name, "poses": n, "solved": solved, "collision_free": free,
+            "collision_free_rate": free / n, "in_collision": collided,
+            "mean_ms": float(t.mean()), "median_ms": float(np.median(t)),
+            "p99_ms": float(np.percentile(t, 99)), "max_ms": float(t.max())}
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.scene is not None:
+        warnings.filterwarnings("ignore", category=UserWarning)
+        return collision_benchmark(args)
     poses_n = 100 if args.quick else args.poses
     batch_n = 100 if args.quick else args.batch
     warnings.filterwarnings("ignore", category=UserWarning)

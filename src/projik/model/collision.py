@@ -149,13 +149,15 @@ class CollisionPairs:
 
         Faster than :meth:`closest`, with the same distances: a mesh is taken as its convex
         hull (exact for a convex mesh, as the bundled robots' are; for another, a pair whose
-        hull distance is below the smallest found is computed again on the mesh). Uses its
-        own Pinocchio data (the robot's is left as it is)."""
+        hull distance is below the smallest found is computed again on the mesh), and a
+        pair is computed only while a lower bound on its distance (bounding spheres on the
+        moving bodies, boxes on the fixed ones) is below the smallest distance found. Uses
+        its own Pinocchio data (the robot's is left as it is)."""
         if not self.labels:
             return None
         if self._hulls is None:
             self._hulls = _HullPairs(robot, self)
-        return self._hulls.clear(np.asarray(q, dtype=float))
+        return self._hulls.clear(np.asarray(q, dtype=float), float(margin))
 
     def distance(self, robot: Robot, q, k: int) -> float:
         """Signed distance [m] of pair ``k`` at ``q``."""
@@ -206,8 +208,10 @@ class CollisionPairs:
 class _HullPairs:
     """What :meth:`CollisionPairs.clear` reads: a copy of the pairs' geometry with every
     mesh replaced by its convex hull (coal's GJK on a convex shape is several times faster
-    than the distance of two meshes), its own Pinocchio data, and the pairs whose hull is
-    not their geometry (a non-convex mesh), computed again on the mesh when they count."""
+    than the distance of two meshes), its own Pinocchio data, a bound per geometry (a
+    sphere about its box's centre on a moving body; its box, placed, on a fixed one) and the
+    pairs whose hull is not their geometry (a non-convex mesh), computed again on the mesh
+    when they count."""
 
     def __init__(self, robot: Robot, pairs: CollisionPairs):
         self.owner = pairs
@@ -224,27 +228,86 @@ class _HullPairs:
             convex.append(exact)
         self.geometry_model, self.geometry_data = gm, gm.createData()
         self.mesh_data = None  # the owner's geometry, placed only for the pairs below
-        self.hull_only = [k for k, p in enumerate(gm.collisionPairs)
-                          if not (convex[p.first] and convex[p.second])]
+        self.hull_only = {k for k, p in enumerate(gm.collisionPairs)
+                          if not (convex[p.first] and convex[p.second])}
+        self._bounds(gm)
 
-    def clear(self, q: np.ndarray) -> ClosestPair:
+    def _bounds(self, gm: pin.GeometryModel) -> None:
+        """The bounding spheres and boxes of the geometries, and which pair uses which."""
+        objects = list(gm.geometryObjects)
+        centre, radius, box = [], [], []
+        for g in objects:
+            g.geometry.computeLocalAABB()
+            aabb = g.geometry.aabb_local
+            centre.append(g.placement.act(np.asarray(g.geometry.aabb_center, float)))
+            radius.append(float(g.geometry.aabb_radius))
+            half = 0.5 * (np.asarray(aabb.max_, float) - np.asarray(aabb.min_, float))
+            box.append((g.placement.rotation, centre[-1], half))
+        moving = [i for i, g in enumerate(objects) if g.parentJoint != 0]
+        self.joints = sorted({int(objects[i].parentJoint) for i in moving})
+        slot = {j: n for n, j in enumerate(self.joints)}
+        self.moving = np.array(moving, dtype=int)
+        self.moving_slot = np.array([slot[int(objects[i].parentJoint)] for i in moving],
+                                    dtype=int)
+        local = np.array([centre[i] for i in moving]).reshape(-1, 3)
+        self.moving_local = np.hstack((local, np.ones((len(moving), 1))))
+        self.centres = np.array(centre).reshape(-1, 3)  # fixed ones stay as they are
+        first = np.array([p.first for p in gm.collisionPairs], dtype=int)
+        second = np.array([p.second for p in gm.collisionPairs], dtype=int)
+        fixed = np.array([g.parentJoint == 0 for g in objects])
+        both = fixed[first] & fixed[second]
+        self.sphere = np.flatnonzero(~fixed[first] & ~fixed[second])
+        self.sphere_pairs = (first[self.sphere], second[self.sphere],
+                             np.array(radius)[first[self.sphere]]
+                             + np.array(radius)[second[self.sphere]])
+        self.box = np.flatnonzero(fixed[first] ^ fixed[second])
+        to_box = np.where(fixed[first], first, second)[self.box]
+        ball = np.where(fixed[first], second, first)[self.box]
+        self.box_pairs = (ball, np.array(radius)[ball],
+                          np.array([box[i][0] for i in to_box]).reshape(-1, 3, 3),
+                          np.array([box[i][1] for i in to_box]).reshape(-1, 3),
+                          np.array([box[i][2] for i in to_box]).reshape(-1, 3))
+        self.always = np.flatnonzero(both)
+
+    def lower_bounds(self, q: np.ndarray) -> np.ndarray:
+        """Per pair, a lower bound [m] on its distance at ``q``; places the joints."""
+        pin.forwardKinematics(self.model, self.data, q)
+        oMi = self.data.oMi
+        if len(self.joints):
+            H = np.array([oMi[j].np for j in self.joints])[self.moving_slot]
+            self.centres[self.moving] = np.einsum("gij,gj->gi", H[:, :3], self.moving_local)
+        c = self.centres
+        bound = np.full(len(self.owner.labels), -math.inf)
+        a, b, rsum = self.sphere_pairs
+        d = c[a] - c[b]
+        bound[self.sphere] = np.sqrt(np.einsum("ij,ij->i", d, d)) - rsum
+        ball, r, R, t, half = self.box_pairs
+        local = np.abs(np.einsum("kji,kj->ki", R, c[ball] - t)) - half
+        out = np.maximum(local, 0.0)
+        bound[self.box] = np.sqrt(np.einsum("ij,ij->i", out, out)) - r
+        return bound
+
+    def clear(self, q: np.ndarray, margin: float) -> ClosestPair:
         """See :meth:`CollisionPairs.clear`."""
+        bound = self.lower_bounds(q)
         gm, gd = self.geometry_model, self.geometry_data
-        pin.updateGeometryPlacements(self.model, self.data, gm, gd, q)
-        best_k = pin.computeDistances(gm, gd)
-        best = gd.distanceResults[best_k].min_distance
-        if self.hull_only:
-            mesh = self.owner.geometry_model
-            if self.mesh_data is None:
-                self.mesh_data = mesh.createData()
-            pin.updateGeometryPlacements(self.model, self.data, mesh, self.mesh_data)
-            best, best_k = math.inf, 0
-            for k, result in enumerate(gd.distanceResults):
-                d = result.min_distance
-                if d < best and k in self.hull_only:
-                    d = pin.computeDistance(mesh, self.mesh_data, k).min_distance
-                if d < best:
-                    best, best_k = d, k
+        pin.updateGeometryPlacements(self.model, self.data, gm, gd)
+        best, best_k, meshes = math.inf, 0, False
+        for k in np.argsort(bound).tolist():
+            if bound[k] >= best:
+                break
+            d = pin.computeDistance(gm, gd, k).min_distance
+            if d < best and k in self.hull_only:  # the mesh, not its hull
+                mesh = self.owner.geometry_model
+                if not meshes:
+                    self.mesh_data = self.mesh_data or mesh.createData()
+                    pin.updateGeometryPlacements(self.model, self.data, mesh, self.mesh_data)
+                    meshes = True
+                d = pin.computeDistance(mesh, self.mesh_data, k).min_distance
+            if d < best:
+                best, best_k = d, k
+                if d < margin:
+                    break
         return self.owner._pair(best_k, best)
 
 
