@@ -235,14 +235,14 @@ class _HullPairs:
     def _bounds(self, gm: pin.GeometryModel) -> None:
         """The bounding spheres and boxes of the geometries, and which pair uses which."""
         objects = list(gm.geometryObjects)
-        centre, radius, box = [], [], []
+        centre, radius, boxes = [], [], []
         for g in objects:
             g.geometry.computeLocalAABB()
             aabb = g.geometry.aabb_local
             centre.append(g.placement.act(np.asarray(g.geometry.aabb_center, float)))
             radius.append(float(g.geometry.aabb_radius))
             half = 0.5 * (np.asarray(aabb.max_, float) - np.asarray(aabb.min_, float))
-            box.append((g.placement.rotation, centre[-1], half))
+            boxes.append((g.placement.rotation, half))
         moving = [i for i, g in enumerate(objects) if g.parentJoint != 0]
         self.joints = sorted({int(objects[i].parentJoint) for i in moving})
         slot = {j: n for n, j in enumerate(self.joints)}
@@ -255,19 +255,18 @@ class _HullPairs:
         first = np.array([p.first for p in gm.collisionPairs], dtype=int)
         second = np.array([p.second for p in gm.collisionPairs], dtype=int)
         fixed = np.array([g.parentJoint == 0 for g in objects])
-        both = fixed[first] & fixed[second]
-        self.sphere = np.flatnonzero(~fixed[first] & ~fixed[second])
-        self.sphere_pairs = (first[self.sphere], second[self.sphere],
-                             np.array(radius)[first[self.sphere]]
-                             + np.array(radius)[second[self.sphere]])
-        self.box = np.flatnonzero(fixed[first] ^ fixed[second])
-        to_box = np.where(fixed[first], first, second)[self.box]
-        ball = np.where(fixed[first], second, first)[self.box]
-        self.box_pairs = (ball, np.array(radius)[ball],
-                          np.array([box[i][0] for i in to_box]).reshape(-1, 3, 3),
-                          np.array([box[i][1] for i in to_box]).reshape(-1, 3),
-                          np.array([box[i][2] for i in to_box]).reshape(-1, 3))
-        self.always = np.flatnonzero(both)
+        # each pair as a ball (centre, radius) against a box (its rotation, centre, half
+        # sides): a moving second geometry is a ball too, a box of no size, unrotated
+        box = np.where(fixed[first] & ~fixed[second], first, second)
+        ball = np.where(box == first, second, first)
+        radius = np.array(radius)
+        is_box = fixed[box]
+        self.ball, self.box = ball, box
+        self.reach = radius[ball] + np.where(is_box, 0.0, radius[box])
+        self.box_rotation = np.array([boxes[i][0] if is_box[k] else np.eye(3)
+                                      for k, i in enumerate(box)]).reshape(-1, 3, 3)
+        self.box_half = np.array([boxes[i][1] if is_box[k] else np.zeros(3)
+                                  for k, i in enumerate(box)]).reshape(-1, 3)
 
     def lower_bounds(self, q: np.ndarray) -> np.ndarray:
         """Per pair, a lower bound [m] on its distance at ``q``; places the joints."""
@@ -275,17 +274,11 @@ class _HullPairs:
         oMi = self.data.oMi
         if len(self.joints):
             H = np.array([oMi[j].np for j in self.joints])[self.moving_slot]
-            self.centres[self.moving] = np.einsum("gij,gj->gi", H[:, :3], self.moving_local)
+            self.centres[self.moving] = (H[:, :3] @ self.moving_local[:, :, None])[..., 0]
         c = self.centres
-        bound = np.full(len(self.owner.labels), -math.inf)
-        a, b, rsum = self.sphere_pairs
-        d = c[a] - c[b]
-        bound[self.sphere] = np.sqrt(np.einsum("ij,ij->i", d, d)) - rsum
-        ball, r, R, t, half = self.box_pairs
-        local = np.abs(np.einsum("kji,kj->ki", R, c[ball] - t)) - half
-        out = np.maximum(local, 0.0)
-        bound[self.box] = np.sqrt(np.einsum("ij,ij->i", out, out)) - r
-        return bound
+        local = np.abs(np.einsum("kji,kj->ki", self.box_rotation, c[self.ball] - c[self.box]))
+        out = np.maximum(local - self.box_half, 0.0)
+        return np.sqrt(np.einsum("ij,ij->i", out, out)) - self.reach
 
     def clear(self, q: np.ndarray, margin: float) -> ClosestPair:
         """See :meth:`CollisionPairs.clear`."""
