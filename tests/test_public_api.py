@@ -18,6 +18,7 @@ PUBLIC = {
     "load_robot", "list_robots",
     # the world and the robot's own body
     "Scene", "SceneObject", "load_scene", "scene_pairs", "self_collision_pairs",
+    "merge_pairs", "CollisionSpec",
     # paths and waypoints
     "Target", "Path", "LinearTrajectory", "CircleTrajectory", "MotionLaw", "WaypointPath",
     "load_waypoints", "make_trajectory", "relative_trajectory",

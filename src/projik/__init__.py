@@ -41,7 +41,7 @@ from .errors import (
     StepError,
     UnknownRobot,
 )
-from .model.collision import scene_pairs, self_collision_pairs
+from .model.collision import CollisionSpec, merge_pairs, scene_pairs, self_collision_pairs
 from .model.loading import list_robots, load_robot
 from .model.scene import Scene, SceneObject, load_scene
 from .paths.targets import Path, Target
@@ -79,6 +79,8 @@ __all__ = [
     "load_scene",
     "scene_pairs",
     "self_collision_pairs",
+    "merge_pairs",
+    "CollisionSpec",
     # paths
     "CircleTrajectory",
     "LinearTrajectory",

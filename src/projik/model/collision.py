@@ -8,8 +8,11 @@
 - :func:`scene_pairs`: the robot's moving geometries against every object of a
   :class:`~projik.model.scene.Scene`.
 
-Both are :class:`CollisionPairs`: :meth:`CollisionPairs.closest` gives the smallest signed
-distance [m] at one posture, with its pair named by links (and objects);
+Both are :class:`CollisionPairs` (:func:`merge_pairs` joins them into one;
+:class:`CollisionSpec` says which to build, as plain data a worker process can receive):
+:meth:`CollisionPairs.closest` gives the smallest signed distance [m] at one posture, with
+its pair named by links (and objects); :meth:`CollisionPairs.clear` the same, faster, for
+the single-pose solver (convex hulls and a bound per pair, see there);
 :meth:`CollisionPairs.along` gives the smallest over a recorded path. The path minimum is
 exact over the recorded samples but skips the pairs that cannot have come closer: between
 two samples no point of a body moves, relative to another, more than

@@ -36,6 +36,10 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
   unbounded joint) from ``random_state``, until the time or iteration budget is spent. A
   solve is therefore deterministic for a given random state (bit for bit when no timeout
   cuts it short).
+- **Collisions** (optional, ``collisions=``): with self-collision and scene pairs, a
+  converged attempt counts only when every pair is at least ``clearance`` apart
+  (:meth:`~projik.model.collision.CollisionPairs.clear`); otherwise the search goes on from
+  the next start, and a solve whose every solution collided ends ``"in collision"``.
 - **Null-space objective** (optional, redundant arms): once a solution is found, steps of
   :math:`(I - J^+ J) z` along the gradient of an objective (eq. 9-12, or "stay close to the
   seed"), each projected back onto :math:`f(q) = x` by the same Newton iteration, improve it
