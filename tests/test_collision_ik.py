@@ -308,3 +308,23 @@ def test_reachability_counts_only_collision_free_points(panda, world, tmp_path, 
     collided = sum(float(r["in_collision"]) == 1 for r in rows)
     assert collided > 0  # under the table, only through it
     assert f"{collided} more reached only in collision" in printed
+
+
+def test_the_collision_benchmark_checks_every_solution(tmp_path):
+    import json
+
+    done = subprocess.run([sys.executable, str(REPO / "scripts" / "benchmark_ik.py"),
+                           "--scene", str(EXAMPLE), "--quick", "--timeout", "0.02",
+                           "--out", str(tmp_path)], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+    data = json.loads((tmp_path / "bench_ik_collision.json").read_text())
+    rows = {row["solver"]: row for row in data["rows"]}
+    assert data["protocol"]["poses"] == 100
+    assert data["protocol"]["configurations_drawn"] >= 100
+    aware, unaware = rows["aware"], rows["unaware"]
+    assert aware["collision_free"] == aware["solved"] >= 95  # every solution verified
+    assert unaware["collision_free"] <= unaware["solved"]
+    assert data["mean_ratio_aware_to_unaware"] == pytest.approx(
+        aware["mean_ms"] / unaware["mean_ms"])
+    assert "aware / unaware" in done.stdout
