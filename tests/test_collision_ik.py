@@ -122,6 +122,21 @@ def test_clear_gives_the_meshes_closest_distance_and_the_merge_keeps_every_pair(
         assert (found.distance >= CLEARANCE) == (exact >= CLEARANCE)
 
 
+def test_clear_computes_a_non_convex_mesh_on_the_mesh():
+    from projik.model.loading import load_robot
+
+    ur5 = load_robot("ur5")  # its collision meshes are not convex
+    own = self_collision_pairs(ur5)
+    rng = np.random.default_rng(2)
+    lo, hi = ur5.model.lowerPositionLimit, ur5.model.upperPositionLimit
+    for q in lo + (hi - lo) * rng.random((20, ur5.dof)):
+        exact = own.closest(ur5, q)
+        found = own.clear(ur5, q, -1.0)
+        if exact.distance > 0.0:
+            assert found.distance == pytest.approx(exact.distance, abs=1e-5)
+            assert found[1:3] == exact[1:3]
+
+
 def test_without_pairs_nothing_changes(panda):
     goal = panda.ee_pose([0.3, -0.5, 0.2, -2.0, 0.1, 1.6, 0.7])
     plain = solve_ik(panda, goal)
