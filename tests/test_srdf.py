@@ -20,9 +20,8 @@ import pytest
 from dh_models import REPO
 
 from projik.errors import InvalidParameter
-from projik.model.collision import self_collision_pairs
+from projik.model.collision import DEFAULT_CLEARANCE, self_collision_pairs
 from projik.model.loading import bundled_robot_file, cache_folder, load_robot
-from projik.model.collision import DEFAULT_CLEARANCE
 from projik.model.srdf import (
     CONTACT_MARGIN,
     REASONS,

@@ -9,8 +9,11 @@
 - :func:`scene_pairs`: the robot's moving geometries against every object of a
   :class:`~projik.model.scene.Scene`.
 
-Both are :class:`CollisionPairs`: :meth:`CollisionPairs.closest` gives the smallest signed
-distance [m] at one posture, with its pair named by links (and objects);
+Both are :class:`CollisionPairs` (:func:`merge_pairs` joins them into one;
+:class:`CollisionSpec` says which to build, as plain data a worker process can receive):
+:meth:`CollisionPairs.closest` gives the smallest signed distance [m] at one posture, with
+its pair named by links (and objects); :meth:`CollisionPairs.clear` the same, faster, for
+the single-pose solver (convex hulls and a bound per pair, see there);
 :meth:`CollisionPairs.along` gives the smallest over a recorded path. The path minimum is
 exact over the recorded samples but skips the pairs that cannot have come closer: between
 two samples no point of a body moves, relative to another, more than
@@ -23,6 +26,8 @@ distance found so far.
 from __future__ import annotations
 
 import heapq
+import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
@@ -32,7 +37,7 @@ import pinocchio as pin
 
 from ..errors import ProjikError
 from .robot import Robot
-from .scene import Scene
+from .scene import Scene, load_scene
 from .srdf import generated_srdf, robot_file
 
 #: The margin [m] the step keeps between the two geometries of every pair by default;
@@ -132,6 +137,7 @@ class CollisionPairs:
         self.srdf = srdf
         self.reach = reach_bound(robot)
         self.lipschitz = lipschitz_bounds(robot, geometry_model)
+        self._hulls: _HullPairs | None = None  # built by the first clear()
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -164,6 +170,24 @@ class CollisionPairs:
         best = pin.computeDistances(gm, gd)
         return self._pair(best, gd.distanceResults[best].min_distance)
 
+    def clear(self, robot: Robot, q, margin: float) -> ClosestPair | None:
+        """The closest pair at ``q`` [rad or m] when every pair is at least ``margin`` [m]
+        apart; otherwise a pair closer than ``margin`` (the first found, not always the
+        closest). ``None`` without pairs. A posture keeps the margin exactly when the
+        returned ``distance >= margin``.
+
+        Faster than :meth:`closest`, with the same distances: a mesh is taken as its convex
+        hull (exact for a convex mesh, as the bundled robots' are; for another, a pair whose
+        hull distance is below the smallest found is computed again on the mesh), and a
+        pair is computed only while a lower bound on its distance (bounding spheres on the
+        moving bodies, boxes on the fixed ones) is below the smallest distance found. Uses
+        its own Pinocchio data (the robot's is left as it is)."""
+        if not self.labels:
+            return None
+        if self._hulls is None:
+            self._hulls = _HullPairs(robot, self)
+        return self._hulls.clear(np.asarray(q, dtype=float), float(margin))
+
     def distance(self, robot: Robot, q, k: int) -> float:
         """Signed distance [m] of pair ``k`` at ``q``."""
         gm, gd = self.geometry_model, self.geometry_data
@@ -189,13 +213,6 @@ class CollisionPairs:
         pair = self.geometry_model.collisionPairs[k]
         objects = self.geometry_model.geometryObjects
         return objects[pair.first].parentJoint, objects[pair.second].parentJoint
-
-    def clear(self, robot: Robot, q, margin: float) -> ClosestPair | None:
-        """Whether every pair keeps ``margin`` [m] at ``q``: ``None`` when it does, else the
-        closest pair (its distance below ``margin``); overwrites the robot's Pinocchio
-        data."""
-        closest = self.closest(robot, q)
-        return None if closest is None or closest.distance >= margin else closest
 
     def profile(self, robot: Robot, t, q, cap: float) -> np.ndarray:
         """The smallest distance [m] over the pairs at every recorded posture ``q`` (N,
@@ -258,6 +275,105 @@ class CollisionPairs:
         return PathClearance(best, *self.labels[k], float(t[i]),
                              None if contact is None else float(t[contact]),
                              len(self.labels), count)
+
+
+class _HullPairs:
+    """What :meth:`CollisionPairs.clear` reads: a copy of the pairs' geometry with every
+    mesh replaced by its convex hull (coal's GJK on a convex shape is several times faster
+    than the distance of two meshes), its own Pinocchio data, a bound per geometry (a
+    sphere about its box's centre on a moving body; its box, placed, on a fixed one) and the
+    pairs whose hull is not their geometry (a non-convex mesh), computed again on the mesh
+    when they count."""
+
+    def __init__(self, robot: Robot, pairs: CollisionPairs):
+        self.owner = pairs
+        self.model, self.data = robot.model, robot.model.createData()
+        gm = pairs.geometry_model.copy()
+        convex = []  # per geometry: its hull is the geometry itself
+        for g in gm.geometryObjects:
+            geo, exact = g.geometry, True
+            if isinstance(geo, coal.BVHModelBase) and geo.num_vertices >= 4:
+                geo = geo.clone()
+                geo.buildConvexHull(False, "Qt")
+                exact = geo.convex.num_points == geo.num_vertices
+                g.geometry = geo.convex
+            convex.append(exact)
+        self.geometry_model, self.geometry_data = gm, gm.createData()
+        self.mesh_data = None  # the owner's geometry, placed only for the pairs below
+        self.hull_only = {k for k, p in enumerate(gm.collisionPairs)
+                          if not (convex[p.first] and convex[p.second])}
+        self._bounds(gm)
+
+    def _bounds(self, gm: pin.GeometryModel) -> None:
+        """The bounding spheres and boxes of the geometries, and which pair uses which."""
+        objects = list(gm.geometryObjects)
+        centre, radius, boxes = [], [], []
+        for g in objects:
+            g.geometry.computeLocalAABB()
+            aabb = g.geometry.aabb_local
+            centre.append(g.placement.act(np.asarray(g.geometry.aabb_center, float)))
+            radius.append(float(g.geometry.aabb_radius))
+            half = 0.5 * (np.asarray(aabb.max_, float) - np.asarray(aabb.min_, float))
+            boxes.append((g.placement.rotation, half))
+        moving = [i for i, g in enumerate(objects) if g.parentJoint != 0]
+        self.joints = sorted({int(objects[i].parentJoint) for i in moving})
+        slot = {j: n for n, j in enumerate(self.joints)}
+        self.moving = np.array(moving, dtype=int)
+        self.moving_slot = np.array([slot[int(objects[i].parentJoint)] for i in moving],
+                                    dtype=int)
+        local = np.array([centre[i] for i in moving]).reshape(-1, 3)
+        self.moving_local = np.hstack((local, np.ones((len(moving), 1))))
+        self.centres = np.array(centre).reshape(-1, 3)  # fixed ones stay as they are
+        first = np.array([p.first for p in gm.collisionPairs], dtype=int)
+        second = np.array([p.second for p in gm.collisionPairs], dtype=int)
+        fixed = np.array([g.parentJoint == 0 for g in objects])
+        # each pair as a ball (centre, radius) against a box (its rotation, centre, half
+        # sides): a moving second geometry is a ball too, a box of no size, unrotated
+        box = np.where(fixed[first] & ~fixed[second], first, second)
+        ball = np.where(box == first, second, first)
+        radius = np.array(radius)
+        is_box = fixed[box]
+        self.ball, self.box = ball, box
+        self.reach = radius[ball] + np.where(is_box, 0.0, radius[box])
+        self.box_rotation = np.array([boxes[i][0] if is_box[k] else np.eye(3)
+                                      for k, i in enumerate(box)]).reshape(-1, 3, 3)
+        self.box_half = np.array([boxes[i][1] if is_box[k] else np.zeros(3)
+                                  for k, i in enumerate(box)]).reshape(-1, 3)
+
+    def lower_bounds(self, q: np.ndarray) -> np.ndarray:
+        """Per pair, a lower bound [m] on its distance at ``q``; places the joints."""
+        pin.forwardKinematics(self.model, self.data, q)
+        oMi = self.data.oMi
+        if len(self.joints):
+            H = np.array([oMi[j].np for j in self.joints])[self.moving_slot]
+            self.centres[self.moving] = (H[:, :3] @ self.moving_local[:, :, None])[..., 0]
+        c = self.centres
+        local = np.abs(np.einsum("kji,kj->ki", self.box_rotation, c[self.ball] - c[self.box]))
+        out = np.maximum(local - self.box_half, 0.0)
+        return np.sqrt(np.einsum("ij,ij->i", out, out)) - self.reach
+
+    def clear(self, q: np.ndarray, margin: float) -> ClosestPair:
+        """See :meth:`CollisionPairs.clear`."""
+        bound = self.lower_bounds(q)
+        gm, gd = self.geometry_model, self.geometry_data
+        pin.updateGeometryPlacements(self.model, self.data, gm, gd)
+        best, best_k, meshes = math.inf, 0, False
+        for k in np.argsort(bound).tolist():
+            if bound[k] >= best:
+                break
+            d = pin.computeDistance(gm, gd, k).min_distance
+            if d < best and k in self.hull_only:  # the mesh, not its hull
+                mesh = self.owner.geometry_model
+                if not meshes:
+                    self.mesh_data = self.mesh_data or mesh.createData()
+                    pin.updateGeometryPlacements(self.model, self.data, mesh, self.mesh_data)
+                    meshes = True
+                d = pin.computeDistance(mesh, self.mesh_data, k).min_distance
+            if d < best:
+                best, best_k = d, k
+                if d < margin:
+                    break
+        return self.owner._pair(best_k, best)
 
 
 def reach_bound(robot: Robot) -> float:
@@ -438,5 +554,71 @@ def scene_pairs(robot: Robot, scene: Scene) -> CollisionPairs:
     return CollisionPairs(robot, gm, labels, spans, "scene")
 
 
-__all__ = ["DEFAULT_CLEARANCE", "ClosestPair", "CollisionPairs", "PathClearance", "find_srdf",
-           "hull_model", "lipschitz_bounds", "reach_bound", "scene_pairs", "self_collision_pairs"]
+def merge_pairs(robot: Robot, *parts: CollisionPairs | None) -> CollisionPairs | None:
+    """One :class:`CollisionPairs` holding the pairs of every part (``None`` parts left
+    out), in the order given: the robot's geometries and every scene object in one
+    geometry model, so that one pass of coal gives all the distances. ``None`` when no
+    part is given; the part itself when only one is.
+
+    Raises:
+        ProjikError: parts built on different collision geometries.
+    """
+    parts = [p for p in parts if p is not None]
+    if len(parts) <= 1:
+        return parts[0] if parts else None
+    gm = robot.collision_model.copy()
+    gm.removeAllCollisionPairs()
+    base = len(gm.geometryObjects)
+    labels, spans, kinds = [], [], []
+    for part in parts:
+        objects = part.geometry_model.geometryObjects
+        if [o.name for o in objects[:base]] != [o.name for o in gm.geometryObjects[:base]]:
+            raise ProjikError("collision pairs of different robots cannot be merged")
+        index = list(range(base))  # the part's geometry index -> the merged one
+        for obj in list(objects)[base:]:
+            index.append(gm.addGeometryObject(obj.copy()))
+        for pair in part.geometry_model.collisionPairs:
+            gm.addCollisionPair(pin.CollisionPair(index[pair.first], index[pair.second]))
+        labels += part.labels
+        spans.append(part.spans)
+        kinds.append(part.kind)
+    srdf = next((p.srdf for p in parts if p.srdf is not None), None)
+    return CollisionPairs(robot, gm, labels, np.vstack(spans), "+".join(kinds), srdf)
+
+
+@dataclass(frozen=True)
+class CollisionSpec:
+    """Which collision pairs to build for a robot, as plain picklable values (what a batch's
+    worker processes receive, each building its pairs once: :meth:`pairs`).
+
+    Attributes:
+        scene: A :class:`~projik.model.scene.Scene`, a scene file (TOML or YAML), or
+            ``None`` for no world.
+        srdf: The SRDF of the self-collision pairs to leave out (``None``: the one beside
+            the URDF, :func:`find_srdf`; ``False``: none).
+        self_collision: Whether the robot's own pairs are checked.
+    """
+
+    scene: Scene | str | Path | None = None
+    srdf: str | Path | bool | None = None
+    self_collision: bool = True
+
+    def pairs(self, robot: Robot) -> CollisionPairs | None:
+        """The self pairs and the scene pairs of ``robot``, merged (:func:`merge_pairs`);
+        ``None`` when neither is asked for.
+
+        Raises:
+            SceneFileError: a scene file that cannot be read.
+            ProjikError: a bad SRDF, or a scene with a robot without collision geometry.
+        """
+        scene = self.scene
+        if scene is not None and not isinstance(scene, Scene):
+            scene = load_scene(scene)
+        own = self_collision_pairs(robot, self.srdf) if self.self_collision else None
+        world = scene_pairs(robot, scene) if scene is not None else None
+        return merge_pairs(robot, own, world)
+
+
+__all__ = ["DEFAULT_CLEARANCE", "ClosestPair", "CollisionPairs", "CollisionSpec",
+           "PathClearance", "find_srdf", "hull_model", "lipschitz_bounds", "merge_pairs",
+           "reach_bound", "scene_pairs", "self_collision_pairs"]
