@@ -6,15 +6,23 @@ Usage::
     python scripts/benchmark_ik.py                  # 10,000 poses per robot
     python scripts/benchmark_ik.py --quick          # 100 poses, small batch (the test)
     python scripts/benchmark_ik.py --poses 2000 --robots panda,ur5 --out results/bench_ik/
+    python scripts/benchmark_ik.py --robots all     # every serial arm of the catalogue
 
-Protocol (TRAC-IK's): for each robot (the Franka Panda, the UR5, cobot7), ``--poses``
-configurations drawn uniformly within the joint limits, their end-effector poses by
-Pinocchio's forward kinematics as targets, the middle of the joint ranges as the seed, a
-budget of 5 ms (``--timeout``). A solve is a success when it returns within the budget and
-its configuration is verified: inside the URDF limits, and at Pinocchio's forward
+Protocol (TRAC-IK's): for each robot (by default the Franka Panda, the UR5 and cobot7;
+``--robots all``: cobot7 and every arm of :data:`projik.model.loading.ARMS` with five joints
+or more), ``--poses`` configurations drawn uniformly within the joint limits (``[-pi,
+pi]`` for an unbounded joint), their end-effector poses by Pinocchio's forward kinematics
+in the arm's base frame as targets, the middle of the joint ranges as the seed, a budget
+of 5 ms (``--timeout``). A solve is a success when it returns within the budget and its
+configuration is verified: inside the URDF limits, and at Pinocchio's forward
 kinematics (a separate ``pinocchio.Data``) ``|p_d - p(q)| <= tol`` [m] and the rotation
 angle of ``R_d R(q)^T`` ``<= tol`` [rad]. Times are wall times of the Python call
 (``time.perf_counter``), failures included; mean, median and 99th percentile are given.
+
+On an arm of five joints the pose task (six equations on five joints, all reachable:
+the targets are poses of the arm) is followed by the position task (``--task position``,
+three rows; the pose targets' positions; TRAC-IK, whose Python binding has no tolerance
+per component, skips it).
 
 Solvers, on the same targets and seed, in turn by blocks of ``--block`` consecutive targets
 (100 by default; the order of the solvers rotates from one block to the next, so a drift of
@@ -33,11 +41,21 @@ solvers are:
   and ``eps = tol / sqrt(3)`` (TRAC-IK's eps bounds every component of the error, not its
   norm). pytracik 0.0.3 reads the joint limits from ``<safety_controller>`` when there is
   one (zeros on the Panda) and stores them as float32: they are reported as read, then set
-  from the URDF; a solution outside the real limits is rejected.
+  from the URDF (on TIAGo and the PR2 it reads zeros); a solution outside the real limits is
+  rejected. Its chain runs from the arm's base frame to the tool; its forward kinematics
+  (``pytracik.fk``) is checked against Pinocchio's on random configurations.
 - ``rtb-ik_LM``: robotics-toolbox-python's C++ ``ETS.ik_LM`` (Chan's damping, 30
   iterations x 100 searches, joint limits on), ``tol = 1/2 tol^2`` (its tolerance is on
   ``E = 1/2 e^T e``). It has no time budget: a success after 5 ms counts as a failure (both
-  counts are written). Its limits, as read from the URDF, are reported.
+  counts are written). Its limits, as read from the URDF, are reported. Its ETS is made of
+  the links' own ETS from the base frame's first child to the tool, with the joints
+  numbered 0..n-1: ``Robot.ets(start=base)`` starts with the base link's own incoming
+  transform or joint (a wrong pose on the Kinova, a torso joint more on TALOS), and the C++
+  ``ik_LM`` does not converge on a chain that keeps the whole robot's joint numbers
+  (Baxter, TIAGo, TALOS). Its forward kinematics is checked against Pinocchio's on random
+  configurations (the largest deviation of the homogeneous matrices is written; above
+  :data:`FK_AGREEMENT` the robot cannot be set up). For the position task, ``mask = (1, 1,
+  1, 0, 0, 0)``.
 
 Peers that are not installed are skipped. Batch throughput: solves per second of
 :func:`projik.solve.batch.solve_many` on 1 and 2 worker processes (``--batch`` poses of the
@@ -69,11 +87,19 @@ import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
 
 from projik.errors import ProjikError  # noqa: E402
-from projik.model.loading import load_robot  # noqa: E402
+from projik.model.loading import ARMS, load_robot  # noqa: E402
 from projik.solve.batch import solve_many  # noqa: E402
 from projik.solve.ik import IKSolver  # noqa: E402
+from projik.solve.starts import chain_of  # noqa: E402
 
 ROBOTS = ("panda", "ur5", "cobot7")
+#: Every name ``--robots`` accepts (``all``: those of them with five joints or more).
+CATALOGUE = ("cobot7", *ARMS)
+#: Fewest joints of an arm ``--robots all`` runs.
+ALL_MIN_DOF = 5
+#: Largest deviation [m, or 1 for a rotation entry] of a peer's forward kinematics from
+#: Pinocchio's that sets it up.
+FK_AGREEMENT = 1e-9
 TOLERANCES = (1e-5, 1e-12)
 
 
@@ -103,12 +129,33 @@ def _positive_float(text):
 
 
 def _robots(text):
+    if text == "all":
+        return ["all"]
     names = [n for n in text.split(",") if n]
     for n in names:
-        if n not in ROBOTS:
-            raise argparse.ArgumentTypeError(f"unknown robot {n!r}; choose from "
-                                             f"{', '.join(ROBOTS)}")
+        if n not in CATALOGUE:
+            raise argparse.ArgumentTypeError(f"unknown robot {n!r}; choose 'all' or from "
+                                             f"{', '.join(CATALOGUE)}")
     return names
+
+
+def all_arms() -> list[str]:
+    """The names of ``--robots all``: cobot7 and the catalogue's arms with at least
+    :data:`ALL_MIN_DOF` joints."""
+    return [n for n in CATALOGUE if load_robot(n, geometry=False).dof >= ALL_MIN_DOF]
+
+
+def arm_base(name: str, robot) -> str:
+    """The arm's base frame (the world of its targets)."""
+    if name in ARMS:
+        return ARMS[name].base
+    return robot.model.frames[1].name if not robot.model.existFrame("base_link") else \
+        "base_link"
+
+
+def tasks_of(robot) -> tuple[str, ...]:
+    """The tasks benchmarked on ``robot``: the pose, and the position too on five joints."""
+    return ("pose", "position") if robot.dof == 5 else ("pose",)
 
 
 def build_parser():
@@ -120,7 +167,8 @@ def build_parser():
     p.add_argument("--quick", action="store_true",
                    help="100 poses and a batch of 100 (overrides --poses and --batch)")
     p.add_argument("--robots", type=_robots, default=list(ROBOTS),
-                   help="comma-separated subset of panda,ur5,cobot7 (default: all)")
+                   help="'all' (every catalogue arm with 5 joints or more) or a "
+                        "comma-separated list of names (default: panda,ur5,cobot7)")
     p.add_argument("--timeout", type=_positive_float, default=0.005,
                    help="time budget of one solve [s] (default 0.005)")
     p.add_argument("--batch", type=_positive_int, default=4000,
@@ -158,19 +206,50 @@ def kinematic_urdf(robot, folder: Path) -> Path:
 
 
 def base_link(urdf: Path) -> str:
+    """The URDF's root link."""
     root = ET.parse(urdf).getroot()
     children = {j.find("child").get("link") for j in root.findall("joint")}
     roots = [link.get("name") for link in root.iter("link") if link.get("name") not in children]
     return roots[0]
 
 
+def sample_configurations(robot, count: int, rng) -> np.ndarray:
+    """``count`` configurations uniform within the limits (``[-pi, pi]`` for an unbounded
+    joint), (count, n) [rad or m]."""
+    chain = chain_of(robot)
+    return chain.sample_low + chain.sample_span * rng.random((count, chain.n))
+
+
+def seed_configuration(robot) -> np.ndarray:
+    """The seed of every solve: the middle of the joint ranges (0 for an unbounded joint)."""
+    return chain_of(robot).middle.copy()
+
+
+def fk_deviation(fk, robot, count: int = 50, seed: int = 1) -> float:
+    """Largest entry of ``|fk(q) - T(q)|`` over ``count`` random configurations, ``T``
+    Pinocchio's end-effector placement as a (4, 4) matrix."""
+    worst = 0.0
+    for q in sample_configurations(robot, count, np.random.default_rng(seed)):
+        T = robot.ee_pose(q).homogeneous
+        worst = max(worst, float(np.abs(np.asarray(fk(q), dtype=float) - T).max()))
+    return worst
+
+
+def _check_fk(label: str, deviation: float) -> None:
+    if not deviation <= FK_AGREEMENT:
+        raise SetupError(f"{label}'s forward kinematics differs from Pinocchio's by "
+                         f"{deviation:.3g}")
+
+
+class SetupError(Exception):
+    """A peer cannot be set up so that it solves the same problem."""
+
+
 def make_targets(robot, count: int, seed: int):
     """``count`` configurations uniform within the limits and their poses (Pinocchio FK)."""
     model = robot.model
     data = model.createData()
-    rng = np.random.default_rng(seed)
-    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
-    qs = lo + (hi - lo) * rng.random((count, model.nq))
+    qs = sample_configurations(robot, count, np.random.default_rng(seed))
     poses = []
     for q in qs:
         pin.framesForwardKinematics(model, data, q)
@@ -181,7 +260,8 @@ def make_targets(robot, count: int, seed: int):
 class Verifier:
     """Pinocchio forward kinematics on its own ``Data``, and the URDF limits."""
 
-    def __init__(self, robot):
+    def __init__(self, robot, task="pose"):
+        self.task = task
         self.model = robot.model
         self.data = robot.model.createData()
         self.frame = robot.ee_frame_id
@@ -196,7 +276,8 @@ class Verifier:
         pin.framesForwardKinematics(self.model, self.data, q)
         M = self.data.oMf[self.frame]
         dp = float(np.linalg.norm(target.translation - M.translation))
-        dr = float(np.linalg.norm(pin.log3(target.rotation @ M.rotation.T)))
+        dr = (0.0 if self.task == "position"
+              else float(np.linalg.norm(pin.log3(target.rotation @ M.rotation.T))))
         inside = bool(np.all(q >= self.lower) and np.all(q <= self.upper))
         return dp, dr, inside
 
@@ -204,7 +285,8 @@ class Verifier:
 class ProjikSolver:
     name = "projik"
 
-    def __init__(self, robot, tol, timeout, warm_start=True):
+    def __init__(self, robot, tol, timeout, warm_start=True, task="pose"):
+        self.position = task == "position"
         if not warm_start:
             self.name = "projik-cold"
         self.solver = IKSolver(robot, position_tolerance=tol, orientation_tolerance=tol,
@@ -213,11 +295,13 @@ class ProjikSolver:
                        "upper": robot.model.upperPositionLimit.tolist(),
                        "source": "Pinocchio model of the URDF (the reference)"}
         self.settings = {"position_tolerance": tol, "orientation_tolerance": tol,
-                         "timeout_s": timeout, "warm_start": warm_start}
+                         "timeout_s": timeout, "warm_start": warm_start, "task": task}
         self.index = 0
 
     def solve(self, target, seed):
         self.index += 1
+        if self.position:
+            target = target.translation.copy()
         sol = self.solver.solve(target, seed, random_state=self.index)
         return sol.success, sol.q
 
@@ -225,13 +309,17 @@ class ProjikSolver:
 class TracIKSolver:
     name = "trac-ik"
 
-    def __init__(self, robot, urdf: Path, tol, timeout):
+    def __init__(self, robot, urdf: Path, tol, timeout, base=None):
         import pytracik
 
         self._ik = pytracik.ik
         self.eps = tol / math.sqrt(3.0)
-        self.solver = pytracik.TRAC_IK(base_link(urdf), robot.ee_frame, urdf.read_text(),
-                                       timeout, self.eps, pytracik.SolveType.Speed)
+        self.solver = pytracik.TRAC_IK(base or base_link(urdf), robot.ee_frame,
+                                       urdf.read_text(), timeout, self.eps,
+                                       pytracik.SolveType.Speed)
+        if pytracik.get_num_joints(self.solver) != robot.dof:
+            raise SetupError(f"TRAC-IK's chain has {pytracik.get_num_joints(self.solver)} "
+                             f"joints, the arm {robot.dof}")
         lower = robot.model.lowerPositionLimit
         upper = robot.model.upperPositionLimit
         read = (list(pytracik.get_joint_lower_bounds(self.solver)),
@@ -242,9 +330,12 @@ class TracIKSolver:
         self.limits = {
             "read_lower": read[0], "read_upper": read[1],
             "set_lower": after[0].tolist(), "set_upper": after[1].tolist(),
-            "max_abs_difference_after_set": float(max(np.abs(after[0] - lower).max(),
-                                                      np.abs(after[1] - upper).max())),
+            "max_abs_difference_after_set": float(max(_finite_difference(after[0], lower),
+                                                      _finite_difference(after[1], upper))),
+            "fk_difference_vs_pinocchio": fk_deviation(
+                lambda q: pytracik.fk(self.solver, q), robot),
         }
+        _check_fk("TRAC-IK", self.limits["fk_difference_vs_pinocchio"])
         self.settings = {"eps": self.eps, "timeout_s": timeout, "solve_type": "Speed"}
 
     def solve(self, target, seed):
@@ -254,31 +345,65 @@ class TracIKSolver:
         return bool(out[0] > 0), out[1:]
 
 
+def _finite_difference(a, b) -> float:
+    """Largest ``|a - b|`` over the entries where ``b`` (the URDF's limit) is finite."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    finite = np.isfinite(b)
+    return float(np.abs(a[finite] - b[finite]).max()) if finite.any() else 0.0
+
+
+def arm_ets(model, base: str, tool: str):
+    """The ETS from link ``base`` to link ``tool`` of a robotics-toolbox robot: the links' own
+    ETS from ``base``'s child on the path to ``tool``, the joints numbered 0..n-1."""
+    from roboticstoolbox import ETS  # imported with the peer (lazy: an optional one)
+
+    links, link = [], model.link_dict[tool]
+    while link is not None and link.name != base:
+        links.append(link)
+        link = link.parent
+    if link is None:
+        raise SetupError(f"link {base!r} is not on the path from the root to {tool!r}")
+    ets = ETS()
+    for link in reversed(links):
+        ets = ets * link.ets
+    elements = list(ets)
+    j = 0
+    for e in elements:
+        if e.isjoint:
+            e.jindex = j
+            j += 1
+    return ETS(elements)
+
+
 class RtbSolver:
     name = "rtb-ik_LM"
 
-    def __init__(self, robot, urdf: Path, tol):
+    def __init__(self, robot, urdf: Path, tol, base=None, task="pose"):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             import roboticstoolbox as rtb
 
             model = rtb.Robot.URDF(str(urdf))
-        self.ets = model.ets(end=robot.ee_frame)
+        self.ets = arm_ets(model, base or base_link(urdf), robot.ee_frame)
+        if self.ets.n != robot.dof:
+            raise SetupError(f"ik_LM's chain has {self.ets.n} joints, the arm {robot.dof}")
         self.tol = 0.5 * tol * tol
+        self.mask = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0]) if task == "position" else None
         qlim = np.asarray(self.ets.qlim)
         lower, upper = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
-        q = 0.5 * (lower + upper) + 0.1
-        pin_T = robot.ee_pose(q).homogeneous
         self.limits = {"read_lower": qlim[0].tolist(), "read_upper": qlim[1].tolist(),
-                       "max_abs_difference": float(max(np.abs(qlim[0] - lower).max(),
-                                                       np.abs(qlim[1] - upper).max())),
-                       "fk_difference_vs_pinocchio": float(
-                           np.abs(self.ets.fkine(q).A - pin_T).max())}
+                       "max_abs_difference": max(_finite_difference(qlim[0], lower),
+                                                 _finite_difference(qlim[1], upper)),
+                       "fk_difference_vs_pinocchio": fk_deviation(
+                           lambda q: self.ets.fkine(q).A, robot)}
+        _check_fk("ik_LM", self.limits["fk_difference_vs_pinocchio"])
         self.settings = {"tol_E": self.tol, "ilimit": 30, "slimit": 100, "method": "chan",
-                         "joint_limits": True, "timeout": "none (cannot be stopped)"}
+                         "joint_limits": True, "timeout": "none (cannot be stopped)",
+                         "mask": None if self.mask is None else self.mask.tolist()}
 
     def solve(self, target, seed):
-        sol = self.ets.ik_LM(target.homogeneous, q0=seed, tol=self.tol, joint_limits=True)
+        sol = self.ets.ik_LM(target.homogeneous, q0=seed, tol=self.tol, joint_limits=True,
+                             mask=self.mask)
         return bool(sol.success), np.asarray(sol.q, dtype=float)
 
 
@@ -342,7 +467,8 @@ def batch_throughput(count, timeout, seed):
 
 
 def table(rows) -> str:
-    head = (f"{'robot':<7} {'tol':>6} {'solver':<10} {'success':>16} {'mean ms':>8} "
+    head = (f"{'robot':<11} {'task':<8} {'tol':>6} {'solver':<11} {'success':>16} "
+            f"{'mean ms':>8} "
             f"{'median':>7} {'p99':>7}  notes")
     lines = [head, "-" * len(head)]
     for r in rows:
@@ -354,10 +480,37 @@ def table(rows) -> str:
         if r["claimed"] - r["verified"] - r["outside_limits"]:
             notes.append(f"{r['claimed'] - r['verified'] - r['outside_limits']} claims "
                          "above tol")
-        lines.append(f"{r['robot']:<7} {r['tolerance']:>6.0e} {r['solver']:<10} "
+        lines.append(f"{r['robot']:<11} {r.get('task', 'pose'):<8} {r['tolerance']:>6.0e} "
+                     f"{r['solver']:<11} "
                      f"{r['successes']:>6}/{r['poses']:<5} {100 * r['success_rate']:6.2f}% "
                      f"{r['mean_ms']:8.3f} {r['median_ms']:7.3f} {r['p99_ms']:7.3f}  "
                      + "; ".join(notes))
+    return "\n".join(lines)
+
+
+def summary(rows) -> str:
+    """A Markdown table, one line per robot and task: the success rates of projik (at 1e-5
+    and 1e-12), ``ik_LM`` and TRAC-IK at 1e-5, and projik's mean and median times over
+    theirs (the ratios of the same run)."""
+    by = {(r["robot"], r.get("task", "pose"), r["solver"], r["tolerance"]): r for r in rows}
+    lines = ["| arm (dof), task | projik 1e-5 | projik 1e-12 | `ik_LM` | TRAC-IK | mean / "
+             "`ik_LM` | median / `ik_LM` | mean / TRAC-IK | median / TRAC-IK |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    keys = dict.fromkeys((r["robot"], r.get("task", "pose")) for r in rows)
+    for robot, task in keys:
+        ours = by.get((robot, task, "projik", 1e-5))
+        if ours is None:
+            continue
+        cells = [f"{robot} ({ours['dof']}), {task}" if "dof" in ours else f"{robot}, {task}"]
+        for solver, tol in (("projik", 1e-5), ("projik", 1e-12), ("rtb-ik_LM", 1e-5),
+                            ("trac-ik", 1e-5)):
+            r = by.get((robot, task, solver, tol))
+            cells.append("-" if r is None else f"{100 * r['success_rate']:.2f} %")
+        for solver in ("rtb-ik_LM", "trac-ik"):
+            r = by.get((robot, task, solver, 1e-5))
+            for stat in ("mean_ms", "median_ms"):
+                cells.append("-" if r is None else f"{ours[stat] / r[stat]:.2f}")
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -391,43 +544,57 @@ def package_versions() -> dict:
     return versions
 
 
+def bench_robot(name, args, poses_n, peers_available, folder: Path) -> list[dict]:
+    """Every solver on ``name``'s targets, for each of its tasks and tolerances (rows of
+    :func:`run_robot`, with their task); :class:`SetupError`, ``ProjikError``, ``OSError``
+    when the robot or a peer cannot be set up."""
+    robot = load_robot(name, geometry=False)
+    urdf = kinematic_urdf(robot, folder)
+    base = arm_base(name, robot)
+    _, poses = make_targets(robot, poses_n, args.seed)
+    mid = seed_configuration(robot)
+    rows = []
+    for task in tasks_of(robot):
+        verifier = Verifier(robot, task)
+        for tol in TOLERANCES:
+            solvers = [ProjikSolver(robot, tol, args.timeout, task=task),
+                       ProjikSolver(robot, tol, args.timeout, warm_start=False, task=task)]
+            if peers_available.get("trac-ik") and task == "pose":
+                solvers.append(TracIKSolver(robot, urdf, tol, args.timeout, base))
+            if peers_available.get("rtb-ik_LM"):
+                solvers.append(RtbSolver(robot, urdf, tol, base, task))
+            for s in solvers:  # warm-up: first calls load code and caches
+                for target in poses[:5]:
+                    s.solve(target, mid)
+            new = run_robot(name, poses, mid, solvers, verifier, tol, args.timeout,
+                            args.block)
+            for r in new:
+                r["task"], r["dof"] = task, robot.dof
+            print(table(new), flush=True)
+            rows += new
+    return rows
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     poses_n = 100 if args.quick else args.poses
     batch_n = 100 if args.quick else args.batch
     warnings.filterwarnings("ignore", category=UserWarning)
     peers_available = {} if args.no_peers else peers()
+    names = all_arms() if args.robots == ["all"] else args.robots
     rows = []
     started = time.time()
     with tempfile.TemporaryDirectory() as tmp:
-        for name in args.robots:
+        for name in names:
             try:
-                robot = load_robot(name)
-                urdf = kinematic_urdf(robot, Path(tmp))
-            except (ProjikError, OSError, ET.ParseError) as exc:
+                rows += bench_robot(name, args, poses_n, peers_available, Path(tmp))
+            except (SetupError, ProjikError, OSError, ET.ParseError) as exc:
                 sys.stderr.write(f"error: cannot set up {name}: {exc}\n")
                 return 1
-            _, poses = make_targets(robot, poses_n, args.seed)
-            mid = 0.5 * (robot.model.lowerPositionLimit + robot.model.upperPositionLimit)
-            verifier = Verifier(robot)
-            for tol in TOLERANCES:
-                solvers = [ProjikSolver(robot, tol, args.timeout),
-                           ProjikSolver(robot, tol, args.timeout, warm_start=False)]
-                if peers_available.get("trac-ik"):
-                    solvers.append(TracIKSolver(robot, urdf, tol, args.timeout))
-                if peers_available.get("rtb-ik_LM"):
-                    solvers.append(RtbSolver(robot, urdf, tol))
-                for s in solvers:  # warm-up: first calls load code and caches
-                    for target in poses[:5]:
-                        s.solve(target, mid)
-                rows += run_robot(name, poses, mid, solvers, verifier, tol, args.timeout,
-                                  args.block)
-                print(table([r for r in rows if r["robot"] == name and r["tolerance"] == tol]),
-                      flush=True)
     batch = [] if args.no_batch else batch_throughput(batch_n, args.timeout, args.seed)
     versions = package_versions()
-    result = {"protocol": {"poses": poses_n, "timeout_s": args.timeout, "seed": args.seed,
-                           "block": args.block,
+    result = {"protocol": {"poses": poses_n, "robots": names, "timeout_s": args.timeout,
+                           "seed": args.seed, "block": args.block,
                            "seed_configuration": "middle of the joint ranges",
                            "success": "verified by Pinocchio FK at tol (m, rad), inside "
                                       "the URDF limits, returned within the budget"},
@@ -439,6 +606,8 @@ def main(argv=None) -> int:
     (args.out / "bench_ik.json").write_text(json.dumps(result, indent=2))
     print()
     print(table(rows))
+    print()
+    print(summary(rows))
     for b in batch:
         print(f"batch (Panda, {b['poses']} poses, 1e-5): {b['workers']} worker(s): "
               f"{b['solves_per_s']:.0f} solves/s ({b['successes']} solved)")

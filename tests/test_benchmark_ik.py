@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "benchmark_ik.py"
 
 
@@ -84,3 +86,44 @@ def test_solvers_take_turns_by_blocks_and_every_claim_is_verified():
     assert [by[n]["successes"] for n in "abc"] == [7, 6, 6]
     assert by["c"]["outside_limits"] == 1 and by["b"]["verified"] == 6
     assert all(by[n]["poses"] == 7 for n in "abc")
+
+
+def test_the_peers_solve_the_arms_chain_from_its_base(tmp_path):
+    # the peers' chains start at the arm's base frame (not the base link's own incoming
+    # transform), with the arm's joints only, numbered from 0: their forward kinematics
+    # is Pinocchio's, and ik_LM converges on a sub-chain of a bigger robot
+    bench = _load_script()
+    from projik.model.loading import load_robot
+
+    have_rtb = importlib.util.find_spec("roboticstoolbox") is not None
+    have_tracik = importlib.util.find_spec("pytracik") is not None
+    if not (have_rtb or have_tracik):
+        pytest.skip("neither peer is installed")
+    for name in ("kinova", "talos_left", "baxter_left"):
+        robot = load_robot(name, geometry=False)
+        urdf = bench.kinematic_urdf(robot, tmp_path)
+        base = bench.arm_base(name, robot)
+        _, poses = bench.make_targets(robot, 3, 5)
+        mid = bench.seed_configuration(robot)
+        verifier = bench.Verifier(robot)
+        peers = []
+        if have_rtb:
+            peers.append(bench.RtbSolver(robot, urdf, 1e-6, base))
+        if have_tracik:
+            peers.append(bench.TracIKSolver(robot, urdf, 1e-6, 0.05, base))
+        for peer in peers:
+            assert peer.limits["fk_difference_vs_pinocchio"] <= bench.FK_AGREEMENT, name
+            solved = 0
+            for target in poses:
+                ok, q = peer.solve(target, mid)
+                dp, dr, inside = verifier.residuals(q, target)
+                solved += bool(ok and dp <= 1e-6 and dr <= 1e-6)
+            assert solved >= 2, (name, peer.name)
+
+
+def test_all_is_every_catalogue_arm_of_five_joints_or_more():
+    bench = _load_script()
+    names = bench.all_arms()
+    assert {"panda", "ur5", "cobot7", "kinova", "z1", "so101", "tiago"} <= set(names)
+    assert "finger_edu" not in names and "twodof" not in names
+    assert bench.build_parser().parse_args(["--robots", "all"]).robots == ["all"]
