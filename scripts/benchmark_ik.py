@@ -194,8 +194,11 @@ def _urdf_text(robot) -> str:
 
 def kinematic_urdf(robot, folder: Path) -> Path:
     """The robot's URDF without visual and collision elements (the peers need no meshes
-    and cannot resolve ``package://``), written to ``folder``."""
+    and cannot resolve ``package://``) nor transmissions (TALOS's arm file has some for
+    joints it does not hold, which robotics-toolbox refuses), written to ``folder``."""
     root = ET.fromstring(_urdf_text(robot))
+    for element in root.findall("transmission"):
+        root.remove(element)
     for link in root.iter("link"):
         for tag in ("visual", "collision"):
             for element in link.findall(tag):

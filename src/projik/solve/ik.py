@@ -248,6 +248,7 @@ class IKSolver:
         self.chain = chain_of(robot)
         if self.warm_start:
             self.chain.starts()  # made here, once per robot, so no solve's time includes it
+            self.chain.closed_form()
         _fast.load_blas()  # scipy's import (a quarter second) is no solve's time either
 
     # ----------------------------------------------------------------- public
@@ -301,13 +302,14 @@ class IKSolver:
             start = time.perf_counter()
         if random_state.__class__ is not int or random_state < 0:  # checked before a restart
             check_random_state(random_state)
-        q0, q = self._first_start(position, rotation, seed, homogeneous)
+        q0, q, closed = self._first_start(position, rotation, seed, homogeneous)
         deadline = math.inf if self.timeout is None else start + self.timeout
         max_it = math.inf if self.max_iterations is None else self.max_iterations
         tp2 = self.position_tolerance ** 2
         tr2 = self.orientation_tolerance ** 2 if rotation is not None else math.inf
         best, iterations, restarts, reason = self._search(q, position, rotation, tp2, tr2,
-                                                          deadline, max_it, random_state)
+                                                          deadline, max_it, random_state,
+                                                          closed)
         _, q, pe2, re2 = best
         success = pe2 <= tp2 and re2 <= tr2
         if success:
@@ -327,9 +329,11 @@ class IKSolver:
                           restarts, time.perf_counter() - start, message)
 
     def _first_start(self, position, rotation, seed, homogeneous):
-        """``(seed, start)``: the seed as an array [rad] (the robot's nominal posture when
-        ``None``), and the first attempt's start: the seed clipped into the limits, or the
-        table's best stored configuration when it is nearer the target."""
+        """``(seed, start, closed)``: the seed as an array [rad] (the robot's nominal
+        posture when ``None``), the first attempt's start and the next starts of the closed
+        form (last first). The first start is the closed-form solution nearest the seed on
+        an arm that has one (a pose target, ``warm_start``), else the seed clipped into the
+        limits or the table's best stored configuration when it is nearer the target."""
         chain = self.chain
         q0 = self.robot.nominal if seed is None else seed
         if not isinstance(q0, np.ndarray) or q0.dtype != float:
@@ -348,16 +352,26 @@ class IKSolver:
                        zip(q0_list, chain.lower_list, chain.upper_list, strict=True)]
             q = np.array(clipped)  # a copy: the caller may change its seed later
             self._last_seed = (q0_list, q)
+        if self.warm_start and rotation is not None and chain.closed_form() is not None:
+            if homogeneous is None:
+                homogeneous = np.eye(4)
+                homogeneous[:3, :3], homogeneous[:3, 3] = rotation, position
+            closed = chain.closed_form().solutions(homogeneous, q)
+            if closed:
+                chain.starts().forget()
+                return q0, closed[0], closed[:0:-1]
         if self.warm_start:
             starts = chain.starts()
             if isinstance(self.objective, str):  # "seed": the first attempt from the seed
                 starts.forget()
             else:
                 q = starts.first(q, position, rotation, homogeneous)
-        return q0, q
+        return q0, q, []
 
-    def _search(self, q, position, rotation, tp2, tr2, deadline, max_it, random_state):
-        """Attempts from ``q``, then from the table's next stored starts, then from random
+    def _search(self, q, position, rotation, tp2, tr2, deadline, max_it, random_state,
+                closed=()):
+        """Attempts from ``q``, then from the closed form's other solutions (``closed``, a
+        list taken from its end), the table's next stored starts, then from random
         configurations, until one converges or a budget is spent. Returns ``(best, iterations,
         restarts, reason)``, ``best`` the ``(E, q, |e_p|^2, |e_r|^2)`` of the best attempt."""
         chain = self.chain
@@ -385,6 +399,9 @@ class IKSolver:
                 reason = f"{self.max_restarts} restarts spent"
                 break
             restarts += 1
+            if closed:
+                q = closed.pop()
+                continue
             if starts is not None and restarts <= _TABLE_RESTARTS:
                 q = starts.next(position, rotation)
                 continue

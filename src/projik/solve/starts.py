@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..model.robot import Robot
+from .closedform import ClosedForm
 from .pinv import DampedWork
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -39,6 +40,9 @@ _TABLE_MARGIN = 0.02  # [m^2] bonus of the stored start farthest inside the rang
 _TABLE_KMEANS_ROUNDS = 8  # rounds of k-means that group them (see _Index)
 _TABLE_CLUSTER_SIZE = 800  # ... into clusters of about this many
 _TABLE_SEED = 20261215  # random seed of that table
+
+
+_UNSET = object()  # a closed form not looked for yet
 
 
 class Chain:
@@ -66,7 +70,7 @@ class Chain:
     __slots__ = ("model", "data", "frame_id", "translation", "rotation", "rotation_columns",
                  "lower", "upper", "lower_list", "upper_list", "bounded",
                  "fully_bounded", "sample_low", "sample_span", "middle", "n", "_starts", "_work",
-                 "__weakref__")
+                 "_closed", "__weakref__")
 
     def __init__(self, robot: Robot):
         model = robot.model
@@ -95,6 +99,7 @@ class Chain:
         self.n = model.nv
         self._starts = None
         self._work = {}
+        self._closed = _UNSET
 
     def work(self, pose: bool, w2: float) -> DampedWork:
         """The work arrays of one attempt's damped step (:class:`DampedWork`), made once per
@@ -114,6 +119,19 @@ class Chain:
         if self._starts is None:
             self._starts = StartTable(self, TABLE_SIZE)
         return self._starts
+
+    def closed_form(self) -> ClosedForm | None:
+        """The arm's closed-form solutions (:class:`~projik.solve.closedform.ClosedForm`),
+        looked for on first use (a few milliseconds), or ``None`` when it has none."""
+        if self._closed is _UNSET:
+            self._closed = ClosedForm.of(self.model, self.frame_id, self.lower, self.upper,
+                                         self.sample_low, self.sample_span)
+        return self._closed
+
+    def use_closed_form(self, closed: ClosedForm | None) -> None:
+        """Take ``closed`` as the arm's closed form from now on (``None``: search without
+        one, as on an arm that has none)."""
+        self._closed = closed
 
     def use_starts(self, table: StartTable) -> None:
         """Take ``table``, a :class:`StartTable` made for this same model (e.g. saved in a
@@ -387,9 +405,6 @@ class StartTable:
             j = int(scores.argmax())
         scores[j] = -np.inf
         return self._index.q[self._block_start + j].copy()
-
-
-_CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 _CHAINS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
