@@ -127,3 +127,24 @@ def test_all_is_every_catalogue_arm_of_five_joints_or_more():
     assert {"panda", "ur5", "cobot7", "kinova", "z1", "so101", "tiago"} <= set(names)
     assert "finger_edu" not in names and "twodof" not in names
     assert bench.build_parser().parse_args(["--robots", "all"]).robots == ["all"]
+
+
+def test_summary_gives_the_ratios_of_one_run():
+    bench = _load_script()
+
+    def row(solver, tol, rate, mean, median, task="pose"):
+        return {"robot": "arm", "task": task, "dof": 6, "solver": solver, "tolerance": tol,
+                "success_rate": rate, "mean_ms": mean, "median_ms": median}
+
+    rows = [row("projik", 1e-5, 1.0, 0.04, 0.03), row("projik", 1e-12, 0.999, 0.05, 0.04),
+            row("rtb-ik_LM", 1e-5, 0.99, 0.1, 0.05), row("trac-ik", 1e-5, 0.98, 0.4, 0.3),
+            row("projik", 1e-5, 1.0, 0.02, 0.02, "position"),
+            row("rtb-ik_LM", 1e-5, 1.0, 0.04, 0.01, "position")]
+    lines = bench.summary(rows).splitlines()
+    assert len(lines) == 4
+    pose = [c.strip() for c in lines[2].strip("|").split("|")]
+    assert pose == ["arm (6), pose", "100.00 %", "99.90 %", "99.00 %", "98.00 %", "0.40", "0.60",
+                    "0.10", "0.10"]
+    position = [c.strip() for c in lines[3].strip("|").split("|")]
+    assert position[0] == "arm (6), position" and position[4] == "-" and position[5:7] == [
+        "0.50", "2.00"]
