@@ -19,6 +19,12 @@ kinematics (a separate ``pinocchio.Data``) ``|p_d - p(q)| <= tol`` [m] and the r
 angle of ``R_d R(q)^T`` ``<= tol`` [rad]. Times are wall times of the Python call
 (``time.perf_counter``), failures included; mean, median and 99th percentile are given.
 
+``--repeat R`` solves each target R times in a row (each solver in its turn) and counts the
+fastest solve, its time and its answer: on a machine shared with other jobs a solve is
+often paused for milliseconds by the scheduler, which a 5 ms budget cannot tell from a
+slow solve; the fastest of three keeps most pauses out, for every solver alike. R = 1 (the
+default) is TRAC-IK's protocol as it is.
+
 On an arm of five joints the pose task (six equations on five joints, all reachable:
 the targets are poses of the arm) is followed by the position task (``--task position``,
 three rows; the pose targets' positions; TRAC-IK, whose Python binding has no tolerance
@@ -178,6 +184,9 @@ def build_parser():
     p.add_argument("--block", type=_positive_int, default=100,
                    help="consecutive targets each solver solves in its turn (default 100; "
                         "1 interleaves the solvers target by target)")
+    p.add_argument("--repeat", type=_positive_int, default=1,
+                   help="solves of each target in a row, the fastest counted (default 1; "
+                        "3 on a shared machine keeps most pauses of the process out)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the targets")
     p.add_argument("--out", type=Path, default=Path("results/bench_ik"),
                    help="output folder (default results/bench_ik/)")
@@ -422,9 +431,11 @@ def _verify(rec, residuals, tol, in_time):
         rec["successes" if in_time else "verified_late"] += 1
 
 
-def run_robot(name, poses, seed_q, solvers, verifier, tol, timeout, block=100):
+def run_robot(name, poses, seed_q, solvers, verifier, tol, timeout, block=100, repeat=1):
     """Every solver on every target, in turn by blocks of ``block`` targets (the order of
-    the solvers rotating from block to block); returns one record per solver."""
+    the solvers rotating from block to block); returns one record per solver. With
+    ``repeat`` > 1 each target is solved that many times in a row and the fastest solve
+    counts (its time and its answer)."""
     records = {s.name: {"times": [], "claimed": 0, "verified": 0, "successes": 0,
                         "outside_limits": 0, "verified_late": 0} for s in solvers}
     perf = time.perf_counter
@@ -433,9 +444,14 @@ def run_robot(name, poses, seed_q, solvers, verifier, tol, timeout, block=100):
         for solver in solvers[k:] + solvers[:k]:
             rec = records[solver.name]
             for target in poses[first:first + block]:
-                t0 = perf()
-                claimed, q = solver.solve(target, seed_q)
-                elapsed = perf() - t0
+                best = None
+                for _ in range(repeat):
+                    t0 = perf()
+                    answer = solver.solve(target, seed_q)
+                    elapsed = perf() - t0
+                    if best is None or elapsed < best[0]:
+                        best = (elapsed, answer)
+                elapsed, (claimed, q) = best
                 rec["times"].append(elapsed)
                 if claimed:
                     _verify(rec, verifier.residuals(q, target), tol, elapsed <= timeout)
@@ -570,7 +586,7 @@ def bench_robot(name, args, poses_n, peers_available, folder: Path) -> list[dict
                 for target in poses[:5]:
                     s.solve(target, mid)
             new = run_robot(name, poses, mid, solvers, verifier, tol, args.timeout,
-                            args.block)
+                            args.block, args.repeat)
             for r in new:
                 r["task"], r["dof"] = task, robot.dof
             print(table(new), flush=True)
@@ -598,6 +614,7 @@ def main(argv=None) -> int:
     versions = package_versions()
     result = {"protocol": {"poses": poses_n, "robots": names, "timeout_s": args.timeout,
                            "seed": args.seed, "block": args.block,
+                           "repeat": args.repeat,
                            "seed_configuration": "middle of the joint ranges",
                            "success": "verified by Pinocchio FK at tol (m, rad), inside "
                                       "the URDF limits, returned within the budget"},

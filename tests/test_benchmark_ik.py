@@ -6,6 +6,7 @@ import importlib.util
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -148,3 +149,27 @@ def test_summary_gives_the_ratios_of_one_run():
     position = [c.strip() for c in lines[3].strip("|").split("|")]
     assert position[0] == "arm (6), position" and position[4] == "-" and position[5:7] == [
         "0.50", "2.00"]
+
+
+def test_repeat_counts_the_fastest_of_each_targets_solves():
+    bench = _load_script()
+    answers = iter([(0.0, 0.0, False), (0.0, 0.0, True), (1.0, 1.0, True), (0.0, 0.0, True)])
+
+    class Slow:  # its first solve of each target is slow and outside the limits
+        name, settings, limits = "s", {}, {}
+        calls = 0
+
+        def solve(self, target, seed):
+            Slow.calls += 1
+            if Slow.calls % 2:
+                time.sleep(0.01)
+            return True, next(answers)
+
+    class Check:
+        def residuals(self, q, target):
+            return q
+
+    row, = bench.run_robot("x", [0, 1], None, [Slow()], Check(), 1e-5, 1.0, block=2, repeat=2)
+    assert Slow.calls == 4 and row["claimed"] == 2
+    assert row["successes"] == 2 and row["outside_limits"] == 0  # the fast answers
+    assert row["max_ms"] < 10.0
