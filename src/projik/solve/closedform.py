@@ -128,7 +128,10 @@ class ClosedForm:
         [rad] within the limits, exact ones first, each group nearest ``seed`` first (the
         seed itself in place of a solution within 1e-9 rad of it). The few angles are
         handled as Python floats: cheaper than numpy calls on arrays this small."""
-        sol = self._robot.calculate_IK(homogeneous)
+        try:
+            sol = self._robot.calculate_IK(homogeneous)
+        except (RuntimeError, ValueError):  # EAIK gives up on this pose: the search will do
+            return []
         rows = sol.Q.tolist()
         if not rows:
             return []

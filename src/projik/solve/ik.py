@@ -36,6 +36,10 @@ onto :math:`f(q) = x` as the coordinate projection (14), made global:
   unbounded joint) from ``random_state``, until the time or iteration budget is spent. A
   solve is therefore deterministic for a given random state (bit for bit when no timeout
   cuts it short).
+- **Closed form** (5- and 6-joint arms that have one, with the optional ``analytic``
+  extra; :mod:`projik.solve.closedform`): for a pose target with ``warm_start``, the first
+  attempts start from the closed-form solutions, the one nearest the seed first, before
+  the stored configurations; the iteration checks and polishes them.
 - **Null-space objective** (optional, redundant arms): once a solution is found, steps of
   :math:`(I - J^+ J) z` along the gradient of an objective (eq. 9-12, or "stay close to the
   seed"), each projected back onto :math:`f(q) = x` by the same Newton iteration, improve it
