@@ -6,7 +6,10 @@ import importlib.util
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
+
+import pytest
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "benchmark_ik.py"
 
@@ -84,3 +87,89 @@ def test_solvers_take_turns_by_blocks_and_every_claim_is_verified():
     assert [by[n]["successes"] for n in "abc"] == [7, 6, 6]
     assert by["c"]["outside_limits"] == 1 and by["b"]["verified"] == 6
     assert all(by[n]["poses"] == 7 for n in "abc")
+
+
+def test_the_peers_solve_the_arms_chain_from_its_base(tmp_path):
+    # the peers' chains start at the arm's base frame (not the base link's own incoming
+    # transform), with the arm's joints only, numbered from 0: their forward kinematics
+    # is Pinocchio's, and ik_LM converges on a sub-chain of a bigger robot
+    bench = _load_script()
+    from projik.model.loading import load_robot
+
+    have_rtb = importlib.util.find_spec("roboticstoolbox") is not None
+    have_tracik = importlib.util.find_spec("pytracik") is not None
+    if not (have_rtb or have_tracik):
+        pytest.skip("neither peer is installed")
+    for name in ("kinova", "talos_left", "baxter_left"):
+        robot = load_robot(name, geometry=False)
+        urdf = bench.kinematic_urdf(robot, tmp_path)
+        base = bench.arm_base(name, robot)
+        _, poses = bench.make_targets(robot, 3, 5)
+        mid = bench.seed_configuration(robot)
+        verifier = bench.Verifier(robot)
+        peers = []
+        if have_rtb:
+            peers.append(bench.RtbSolver(robot, urdf, 1e-6, base))
+        if have_tracik:
+            peers.append(bench.TracIKSolver(robot, urdf, 1e-6, 0.05, base))
+        for peer in peers:
+            assert peer.limits["fk_difference_vs_pinocchio"] <= bench.FK_AGREEMENT, name
+            solved = 0
+            for target in poses:
+                ok, q = peer.solve(target, mid)
+                dp, dr, inside = verifier.residuals(q, target)
+                solved += bool(ok and dp <= 1e-6 and dr <= 1e-6)
+            assert solved >= 2, (name, peer.name)
+
+
+def test_all_is_every_catalogue_arm_of_five_joints_or_more():
+    bench = _load_script()
+    names = bench.all_arms()
+    assert {"panda", "ur5", "cobot7", "kinova", "z1", "so101", "tiago"} <= set(names)
+    assert "finger_edu" not in names and "twodof" not in names
+    assert bench.build_parser().parse_args(["--robots", "all"]).robots == ["all"]
+
+
+def test_summary_gives_the_ratios_of_one_run():
+    bench = _load_script()
+
+    def row(solver, tol, rate, mean, median, task="pose"):
+        return {"robot": "arm", "task": task, "dof": 6, "solver": solver, "tolerance": tol,
+                "success_rate": rate, "mean_ms": mean, "median_ms": median}
+
+    rows = [row("projik", 1e-5, 1.0, 0.04, 0.03), row("projik", 1e-12, 0.999, 0.05, 0.04),
+            row("rtb-ik_LM", 1e-5, 0.99, 0.1, 0.05), row("trac-ik", 1e-5, 0.98, 0.4, 0.3),
+            row("projik", 1e-5, 1.0, 0.02, 0.02, "position"),
+            row("rtb-ik_LM", 1e-5, 1.0, 0.04, 0.01, "position")]
+    lines = bench.summary(rows).splitlines()
+    assert len(lines) == 4
+    pose = [c.strip() for c in lines[2].strip("|").split("|")]
+    assert pose == ["arm (6), pose", "100.00 %", "99.90 %", "99.00 %", "98.00 %", "0.40", "0.60",
+                    "0.10", "0.10"]
+    position = [c.strip() for c in lines[3].strip("|").split("|")]
+    assert position[0] == "arm (6), position" and position[4] == "-" and position[5:7] == [
+        "0.50", "2.00"]
+
+
+def test_repeat_counts_the_fastest_of_each_targets_solves():
+    bench = _load_script()
+    answers = iter([(0.0, 0.0, False), (0.0, 0.0, True), (1.0, 1.0, True), (0.0, 0.0, True)])
+
+    class Slow:  # its first solve of each target is slow and outside the limits
+        name, settings, limits = "s", {}, {}
+        calls = 0
+
+        def solve(self, target, seed):
+            Slow.calls += 1
+            if Slow.calls % 2:
+                time.sleep(0.01)
+            return True, next(answers)
+
+    class Check:
+        def residuals(self, q, target):
+            return q
+
+    row, = bench.run_robot("x", [0, 1], None, [Slow()], Check(), 1e-5, 1.0, block=2, repeat=2)
+    assert Slow.calls == 4 and row["claimed"] == 2
+    assert row["successes"] == 2 and row["outside_limits"] == 0  # the fast answers
+    assert row["max_ms"] < 10.0
