@@ -1,8 +1,11 @@
 """The joint speed and acceleration limits held inside the law (``limits="hard"``): the
 saturation in the null space against a linear program, the braking before a range end, the
-paper's line in 0.4 s slowed within the limits and exact, and a target that jumps."""
+paper's line in 0.4 s slowed within the limits and exact, a target that jumps, two
+waypoints closer in time than a step, and the speed report of the recorded motion."""
 
 from __future__ import annotations
+
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -12,6 +15,8 @@ from projik.model.limits import velocity_limits
 from projik.paths.retiming import retime
 from projik.paths.targets import Target
 from projik.paths.trajectories import LinearTrajectory
+from projik.paths.waypoints import WaypointPath
+from projik.report.limits import limit_summary, limit_warnings, velocity_report
 from projik.solve.saturation import MotionLimits, saturate
 from projik.solve.step import ProjectedIK, TrackingConfig
 from projik.solve.tracking import track
@@ -142,3 +147,56 @@ def test_a_joint_running_at_its_limit_brakes_before_the_end_of_its_range():
     assert np.all(np.abs(h.qddot) <= 10.0 * (1 + ROUNDING))
     assert h.q[:, 2].min() <= -0.05 + 1e-6  # it did go to its limit
     assert result.summary()["max_position_error_m"] <= EXACT
+
+
+def _close_waypoints(robot):
+    """Four waypoints, the middle two 0.5 ms apart (closer in time than one step)."""
+    x0 = robot.kinematics(robot.nominal).placement[:3, 3].copy()
+    points = [x0, x0 + [0.05, 0.0, 0.0], x0 + [0.05, 0.02, 0.0], x0 + [0.05, 0.02, 0.05]]
+    return WaypointPath(points, times=[0.0, 0.3, 0.3005, 0.6])
+
+
+def _recorded_ratio(history, limit) -> float:
+    """The largest recorded joint speed over its limit: the commands and the motion
+    between two recorded steps."""
+    moved = np.abs(np.diff(history.q, axis=0)) / np.diff(history.t)[:, None]
+    return float(max((np.abs(history.qdot) / limit).max(), (moved / limit).max()))
+
+
+def test_the_speed_report_reads_the_recorded_motion_as_well_as_the_command(cobot7):
+    robot = SimpleNamespace(velocity_limit=np.array([1.0, 2.0]), joint_names=["a", "b"])
+    t = np.array([0.0, 0.1, 0.2])
+    q = np.array([[0.0, 0.0], [0.05, 0.0], [0.35, 0.0]])  # joint a moves 3 rad/s at 0.2 s
+    qdot = np.array([[0.5, 0.0], [0.5, 1.0], [0.0, 1.0]])  # while its command is 0
+    assert velocity_report(t, qdot, robot).max_joint_velocity_ratio == 0.5
+    r = velocity_report(t, qdot, robot, q)
+    assert r.max_joint_velocity_ratio == pytest.approx(3.0)
+    assert (r.joint, r.time_s, r.velocity) == ("a", 0.2, pytest.approx(3.0))
+    # a path with two waypoints closer in time than a step, the speeds only reported: the
+    # summary and the warning say what trajectory.csv shows
+    result = track(cobot7, _close_waypoints(cobot7), TrackingConfig(limits="ranges"))
+    summary = limit_summary(result, cobot7)
+    recorded = _recorded_ratio(result.history, velocity_limits(cobot7))
+    assert recorded > 2.0
+    assert summary["max_joint_velocity_ratio"] == pytest.approx(recorded, rel=1e-12)
+    assert any("x its velocity limit" in line for line in limit_warnings(summary))
+
+
+@pytest.mark.parametrize("level, weight", [("velocity", "identity"),
+                                           ("acceleration", "mass")])
+def test_two_waypoints_closer_than_a_step_are_followed_within_the_limits(cobot7, level,
+                                                                         weight):
+    """The path's own time does not skip the short segment: it is followed slowly, and
+    no recorded motion exceeds a limit."""
+    config = TrackingConfig(level=level, weight=weight, limits="hard")
+    result = track(cobot7, _close_waypoints(cobot7), config)
+    h = result.history
+    assert result.status == "ok", result.message
+    assert _recorded_ratio(h, velocity_limits(cobot7)) <= 1.0 + ROUNDING
+    assert np.all(np.abs(h.qddot) <= MotionLimits.from_robot(cobot7).acceleration
+                  * (1 + ROUNDING))
+    assert result.summary()["max_position_error_m"] <= EXACT
+    assert h.path_time[-1] == 0.6 and h.t[-1] > 0.6  # slowed, to the end of the path
+    summary = limit_summary(result, cobot7)
+    assert summary["max_joint_velocity_ratio"] <= 1.0 + ROUNDING
+    assert limit_warnings(summary) == []

@@ -8,9 +8,13 @@ in silence:
   its range (first time, worst excess [rad]);
 - :func:`velocity_report`: :math:`\\max_{k,i} |\\dot q_i(t_k)| / \\dot q_{i,\\max}` (the
   ``max_joint_velocity_ratio``), where and when it is reached, and every joint above its
-  limit. A joint whose limit is 0, not finite or above :data:`UNLIMITED_VELOCITY` has no
-  velocity limit (a URDF ``<limit velocity="0">``: urdfdom refuses a revolute joint without
-  the attribute, and Pinocchio reads 0); a robot with none reports ``None``;
+  limit; given the positions too, the speed of a sample is the larger of the command
+  :math:`|\\dot q_i(t_k)|` and the motion recorded since the sample before,
+  :math:`|q_i(t_k) - q_i(t_{k-1})| / (t_k - t_{k-1})` (a coordinate projection that moves
+  the joints more than their command is then reported, not only the command). A joint
+  whose limit is 0, not finite or above :data:`UNLIMITED_VELOCITY` has no velocity limit
+  (a URDF ``<limit velocity="0">``: urdfdom refuses a revolute joint without the
+  attribute, and Pinocchio reads 0); a robot with none reports ``None``;
 - :func:`collision_report`: a negative obstacle clearance is a collision: the link, the
   obstacle, the first time and the depth;
 - :func:`stop_report`: why a run stopped (``None`` when it finished, else one of
@@ -160,11 +164,13 @@ class VelocityReport:
 
     Attributes:
         max_joint_velocity_ratio: :math:`\\max_{k,i} |\\dot q_i(t_k)| / \\dot q_{i,\\max}`
-            over the joints that have a limit; ``None`` when no joint has one (or there are
+            over the joints that have a limit (the speed of a sample: see
+            :func:`velocity_report`); ``None`` when no joint has one (or there are
             no samples).
         joint: The joint where it is reached. time_s: When [s].
         limit: That joint's velocity limit [rad/s or m/s].
-        velocity: Its velocity there [rad/s or m/s] (signed).
+        velocity: Its speed there [rad/s or m/s] (signed): the command, or the recorded
+            motion when that is faster.
         exceeding: Every joint above its limit (ratio > 1), in joint order.
         unlimited: Names of the joints without a velocity limit.
     """
@@ -183,13 +189,37 @@ class VelocityReport:
         return not self.exceeding
 
 
-def velocity_report(t, qdot, robot) -> VelocityReport:
+def recorded_speeds(t, qdot, q) -> np.ndarray:
+    """The speed of every sample [rad/s or m/s], (N, n), signed: the command ``qdot`` or,
+    where it is faster, the motion since the sample before, :math:`(q_k - q_{k-1}) /
+    (t_k - t_{k-1})` (none for the first sample, nor between two samples at the same time).
+
+    Args:
+        t: Times [s], (N,). qdot: Joint velocities [rad/s or m/s], (N, n).
+        q: Joint positions [rad or m], (N, n).
+    """
+    qdot = np.array(qdot, dtype=float)
+    if len(t) < 2:
+        return qdot
+    step = np.diff(np.asarray(t, dtype=float))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        moved = np.diff(np.asarray(q, dtype=float), axis=0) / step[:, None]
+    moved[~(step > 0.0)] = np.nan
+    faster = np.abs(moved) > np.abs(qdot[1:])  # False where either is NaN
+    qdot[1:] = np.where(faster, moved, qdot[1:])
+    return qdot
+
+
+def velocity_report(t, qdot, robot, q=None) -> VelocityReport:
     """The largest ratio of joint speed to velocity limit, and every joint above 1.
 
     Args:
         t: Times [s], (N,).
         qdot: Joint velocities [rad/s or m/s], (N, n).
         robot: Has ``velocity_limit`` (n,) and ``joint_names``.
+        q: Joint positions [rad or m], (N, n), optional: the speed of sample ``k > 0`` is
+            then the larger of :math:`|\\dot q_i(t_k)|` and the recorded motion
+            :math:`|q_i(t_k) - q_i(t_{k-1})| / (t_k - t_{k-1})` (:func:`recorded_speeds`).
 
     Returns:
         The :class:`VelocityReport`; its ratio is ``None`` when the robot gives no velocity
@@ -198,6 +228,8 @@ def velocity_report(t, qdot, robot) -> VelocityReport:
     limit = velocity_limits(robot)
     names = list(robot.joint_names)
     t, qdot = _check(t, qdot, limit.size, "qdot")
+    if q is not None:
+        qdot = recorded_speeds(t, qdot, _check(t, q, limit.size, "q")[1])
     has = np.isfinite(limit)
     unlimited = tuple(names[j] for j in range(limit.size) if not has[j])
     if not has.any() or t.size == 0:
@@ -445,7 +477,7 @@ def limit_summary(result, robot, obstacles=None, duration: float | None = None,
         ``stop_message``.
     """
     h = result.history
-    vel = velocity_report(h.t, h.qdot, robot)
+    vel = velocity_report(h.t, h.qdot, robot, h.q)
     rng = range_report(h.t, h.q, robot)
     collision = (collision_report(h.t, h.q, h.clearance, robot, list(obstacles), scene)
                  if obstacles else None)
@@ -499,4 +531,4 @@ def limit_warnings(summary: dict) -> list[str]:
 __all__ = ["STOP_REASONS", "Collision", "RangeCrossing", "RangeReport",
            "StopReport", "VelocityExcess", "VelocityReport", "clearance_summary",
            "clearance_warnings", "closest_link", "collision_report", "limit_summary",
-           "limit_warnings", "range_report", "stop_report", "velocity_report"]
+           "limit_warnings", "range_report", "recorded_speeds", "stop_report", "velocity_report"]

@@ -363,6 +363,18 @@ class ProjectedIK:
         (``limits="hard"``): only then may a step scale the task (:attr:`StepResult.scale`)."""
         return self._guard is not None
 
+    def checkpoint(self) -> tuple:
+        """The tracker's state after the last step (or the start), for :meth:`restore`: a
+        step may then be taken back, e.g. to try a nearer target instead."""
+        return (self.last, self._held, self._qddot, self._W_inv)
+
+    def restore(self, checkpoint: tuple) -> None:
+        """Put the tracker back where it was at ``checkpoint`` (:meth:`checkpoint`): the
+        next step starts from there, exactly as if the steps since had not been made."""
+        self.last, self._held, self._qddot, self._W_inv = checkpoint
+        last = self.last
+        self._t, self._q, self._qdot = last.t, last.q, last.qdot
+
     # ------------------------------------------------------------------ start
     def reset(self, q0, target: Target | None = None, qdot0=None, t: float = 0.0,
               max_iterations: int = START_ITERATIONS) -> StepResult:

@@ -51,6 +51,9 @@ MAX_SLOWDOWN = 100
 OFF_PATH = 1e-9
 #: A joint this close to an end of its range [rad] is at it, for the reason of a stop.
 RANGE_END = 1e-3
+#: A slowed step whose target the limits do not let it reach advances the path time by
+#: half as much, up to this many times, before the run stops (``stalled``).
+SPLITS = 30
 
 
 @dataclass
@@ -335,9 +338,13 @@ class Tracker:
             return
         if done[0].scale != 1.0:
             return
-        on_path = self._on_path
+        ik = self.ik
         for k, h in enumerate(step_sizes):
-            result = on_path(step(targets[k + 1], h))
+            mark = ik.checkpoint()
+            result = step(targets[k + 1], h)
+            if not _is_on_path(result):  # a target too far for one step: taken back, and
+                ik.restore(mark)  # the path time advanced by less (see _slowed)
+                return
             append(result)
             if result.scale != 1.0:
                 return
@@ -363,10 +370,27 @@ class Tracker:
                 if tau - window < STALL_SHARE * STALL_STEPS * dt or len(done) > budget:
                     raise self._stalled(done[-1], tau, duration, source)
                 window, since = tau, len(done)
-            tau = duration if advance == duration - tau else tau + advance
-            result = self._on_path(self.ik.step(source(tau), h))
+            tau, result = self._advance(tau, advance, h, duration, source)
             taus.append(tau)  # before the record: an interrupt between leaves one more
             done.append(result)  # path time, never one less
+
+    def _advance(self, tau: float, advance: float, h: float, duration: float, source
+                 ) -> tuple[float, StepResult]:
+        """One step of ``h`` [s] that advances the path time ``tau`` [s] by ``advance``
+        [s], or by half as much, a quarter ... (up to :data:`SPLITS` times) while the
+        limits do not let the step reach the target: a path that moves far in a short
+        time (two waypoints closer in time than one step) is then followed on its way,
+        not skipped. Returns the new path time and the step."""
+        ik = self.ik
+        mark = ik.checkpoint()
+        for _ in range(SPLITS):
+            to = duration if advance == duration - tau else tau + advance
+            result = ik.step(source(to), h)
+            if _is_on_path(result):
+                return to, result
+            ik.restore(mark)
+            advance *= 0.5
+        return to, self._on_path(result)
 
     def _stalled(self, last: StepResult, tau: float, duration: float, source) -> StepError:
         """Why the path no longer advances: it leaves the workspace ahead (the projection
@@ -404,12 +428,17 @@ class Tracker:
         """``result``, when the step kept the tool on the path (within :data:`OFF_PATH`);
         else the run stops: the limits did not let the projection reach the target, and
         a path is followed, not approached (:class:`~projik.errors.StalledError`)."""
-        if result.position_error <= OFF_PATH and result.orientation_error <= OFF_PATH:
+        if _is_on_path(result):
             return result
         raise StalledError(f"at t = {result.t:.4f} s the joint speed and acceleration limits "
                            f"do not let the tool stay on the path (position error "
                            f"{result.position_error:.2e} m, orientation error "
                            f"{result.orientation_error:.2e} rad)", result.t, result)
+
+
+def _is_on_path(result: StepResult) -> bool:
+    """Whether the step reached its target within :data:`OFF_PATH`."""
+    return result.position_error <= OFF_PATH and result.orientation_error <= OFF_PATH
 
 
 def _target_source(path, rows: int, rotation):
