@@ -19,6 +19,9 @@ and prints instructions per step:
 ``*-soft`` cases use ``TrackingConfig(limits="soft")`` (the joint ranges not held),
 ``*-hard`` ones ``limits="hard"`` (the speed and acceleration limits held too; on this path
 none binds, so they count the tests of every step); the others the default ``"ranges"``.
+``cobot7-velocity-identity-saturated`` is ``-hard`` with one joint's speed limit set to
+:data:`SLOW_JOINT`: that joint runs at its limit on most steps (saturated in the null
+space, the others doing the task), and the row counts what a saturated step costs.
 ``panda-turning`` turns the tool by ``rotate`` = ``benchmark.PANDA_ROTATE`` [rad] over the
 Panda's line (scaled like the line when the run is shorter than 5000 steps).
 
@@ -59,7 +62,12 @@ class Case(NamedTuple):
     limits: str = "ranges"  # TrackingConfig.limits
     loop: str = "tracker"   # "tracker": Tracker.run; "step-api": the user's loop
     turning: bool = False   # the Panda's line with the tool turning (benchmark.PANDA_ROTATE)
+    slow_joint: tuple[int, float] | None = None  # (joint, speed limit [rad/s]) set low
 
+
+#: The saturated row's joint (index) and the speed limit it gets [rad/s]: a tenth of its
+#: peak speed on the line, so that it runs at its limit on most steps (``*-saturated``).
+SLOW_JOINT = (2, 0.05)
 
 #: name -> case: the rows with targets, the step API, the ranges not held, a turning tool
 CASES = {
@@ -76,6 +84,8 @@ CASES = {
                                           limits="hard"),
     "cobot7-acceleration-mass-hard": Case("cobot7", "position", "acceleration", "mass",
                                           limits="hard"),
+    "cobot7-velocity-identity-saturated": Case("cobot7", "position", "velocity", "identity",
+                                               limits="hard", slow_joint=SLOW_JOINT),
 }
 
 
@@ -107,6 +117,9 @@ def _child(name: str, steps: int, helper: str) -> None:
     toggle = ctypes.CDLL(helper).projik_toggle_collect
     case = CASES[name]
     robot = load_robot(case.robot)
+    if case.slow_joint is not None:
+        joint, limit = case.slow_joint
+        robot.model.velocityLimit[joint] = limit
     if case.robot == "panda":
         rotate = bench.PANDA_ROTATE if case.turning else None
         bench_case = bench._from_nominal("p", robot, case.task, bench.PANDA_OFFSET, steps,

@@ -16,7 +16,8 @@ from dh_models import REPO
 SCRIPT = REPO / "scripts" / "count_instructions.py"
 CASES = ["cobot7-velocity-identity", "cobot7-acceleration-mass", "panda-velocity-identity",
          "cobot7-step-api", "cobot7-velocity-identity-soft", "cobot7-acceleration-mass-soft",
-         "panda-turning", "cobot7-velocity-identity-hard", "cobot7-acceleration-mass-hard"]
+         "panda-turning", "cobot7-velocity-identity-hard", "cobot7-acceleration-mass-hard",
+         "cobot7-velocity-identity-saturated"]
 
 
 @pytest.mark.parametrize("args, fragment", [
@@ -62,7 +63,8 @@ def test_child_runs_every_case_and_the_bracket_holds(case, tmp_path):
     assert out.returncode == 0, out.stderr  # else: the bracket did not hold
     words = out.stdout.split()
     assert words[2] == "ERROR" and words[4] == "ORIENTATION"
-    if case.endswith("-hard"):  # a 20 ms line is too fast for the limits: it is slowed
+    if case.endswith(("-hard", "-saturated")):  # a 20 ms line is too fast for the limits:
+        # it is slowed
         assert words[0] == "STEPS" and int(words[1]) > 20
     else:
         assert words[:2] == ["STEPS", "20"]

@@ -36,6 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .. import _fast
 from ..model.limits import velocity_limits
 from .pinv import ActiveSet, WeightedPseudoInverse
 
@@ -165,22 +166,35 @@ class MotionLimits:
 
 
 class Guard:
-    """The cheap test of every step: whether a motion is clearly inside its box, in Python
-    floats (numpy's reductions on a few joints cost more than the comparisons). A motion
+    """The cheap test of every step: whether a motion is clearly inside its box. A motion
     that fails it gets the exact box and, when outside it, :func:`saturate`.
+
+    The test is first made on norms (a few BLAS calls, whatever the number of joints): a
+    velocity of norm below the smallest speed limit is inside every joint's limit, and a
+    change of norm below the smallest acceleration bound inside every joint's. Only when
+    that fails are the joints compared one by one, in Python floats (numpy's reductions
+    on a few joints cost more than the comparisons). Whether the posture is away from
+    the range ends (where the stopping speed may bind) is known without a comparison
+    while the arm moves within its speed limits from a posture found away from them:
+    the time the slowest joint needs at full speed to reach that zone, less each step.
 
     Args:
         limits: The :class:`MotionLimits`.
     """
 
-    __slots__ = ("limits", "v", "a", "_h", "_ah", "_low", "_high")
+    __slots__ = ("limits", "v", "a", "_h", "_ah", "_low", "_high", "_v_min", "_a_min",
+                 "_away", "_away_time")
 
     def __init__(self, limits: MotionLimits):
         self.limits = limits
         self.v = limits.velocity.tolist()
         self.a = limits.acceleration.tolist()
+        self._v_min = min(self.v, default=math.inf)
+        self._a_min = min(self.a, default=math.inf)
         self._h = -1.0
         self._ah = self._low = self._high = None
+        self._away, self._away_time = None, 0.0  # a posture away from the ends, and by
+        # how long [s] at full speed
 
     def _for_step(self, h: float) -> None:
         """The per-step bounds for a step of ``h`` [s] (made again when ``h`` changes):
@@ -196,6 +210,24 @@ class Guard:
         zone = np.where(np.isfinite(zone), zone, np.inf)
         self._low = (lim.lower + zone).tolist()
         self._high = (lim.upper - zone).tolist()
+        self._away = None
+
+    def _away_from_ends(self, q: np.ndarray) -> bool:
+        """Whether ``q`` [rad] is away from every range end's zone (:meth:`_for_step`);
+        the posture is then kept, with the time [s] its slowest joint would take to reach
+        the zone at full speed."""
+        if q is self._away:
+            return True
+        time = math.inf
+        for x, lo, hi, v in zip(q.tolist(), self._low, self._high, self.v):  # noqa: B905
+            if not lo < x < hi:
+                return False
+            if v < math.inf:
+                time = min(time, (x - lo) / v, (hi - x) / v)
+            elif lo > -math.inf or hi < math.inf:  # a joint of no speed limit: no time
+                time = 0.0
+        self._away, self._away_time = (q, time) if time > 0.0 else (None, 0.0)
+        return True
 
     def velocity(self, qdot: np.ndarray, previous: np.ndarray | None, h: float,
                  q: np.ndarray) -> bool:
@@ -204,28 +236,48 @@ class Guard:
         (``False`` may be a false alarm, ``True`` never is)."""
         if h != self._h and abs(h - self._h) > 1e-12 * h:  # not the rounding of one step
             self._for_step(h)
+        if not self._away_from_ends(q):
+            return False
+        if _fast.dnrm2(qdot) <= self._v_min and (
+                previous is None
+                or _fast.dnrm2(np.subtract(qdot, previous)) <= h * self._a_min):
+            return True
         x = qdot.tolist()
-        if previous is None:
-            p = x
-        else:
-            p = previous.tolist()
-        for xi, pi, vi, ahi, qi, lo, hi in zip(x, p, self.v, self._ah, q.tolist(),  # noqa: B905
-                                               self._low, self._high):
-            if xi > vi or -xi > vi or xi - pi > ahi or pi - xi > ahi or not lo < qi < hi:
+        p = x if previous is None else previous.tolist()
+        for xi, pi, vi, ahi in zip(x, p, self.v, self._ah):  # noqa: B905
+            if xi > vi or -xi > vi or xi - pi > ahi or pi - xi > ahi:
                 return False
         return True
 
-    def moves(self, q: np.ndarray, q_before: np.ndarray, qdot: np.ndarray, h: float) -> bool:
+    def moves(self, q: np.ndarray, q_before: np.ndarray, qdot: np.ndarray, h: float,
+              q_star: np.ndarray, qddot: np.ndarray | None = None) -> bool:
         """Whether the motion from ``q_before`` to ``q`` [rad] over ``h`` [s] stays within
         the speed limits and, at its mean speed, within what the acceleration limits
-        allow from the last command ``qdot`` [rad/s] (:meth:`MotionLimits.motion_box`)."""
+        allow from the last command ``qdot`` [rad/s] (:meth:`MotionLimits.motion_box`).
+        ``q_star``: the posture the command alone reaches, :math:`q_b + h \\dot q` (and
+        :math:`+ h^2 \\ddot q / 2` with ``qddot`` [rad/s^2], the acceleration level); the
+        motion differs from it by the projection's correction."""
         if h != self._h and abs(h - self._h) > 1e-12 * h:  # not the rounding of one step
             self._for_step(h)
+        # |q - q_b - h qdot| <= |q - q*| + h^2 |qddot| / 2, and |q - q_b| <= that + h |qdot|
+        off = _fast.dnrm2(np.subtract(q, q_star))
+        if qddot is not None:
+            off += 0.5 * h * h * _fast.dnrm2(qddot)
+        if off <= h * h * self._a_min and off + h * _fast.dnrm2(qdot) <= h * self._v_min:
+            return self._moved(q, q_before, h)
         for x, y, w, vi, ahi in zip(q.tolist(), q_before.tolist(), qdot.tolist(),  # noqa: B905
                                     self.v, self._ah):
             d = (x - y) / h
             if d > vi or -d > vi or d - w > ahi or w - d > ahi:
                 return False
+        return self._moved(q, q_before, h)
+
+    def _moved(self, q: np.ndarray, q_before: np.ndarray, h: float) -> bool:
+        """``True``, after a motion from ``q_before`` to ``q`` within the speed limits
+        over ``h`` [s]: a posture away from the range ends stays so for ``h`` less."""
+        if q_before is self._away:
+            left = self._away_time - h
+            self._away, self._away_time = (q, left) if left > 0.0 else (None, 0.0)
         return True
 
     def acceleration(self, qddot: np.ndarray, qdot: np.ndarray, h: float,
@@ -235,9 +287,14 @@ class Guard:
         ``q`` (``False`` may be a false alarm)."""
         if h != self._h and abs(h - self._h) > 1e-12 * h:  # not the rounding of one step
             self._for_step(h)
-        for ai, vi, wi, amax, qi, lo, hi in zip(qddot.tolist(), qdot.tolist(), self.v,  # noqa: B905
-                                                self.a, q.tolist(), self._low, self._high):
-            if ai > amax or -ai > amax or not lo < qi < hi:
+        if not self._away_from_ends(q):
+            return False
+        size = _fast.dnrm2(qddot)
+        if size <= self._a_min and _fast.dnrm2(qdot) + h * size <= self._v_min:
+            return True
+        for ai, vi, wi, amax in zip(qddot.tolist(), qdot.tolist(), self.v,  # noqa: B905
+                                    self.a):
+            if ai > amax or -ai > amax:
                 return False
             w = vi + h * ai
             if w > wi or -w > wi:

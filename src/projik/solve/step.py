@@ -500,7 +500,8 @@ class ProjectedIK:
             if not proj.converged:
                 proj, held = self._recover(q_star, proj, target, W_inv, t,
                                            self._max_iterations, False, held)
-            if self._guard is not None and not self._guard.moves(proj.q, q, qdot, dt):
+            if self._guard is not None and not self._guard.moves(
+                    proj.q, q, qdot, dt, q_star, self._qddot if self._acceleration else None):
                 proj = self._within_speed(q_star, q, target, W_inv, dt, held)
         else:
             proj, held = self._unprojected(q_star, target, t, held)
@@ -527,10 +528,16 @@ class ProjectedIK:
     def _project(self, q_star, target, metric, iterations, state,
                  box=None) -> CoordinateProjection:
         """The coordinate projection (14) of the step, its iterates kept inside the joint
-        ranges when they are held (or inside ``box``, (lower, upper) [rad])."""
+        ranges when they are held (or inside ``box``, (lower, upper) [rad]: the box of the
+        speed limits, without the damped fallback, as the joints that reach the box are
+        held on it instead, :meth:`_hold_and_project`)."""
+        if box is not None:
+            return project_coordinates(self.robot, q_star, target, metric, self._tol,
+                                       iterations, state, self._hessian, self.rows,
+                                       self._threshold, self._damping, box, 0)
         return project_coordinates(self.robot, q_star, target, metric, self._tol, iterations,
                                    state, self._hessian, self.rows, self._threshold,
-                                   self._damping, self._bounds if box is None else box)
+                                   self._damping, self._bounds)
 
     # ----------------------------------------------------------- joint ranges
     def _at_limits(self, q: np.ndarray, box=None) -> list[int]:
