@@ -675,13 +675,16 @@ def _retimed(args, robot, trajectory, config, obstacles, with_baseline, row_byte
 
     rows = 3 if args.task == "position" else 6
 
-    def track_path(path):
+    def track_path(path, limits=config.limits):
         check_steps(path.duration, args.dt, robot.dof, rows, 3 if with_baseline else 2,
                     row_bytes=row_bytes)
         objective = make_objective(args.objective, robot, args.task, obstacles)
-        return Tracker(robot, path, config, objective, obstacles).run()
+        return Tracker(robot, path, dataclasses.replace(config, limits=limits), objective,
+                       obstacles).run()
 
-    geometric = track_path(trajectory)
+    # the joint path at the path's own timing: with limits="hard" the geometric pass does
+    # not slow (a slowed pass repeats path times where the joints still move)
+    geometric = track_path(trajectory, "ranges" if config.limits == "hard" else config.limits)
     h = geometric.history
     if not len(h) or h.path_time[-1] < trajectory.duration - 1e-9 * max(1.0,
                                                                          trajectory.duration):

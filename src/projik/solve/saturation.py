@@ -263,18 +263,13 @@ class Guard:
         off = _fast.dnrm2(np.subtract(q, q_star))
         if qddot is not None:
             off += 0.5 * h * h * _fast.dnrm2(qddot)
-        if off <= h * h * self._a_min and off + h * _fast.dnrm2(qdot) <= h * self._v_min:
-            return self._moved(q, q_before, h)
-        for x, y, w, vi, ahi in zip(q.tolist(), q_before.tolist(), qdot.tolist(),  # noqa: B905
-                                    self.v, self._ah):
-            d = (x - y) / h
-            if d > vi or -d > vi or d - w > ahi or w - d > ahi:
-                return False
-        return self._moved(q, q_before, h)
-
-    def _moved(self, q: np.ndarray, q_before: np.ndarray, h: float) -> bool:
-        """``True``, after a motion from ``q_before`` to ``q`` within the speed limits
-        over ``h`` [s]: a posture away from the range ends stays so for ``h`` less."""
+        if off > h * h * self._a_min or off + h * _fast.dnrm2(qdot) > h * self._v_min:
+            for x, y, w, vi, ahi in zip(q.tolist(), q_before.tolist(),  # noqa: B905
+                                        qdot.tolist(), self.v, self._ah):
+                d = (x - y) / h
+                if d > vi or -d > vi or d - w > ahi or w - d > ahi:
+                    return False
+        # within the speed limits: a posture away from the range ends stays so for h less
         if q_before is self._away:
             left = self._away_time - h
             self._away, self._away_time = (q, left) if left > 0.0 else (None, 0.0)

@@ -338,13 +338,14 @@ class Tracker:
             return
         if done[0].scale != 1.0:
             return
-        ik = self.ik
+        ik, near = self.ik, OFF_PATH / math.sqrt(6.0)  # every entry below: on the path
         for k, h in enumerate(step_sizes):
             mark = ik.checkpoint()
             result = step(targets[k + 1], h)
-            if not _is_on_path(result):  # a target too far for one step: taken back, and
-                ik.restore(mark)  # the path time advanced by less (see _slowed)
-                return
+            e = result.error_floats
+            if (max(e) > near or min(e) < -near) and not _is_on_path(result):
+                ik.restore(mark)  # a target too far for one step: taken back, and the
+                return  # path time advanced by less (see _slowed)
             append(result)
             if result.scale != 1.0:
                 return
