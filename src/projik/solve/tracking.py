@@ -381,7 +381,9 @@ class Tracker:
         [s], or by half as much, a quarter ... (up to :data:`SPLITS` times) while the
         limits do not let the step reach the target: a path that moves far in a short
         time (two waypoints closer in time than one step) is then followed on its way,
-        not skipped. Returns the new path time and the step."""
+        not skipped. Returns the new path time and the step; when no advance lets it
+        reach its target, the run stops with the reason :meth:`_stalled` finds (the path
+        leaving the workspace ahead is ``unreachable``)."""
         ik = self.ik
         mark = ik.checkpoint()
         for _ in range(SPLITS):
@@ -391,7 +393,7 @@ class Tracker:
                 return to, result
             ik.restore(mark)
             advance *= 0.5
-        return to, self._on_path(result)
+        raise self._stalled(ik.last, tau, duration, source)
 
     def _stalled(self, last: StepResult, tau: float, duration: float, source) -> StepError:
         """Why the path no longer advances: it leaves the workspace ahead (the projection
