@@ -51,6 +51,9 @@ MAX_SLOWDOWN = 100
 OFF_PATH = 1e-9
 #: A joint this close to an end of its range [rad] is at it, for the reason of a stop.
 RANGE_END = 1e-3
+#: A slowed step whose target the limits do not let it reach advances the path time by
+#: half as much, up to this many times, before the run stops (``stalled``).
+SPLITS = 30
 
 
 @dataclass
@@ -341,9 +344,14 @@ class Tracker:
             return
         if done[0].scale != 1.0:
             return
-        on_path = self._on_path
+        ik, near = self.ik, OFF_PATH / math.sqrt(6.0)  # every entry below: on the path
         for k, h in enumerate(step_sizes):
-            result = on_path(step(targets[k + 1], h))
+            mark = ik.checkpoint()
+            result = step(targets[k + 1], h)
+            e = result.error_floats
+            if (max(e) > near or min(e) < -near) and not _is_on_path(result):
+                ik.restore(mark)  # a target too far for one step: taken back, and the
+                return  # path time advanced by less (see _slowed)
             append(result)
             if result.scale != 1.0:
                 return
@@ -369,10 +377,29 @@ class Tracker:
                 if tau - window < STALL_SHARE * STALL_STEPS * dt or len(done) > budget:
                     raise self._stalled(done[-1], tau, duration, source)
                 window, since = tau, len(done)
-            tau = duration if advance == duration - tau else tau + advance
-            result = self._on_path(self.ik.step(source(tau), h))
+            tau, result = self._advance(tau, advance, h, duration, source)
             taus.append(tau)  # before the record: an interrupt between leaves one more
             done.append(result)  # path time, never one less
+
+    def _advance(self, tau: float, advance: float, h: float, duration: float, source
+                 ) -> tuple[float, StepResult]:
+        """One step of ``h`` [s] that advances the path time ``tau`` [s] by ``advance``
+        [s], or by half as much, a quarter ... (up to :data:`SPLITS` times) while the
+        limits do not let the step reach the target: a path that moves far in a short
+        time (two waypoints closer in time than one step) is then followed on its way,
+        not skipped. Returns the new path time and the step; when no advance lets it
+        reach its target, the run stops with the reason :meth:`_stalled` finds (the path
+        leaving the workspace ahead is ``unreachable``)."""
+        ik = self.ik
+        mark = ik.checkpoint()
+        for _ in range(SPLITS):
+            to = duration if advance == duration - tau else tau + advance
+            result = ik.step(source(to), h)
+            if _is_on_path(result):
+                return to, result
+            ik.restore(mark)
+            advance *= 0.5
+        raise self._stalled(ik.last, tau, duration, source)
 
     def _stalled(self, last: StepResult, tau: float, duration: float, source) -> StepError:
         """Why the path no longer advances: it leaves the workspace ahead (the projection
@@ -410,12 +437,17 @@ class Tracker:
         """``result``, when the step kept the tool on the path (within :data:`OFF_PATH`);
         else the run stops: the limits did not let the projection reach the target, and
         a path is followed, not approached (:class:`~projik.errors.StalledError`)."""
-        if result.position_error <= OFF_PATH and result.orientation_error <= OFF_PATH:
+        if _is_on_path(result):
             return result
         raise StalledError(f"at t = {result.t:.4f} s the joint speed and acceleration limits "
                            f"do not let the tool stay on the path (position error "
                            f"{result.position_error:.2e} m, orientation error "
                            f"{result.orientation_error:.2e} rad)", result.t, result)
+
+
+def _is_on_path(result: StepResult) -> bool:
+    """Whether the step reached its target within :data:`OFF_PATH`."""
+    return result.position_error <= OFF_PATH and result.orientation_error <= OFF_PATH
 
 
 def _target_source(path, rows: int, rotation):
