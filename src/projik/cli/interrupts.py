@@ -214,10 +214,28 @@ def quiet_numerics():
             os.environ.pop("PYTHONWARNINGS", None)
 
 
+def run_whole(run, args) -> int:
+    """``run(args)`` for a command whose output is written whole at the end (a map, an
+    SRDF): its exit code, or, for bad input or a file that cannot be read or written
+    (:class:`~projik.errors.ProjikError`, ``OSError``), one ``error:`` line and 2, and for
+    SIGINT or SIGTERM one ``error:`` line saying that nothing was written, and 130 or 143.
+    numpy's warnings stay off stderr meanwhile (:func:`quiet_numerics`)."""
+    with quiet_numerics(), SIGNALS.handling():
+        try:
+            return run(args)
+        except (ProjikError, OSError) as exc:
+            sys.stderr.write(f"error: {exc}\n")
+            return 2
+        except KeyboardInterrupt:
+            SIGNALS.note()
+            sys.stderr.write(f"error: interrupted by {SIGNALS.name}; nothing was written\n")
+            return SIGNALS.exit_code()
+
+
 def _one_line(message, category, filename, lineno, file=None, line=None) -> None:
     text = " ".join(str(message).split())
     (file or sys.stderr).write(f"warning: {text}\n")
 
 
 __all__ = ["HANDLED", "LOCK_NAME", "SIGNALS", "OutputBusy", "OutputLock", "Signals",
-           "ignore_signals", "quiet_numerics", "signals_kept_from_children"]
+           "ignore_signals", "quiet_numerics", "run_whole", "signals_kept_from_children"]

@@ -11,7 +11,6 @@ written: the file is written whole at the end).
 
 from __future__ import annotations
 
-import sys
 import time
 import warnings
 from pathlib import Path
@@ -19,7 +18,7 @@ from pathlib import Path
 from ..errors import ProjikError
 from ..model.loading import load_robot
 from ..model.srdf import REASONS, SAMPLES, generate_srdf, robot_file, write_srdf
-from .interrupts import SIGNALS, quiet_numerics
+from .interrupts import run_whole
 from .parsing import Parser, integer_at_least
 
 
@@ -65,14 +64,4 @@ def _run(args) -> int:
 def main(argv=None) -> int:
     """Entry point of ``scripts/make_srdf.py`` (exit codes: see the module docstring)."""
     warnings.filterwarnings("ignore", category=UserWarning)
-    args = build_parser().parse_args(argv)
-    with quiet_numerics(), SIGNALS.handling():
-        try:
-            return _run(args)
-        except (ProjikError, OSError) as exc:
-            sys.stderr.write(f"error: {exc}\n")
-            return 2
-        except KeyboardInterrupt:
-            SIGNALS.note()
-            sys.stderr.write(f"error: interrupted by {SIGNALS.name}; nothing was written\n")
-            return SIGNALS.exit_code()
+    return run_whole(_run, build_parser().parse_args(argv))

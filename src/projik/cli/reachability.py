@@ -14,7 +14,6 @@ import csv
 import io
 import math
 import os
-import sys
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ..errors import InvalidParameter, ProjikError
+from ..errors import InvalidParameter
 from ..model.collision import CollisionSpec, scene_pairs, self_collision_pairs
 from ..model.loading import load_robot
 from ..model.scene import load_scene
@@ -30,7 +29,7 @@ from ..paths.targets import Target
 from ..solve.batch import solve_many
 from ..solve.ik import CLEARANCE
 from ..solve.objectives import manipulability as jacobian_manipulability
-from .interrupts import SIGNALS, quiet_numerics, signals_kept_from_children
+from .interrupts import run_whole, signals_kept_from_children
 from .parsing import Parser, finite_number, integer_at_least, positive_number, vector_type
 
 PLANES = {"xy": (0, 1, 2), "xz": (0, 2, 1), "yz": (1, 2, 0)}
@@ -277,17 +276,7 @@ def main(argv=None) -> int:
     line), 130 (SIGINT) or 143 (SIGTERM) interrupted (nothing written: the map and its CSV
     are written whole at the end)."""
     warnings.filterwarnings("ignore", category=UserWarning)
-    args = build_parser().parse_args(argv)
-    with quiet_numerics(), SIGNALS.handling():
-        try:
-            return _run(args)
-        except (ProjikError, OSError) as exc:  # bad input, a file that cannot be read/written
-            sys.stderr.write(f"error: {exc}\n")
-            return 2
-        except KeyboardInterrupt:
-            SIGNALS.note()
-            sys.stderr.write(f"error: interrupted by {SIGNALS.name}; nothing was written\n")
-            return SIGNALS.exit_code()
+    return run_whole(_run, build_parser().parse_args(argv))
 
 
 def clearances(robot, grid: ReachabilityGrid, scene=None, srdf=None,
