@@ -11,8 +11,9 @@ hard joint ranges).
 
 For a run that stops, the single-pose solver (:func:`projik.solve_ik`, an iteration budget
 and a fixed random state) is asked from the last recorded posture whether the target of
-the step that failed is within reach: column ``solver`` (``reach`` / ``no``), the check
-behind an ``unreachable`` stop.
+the stop (:attr:`~projik.TrackingResult.stop_path_time_s`: that of the step that failed,
+or the point ahead found out of reach) is within reach: column ``solver`` (``reach`` /
+``no``), the check behind an ``unreachable`` stop.
 
 Prints the table and writes it as Markdown to ``--out`` (default ``arm_sweep.md``).
 Usage::
@@ -49,7 +50,7 @@ SOLVER_ITERATIONS = 5000
 
 class Row(NamedTuple):
     """One run of the sweep: the arm, the path, the level, how it ended and its errors
-    [m], the time it stopped at [s] (``nan`` when it finished), whether the single-pose
+    [m], the path time of the stop's target [s] (``nan`` when it finished), whether the single-pose
     solver reaches the failed target (``""`` when it finished) and the run's message."""
 
     arm: str
@@ -82,11 +83,10 @@ def run_one(robot, name: str, path_name: str, level: str, limits: str = "ranges"
         result = track(robot, path, config, Manipulability())
     h = result.history
     errors = np.linalg.norm(h.error, axis=1) if len(h) else np.array([math.nan])  # none
-    last_t = float(h.t[-1]) if len(h) else 0.0
-    finished = len(h) > 0 and last_t >= path.duration - 1e-9
+    finished = math.isnan(result.stop_path_time_s)  # the path time of the stop's target
     stop_time, solver = math.nan, ""
     if not finished:
-        stop_time = min(last_t + config.dt, path.duration) if len(h) else 0.0
+        stop_time = result.stop_path_time_s
         seed = h.q[-1] if len(h) else robot.nominal
         goal = Target(path.sample(stop_time)[0])
         solution = solve_ik(robot, goal, seed, position_tolerance=1e-12, timeout=None,

@@ -435,8 +435,9 @@ def stop_report(result, duration: float | None = None) -> StopReport:
         return StopReport(own, time_s if time_s is not None else _next(last, dt, duration),
                           message)
     finished = result.status in ("ok", "singular") and last is not None  # none: the start
-    if finished and duration is not None:
-        finished = last >= duration - 1e-9 * max(1.0, duration)
+    if finished and duration is not None:  # the path's own time: the limits may stretch it
+        reached = float(h.path_time[-1]) if hasattr(h, "path_time") else last
+        finished = reached >= duration - 1e-9 * max(1.0, duration)
     diverged = ("diverge" in message.lower()
                 or (len(h) > 0 and not np.isfinite(h.q[-1]).all()))
     if finished and not diverged:

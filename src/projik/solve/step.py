@@ -659,7 +659,11 @@ class ProjectedIK:
         exact = self._project_in_box(q_star, target, W_inv, held, speed)
         if exact.converged:
             return exact
-        return proj
+        # from the last posture instead of q*: the greedy hold from q* may pin a joint on
+        # the box's far side where the others cannot do the task, while the last posture,
+        # on the path, lies inside the speed box
+        near = self._project_in_box(q_before, target, W_inv, held, speed)
+        return near if near.converged else proj
 
     def _project_in_box(self, q_star, target, W_inv, held, box) -> CoordinateProjection:
         """The coordinate projection (14) with every iterate inside ``box`` (lower, upper
@@ -716,9 +720,9 @@ class ProjectedIK:
                 f"coordinate projection did not converge at t = {t:.4f} s ({failed}): the "
                 f"tolerance {self._tol:.1e} is below what float64 keeps there", t, free)
         seed = q_star if start or self._q is None else self._q  # the current posture
-        solution = self._solve_single(seed, target)
+        solution = self.solve_single(seed, target)
         if solution.success:
-            sigma, w = self._singular_values(seed)
+            sigma, w = self.singular_values(seed)
             distance = float(np.max(np.abs(solution.q - seed)))
             where = "the start point" if start else f"at t = {t:.4f} s the target"
             raise SingularityError(
@@ -736,9 +740,9 @@ class ProjectedIK:
             f"coordinate projection did not converge at t = {t:.4f} s ({failed}): the "
             f"target {point} m is out of reach ({solver})", t, free)
 
-    def _singular_values(self, q: np.ndarray) -> tuple[float, float]:
-        """The smallest singular value of the task Jacobian at ``q`` and the
-        manipulability :math:`\\sqrt{\\det J J^T}` there."""
+    def singular_values(self, q: np.ndarray) -> tuple[float, float]:
+        """The smallest singular value of the task Jacobian at ``q`` [rad] (in m/rad for
+        its position rows) and the manipulability :math:`\\sqrt{\\det J J^T}` there."""
         J = self.robot.kinematics(q).jacobian[:self.rows]
         sigma = np.linalg.svd(J, compute_uv=False)
         return float(sigma[-1]), float(np.prod(sigma))
@@ -794,11 +798,12 @@ class ProjectedIK:
             f"{start_sigma:.2e}, manipulability {w:.2e}) and {why}", t, proj,
             float(start_sigma), w)
 
-    def _solve_single(self, seed: np.ndarray, target: Target):
+    def solve_single(self, seed: np.ndarray, target: Target):
         """The single-pose solver (:func:`projik.solve.ik.solve_ik`) on ``target`` from
-        ``seed``, to the tracker's tolerance, the solution nearest to the seed.
-        Deterministic: an iteration budget (:data:`START_SOLVER_ITERATIONS`), not a time
-        budget, and a fixed random state."""
+        ``seed`` [rad], to the tracker's tolerance, the solution nearest to the seed: the
+        check behind every ``unreachable`` stop (the target is out of reach only when
+        this fails too). Deterministic: an iteration budget
+        (:data:`START_SOLVER_ITERATIONS`), not a time budget, and a fixed random state."""
         goal = target if self.rows == 6 else Target(target.position)
         return solve_ik(self.robot, goal, seed, position_tolerance=self._tol,
                         orientation_tolerance=self._tol, timeout=None,
@@ -812,7 +817,7 @@ class ProjectedIK:
         nearest to it, then the projection of that solution (to the tracker's tolerance,
         with the state it needs). Deterministic (an iteration budget, not a time budget).
         Returns ``(projection or None, the solver's solution)``."""
-        solution = self._solve_single(q0, target)
+        solution = self.solve_single(q0, target)
         if not solution.success:
             return None, solution
         proj = self._project(solution.q, target, None, iterations, None)

@@ -30,7 +30,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import JointLimitError, ProjectionError, StalledError, StepError
+from ..errors import (
+    JointLimitError,
+    ProjectionError,
+    SingularityError,
+    StalledError,
+    StepError,
+)
 from ..model.robot import Robot
 from ..paths.targets import Path, Target, sample_targets
 from .correctors import project_coordinates
@@ -172,6 +178,11 @@ class TrackingResult:
         loop_time_s: Time spent in the stepping loop alone [s].
         nominal_duration_s: The path's own duration [s] (the run's, unless the limits
             slowed it).
+        stop_path_time_s: For a run that stopped on a step's failure, the path time [s]
+            of the target its reason is about: the target of the step that failed, or,
+            for a path that no longer advances with the speed limits held, the point
+            ahead found out of reach (``unreachable``) or the path time it stopped at;
+            ``nan`` otherwise.
     """
 
     history: TrackingHistory
@@ -185,6 +196,7 @@ class TrackingResult:
     upper: np.ndarray = field(repr=False)
     loop_time_s: float = float("nan")
     nominal_duration_s: float = float("nan")
+    stop_path_time_s: float = float("nan")
 
     @property
     def us_per_step(self) -> float:
@@ -313,7 +325,8 @@ class Tracker:
         targets = _path_targets(self.trajectory, times, self.rows, rotation)
         steps_done: list[StepResult] = []
         taus: list[float] = []  # the path time of each step, once the limits slowed it
-        status, message = "ok", ""
+        status, message, stop_tau = "ok", "", math.nan
+        self._stop_tau, self._trying = None, math.nan  # set by _stalled, _advance
         t0 = time.perf_counter()
         try:
             steps_done.append(self.ik.reset(q0, targets[0]))
@@ -322,6 +335,8 @@ class Tracker:
                 self._slowed(steps_done, times, rotation, taus)
         except StepError as exc:
             status, message = exc.status, str(exc)
+            stop_tau = (self._stop_tau if self._stop_tau is not None else self._trying
+                        if taus else float(times[min(len(steps_done), steps)]))
         except KeyboardInterrupt:  # Ctrl-C (or a signal made into it): keep the steps taken
             status, message = "interrupted", "interrupted"
         loop_time = time.perf_counter() - t0
@@ -332,7 +347,7 @@ class Tracker:
             message = f"the damped fallback was used at {int(history.singular.sum())} steps"
         return TrackingResult(history, status, message, cfg, max(len(steps_done) - 1, 0),
                               time.perf_counter() - t0, self.objective.name, robot.lower,
-                              robot.upper, loop_time, duration)
+                              robot.upper, loop_time, duration, stop_tau)
 
     def _on_grid(self, done: list[StepResult], targets: list[Target],
                  step_sizes: list[float]) -> None:
@@ -375,7 +390,10 @@ class Tracker:
                 h, advance = (duration - tau) / s, duration - tau
             if len(done) - since >= STALL_STEPS:  # the advance over the last window
                 if tau - window < STALL_SHARE * STALL_STEPS * dt or len(done) > budget:
-                    raise self._stalled(done[-1], tau, duration, source)
+                    raise self._stalled(done[-1], tau, duration, source, (
+                        f"the path advances by less than {STALL_SHARE:g} of its speed "
+                        f"over {STALL_STEPS} steps" if len(done) <= budget else
+                        f"the run takes more than {MAX_SLOWDOWN} times its nominal steps"))
                 window, since = tau, len(done)
             tau, result = self._advance(tau, advance, h, duration, source)
             taus.append(tau)  # before the record: an interrupt between leaves one more
@@ -394,28 +412,47 @@ class Tracker:
         mark = ik.checkpoint()
         for _ in range(SPLITS):
             to = duration if advance == duration - tau else tau + advance
+            self._trying = to
             result = ik.step(source(to), h)
             if _is_on_path(result):
                 return to, result
             ik.restore(mark)
             advance *= 0.5
-        raise self._stalled(ik.last, tau, duration, source)
+        raise self._stalled(ik.last, tau, duration, source,
+                            f"no advance of the path time down to {2.0 * advance:.1e} s "
+                            f"lets the step stay on the path (position error "
+                            f"{result.position_error:.2e} m)")
 
-    def _stalled(self, last: StepResult, tau: float, duration: float, source) -> StepError:
-        """Why the path no longer advances: it leaves the workspace ahead (the projection
-        onto the next point of the path from the last posture fails:
+    def _stalled(self, last: StepResult, tau: float, duration: float, source,
+                 cause: str) -> StepError:
+        """Why the path no longer advances (``cause``: what the tracker saw): it leaves
+        the workspace ahead (the projection onto the path's point
+        :data:`STALL_SHARE` of its duration ahead fails from the last posture, and the
+        single-pose solver does not reach that point either:
         :class:`~projik.errors.ProjectionError`), joints are at an end of their range
-        (:class:`~projik.errors.JointLimitError`), or the speed limits near a singular
-        posture (:class:`~projik.errors.StalledError`, with the manipulability)."""
-        robot, names = self.robot, self.robot.joint_names
+        (:class:`~projik.errors.JointLimitError`), the projection fails near a
+        singularity although the solver reaches that point
+        (:class:`~projik.errors.SingularityError`, with the smallest singular value), or
+        the speed limits hold the path back (:class:`~projik.errors.StalledError`, with
+        the smallest singular value, the task scale and the saturated joints)."""
+        robot, names, ik = self.robot, self.robot.joint_names, self.ik
         where = f"at t = {last.t:.4f} s (path time {tau:.4f} of {duration:.4f} s)"
         ahead = min(duration, tau + STALL_SHARE * duration)
-        proj = project_coordinates(robot, last.q, source(ahead), None, self.config.tol, 100,
+        target = source(ahead)
+        proj = project_coordinates(robot, last.q, target, None, self.config.tol, 100,
                                    rows=self.rows)
+        self._stop_tau = tau
+        sigma, w = ik.singular_values(last.q)
+        singular = f"smallest singular value of J {sigma:.2e}, manipulability {w:.3g}"
         if not proj.converged:
-            return ProjectionError(f"{where} the path slows to a stop where it leaves the "
-                                   f"workspace: the point at path time {ahead:.4f} s is out "
-                                   f"of reach (residual {proj.residual:.2e})", last.t, proj)
+            solution = ik.solve_single(last.q, target)
+            if not solution.success:
+                self._stop_tau = ahead
+                return ProjectionError(
+                    f"{where} the path slows to a stop where it leaves the workspace: the "
+                    f"point at path time {ahead:.4f} s is out of reach (projection residual "
+                    f"{proj.residual:.2e}; the single-pose solver does not reach it either, "
+                    f"residual {solution.position_error:.2e})", last.t, proj)
         q = last.q
         ends = [i for i in range(len(q)) if min(q[i] - robot.lower[i], robot.upper[i] - q[i])
                 <= RANGE_END]
@@ -425,13 +462,18 @@ class Tracker:
                                    f"{'s' if len(ends) > 1 else ''} {joints} at the end of "
                                    f"{'their ranges' if len(ends) > 1 else 'its range'}, and "
                                    "the others cannot do the task", last.t, last, names[ends[0]])
-        J = last.jacobian[:self.rows]
-        w = math.sqrt(max(float(np.linalg.det(J @ J.T)), 0.0))
+        if not proj.converged:
+            distance = float(np.max(np.abs(solution.q - q)))
+            return SingularityError(
+                f"{where} {cause}: the point at path time {ahead:.4f} s is within reach "
+                f"(the single-pose solver reaches it {distance:.3g} rad away) but the "
+                f"coordinate projection does not converge there (residual "
+                f"{proj.residual:.2e}) near a singularity: {singular}", last.t, proj, sigma, w)
         joints = ", ".join(f"'{names[i]}'" for i in last.saturated) or "none"
-        return StalledError(f"{where} the path advances at less than {STALL_SHARE:g} of its "
-                            f"speed within the joint speed and acceleration limits "
-                            f"(manipulability {w:.3g}; task scale {last.scale:.3g}; joints "
-                            f"saturated: {joints})", last.t, last)
+        return StalledError(f"{where} {cause} within the joint speed and acceleration limits "
+                            f"({singular}; task scale {last.scale:.3g}; joints saturated: "
+                            f"{joints}); the point at path time {ahead:.4f} s is within "
+                            f"reach", last.t, last)
 
     def _on_path(self, result: StepResult) -> StepResult:
         """``result``, when the step kept the tool on the path (within :data:`OFF_PATH`);
