@@ -54,7 +54,7 @@ STALL_SHARE = 0.01
 MAX_SLOWDOWN = 100
 #: A step whose tool is farther from the path than this [m] / [rad] stops a run with the
 #: speed limits held (a target the limits did not let the step reach).
-OFF_PATH = 1e-9
+OFF_PATH = 1e-12
 #: A joint this close to an end of its range [rad] is at it, for the reason of a stop.
 RANGE_END = 1e-3
 #: A slowed step whose target the limits do not let it reach advances the path time by
