@@ -38,7 +38,7 @@ import pinocchio as pin
 from ..errors import ProjikError
 from .robot import Robot
 from .scene import Scene, load_scene
-from .srdf import generated_srdf, robot_file
+from .srdf import generated_srdf, link_name, robot_file
 
 #: The margin [m] the step keeps between the two geometries of every pair by default;
 #: without an SRDF, a pair nearer than this at the nominal posture counts as in contact.
@@ -443,13 +443,6 @@ def lipschitz_bounds(robot: Robot, gm: pin.GeometryModel) -> np.ndarray:
     return bounds
 
 
-def _link(model: pin.Model, geometry: pin.GeometryObject) -> str:
-    frame = geometry.parentFrame
-    if 0 <= frame < len(model.frames) and model.frames[frame].name:
-        return model.frames[frame].name
-    return model.names[geometry.parentJoint]
-
-
 def _span(model: pin.Model, a: int, b: int) -> np.ndarray:
     """Mask of the joints (by coordinate) on the tree path between joints ``a`` and ``b``."""
     mask = np.zeros(model.nq)
@@ -506,7 +499,7 @@ def self_collision_pairs(robot: Robot, srdf=None) -> CollisionPairs:
     labels, spans = [], []
     for pair in gm.collisionPairs:
         ga, gb = objects[pair.first], objects[pair.second]
-        labels.append((_link(model, ga), _link(model, gb)))
+        labels.append((link_name(model, ga), link_name(model, gb)))
         spans.append(_span(model, ga.parentJoint, gb.parentJoint))
     return CollisionPairs(robot, gm, labels, spans, "self", path)
 
@@ -549,7 +542,7 @@ def scene_pairs(robot: Robot, scene: Scene) -> CollisionPairs:
         for i in moving:
             g = gm.geometryObjects[i]
             gm.addCollisionPair(pin.CollisionPair(i, j))
-            labels.append((_link(model, g), obj.name))
+            labels.append((link_name(model, g), obj.name))
             spans.append(_span(model, 0, g.parentJoint))
     return CollisionPairs(robot, gm, labels, spans, "scene")
 

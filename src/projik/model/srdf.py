@@ -111,7 +111,9 @@ class GeneratedSrdf(NamedTuple):
         return '<?xml version="1.0" ?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def _frame_name(model: pin.Model, geometry: pin.GeometryObject) -> str:
+def link_name(model: pin.Model, geometry: pin.GeometryObject) -> str:
+    """The link a collision geometry is on: its parent frame's name (its joint's when
+    that frame has none); what SRDFs and the collision reports name."""
     frame = geometry.parentFrame
     if 0 <= frame < len(model.frames) and model.frames[frame].name:
         return model.frames[frame].name
@@ -131,7 +133,7 @@ def _candidates(robot: Robot) -> tuple[pin.GeometryModel, list, np.ndarray, list
     for a in range(len(objects)):
         for b in range(a + 1, len(objects)):
             ja, jb = objects[a].parentJoint, objects[b].parentJoint
-            la, lb = _frame_name(model, objects[a]), _frame_name(model, objects[b])
+            la, lb = link_name(model, objects[a]), link_name(model, objects[b])
             if ja == jb or la == lb:
                 continue
             key = (la, lb) if la < lb else (lb, la)
@@ -299,4 +301,4 @@ def generated_srdf(robot: Robot, samples: int = SAMPLES) -> Path | None:
 
 
 __all__ = ["REASONS", "SAMPLES", "GeneratedSrdf", "LinkPair", "generate_srdf",
-           "generated_srdf", "robot_file", "sample_postures", "write_srdf"]
+           "generated_srdf", "link_name", "robot_file", "sample_postures", "write_srdf"]

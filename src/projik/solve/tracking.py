@@ -475,17 +475,6 @@ class Tracker:
                             f"{joints}); the point at path time {ahead:.4f} s is within "
                             f"reach", last.t, last)
 
-    def _on_path(self, result: StepResult) -> StepResult:
-        """``result``, when the step kept the tool on the path (within :data:`OFF_PATH`);
-        else the run stops: the limits did not let the projection reach the target, and
-        a path is followed, not approached (:class:`~projik.errors.StalledError`)."""
-        if _is_on_path(result):
-            return result
-        raise StalledError(f"at t = {result.t:.4f} s the joint speed and acceleration limits "
-                           f"do not let the tool stay on the path (position error "
-                           f"{result.position_error:.2e} m, orientation error "
-                           f"{result.orientation_error:.2e} rad)", result.t, result)
-
 
 def _is_on_path(result: StepResult) -> bool:
     """Whether the step reached its target within :data:`OFF_PATH`."""
