@@ -211,7 +211,7 @@ def test_retime_and_track_the_fast_line(cobot7, fast_line, level):
     assert h.t[-1] == pytest.approx(run.path.duration)
     assert run.path.duration > path.duration
     assert run.max_joint_velocity_ratio <= 1.0 + RATIO_TOLERANCE
-    assert velocity_report(h.t, h.qdot, cobot7).max_joint_velocity_ratio == \
+    assert velocity_report(h.t, h.qdot, cobot7, q=h.q).max_joint_velocity_ratio == \
         run.max_joint_velocity_ratio
     assert h.position_error_norm.max() <= EXACT
     # the retimed run follows the same geometric path: its points lie on the segment A-B
@@ -219,6 +219,26 @@ def test_retime_and_track_the_fast_line(cobot7, fast_line, level):
     s = (h.x - a) @ (b - a) / ((b - a) @ (b - a))
     np.testing.assert_allclose(a + s[:, None] * (b - a), h.x, atol=EXACT)
     assert np.all(np.diff(s) >= -EXACT)
+
+
+def test_retimed_run_is_checked_on_its_recorded_motion_too(cobot7, fast_line):
+    """A retimed run whose commands stay within the limits but whose recorded q jumps (as a
+    projection can move q by more than qdot*dt) is not accepted as within the limits."""
+    path, config, _ = fast_line
+    passes = []
+
+    def track_path(p):
+        result = track(cobot7, p, config, make_objective("manipulability", cobot7))
+        passes.append(result)
+        if len(passes) > 1:  # the retimed passes: one sample of q moved by 0.01 rad
+            k = len(result.history) // 2
+            result.history.q[k:, 0] += 0.01
+        return result
+
+    with pytest.raises(RetimingError, match="no retimed run stayed within"):
+        retime_and_track(cobot7, path, track_path)
+    h = passes[-1].history
+    assert np.abs(h.qdot[:, 0]).max() <= cobot7.velocity_limit[0] * (1 + RATIO_TOLERANCE)
 
 
 def test_retiming_refuses_what_it_cannot_do(cobot7):

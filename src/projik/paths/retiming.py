@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import RetimingError
-from ..model.limits import peak_velocity_ratio, velocity_limits
+from ..model.limits import peak_velocity_ratio, recorded_speeds, velocity_limits
 from .targets import Target, make_targets, sample_targets
 from .trajectories import Trajectory
 
@@ -351,7 +351,9 @@ def retime_and_track(robot, path, track_path, *, margins=MARGINS,
     The tracked run of the retimed path is not exactly the retimed joint path: the null
     space moves with the objective at the new timing. So the run is checked, and the path
     is retimed again with the next, smaller margin of ``margins`` until every joint stays
-    within :math:`(1 + ` :data:`RATIO_TOLERANCE` :math:`)` times its velocity limit.
+    within :math:`(1 + ` :data:`RATIO_TOLERANCE` :math:`)` times its velocity limit, read
+    from the command and from the recorded motion between two samples
+    (:func:`~projik.model.limits.recorded_speeds`).
 
     Args:
         robot: The robot.
@@ -385,7 +387,9 @@ def retime_and_track(robot, path, track_path, *, margins=MARGINS,
         retimed = retime(robot, path, tau, h.q, margin=m, max_path_speed=max_path_speed,
                          acceleration_limit=acceleration_limit)
         result = track_path(retimed)
-        ratio = peak_velocity_ratio(result.history.qdot, robot)
+        # the command and the recorded motion between two samples, the faster of the two
+        run = result.history
+        ratio = peak_velocity_ratio(recorded_speeds(run.t, run.qdot, run.q), robot)
         finished = len(result.history) and float(result.history.t[-1]) >= (
             retimed.duration - 1e-9 * max(1.0, retimed.duration))
         if finished and (ratio is None or ratio <= 1.0 + RATIO_TOLERANCE):

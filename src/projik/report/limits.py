@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import DimensionError
-from ..model.limits import UNLIMITED_POSITION, velocity_limits, velocity_ratios
+from ..model.limits import UNLIMITED_POSITION, recorded_speeds, velocity_limits, velocity_ratios
 from ..solve.objectives import ObstacleScene
 
 #: Why a run can stop before the end of its path (``stop_reason`` in ``summary.json``).
@@ -187,32 +187,6 @@ class VelocityReport:
     def within(self) -> bool:
         """Whether no joint exceeded its limit (true without limits)."""
         return not self.exceeding
-
-
-def recorded_speeds(t, qdot, q) -> np.ndarray:
-    """The speed of every sample [rad/s or m/s], (N, n), signed: the command ``qdot`` or,
-    where it is faster, the motion since the sample before, :math:`(q_k - q_{k-1}) /
-    (t_k - t_{k-1})` (none for the first sample, nor between two samples at the same time).
-    Faster means by more than the rounding of that difference (a motion at its limit is
-    not reported above it by one unit in the last place).
-
-    Args:
-        t: Times [s], (N,). qdot: Joint velocities [rad/s or m/s], (N, n).
-        q: Joint positions [rad or m], (N, n).
-    """
-    qdot = np.array(qdot, dtype=float)
-    if len(t) < 2:
-        return qdot
-    q = np.asarray(q, dtype=float)
-    step = np.diff(np.asarray(t, dtype=float))
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        moved = np.diff(q, axis=0) / step[:, None]
-        rounding = 4.0 * np.finfo(float).eps * (np.abs(q[1:]) + np.abs(q[:-1])) / step[:, None]
-    moved[~(step > 0.0)] = np.nan
-    speed = np.abs(qdot[1:])
-    faster = np.abs(moved) > speed + rounding + 1e-12 * speed  # False where one is NaN
-    qdot[1:] = np.where(faster, moved, qdot[1:])
-    return qdot
 
 
 def velocity_report(t, qdot, robot, q=None) -> VelocityReport:
