@@ -56,6 +56,16 @@ Rows, all measured by one run on one machine, dt = 1 ms:
   grid behind the robot, :func:`scene_boxes`; the robot's links against every box). The
   ratios self pairs / none (:data:`SELF_PAIRS_RATIO_TARGET`) and 1000 boxes / 1 box
   (:data:`BOXES_RATIO_TARGET`) are targets.
+- ``collision_pink`` (its own section of ``bench.json``, :func:`collision_pink`): the Panda
+  line from its nominal posture to :data:`FOLD_END`, which unguarded puts a finger into
+  link 1, with its SRDF self pairs: projik with its defaults, the pairs held, against pink
+  (``FrameTask`` on the position, ``PostureTask`` cost 1e-3, ``SelfCollisionBarrier`` on the
+  same pairs with ``d_min`` the margin, daqp), pink given the pairs' geometry model as
+  loaded (meshes) and its convex hulls (what projik holds). Each row has its per-step
+  median, its largest tracking error against the path, the closest pair over the run
+  computed again by coal on the meshes at every recorded posture, its end time and how
+  far the hand ends from the end of the path; pink / projik is taken in back-to-back
+  pairs. A pink or QP error ends pink's run with status ``failed`` and its message.
 - ``..., limits soft``: the two target rows with ``TrackingConfig(limits="soft")`` (the
   paper's law literally: the joint ranges are not held), next to the default ``"ranges"``
   rows, so that the cost of holding the ranges shows.
@@ -122,6 +132,7 @@ import warnings  # noqa: E402
 from dataclasses import dataclass, replace  # noqa: E402
 from datetime import datetime, timezone  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import NamedTuple  # noqa: E402
 
 import numpy as np  # noqa: E402
 import pinocchio as pin  # noqa: E402
@@ -825,6 +836,213 @@ def collision_targets(by_name: dict) -> list[dict]:
     return out
 
 
+# --------------------------------------------------------------------------- pink's barrier
+class FoldRun(NamedTuple):
+    """One run on the fold line: recorded times [s] and postures [rad], the per-step costs
+    [ns], how it ended."""
+
+    t: np.ndarray
+    q: np.ndarray
+    samples_ns: np.ndarray
+    status: str
+    message: str
+
+
+class PinkBarrierTracker(PinkTracker):
+    """pink on projik's position task with its ``SelfCollisionBarrier``: a ``FrameTask``
+    (position cost 1, orientation cost 0), a ``PostureTask`` towards the nominal posture,
+    the barrier on every pair of ``geometry_model`` (its ``d_min`` the margin [m]), pink's
+    default configuration and velocity limits, daqp."""
+
+    def __init__(self, case: Case, geometry_model: pin.GeometryModel, margin: float,
+                 posture_cost: float = PINK_POSTURE_COSTS["1e-3"]):
+        super().__init__(case, case.robot.ee_pose(case.robot.nominal).rotation.copy(),
+                         posture_cost)
+        from pink.tasks import FrameTask
+
+        self.frame_task = FrameTask(case.robot.ee_frame, position_cost=1.0,
+                                    orientation_cost=0.0)
+        self.tasks = [self.frame_task, self.posture_task]
+        self.geometry_model, self.margin = geometry_model, margin
+        self.barrier = None
+
+    def reset(self, q0: np.ndarray) -> None:
+        from pink.barriers import SelfCollisionBarrier
+
+        model, gm = self.robot.model, self.geometry_model
+        self.configuration = self.pink.Configuration(
+            model, model.createData(), np.array(q0, dtype=float), collision_model=gm,
+            collision_data=gm.createData())
+        self.barrier = SelfCollisionBarrier(n_collision_pairs=len(gm.collisionPairs),
+                                            d_min=self.margin)
+
+    def step(self, t: float) -> None:
+        x_next, _, _ = self.trajectory.sample(t + DT)
+        self.frame_task.set_target(pin.SE3(self.rotation, x_next))
+        velocity = self.pink.solve_ik(self.configuration, self.tasks, DT, solver="daqp",
+                                      barriers=[self.barrier])
+        self.configuration.integrate_inplace(velocity, DT)
+
+
+def pink_fold_run(tracker: PinkBarrierTracker, case: Case, q0: np.ndarray) -> FoldRun:
+    """One run of ``tracker`` along ``case``, each step timed (sample, solve, integrate),
+    every posture recorded; a pink or QP error ends it with status ``failed``."""
+    from pink.exceptions import PinkError
+    from qpsolvers import QPError
+
+    tracker.reset(q0)
+    q, stamps, status, message = [tracker.q.copy()], [], "ok", ""
+    for k in range(case.steps):
+        start = time.perf_counter_ns()
+        try:
+            tracker.step(k * DT)
+        except (PinkError, QPError) as exc:
+            status, message = "failed", f"at t = {k * DT:.4f} s, {type(exc).__name__}: {exc}"
+            break
+        stamps.append(time.perf_counter_ns() - start)
+        q.append(tracker.q.copy())
+    return FoldRun(np.arange(len(q)) * DT, np.array(q), np.array(stamps, dtype=np.int64),
+                   status, message)
+
+
+def projik_fold_run(case: Case, config: TrackingConfig, pairs) -> FoldRun:
+    """One ``Tracker.run`` along ``case`` with ``pairs`` held, each step timed by the
+    stamped objective (as :func:`time_projik`)."""
+    objective = _StampedManipulability(case.task)
+    result = Tracker(case.robot, case.trajectory, config, objective, None, pairs).run()
+    stamps = np.diff(np.asarray(objective.stamps, dtype=np.int64))
+    h = result.history
+    return FoldRun(np.asarray(h.t), np.asarray(h.q), stamps, result.status,
+                   result.message)
+
+
+def mesh_clearance(robot: Robot, geometry_model: pin.GeometryModel, labels, t, q):
+    """``(distance [m], (link, link), time [s])`` of the closest pair over the recorded
+    postures ``q``, every pair of ``geometry_model`` computed at every posture by coal on
+    the collision meshes themselves, with a fresh Pinocchio and geometry data (none of the
+    run's bookkeeping)."""
+    data, gd = robot.model.createData(), geometry_model.createData()
+    best, where = math.inf, (0, 0)
+    for i, qk in enumerate(q):
+        pin.updateGeometryPlacements(robot.model, data, geometry_model, gd, qk)
+        pin.computeDistances(geometry_model, gd)
+        d = [r.min_distance for r in gd.distanceResults]
+        k = int(np.argmin(d))
+        if d[k] < best:
+            best, where = float(d[k]), (i, k)
+    i, k = where
+    return best, tuple(labels[k]), float(t[i])
+
+
+def fold_facts(case: Case, run: FoldRun, body) -> dict:
+    """The fold row's own fields: the largest tracking error against the path [m], the
+    closest pair over the run (:func:`mesh_clearance`), the end time [s] and how far the
+    hand ends from the end of the path [m]."""
+    robot, path = case.robot, case.trajectory
+    hand = np.array([robot.ee_pose(qk).translation for qk in run.q])
+    wanted = np.array([path.sample(min(tk, path.duration))[0] for tk in run.t])
+    distance, pair, at = mesh_clearance(robot, body.geometry_model, body.labels, run.t,
+                                        run.q)
+    return {"max_position_error_m": float(np.linalg.norm(hand - wanted, axis=1).max()),
+            "min_clearance_m": distance, "clearance_pair": list(pair),
+            "clearance_time_s": at, "end_time_s": float(run.t[-1]),
+            "end_gap_m": float(np.linalg.norm(hand[-1] - path.sample(path.duration)[0]))}
+
+
+FOLD_END = (0.05, 0.0, 0.25)    # m: from the nominal posture, unguarded a finger into link 1
+FOLD_ROW = "collision panda fold"
+FOLD_FIELDS = ("min_clearance_m", "clearance_pair", "clearance_time_s", "end_time_s",
+               "end_gap_m")  # the fold rows' own fields (fold_facts), null when not run
+
+
+def fold_case(panda: Robot, steps: int) -> Case:
+    """The Panda's line from its nominal posture to :data:`FOLD_END` (shortened below
+    FULL_STEPS, as every line of the benchmark)."""
+    start = panda.ee_pose(panda.nominal).translation
+    return Case("panda fold", panda, "position", _line(start, FOLD_END, steps), steps)
+
+
+def _fold_row(name: str, solver: str, case: Case, runs: list[FoldRun], facts: dict,
+              note: str, config: TrackingConfig) -> dict:
+    """One row of the fold table from its first (untimed) run's facts and its timed runs."""
+    timed = [r.samples_ns for r in runs[1:] if len(r.samples_ns)]
+    timing = _timing(timed, [float(s.mean()) / 1e3 for s in timed])
+    first = runs[0]
+    note = "; ".join(n for n in (note, first.message) if n)
+    if solver == "projik":
+        row = record(name, solver, case, timing, None, first.status, note, config.level,
+                     config.weight, config.projection, "manipulability", 0, config.limits)
+    else:
+        row = record(name, solver, case, timing, None, first.status, note,
+                     objective="posture")
+    row.update(facts)
+    return row
+
+
+def collision_pink(panda: Robot, steps: int, repeats: int, progress=print):
+    """projik and pink's ``SelfCollisionBarrier`` on the fold line, the Panda's SRDF self
+    pairs (pink's collision model is projik's own pairs: the same geometry model, meshes as
+    loaded, and its convex hulls, the geometry projik holds): a first run of each gives
+    the tracking error, the clearance (:func:`mesh_clearance`) and the end, then
+    ``repeats`` rounds of one timed run of each, back to back, pink / projik taken within
+    each round. Returns ``({"rows": [...], "paired": {pink row: {"ratios", "median"}}},
+    {row name: its first run})``."""
+    case = fold_case(panda, steps)
+    config = TrackingConfig(task="position", dt=DT, alpha=ALPHA)
+    body = self_collision_pairs(panda)
+    label = f"self pairs ({len(body)})"
+    projik_name = f"projik {FOLD_ROW}, {label}"
+    names = {f"pink {FOLD_ROW}, {label}, {geometry}": model for geometry, model in (
+        ("meshes", body.geometry_model), ("hulls", body.hulls(panda).geometry_model))}
+    missing = pink_available()
+    trackers = {} if missing else {name: PinkBarrierTracker(case, gm.copy(), config.clearance)
+                                   for name, gm in names.items()}
+    runs: dict[str, list[FoldRun]] = {projik_name: [], **{name: [] for name in trackers}}
+    ratios: dict[str, list[float]] = {name: [] for name in trackers}
+    q0 = panda.nominal.copy()
+    for _ in range(repeats + 1):  # the first round untimed (and its postures checked)
+        runs[projik_name].append(projik_fold_run(case, config, [body]))
+        mine = runs[projik_name][-1].samples_ns
+        for name, tracker in trackers.items():
+            runs[name].append(pink_fold_run(tracker, case, q0))
+            theirs = runs[name][-1].samples_ns
+            if len(runs[name]) > 1 and len(mine) and len(theirs):
+                ratios[name].append(float(np.median(theirs) / np.median(mine)))
+    rows = [_fold_row(projik_name, "projik", case, runs[projik_name],
+                      fold_facts(case, runs[projik_name][0], body),
+                      "default configuration, the SRDF self pairs held", config)]
+    version = "" if missing else importlib.metadata.version("pin-pink")
+    for name in names:
+        if missing:
+            rows.append(record(name, "pink", case, None, None, "not installed", missing,
+                               objective="posture") | dict.fromkeys(FOLD_FIELDS))
+            continue
+        note = (f"pin-pink {version}, daqp, FrameTask position cost 1, orientation 0 + "
+                f"PostureTask cost 1e-3 + SelfCollisionBarrier on the {len(body)} pairs, "
+                f"d_min {config.clearance:g} m, default limits")
+        rows.append(_fold_row(name, "pink", case, runs[name],
+                              fold_facts(case, runs[name][0], body), note, config))
+    for row in rows:
+        progress(_row_line(row))
+        progress(_fold_line(row, ratios.get(row["name"])))
+    paired = {name: {"ratios": values, "median": float(np.median(values)) if values else None}
+              for name, values in ratios.items()}
+    return {"rows": rows, "paired": paired}, {name: r[0] for name, r in runs.items()}
+
+
+def _fold_line(row: dict, ratios) -> str:
+    if row["status"] == "not installed":
+        return f"    {row['note']}"
+    line = (f"    closest pair {_fmt(row['min_clearance_m'], '.4f')} m "
+            f"({' / '.join(row['clearance_pair'])}, t = {row['clearance_time_s']:.3f} s); "
+            f"ends at t = {row['end_time_s']:.3f} s, {row['end_gap_m']:.2e} m from the "
+            "path's end")
+    if ratios:
+        line += (f"; / projik in {len(ratios)} back-to-back pairs: median "
+                 f"{np.median(ratios):.1f}")
+    return line
+
+
 # --------------------------------------------------------------------------- report
 def machine_facts(repeats: int, steps: int) -> dict:
     cpu = platform.processor() or platform.machine()
@@ -1004,13 +1222,15 @@ def main(argv=None) -> int:
     machine = machine_facts(repeats, steps)  # before the run: the commit that was imported
     try:
         records, paired, interleaved, step_api = run_benchmark(steps, repeats)
+        print()
+        fold, _ = collision_pink(load_robot("panda"), steps, repeats)
     except ProjikError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 1
     if hasattr(os, "getloadavg"):  # other work on the machine during the run shows here
         machine["load_average_end"] = list(os.getloadavg())
     summary = comparisons(records, paired, interleaved, step_api)
-    bench = {"machine": machine, "records": records, **summary}
+    bench = {"machine": machine, "records": records, **summary, "collision_pink": fold}
     (out / "bench.json").write_text(json.dumps(bench, indent=2) + "\n")
     print()
     print(report(summary))
