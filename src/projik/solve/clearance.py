@@ -73,6 +73,7 @@ from ..errors import InvalidParameter
 from ..model.collision import DEFAULT_CLEARANCE, CollisionPairs
 from ..model.robot import Robot
 from .pinv import DAMPING, SINGULAR_THRESHOLD, WeightedPseudoInverse
+from .saturation import saturate
 
 #: Default influence: the damper acts on the pairs nearer than :math:`d_s` plus this [m].
 DEFAULT_INFLUENCE = 0.05
@@ -235,16 +236,96 @@ class Clearance:
         (module docstring), nearest in ``metric`` (:math:`W^{-1}`, the held joints at
         rest; ``None``: I); ``u`` itself when no row is broken."""
         active: list[int] = []
-        broken = np.flatnonzero(rows.dot(u) < bounds - ROW_SLACK).tolist()
         corrected = u
-        while broken:
-            active.extend(broken)
+        worst = _most_broken(rows, corrected, bounds, active)
+        while worst >= 0:  # one row at a time: two pairs of one link pair are near twins
+            active.append(worst)
             A = np.vstack((J, rows[active]))
             rhs = np.concatenate((np.zeros(len(J)), bounds[active] - rows[active].dot(u)))
             corrected = u + WeightedPseudoInverse(A, metric, threshold, damping).apply(rhs)
-            broken = [i for i in np.flatnonzero(
-                rows.dot(corrected) < bounds - ROW_SLACK).tolist() if i not in active]
+            worst = _most_broken(rows, corrected, bounds, active)
         return corrected, active
+
+    def within(self, u: np.ndarray, J: np.ndarray, W_inv: np.ndarray | None, held,
+               rows: np.ndarray, bounds: np.ndarray, active: list[int], box,
+               previous: np.ndarray | None = None, threshold: float = SINGULAR_THRESHOLD,
+               damping: float = DAMPING) -> Within:
+        r"""The corrected motion ``u`` (:meth:`correct`, its ``active`` rows) brought back
+        into ``box`` (lo, hi), the speed and acceleration limits of the law.
+
+        First the saturation in the null space
+        (:func:`~projik.solve.saturation.saturate`) of the task :math:`J u`, the
+        ``active`` rows held with equality at their ``bounds`` (unscaled), in the law's
+        metric (``W_inv``, the ``held`` joints at rest); the rows it then breaks join, the
+        worst first. When that breaks a row, the linear program: the largest task scale
+        :math:`s \in [0, 1]` with :math:`J u' = s J u`, every row met and :math:`u'` in
+        the box (a vertex of that set: the nearest motion is no longer sought). When no
+        scale meets every row, the motion in the box that breaks them least (the
+        largest :math:`t \le 0` with every :math:`C_i u' - b_i \ge t`), ``ok`` false: the
+        limits are kept, and the pair may close faster than the damper allows (the
+        margin is still held by the coordinate projection)."""
+        lo, hi = box
+        y, active = J.dot(u), list(active)
+        for _ in range(len(rows) + 1):
+            sat = saturate(J, W_inv, y, u, lo, hi, tuple(held or ()), threshold, damping,
+                           True, previous, rows[active], bounds[active])
+            worst = _most_broken(rows, sat.u, bounds, active)
+            if worst < 0:
+                return Within(sat.u, sat.scale, sat.saturated, active, True)
+            active.append(worst)
+        return _within_by_program(J, y, rows, bounds, lo, hi, held)
+
+
+def _within_by_program(J, y, rows, bounds, lo, hi, held) -> Within:
+    """The linear programs of :meth:`Clearance.within`: variables :math:`(u', s, t)`."""
+    # scipy's optimiser (a quarter second to import) only on this rare path
+    from scipy.optimize import linprog
+
+    m, n = J.shape
+    lo, hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
+    for i in held or ():
+        lo[i] = hi[i] = 0.0
+    lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
+    equal = np.hstack((J, -y[:, None], np.zeros((m, 1))))  # J u' = s y
+    upper = np.hstack((-rows, np.zeros((len(rows), 1)), np.ones((len(rows), 1))))
+    limits = [*zip(lo.tolist(), hi.tolist(), strict=True), (0.0, 1.0)]
+    for t_bounds, cost in (((0.0, 0.0), [0.0] * n + [-1.0, 0.0]),
+                           ((None, 0.0), [0.0] * n + [-1e-3, -1.0])):
+        found = linprog(cost, A_ub=upper, b_ub=-bounds, A_eq=equal, b_eq=np.zeros(m),
+                        bounds=[*limits, t_bounds], method="highs")
+        if found.status == 0:
+            u = np.minimum(np.maximum(found.x[:n], lo), hi)
+            fixed = tuple(i for i in range(n) if i not in (held or ())
+                          and (u[i] <= lo[i] or u[i] >= hi[i]))
+            return Within(u, float(found.x[n]), fixed, list(range(len(rows))),
+                          t_bounds[0] == 0.0)
+    return Within(np.clip(np.zeros(n), lo, hi), 0.0, (), [], False)
+
+
+class Within(NamedTuple):
+    r"""The damped motion brought inside the joint limits (:meth:`Clearance.within`).
+
+    Attributes:
+        u: The motion [rad/s, or rad/s^2], (n,), inside the box.
+        scale: The task scale :math:`s` of it (:math:`J u = s\, J u_0`).
+        saturated: The joints fixed at a bound of the box.
+        active: The damper rows held with equality.
+        ok: Whether every damper row holds (when false, no scale keeps both).
+    """
+
+    u: np.ndarray
+    scale: float
+    saturated: tuple
+    active: list
+    ok: bool
+
+
+def _most_broken(rows: np.ndarray, u: np.ndarray, bounds: np.ndarray, active) -> int:
+    """The row (not in ``active``) that ``u`` breaks the most, or -1."""
+    gap = rows.dot(u) - bounds
+    gap[list(active)] = 0.0
+    k = int(np.argmin(gap))
+    return k if gap[k] < -ROW_SLACK else -1
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -292,4 +373,4 @@ class _MotionBound:
 
 
 __all__ = ["DAMPER_SPEED", "DEFAULT_INFLUENCE", "HOLD_ABOVE",
-           "Clearance", "NearPairs"]
+           "Clearance", "NearPairs", "Within"]

@@ -346,7 +346,8 @@ def _scale(a: list[float], c: list[float], lo: list[float], hi: list[float],
 def saturate(J: np.ndarray, W_inv: np.ndarray | None, y: np.ndarray, z: np.ndarray | None,
              lo: np.ndarray, hi: np.ndarray, held: tuple[int, ...] = (),
              singular_threshold: float = 1e-3, damping: float = 1e-2,
-             optional_z: bool = True, previous: np.ndarray | None = None) -> Saturation:
+             optional_z: bool = True, previous: np.ndarray | None = None,
+             rows: np.ndarray | None = None, values: np.ndarray | None = None) -> Saturation:
     """The SNS motion (module docstring): the largest task scale and the joints fixed at
     their bounds so that the motion stays in ``[lo, hi]``.
 
@@ -363,12 +364,16 @@ def saturate(J: np.ndarray, W_inv: np.ndarray | None, y: np.ndarray, z: np.ndarr
         previous: The last motion commanded (n,): as the null-space vector, it keeps the
             motion near the last one, which an acceleration bound needs (the box then
             lies around it, not around rest).
+        rows, values: Further rows :math:`C` (k, n) held with equality, :math:`C u =`
+            ``values``, whatever the scale (the active rows of the collision pairs'
+            velocity damper, :mod:`projik.solve.clearance`); ``None``: none.
     """
     candidates = [z] if not optional_z else [z, previous, None] if z is not None else [
         None, previous]
     best = None
     for candidate in candidates:
-        found = _sns(J, W_inv, y, candidate, lo, hi, held, singular_threshold, damping)
+        found = _sns(J, W_inv, y, candidate, lo, hi, held, singular_threshold, damping,
+                     rows, values)
         if best is None or _merit(found.scale) > _merit(best.scale):
             best = found
         if best.scale >= 1.0:
@@ -382,8 +387,14 @@ def _merit(s: float) -> float:
     return s if s <= 1.0 else 1.0 / s
 
 
-def _sns(J, W_inv, y, z, lo, hi, held, threshold, damping) -> Saturation:
-    """One SNS loop (module docstring, steps 1-3)."""
+def _sns(J, W_inv, y, z, lo, hi, held, threshold, damping, rows=None,
+         values=None) -> Saturation:
+    """One SNS loop (module docstring, steps 1-3); ``rows`` (k, n) held with equality at
+    ``values``, unscaled, beside the task (:func:`saturate`)."""
+    offset = None
+    if rows is not None and len(rows):  # the task [J; C], its scaled part [y; 0]
+        offset = np.concatenate((np.zeros(len(J)), values))
+        J, y = np.vstack((J, rows)), np.concatenate((y, np.zeros(len(rows))))
     m, n = J.shape
     lo_l, hi_l = lo.tolist(), hi.tolist()
     fixed = dict.fromkeys(held, 0.0)  # joint -> value
@@ -395,7 +406,8 @@ def _sns(J, W_inv, y, z, lo, hi, held, threshold, damping) -> Saturation:
         pinv = WeightedPseudoInverse(J, W_inv, threshold, damping,
                                      ActiveSet(tuple(fixed)) if fixed else ActiveSet())
         a = pinv.apply(y)
-        c = u_N + (pinv.solve(-J.dot(u_N), z) if z is not None else pinv.apply(-J.dot(u_N)))
+        rest = -J.dot(u_N) if offset is None else offset - J.dot(u_N)
+        c = u_N + (pinv.solve(rest, z) if z is not None else pinv.apply(rest))
         s, joint, bound = _scale(a.tolist(), c.tolist(), lo_l, hi_l, set(fixed))
         if not pinv.singular and (best is None or _merit(s) > _merit(best[0])):
             best = (s, c, a, tuple(i for i in fixed if i not in held))

@@ -546,7 +546,9 @@ class ProjectedIK:
         else:
             proj, held = self._unprojected(q_star, target, t, held)
         if self._collision is not None:  # no pair below the margin
-            proj = self._keep_clear(q_star, proj, target, self._W_inv, t, held)
+            proj = self._keep_clear(q_star, proj, target, self._W_inv, t, held, None,
+                                    None if self._guard is None else
+                                    self._guard.limits.motion_box(q, qdot, dt))
         # 3-4. velocity projection (16) and the law at the new posture
         self.last = self._evaluate(proj, target, qdot_star, t, dt, False, held)
         return self.last
@@ -858,8 +860,9 @@ class ProjectedIK:
             pushing = self._pushing(q, qdot, qddot, held)
             if pushing:
                 return self._evaluate(proj, target, qdot_star, t, h, start, held, pushing)
-        if self._collision is not None:  # the velocity damper
-            qdot, qddot = self._damp(q, J, W_inv, hold, qdot, qddot)
+        if self._collision is not None:  # the velocity damper, inside the limits held
+            qdot, qddot, scale, saturated = self._damp(
+                q, J, W_inv, hold, qdot, qddot, (scale, saturated, start, h))
         size = _fast.dnrm2(qdot) if qddot is None else _fast.dnrm2(qdot) + _fast.dnrm2(qddot)
         if not math.isfinite(size):  # an inf or a NaN in the motion: refused, nothing kept
             raise DivergenceError(f"the law's joint motion is not finite at t = {t:.4f} s", t)
@@ -959,12 +962,16 @@ class ProjectedIK:
 
     # ------------------------------------------------------------ collisions
     def _keep_clear(self, q_star, proj, target, W_inv, t, held,
-                    iterations: int | None = None) -> CoordinateProjection:
+                    iterations: int | None = None, box=None) -> CoordinateProjection:
         """The projection itself when it keeps every collision pair at the margin; else
         the pairs below it held (active distance rows, at the margin) and the projection
         done again from a :math:`q^*` moved onto their margin
         (:meth:`~projik.solve.clearance.Clearance.shift`), with the held joints at rest,
-        until no pair is below it.
+        until no pair is below it. ``box`` (lower, upper) [rad]: with the speed limits
+        held, the postures they allow over the step
+        (:meth:`~projik.solve.saturation.MotionLimits.motion_box`), which the projection
+        then keeps; one that stops on the box short of the target is kept (the law
+        carries the rest over the next steps, as :meth:`_within_speed`).
 
         Raises:
             CollisionError: when no such projection reaches the target (the path itself
@@ -987,9 +994,9 @@ class ProjectedIK:
                 metric = ActiveSet(tuple(held), near.rows[active]).metric(W_inv, n)
             except np.linalg.LinAlgError:
                 break
-            proj = self._project(q_fixed, target, metric,
-                                 iterations or self._max_iterations, None)
-            if not proj.converged:
+            proj = self._project(q_fixed if box is None else clip(q_fixed, *box), target,
+                                 metric, iterations or self._max_iterations, None, box)
+            if not proj.converged and box is None:
                 break
             near = c.near(proj.q)
             below = c.below(near)
@@ -1003,25 +1010,51 @@ class ProjectedIK:
         raise CollisionError(
             f"at t = {t:.4f} s the path brings '{first}' and '{second}' to {d:.5f} m, "
             f"below the margin of {c.margin:g} m, and the coordinate projection that holds "
-            "them at the margin does not reach the target", t, proj, first, second, d,
+            f"them at the margin does not reach the target"
+            f"{'' if box is None else ' within the joint speed and acceleration limits'}",
+            t, proj, first, second, d,
             c.margin)
 
-    def _damp(self, q, J, W_inv, hold, qdot, qddot):
-        """``(qdot, qddot)`` of the law moved, where they break the velocity damper (or,
-        at the acceleration level, its second-order form), to the nearest motion in the
-        law's metric that keeps their task part (:mod:`projik.solve.clearance`)."""
+    def _damp(self, q, J, W_inv, hold, qdot, qddot, law=(1.0, (), True, 0.0)):
+        """``(qdot, qddot, scale, saturated)``: the law's motion moved, where it breaks
+        the velocity damper (or, at the acceleration level, its second-order form), to the
+        nearest motion in the law's metric that keeps its task part
+        (:mod:`projik.solve.clearance`). With the speed limits held, a corrected motion
+        that leaves their box is saturated again with the damper's rows held
+        (:meth:`~projik.solve.clearance.Clearance.within`), the task scaled where both
+        cannot hold it in full (where not even a stopped task lets both hold, the limits
+        win: the margin is still held by :meth:`_keep_clear`). ``law``: the law's
+        ``(scale, saturated, start, h)``."""
+        scale, saturated, start, h = law
         c = self._collision
         near = c.near(q)
         if not len(near.keys):
-            return qdot, qddot
+            return qdot, qddot, scale, saturated
         metric = ActiveSet(tuple(hold)).metric(W_inv, self._n) if hold else W_inv
-        qdot, _ = c.correct(qdot, J, metric, near.rows, c.rate_bounds(near),
-                            self._threshold, self._damping)
-        if qddot is not None:
-            qddot, _ = c.correct(qddot, J, metric, near.rows,
-                                 c.acceleration_bounds(near, qdot), self._threshold,
+        guard, previous = self._guard, None if start else self._qdot
+        h_next = h if h > 0.0 else self.config.dt
+        bounds = c.rate_bounds(near)
+        qdot, active = c.correct(qdot, J, metric, near.rows, bounds, self._threshold,
                                  self._damping)
-        return qdot, qddot
+        if active and guard is not None and not guard.velocity(qdot, previous, h, q):
+            fit = c.within(qdot, J, W_inv, hold, near.rows, bounds, active,
+                           guard.limits.velocity_box(q, previous, h, h_next), previous,
+                           self._threshold, self._damping)
+            qdot, scale = fit.u, scale * fit.scale
+            saturated = tuple(sorted(set(saturated) | set(fit.saturated)))
+        if qddot is not None:
+            bounds = c.acceleration_bounds(near, qdot)
+            qddot, active = c.correct(qddot, J, metric, near.rows, bounds,
+                                      self._threshold, self._damping)
+            if active and guard is not None and not guard.acceleration(qddot, qdot,
+                                                                        h_next, q):
+                lo, hi = guard.limits.velocity_box(q, qdot, h_next, h_next, PLAN_SHARE)
+                fit = c.within(qddot, J, W_inv, hold, near.rows, bounds, active,
+                               ((lo - qdot) / h_next, (hi - qdot) / h_next), None,
+                               self._threshold, self._damping)
+                qddot = fit.u
+                saturated = tuple(sorted(set(saturated) | set(fit.saturated)))
+        return qdot, qddot, scale, saturated
 
     def _pushing(self, q: np.ndarray, qdot: np.ndarray, qddot: np.ndarray | None,
                  held: tuple[int, ...]) -> list[int]:
