@@ -324,12 +324,8 @@ def _table(summary: dict) -> str:
         ("min obstacle clearance [m]", _flag(fmt(summary["min_obstacle_clearance_m"], ".4f"),
                                              _below(summary["min_obstacle_clearance_m"]),
                                              "inside an obstacle")),
-        ("min self distance [m]", _flag(fmt(summary.get("min_self_distance_m"), ".4f"),
-                                        _below(summary.get("min_self_distance_m")),
-                                        "self-collision")),
-        ("min scene distance [m]", _flag(fmt(summary.get("min_scene_distance_m"), ".4f"),
-                                         _below(summary.get("min_scene_distance_m")),
-                                         "inside a scene object")),
+        ("min self distance [m]", _distance_cell(summary, "self", "self-collision")),
+        ("min scene distance [m]", _distance_cell(summary, "scene", "inside a scene object")),
         ("max projection iterations", summary["max_projection_iterations"]),
     ]
     if "unprojected_max_position_error_m" in summary:
@@ -348,6 +344,16 @@ def _below(value, level=0.0) -> bool:
 def _flag(text: str, flagged: bool, what: str) -> str:
     """A table cell with a trailing ``<-- what`` marker when ``flagged``."""
     return f"{text}  <-- {what}" if flagged else text
+
+
+def _distance_cell(summary: dict, kind: str, what: str) -> str:
+    """The smallest ``kind`` (``self`` or ``scene``) distance [m], its pair and its time."""
+    d = summary.get(f"min_{kind}_distance_m")
+    if d is None:
+        return "-"
+    pair, at = summary.get(f"{kind}_pair"), summary.get(f"min_{kind}_distance_time_s")
+    where = f" ({' / '.join(pair)}, t = {at:.3f} s)" if pair and at is not None else ""
+    return _flag(f"{d:.4f}{where}", d < 0.0, what)
 
 
 def _velocity_cell(summary: dict) -> str:
