@@ -191,7 +191,8 @@ def _add_law_options(p: argparse.ArgumentParser) -> None:
                         "I or M(q) (default: identity)")
     p.add_argument("--objective", choices=OBJECTIVES, default="manipulability",
                    help="null-space objective: manipulability (10), joint-limit distance "
-                        "(11), obstacle distance (12), or none (default: manipulability)")
+                        "(11), obstacle distance (12: to the --obstacle spheres, or with "
+                        "--scene to every collision pair), or none (default: manipulability)")
     p.add_argument("--alpha", type=finite_number, default=1.0,
                    help="gain of the objective gradient in z0 (9) (default: 1)")
     p.add_argument("--kd", type=_non_negative, default=10.0,
@@ -452,10 +453,20 @@ def _desired_path(args: argparse.Namespace, robot) -> Trajectory:
                                args.radius, rotate=args.rotate)
 
 
+def _objective(args: argparse.Namespace, robot, obstacles: list):
+    """The null-space objective of ``args``: with ``--scene``, ``--objective obstacle``
+    acts on every collision pair of the run (the robot's own body, the scene and the
+    ``--obstacle`` spheres), else on the spheres."""
+    pairs = (_held_pairs(args) if args.objective == "obstacle" and args.scene is not None
+             else None)
+    return make_objective(args.objective, robot, args.task, obstacles, pairs=pairs)
+
+
 def _obstacles(args: argparse.Namespace) -> list:
-    """The obstacle spheres of ``args`` (the default scene for ``--objective obstacle``)."""
+    """The obstacle spheres of ``args`` (the default scene for ``--objective obstacle``
+    without ``--scene``)."""
     obstacles = list(args.obstacle or [])
-    if args.objective == "obstacle" and not obstacles:
+    if args.objective == "obstacle" and not obstacles and args.scene is None:
         if args.relative:
             raise ProjikError("--objective obstacle with --relative needs --obstacle X,Y,Z,R "
                               "(the default scene is placed for the paper's line)")
@@ -496,7 +507,7 @@ def _track(args, robot, trajectory, config, obstacles, with_baseline, meta, chec
     def track_baseline(path) -> TrackingResult:
         # the same run without projection, for the error figure and the summary
         base_cfg = TrackingConfig(**{**config.__dict__, "projection": "none"})
-        base_obj = make_objective(args.objective, robot, args.task, obstacles)
+        base_obj = _objective(args, robot, obstacles)
         return Tracker(robot, path, base_cfg, base_obj, obstacles).run()
 
     helper = None
@@ -514,7 +525,7 @@ def _track(args, robot, trajectory, config, obstacles, with_baseline, meta, chec
             # None when the geometric pass stopped: that run is then the one reported
             meta["retimed_duration_s"] = trajectory.duration if retimed else None
         else:
-            objective = make_objective(args.objective, robot, args.task, obstacles)
+            objective = _objective(args, robot, obstacles)
             result = Tracker(robot, trajectory, config, objective, obstacles,
                              _held_pairs(args)).run()
     except BaseException:
@@ -651,8 +662,7 @@ def run(args: argparse.Namespace, worker: figures.Worker | None = None) -> int:
         require_velocity_limits(robot)
 
     def probe(path):  # a short run of the same configuration, for its memory per step
-        Tracker(robot, path, config, make_objective(args.objective, robot, args.task,
-                                                    obstacles), obstacles).run()
+        Tracker(robot, path, config, _objective(args, robot, obstacles), obstacles).run()
 
     # refuse what cannot succeed before anything is computed or written
     checked = preflight(robot, trajectory, dt=args.dt, tol=args.tol, task=args.task,
@@ -715,7 +725,7 @@ def _retimed(args, robot, trajectory, config, obstacles, with_baseline, row_byte
     def track_path(path, limits=config.limits):
         check_steps(path.duration, args.dt, robot.dof, rows, 3 if with_baseline else 2,
                     row_bytes=row_bytes)
-        objective = make_objective(args.objective, robot, args.task, obstacles)
+        objective = _objective(args, robot, obstacles)
         return Tracker(robot, path, dataclasses.replace(config, limits=limits), objective,
                        obstacles, _held_pairs(args)).run()
 

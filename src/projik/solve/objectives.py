@@ -250,6 +250,53 @@ class ObstacleDistance(Objective):
         return c.distance, grad
 
 
+class PairDistance(Objective):
+    r"""Obstacle distance (12) over collision pairs: :math:`\phi` the smallest signed
+    distance [m] among every pair of ``pairs``
+    (:class:`~projik.model.collision.CollisionPairs`: the robot's own body, a scene, the
+    obstacle spheres), by coal on each mesh's convex hull.
+
+    The gradient is :math:`n^T (J_a(p_a) - J_b(p_b))` of the closest pair: :math:`p_a,
+    p_b` its witness points (held fixed on their bodies; :math:`J_b = 0` on a scene
+    object) and :math:`n` the unit normal from the second geometry towards the first
+    (coal's, so that it holds in penetration too).
+
+    Args:
+        robot: The robot.
+        pairs: Its collision pairs (``None`` and empty ones are left out).
+    """
+
+    name = "obstacle"
+
+    def __init__(self, robot: Robot, pairs):
+        self.sets = [p.hulls(robot) for p in (pairs or ()) if p is not None and len(p)]
+        if not self.sets:
+            raise InvalidParameter("the obstacle objective needs at least one obstacle "
+                                   "sphere or collision pair")
+        self.pair = None  # the labels of the closest pair at the last evaluation
+
+    def evaluate(self, robot, state, gain=1.0, pinv=None):
+        robot.require(state)
+        best, where = math.inf, None
+        for pairs in self.sets:
+            gm, gd = pairs.geometry_model, pairs.geometry_data
+            pin.updateGeometryPlacements(robot.model, robot.data, gm, gd)
+            k = pin.computeDistances(gm, gd)
+            d = gd.distanceResults[k].min_distance
+            if d < best:
+                best, where = d, (pairs, k)
+        pairs, k = where
+        res = pairs.geometry_data.distanceResults[k]
+        normal = -np.asarray(res.normal, dtype=float)  # coal's: from the first to the second
+        first, second = pairs.joints(k)
+        grad = normal @ robot.point_jacobian(state, first, np.array(res.getNearestPoint1()))
+        if second > 0:
+            grad = grad - normal @ robot.point_jacobian(state, second,
+                                                        np.array(res.getNearestPoint2()))
+        self.pair = pairs.labels[k]
+        return float(best), gain * grad
+
+
 class NoObjective(Objective):
     """:math:`\\phi = 0`: the plain pseudo-inverse solution."""
 
@@ -260,8 +307,11 @@ class NoObjective(Objective):
 
 
 def make_objective(name: str, robot: Robot, task: str | None = None,
-                   obstacles: list[Sphere] | None = None, weights=None) -> Objective:
-    """Build an objective by name (one of :data:`OBJECTIVES`).
+                   obstacles: list[Sphere] | None = None, weights=None,
+                   pairs=None) -> Objective:
+    """Build an objective by name (one of :data:`OBJECTIVES`). ``obstacle`` with ``pairs``
+    (:class:`~projik.model.collision.CollisionPairs`, the spheres among them) acts on
+    every pair (:class:`PairDistance`); without, on the ``obstacles`` spheres.
 
     ``task`` is best left out: the tracker binds the objective to its own task
     (:meth:`Objective.for_task`), and refuses one made for the other task.
@@ -271,6 +321,8 @@ def make_objective(name: str, robot: Robot, task: str | None = None,
     if name == "joint-limits":
         return JointLimitDistance(robot.lower, robot.upper, weights)
     if name == "obstacle":
+        if any(p is not None and len(p) for p in (pairs or ())):
+            return PairDistance(robot, pairs)
         return ObstacleDistance(robot, obstacles or [])
     if name == "none":
         return NoObjective()
