@@ -7,6 +7,7 @@ own. No timing is asserted."""
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
 
 import numpy as np
@@ -125,3 +126,15 @@ def test_without_pink_its_rows_say_not_installed(bench, panda, monkeypatch):
         assert rows[name]["status"] == "not installed"
         assert rows[name]["us_per_step_median"] is None and "pink" in rows[name]["note"]
     assert out["paired"] == {}
+
+
+def test_bench_json_holds_the_fold_section(bench, monkeypatch, tmp_path):
+    """main() writes the fold rows into bench.json beside the other rows (the other rows
+    left out here: scripts/benchmark.py's own test runs them)."""
+    monkeypatch.setattr(bench, "run_benchmark", lambda steps, repeats: ([], {}, {}, {}))
+    assert bench.main(["--steps", "10", "--repeats", "1", "--out", str(tmp_path)]) == 0
+    written = json.loads((tmp_path / "bench.json").read_text())
+    fold = written["collision_pink"]
+    assert [r["name"] for r in fold["rows"]] == [PROJIK, *PINK]
+    assert all(r["steps"] == 10 for r in fold["rows"])
+    assert isinstance(fold["rows"][0]["min_clearance_m"], float)
