@@ -65,7 +65,8 @@ Rows, all measured by one run on one machine, dt = 1 ms:
   median, its largest tracking error against the path, the closest pair over the run
   computed again by coal on the meshes at every recorded posture, its end time and how
   far the hand ends from the end of the path; pink / projik is taken in back-to-back
-  pairs. A pink or QP error ends pink's run with status ``failed`` and its message.
+  pairs, over at most :data:`FOLD_REPEATS` rounds. A pink or QP error ends pink's run
+  with status ``failed`` and its message.
 - ``..., limits soft``: the two target rows with ``TrackingConfig(limits="soft")`` (the
   paper's law literally: the joint ranges are not held), next to the default ``"ranges"``
   rows, so that the cost of holding the ranges shows.
@@ -154,6 +155,8 @@ FULL_STEPS = 5000               # the paper's 5 s path at 1 ms
 QUICK_STEPS = 300
 FULL_REPEATS = 7
 QUICK_REPEATS = 2
+#: Timed rounds of the fold table at most: pink's barrier takes some ten milliseconds a step.
+FOLD_REPEATS = 3
 ALPHA = 1.0                     # gain of the objective gradient, projik's default
 PANDA_OFFSET = (0.0, 0.25, 0.25)    # m, end minus start of the Panda's line
 CHAIN_OFFSET = (0.0, 0.10, 0.05)    # m, end minus start of the chains' lines
@@ -1223,7 +1226,7 @@ def main(argv=None) -> int:
     try:
         records, paired, interleaved, step_api = run_benchmark(steps, repeats)
         print()
-        fold, _ = collision_pink(load_robot("panda"), steps, repeats)
+        fold, _ = collision_pink(load_robot("panda"), steps, min(repeats, FOLD_REPEATS))
     except ProjikError as exc:
         sys.stderr.write(f"error: {exc}\n")
         return 1
