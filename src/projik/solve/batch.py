@@ -46,12 +46,13 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+import pinocchio as pin
 
 from ..errors import BatchError, DimensionError, InvalidParameter, ProjikError
 from ..model.collision import CollisionPairs
 from ..model.loading import CACHE_VARIABLE, cache_folder, load_robot
 from ..model.robot import Robot
-from ..paths.targets import POSITION_BOUND, bounded_vector, real_array
+from ..paths.targets import POSITION_BOUND, ROTATION_TOLERANCE, bounded_vector, real_array
 from . import starts
 from .ik import IKSolution, IKSolver, pose_arrays
 
@@ -73,10 +74,18 @@ _TABLES_READY: weakref.WeakSet = weakref.WeakSet()
 _PROCESS_SOLVERS: dict[bytes, IKSolver] = {}
 
 
-def process_robot(spec) -> Robot:
+def process_robot(spec, *, geometry: bool = True) -> Robot:
     """The robot of ``spec`` in this process, loaded on first use and kept (the one that
     the batches of this process solve with, in it: loading it here first saves a load);
     loaded again when a file it names has changed.
+
+    Args:
+        spec: A robot spec (see the module docstring), or a Robot (returned as it is).
+        geometry: ``False``: the robot without its meshes, enough to solve without
+            collision pairs, and loaded in a few hundredths of a second instead of about
+            a second (:func:`~projik.model.loading.load_robot`'s ``geometry``; a spec that
+            is a factory loads as it does). The robot of ``geometry=True``, when this
+            process has it already, serves both.
 
     Raises:
         UnknownRobot, RobotFileError, InvalidParameter: as
@@ -85,13 +94,28 @@ def process_robot(spec) -> Robot:
     if isinstance(spec, Robot):
         return spec
     try:
-        key = pickle.dumps((spec, _file_stamps(spec)))
+        stamps = _file_stamps(spec)
+        full = pickle.dumps((spec, stamps, True))
+        key = full if geometry else pickle.dumps((spec, stamps, False))
     except Exception:  # noqa: BLE001 - an unpicklable spec is loaded each time
-        return load_robot(spec)
-    robot = _PROCESS_ROBOTS.get(key)
+        return load_robot(spec if geometry else _without_meshes(spec))
+    robot = _PROCESS_ROBOTS.get(full) or _PROCESS_ROBOTS.get(key)
     if robot is None:
-        robot = _PROCESS_ROBOTS[key] = load_robot(spec)
+        robot = _PROCESS_ROBOTS[key] = load_robot(spec if geometry else _without_meshes(spec))
     return robot
+
+
+def _without_meshes(spec):
+    """``spec`` as :func:`~projik.model.loading.load_robot` arguments that skip the meshes,
+    when it is a name, a file, a (file, ee) pair or a dict without ``geometry``; a factory
+    as it is."""
+    if isinstance(spec, dict):
+        return spec if "geometry" in spec else {**spec, "geometry": False}
+    if isinstance(spec, (str, os.PathLike)):
+        return {"spec": spec, "geometry": False}
+    if isinstance(spec, (tuple, list)) and len(spec) == 2:
+        return {"spec": spec[0], "ee": spec[1], "geometry": False}
+    return spec
 
 
 def _file_stamps(spec) -> list:
@@ -117,15 +141,20 @@ def _process_solver(spec, options: dict) -> IKSolver:
         key = pickle.dumps((spec, _file_stamps(spec), sorted(options.items()),
                             _file_stamps(scene) if isinstance(scene, (str, Path)) else None))
     except Exception:  # noqa: BLE001 - an unpicklable option: a solver for this chunk
-        return IKSolver(process_robot(spec), **options)
+        return IKSolver(process_robot(spec, geometry=_needs_meshes(options)), **options)
     solver = _PROCESS_SOLVERS.get(key)
     if solver is None:
         if len(_PROCESS_SOLVERS) >= _SOLVERS_KEPT:
             del _PROCESS_SOLVERS[next(iter(_PROCESS_SOLVERS))]
-        robot = process_robot(spec)
+        robot = process_robot(spec, geometry=_needs_meshes(options))
         _ready_table(robot, options)
         solver = _PROCESS_SOLVERS[key] = IKSolver(robot, **options)
     return solver
+
+
+def _needs_meshes(options: dict) -> bool:
+    """Whether a solver with ``options`` needs the robot's meshes (to check collisions)."""
+    return options.get("collisions") is not None
 
 
 def table_folder() -> Path | None:
@@ -168,13 +197,99 @@ def _ready_table(robot: Robot, options: dict) -> None:
         pass
 
 
+#: The values of :attr:`~projik.solve.ik.IKSolution.status`, by their code in a
+#: :class:`SolutionBlock`.
+STATUSES = ("solved", "not solved", "in collision")
+_STATUS_CODES = {name: code for code, name in enumerate(STATUSES)}
+
+
+class SolutionBlock(Sequence):
+    """The solutions of one chunk, packed: one array per figure, the sequence of their
+    :class:`~projik.solve.ik.IKSolution` made on first access (all at once). What a worker
+    sends back and the caller writes out without making a solution object per target.
+
+    Attributes:
+        q: Configurations [rad], (k, n).
+        success: (k,) bool. status: (k,) codes into :data:`STATUSES`.
+        position_error: [m], (k,). orientation_error: [rad], (k,), NaN for a position
+            target (``None`` in its solution).
+        iterations, restarts: (k,) integers. time_s: Wall time of each solve [s], (k,).
+        distance: Smallest distance [m] over the collision pairs, (k,), NaN without pairs.
+        messages: What happened in each solve, in words (k strings).
+        pairs: The closest pair of each solve (``None`` each without pairs), or ``None``
+            when no solve of the chunk has one.
+    """
+
+    __slots__ = ("q", "success", "status", "position_error", "orientation_error",
+                 "iterations", "restarts", "time_s", "distance", "messages", "pairs",
+                 "_solutions")
+
+    def __init__(self, q, success, status, position_error, orientation_error, iterations,
+                 restarts, time_s, distance, messages, pairs=None):
+        self.q, self.success, self.status = q, success, status
+        self.position_error, self.orientation_error = position_error, orientation_error
+        self.iterations, self.restarts, self.time_s = iterations, restarts, time_s
+        self.distance, self.messages, self.pairs = distance, list(messages), pairs
+        self._solutions = None
+
+    @classmethod
+    def of(cls, solutions: list[IKSolution]) -> SolutionBlock:
+        """The block of ``solutions`` (at least one), which it keeps as its sequence."""
+        nan = math.nan
+        rows = [(s.success, _STATUS_CODES[s.status], s.position_error,
+                 nan if s.orientation_error is None else s.orientation_error, s.iterations,
+                 s.restarts, s.time_s, nan if s.distance is None else s.distance)
+                for s in solutions]
+        success, status, pe, oe, iterations, restarts, time_s, distance = zip(*rows,
+                                                                              strict=True)
+        pairs = [s.pair for s in solutions]
+        block = cls(np.array([s.q for s in solutions]), np.array(success, dtype=bool),
+                    np.array(status, dtype=np.int8), np.array(pe), np.array(oe),
+                    np.array(iterations, dtype=np.int64), np.array(restarts, dtype=np.int64),
+                    np.array(time_s), np.array(distance), [s.message for s in solutions],
+                    pairs if any(pair is not None for pair in pairs) else None)
+        block._solutions = list(solutions)
+        return block
+
+    def __reduce__(self):  # the arrays travel, not the solution objects
+        return (SolutionBlock, (self.q, self.success, self.status, self.position_error,
+                                self.orientation_error, self.iterations, self.restarts,
+                                self.time_s, self.distance, self.messages, self.pairs))
+
+    def __len__(self) -> int:
+        return len(self.messages)
+
+    def __getitem__(self, index):
+        return self.to_list()[index]
+
+    def to_list(self) -> list[IKSolution]:
+        """The solutions, in order (made once, then the same objects)."""
+        if self._solutions is None:
+            self._solutions = self._made()
+        return self._solutions
+
+    def _made(self) -> list[IKSolution]:
+        oe = self.orientation_error.tolist()
+        if np.isnan(self.orientation_error).any():
+            oe = [None if v != v else v for v in oe]
+        distance = [None if v != v else v for v in self.distance.tolist()]
+        pairs = self.pairs if self.pairs is not None else [None] * len(self)
+        status = [STATUSES[c] for c in self.status.tolist()]
+        return [IKSolution(*row) for row in zip(
+            self.q, self.success.tolist(), self.position_error.tolist(), oe,
+            self.iterations.tolist(), self.restarts.tolist(), self.time_s.tolist(),
+            self.messages, status, distance, pairs, strict=True)]
+
+
 class ChunkResult(NamedTuple):
     """One chunk of a batch, as :func:`solve_chunks` hands it back.
 
     Attributes:
         first: Index of its first target (counted from ``first_index``).
         count: Number of its targets.
-        solutions: Their solutions, in order; ``None`` when the chunk failed twice.
+        solutions: Their solutions, in order (a :class:`SolutionBlock`: a sequence of
+            :class:`~projik.solve.ik.IKSolution`, and its figures as arrays); ``None``
+            when the chunk failed twice.
         error: What ended it the second time (``None`` when solved).
         retried_after: What ended its first attempt when it was solved again (a lost
             worker or node, ``None`` when the first attempt succeeded).
@@ -182,28 +297,64 @@ class ChunkResult(NamedTuple):
 
     first: int
     count: int
-    solutions: list[IKSolution] | None
+    solutions: SolutionBlock | None
     error: str | None
     retried_after: str | None = None
 
 
-def _plain_targets(targets, first_index: int) -> list[tuple[np.ndarray, np.ndarray | None]]:
-    """Targets as picklable (position, rotation or None) pairs, validated; the error of a
-    bad one names its index (``first_index`` for the first)."""
-    plain = []
-    for i, target in enumerate(targets):
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def _packed_targets(targets, first_index: int) -> tuple[np.ndarray, np.ndarray]:
+    """The targets as ``(H, posed)``: their homogeneous matrices (N, 4, 4) (the identity
+    rotation for a position target) and which have a rotation (N,), validated as
+    :func:`~projik.solve.ik.pose_arrays` validates one; the error of a bad one names its
+    index (``first_index`` for the first). An array of matrices (N, 4, 4) or of
+    positions (N, 3), and a list of ``pinocchio.SE3``, are checked all at once."""
+    arr = targets if isinstance(targets, np.ndarray) and targets.dtype.kind in "iuf" \
+        else None
+    if arr is None and len(targets) and all(isinstance(t, pin.SE3) for t in targets):
+        arr = np.array([t.homogeneous for t in targets])
+    if arr is not None and arr.ndim == 3 and arr.shape[1:] == (4, 4) \
+            and _placements(arr.astype(float, copy=False)):
+        return np.array(arr, dtype=float), np.ones(len(arr), dtype=bool)
+    if arr is not None and arr.ndim == 2 and arr.shape[1] == 3 and np.isfinite(arr).all() \
+            and not (np.abs(arr) > POSITION_BOUND).any():
+        H = np.tile(np.eye(4), (len(arr), 1, 1))
+        H[:, :3, 3] = arr
+        return H, np.zeros(len(arr), dtype=bool)
+    H = np.tile(np.eye(4), (len(targets), 1, 1))
+    posed = np.zeros(len(targets), dtype=bool)
+    for i, target in enumerate(targets):  # one by one: the first bad one's own message
         try:
-            plain.append(pose_arrays(target))
+            position, rotation = pose_arrays(target)
         except ProjikError as exc:
             raise InvalidParameter(f"target {first_index + i}: {exc}") from None
-    return plain
+        H[i, :3, 3] = position
+        if rotation is not None:
+            H[i, :3, :3], posed[i] = rotation, True
+    return H, posed
 
 
-def _seeds(seeds, count: int, n: int, first_index: int) -> list:
-    """``seeds`` as one checked configuration per target (``None``: the nominal posture);
-    the error of a bad row names its index."""
+def _placements(H: np.ndarray) -> bool:
+    """Whether every matrix of ``H`` (N, 4, 4) passes
+    :func:`~projik.solve.ik.check_homogeneous` (the same tests, on whole columns)."""
+    if not (np.isfinite(H).all() and (H[:, 3, :] == _LAST_ROW).all()
+            and not (np.abs(H[:, :3, 3]) > POSITION_BOUND).any()):
+        return False
+    (a, b, c), (d, e, f), (g, h, i) = (H[:, r, :3].T for r in range(3))
+    gram = np.stack((a * a + d * d + g * g - 1.0, b * b + e * e + h * h - 1.0,
+                     c * c + f * f + i * i - 1.0, a * b + d * e + g * h,
+                     a * c + d * f + g * i, b * c + e * f + h * i))
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    return bool((np.abs(gram).max(axis=0) <= ROTATION_TOLERANCE).all() and (det > 0.0).all())
+
+
+def _packed_seeds(seeds, count: int, n: int, first_index: int) -> np.ndarray | None:
+    """``seeds`` checked: ``None`` (the nominal posture), one configuration (n,) [rad] for
+    every target, or one per target (count, n); the error of a bad row names its index."""
     if seeds is None:
-        return [None] * count
+        return None
     try:
         arr = real_array(seeds, "seeds", f"one configuration or one per target ({count})")
     except InvalidParameter:
@@ -211,15 +362,18 @@ def _seeds(seeds, count: int, n: int, first_index: int) -> list:
             raise
         arr = None
     if arr is not None and arr.ndim == 1:
-        return [_seed(arr, "seeds", n)] * count
+        return _seed(arr, "seeds", n)
     if arr is not None and arr.ndim != 2:
         raise DimensionError(f"seeds must be one configuration or one per target ({count}), "
                              f"got shape {arr.shape}")
-    rows = list(seeds) if arr is None else list(arr)
-    if len(rows) != count:
+    if len(seeds if arr is None else arr) != count:
         raise DimensionError(f"seeds must be one configuration or one per target ({count}), "
-                             f"got {len(rows)} rows")
-    return [_seed(row, f"seed {first_index + i}", n) for i, row in enumerate(rows)]
+                             f"got {len(seeds if arr is None else arr)} rows")
+    if arr is not None and arr.shape[1] == n and np.isfinite(arr).all() \
+            and not (np.abs(arr) > POSITION_BOUND).any():
+        return arr
+    rows = list(seeds) if arr is None else list(arr)
+    return np.array([_seed(row, f"seed {first_index + i}", n) for i, row in enumerate(rows)])
 
 
 def _seed(row, name: str, n: int) -> np.ndarray:
@@ -251,15 +405,22 @@ def _check_batch(random_state, chunk_size, first_index, progress, options: dict)
                                f"{', '.join(unknown)}; choose from {', '.join(sorted(known))}")
 
 
-def _solve_chunk(spec, items, options: dict, start: int, random_state) -> list[IKSolution]:
-    """Solve ``items`` (target, seed) in this process; target ``start + i`` uses the random
-    state ``(random_state, start + i)``."""
-    solver = _process_solver(spec, options)
+def _solve_chunk(spec, H: np.ndarray, posed: np.ndarray, seeds: np.ndarray | None,
+                 options: dict, start: int, random_state) -> SolutionBlock:
+    """Solve the targets ``H`` (k, 4, 4) (``posed``: with their rotation) from ``seeds``
+    (``None``, one (n,) or one per target (k, n)) in this process; target ``start + i``
+    uses the random state ``(random_state, start + i)``."""
+    solve = _process_solver(spec, options).solve_arrays
+    one = seeds is None or seeds.ndim == 1
     out = []
-    for i, ((position, rotation), seed) in enumerate(items):
-        out.append(solver.solve_arrays(position, rotation, seed,
-                                       _child_state(random_state, start + i)))
-    return out
+    for i, (h, with_rotation) in enumerate(zip(H, posed.tolist(), strict=True)):
+        seed = seeds if one else seeds[i]
+        state = _child_state(random_state, start + i)
+        if with_rotation:
+            out.append(solve(h[:3, 3], h[:3, :3], seed, state, homogeneous=h))
+        else:
+            out.append(solve(h[:3, 3], None, seed, state))
+    return SolutionBlock.of(out)
 
 
 def _child_state(random_state, index: int):
@@ -321,7 +482,7 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
             causes.append(chunk.error)
             results += [None] * chunk.count
         else:
-            results += chunk.solutions
+            results += chunk.solutions.to_list()
         if progress is not None:
             progress(len(results), len(targets))
     if failed:
@@ -351,20 +512,22 @@ def solve_chunks(robot, targets: Sequence, seeds=None, *, workers: int = 1,
             raise InvalidParameter("with several workers, give the collision pairs as a "
                                    "CollisionSpec (projik.model.collision) so that each "
                                    "worker builds its own")
-    robot_obj = process_robot(robot)
-    plain = _plain_targets(targets, first_index)
-    total = len(plain)
-    items = list(zip(plain, _seeds(seeds, total, robot_obj.dof, first_index), strict=True))
+    robot_obj = process_robot(robot, geometry=_needs_meshes(solver_options))
+    H, posed = _packed_targets(targets, first_index)
+    total = len(H)
+    seeds = _packed_seeds(seeds, total, robot_obj.dof, first_index)
     # the options checked without the table of stored starts, which the workers build
     IKSolver(robot_obj, **{**solver_options, "warm_start": False})
     if workers == 1:
         size = chunk_size or max(1, min(total, 256))
     else:
         size = chunk_size or max(1, min(CHUNK_MAX, math.ceil(total / (4 * workers))))
-    tasks = [(first_index + s, items[s:s + size]) for s in range(0, total, size)]
+    tasks = [(first_index + s, (H[s:s + size], posed[s:s + size],
+                                seeds if seeds is None or seeds.ndim == 1 else seeds[s:s + size]))
+             for s in range(0, total, size)]
     if workers == 1:
-        return (ChunkResult(first, len(part), _solve_chunk(robot_obj, part, solver_options,
-                                                           first, random_state), None)
+        return (ChunkResult(first, len(part[0]), _solve_chunk(
+            robot_obj, *part, solver_options, first, random_state), None)
                 for first, part in tasks)
     pool = _RayPool(_ray_module()) if backend == "ray" else _LokyPool(workers)
     return _scheduled(pool, robot, tasks, solver_options, random_state, 2 * workers)
@@ -467,7 +630,7 @@ def _scheduled(pool, spec, tasks, options, random_state, window) -> Iterator[Chu
             while source and len(running) < (1 if source is alone else window):
                 k = source.popleft()
                 first, part = tasks[k]
-                running[pool.submit(spec, part, options, first, random_state)] = k
+                running[pool.submit(spec, *part, options, first, random_state)] = k
             finished, _ = wait(running, timeout=_POLL, return_when=FIRST_COMPLETED)
             lost = _collect(finished, running, tasks, done, first_causes)
             if lost:
@@ -497,7 +660,7 @@ def _collect(finished, running: dict, tasks, done: dict,
         exc = future.exception()
         if exc is None:
             first, part = tasks[k]
-            done[k] = ChunkResult(first, len(part), future.result(), None,
+            done[k] = ChunkResult(first, len(part[0]), future.result(), None,
                                   first_causes.get(k))
         else:
             lost.append((k, _cause(exc)))
@@ -507,7 +670,7 @@ def _collect(finished, running: dict, tasks, done: dict,
             k = running.pop(future)
             if future.done() and future.exception() is None:
                 first, part = tasks[k]
-                done[k] = ChunkResult(first, len(part), future.result(), None,
+                done[k] = ChunkResult(first, len(part[0]), future.result(), None,
                                       first_causes.get(k))
             else:
                 future.cancel()
@@ -536,12 +699,12 @@ def _retry(lost, failures: list[int], tasks, done: dict, alone: deque, pool,
         failures[k] += 1
         if failures[k] >= 2:
             first, part = tasks[k]
-            done[k] = ChunkResult(first, len(part), None, cause, first_causes.get(k))
+            done[k] = ChunkResult(first, len(part[0]), None, cause, first_causes.get(k))
         else:
             first_causes[k] = cause
             alone.append(k)
     pool.renew()
 
 
-__all__ = ["BACKENDS", "CACHE_VARIABLE", "CHUNK_MAX", "ChunkResult", "process_robot",
-           "solve_chunks", "solve_many", "table_folder"]
+__all__ = ["BACKENDS", "CACHE_VARIABLE", "CHUNK_MAX", "STATUSES", "ChunkResult",
+           "SolutionBlock", "process_robot", "solve_chunks", "solve_many", "table_folder"]
