@@ -33,6 +33,7 @@ import sys
 import time
 import warnings
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -40,9 +41,16 @@ import pinocchio as pin
 from ..errors import InvalidParameter, ProjikError
 from ..model.collision import CollisionSpec
 from ..model.scene import load_scene
-from ..paths.targetfiles import read_targets
+from ..paths.targetfiles import read_target_arrays
 from ..paths.targets import Target
-from ..solve.batch import BACKENDS, ChunkResult, process_robot, solve_chunks
+from ..solve.batch import (
+    BACKENDS,
+    STATUSES,
+    ChunkResult,
+    SolutionBlock,
+    process_robot,
+    solve_chunks,
+)
 from ..solve.ik import CLEARANCE, IKSolution, IKSolver
 from .interrupts import SIGNALS, OutputLock, quiet_numerics, signals_kept_from_children
 from .parsing import (
@@ -183,11 +191,12 @@ def _quaternion_wxyz(R) -> tuple[float, float, float, float]:
     return w, x, y, z
 
 
-def _batch_columns(robot, targets, collisions: bool = False) -> list[str]:
-    """The columns of a batch's output CSV: the target, the solve's figures (with collision
-    checking: the status, the smallest distance [m] and its pair), the joints."""
+def _batch_columns(robot, posed: bool, collisions: bool = False) -> list[str]:
+    """The columns of a batch's output CSV: the target (``posed``: with its quaternion),
+    the solve's figures (with collision checking: the status, the smallest distance [m]
+    and its pair), the joints."""
     head = ["index", "x", "y", "z"]
-    if any(t.rotation is not None for t in targets):
+    if posed:
         head += ["qw", "qx", "qy", "qz"]
     head += ["success", "position_error_m", "orientation_error_rad", "iterations",
              "restarts", "time_s"]
@@ -244,7 +253,7 @@ class BatchOutput:
             os.ftruncate(fd, len(whole))
             os.lseek(fd, 0, os.SEEK_END)
             if not whole:
-                output._write_text(",".join(columns) + "\n")
+                output._write_raw(",".join(columns) + "\n")
         except BaseException:
             output.close()
             raise
@@ -267,18 +276,22 @@ class BatchOutput:
             self.done[int(index)] = dict(zip(self.columns, cells, strict=True))
         self.rows = len(self.done)
 
-    def _write_text(self, text: str) -> None:
+    def _write_raw(self, text: str) -> None:
         data = memoryview(text.encode())
         while data:
             data = data[os.write(self._lock.fd, data):]
+
+    def write_text(self, text: str, count: int) -> None:
+        """Append ``text``, ``count`` whole rows, in one write."""
+        self._write_raw(text)
+        self.rows += count
 
     def write(self, rows: list[dict]) -> None:
         """Append ``rows`` (dicts by column) as whole lines, in one write."""
         buffer = io.StringIO()
         csv.DictWriter(buffer, fieldnames=self.columns, extrasaction="ignore",
                        lineterminator="\n").writerows(rows)
-        self._write_text(buffer.getvalue())
-        self.rows += len(rows)
+        self.write_text(buffer.getvalue(), len(rows))
 
     def close(self) -> None:
         """Unlock and close the file."""
@@ -311,11 +324,25 @@ class _Tally:
         self.times.append(time_s)
         if success:
             self.solved += 1
-            return
+        else:
+            self._failed(index, position, orientation, status)
+
+    def _failed(self, index: int, position: float, orientation: float | None,
+                status: str) -> None:
         self.in_collision += status == "in collision"
         residual = (position, orientation or 0.0)
         if self.worst_failed is None or residual > self.worst_failed[1]:
             self.worst_failed = (index, residual)
+
+    def add_block(self, first: int, block: SolutionBlock) -> None:
+        """The solutions of a chunk whose first target is ``first``, from its arrays."""
+        self.times.extend(block.time_s.tolist())
+        self.solved += int(block.success.sum())
+        for i in np.flatnonzero(~block.success).tolist():  # few: the unsolved ones
+            orientation = float(block.orientation_error[i])
+            self._failed(first + i, float(block.position_error[i]),
+                         None if math.isnan(orientation) else orientation,
+                         STATUSES[block.status[i]])
 
     def add_row(self, index: int, row: dict) -> None:
         """A row read back from an output file (``--resume``)."""
@@ -325,44 +352,70 @@ class _Tally:
                  row.get("status", ""))
 
 
-def _solve_rows(args, robot, spec, options, targets, seed, output: BatchOutput,
-                tally: _Tally) -> list[ChunkResult]:
+class _BatchTargets(NamedTuple):
+    """The targets of a batch file: positions [m] (N, 3), rotations (N, 3, 3) or ``None``,
+    and what the solver is given (their (N, 4, 4) matrices, or the positions)."""
+
+    positions: np.ndarray
+    rotations: np.ndarray | None
+    solved: np.ndarray
+
+    @classmethod
+    def read(cls, path: Path) -> _BatchTargets:
+        positions, rotations, _ = read_target_arrays(path)
+        if rotations is None:
+            return cls(positions, None, positions)
+        H = np.zeros((len(positions), 4, 4))
+        H[:, :3, :3], H[:, :3, 3], H[:, 3, 3] = rotations, positions, 1.0
+        return cls(positions, rotations, H)
+
+    def target(self, index: int) -> Target:
+        """The target of row ``index``."""
+        rotation = None if self.rotations is None else self.rotations[index]
+        return Target(self.positions[index], rotation)
+
+
+def _solve_rows(args, robot, spec, options, targets: _BatchTargets, seed,
+                output: BatchOutput, tally: _Tally) -> list[ChunkResult]:
     """Solve the targets that ``output`` lacks, each run of consecutive ones in one batch
     whose chunks are written as they come, in order, and the bar after each chunk;
     ``tally`` counts them. Returns the chunks that failed twice (not written)."""
-    total = len(targets)
+    total = len(targets.positions)
     todo = [i for i in range(total) if i not in output.done]
     progress = PROGRESS.bar(total, total >= PROGRESS_MIN and not args.no_progress, "targets")
     progress.update(total - len(todo), solved=tally.solved)
-    joint_columns = [f"q_{name}" for name in robot.joint_names]
+    collisions = options.get("collisions") is not None
     failed = []
     try:
         with (signals_kept_from_children() if args.workers > 1
               else contextlib.nullcontext()):
             for piece in _pieces(todo, total):
                 start = piece[0]
-                part = targets[start:start + len(piece)]
+                part = targets.solved[start:start + len(piece)]
                 for chunk in solve_chunks(robot if args.workers == 1 else spec, part, seed,
                                           workers=args.workers, backend=args.backend,
                                           random_state=args.random_seed, first_index=start,
                                           **options):
                     if chunk.solutions is None:
                         failed.append(chunk)
+                    elif collisions:
+                        output.write(_chunk_rows(chunk, targets, robot, tally))
                     else:
-                        output.write(_chunk_rows(chunk, targets, joint_columns, tally,
-                                                 options.get("collisions") is not None))
+                        output.write_text(_chunk_text(chunk, targets), chunk.count)
+                        tally.add_block(chunk.first, chunk.solutions)
                     progress.update(chunk.count, solved=tally.solved)
     finally:
         progress.close()
     return failed
 
 
-def _chunk_rows(chunk: ChunkResult, targets, joint_columns, tally: _Tally,
-                collisions: bool = False) -> list[dict]:
-    """The output rows of a solved chunk; ``tally`` counts them."""
+def _chunk_rows(chunk: ChunkResult, targets: _BatchTargets, robot, tally: _Tally) -> list[dict]:
+    """The output rows of a solved chunk, with the columns of the collision check;
+    ``tally`` counts them."""
+    joint_columns = [f"q_{name}" for name in robot.joint_names]
     rows = []
     for index, sol in enumerate(chunk.solutions, start=chunk.first):
-        row = solution_row(index, targets[index], sol, collisions)
+        row = solution_row(index, targets.target(index), sol, True)
         row.update(zip(joint_columns, sol.q.tolist(), strict=True))
         rows.append(row)
         tally.add(index, sol.success, sol.time_s, sol.position_error, sol.orientation_error,
@@ -370,10 +423,29 @@ def _chunk_rows(chunk: ChunkResult, targets, joint_columns, tally: _Tally,
     return rows
 
 
+def _chunk_text(chunk: ChunkResult, targets: _BatchTargets) -> str:
+    """The output lines of a solved chunk (no collision check), from its arrays: what
+    :class:`csv.DictWriter` writes for the rows of :func:`solution_row` (floats as
+    ``repr`` gives them), made a column at a time."""
+    block, rows = chunk.solutions, slice(chunk.first, chunk.first + chunk.count)
+    posed = targets.rotations is not None
+    columns = [range(rows.start, rows.stop), *targets.positions[rows].T.tolist()]
+    if posed:
+        columns += zip(*(_quaternion_wxyz(R) for R in targets.rotations[rows]), strict=True)
+    columns += [block.success.astype(np.int8).tolist(), block.position_error.tolist()]
+    if posed:
+        columns.append(block.orientation_error.tolist())
+    columns += [block.iterations.tolist(), block.restarts.tolist(), block.time_s.tolist(),
+                *block.q.T.tolist()]
+    form = ("%d" + ",%r" * (7 if posed else 3) + ",%d,%r" + (",%r" if posed else ",")
+            + ",%d,%d,%r" + ",%r" * block.q.shape[1] + "\n")
+    return "".join(form % row for row in zip(*columns, strict=True))
+
+
 def run_batch(args, robot, spec, options) -> int:
     """``--targets FILE.csv``: solve every row (with ``--resume``, those the output file
     lacks), write the output CSV, print a summary."""
-    targets, _ = read_targets(args.targets)
+    targets = _BatchTargets.read(args.targets)
     out = args.out or args.targets.with_name(args.targets.stem + "_solved.csv")
     seed = args.seed_q
     if seed is not None and seed.shape != (robot.dof,):
@@ -382,9 +454,10 @@ def run_batch(args, robot, spec, options) -> int:
     # the options are checked before any row is written (the table of stored starts is
     # the batch's to read or build, where it solves)
     IKSolver(robot, **options, warm_start=False)
-    total = len(targets)
+    total = len(targets.positions)
     started = time.perf_counter()
-    columns = _batch_columns(robot, targets, options.get("collisions") is not None)
+    columns = _batch_columns(robot, targets.rotations is not None,
+                             options.get("collisions") is not None)
     output = BatchOutput.open(out, columns, total, resume=args.resume, force=args.force)
     try:
         tally = _kept_rows(output, targets)
@@ -422,7 +495,7 @@ def run_batch(args, robot, spec, options) -> int:
     return 0
 
 
-def _kept_rows(output: BatchOutput, targets) -> _Tally:
+def _kept_rows(output: BatchOutput, targets: _BatchTargets) -> _Tally:
     """The tally of the rows that ``output`` holds already (``--resume``), each checked
     against its target.
 
@@ -433,7 +506,7 @@ def _kept_rows(output: BatchOutput, targets) -> _Tally:
     for index, row in output.done.items():
         try:
             position = [float(row[c]) for c in ("x", "y", "z")]
-            if not np.allclose(position, targets[index].position, rtol=1e-12, atol=0.0):
+            if not np.allclose(position, targets.positions[index], rtol=1e-12, atol=0.0):
                 raise ValueError
             tally.add_row(index, row)
         except ValueError:
@@ -553,11 +626,12 @@ def run(args) -> int:
     if args.targets is None and args.out is not None and args.out.exists() and not args.force:
         raise InvalidParameter(f"{args.out} exists: --force overwrites it")
     spec = args.robot if args.ee is None else (args.robot, args.ee)
-    robot = process_robot(spec)  # the one the batch solves with, in this process
     options = dict(position_tolerance=args.tol, orientation_tolerance=args.tol,
                    timeout=args.timeout, objective=None if args.objective == "none"
                    else args.objective)
     options.update(collision_options(args))
+    # the one the batch solves with, in this process (its meshes only to check collisions)
+    robot = process_robot(spec, geometry="collisions" in options)
     if args.targets is not None:
         return run_batch(args, robot, spec, options)
     return run_single(args, robot, options)

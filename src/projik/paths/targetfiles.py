@@ -14,6 +14,8 @@ every row is a position target::
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 import pinocchio as pin
 
@@ -45,6 +47,53 @@ def unit_quaternion(q) -> np.ndarray | None:
     return q / float(np.sqrt(q @ q))
 
 
+class TargetArrays(NamedTuple):
+    """The targets of a targets file as arrays (:func:`read_target_arrays`).
+
+    Attributes:
+        positions: [m], (N, 3), read-only.
+        rotations: Proper rotation matrices (N, 3, 3), read-only; ``None`` for a file of
+            position targets.
+        orientation: The file's orientation columns (``[]``, the quaternion or roll,
+            pitch, yaw).
+    """
+
+    positions: np.ndarray
+    rotations: np.ndarray | None
+    orientation: list[str]
+
+
+def read_target_arrays(path) -> TargetArrays:
+    """The targets of a targets file as arrays, checked as :func:`read_targets` checks
+    them (the rows together; the first row that fails read alone again, for its message).
+
+    Raises:
+        PathFileError: as :func:`read_targets`.
+    """
+    table = read_table(path, TARGETS_FORMAT)
+    orientation = (list(QUATERNION) if table.has(*QUATERNION)
+                   else list(RPY) if table.has(*RPY) else [])
+    positions = np.array(table.column("x", "y", "z"), dtype=float).reshape(-1, 3)
+    angles = table.column(*orientation) if orientation else None
+    bad = ~np.all(np.abs(positions) <= POSITION_BOUND, axis=1)
+    if orientation == list(QUATERNION):
+        units, zero = _unit_quaternions(angles)
+        bad |= zero
+    if bad.any():  # the first row that fails, read alone: its error
+        row = int(np.argmax(bad))
+        _row_target(table, orientation, row, positions[row], angles)
+    positions.flags.writeable = False
+    if orientation == list(QUATERNION):
+        rotations = [pin.Quaternion(*u).toRotationMatrix() for u in units.tolist()]
+    elif orientation:
+        rotations = [pin.rpy.rpyToMatrix(*a) for a in angles.tolist()]
+    else:
+        return TargetArrays(positions, None, orientation)
+    stacked = np.array(rotations).reshape(-1, 3, 3)
+    stacked.flags.writeable = False
+    return TargetArrays(positions, stacked, orientation)
+
+
 def read_targets(path) -> tuple[list[Target], list[str]]:
     """The targets of a targets file, and its orientation columns (``[]``, the quaternion
     or roll, pitch, yaw).
@@ -60,28 +109,10 @@ def read_targets(path) -> tuple[list[Target], list[str]]:
             norm, a position beyond the bound); the message names the file, the line and
             the column.
     """
-    table = read_table(path, TARGETS_FORMAT)
-    orientation = (list(QUATERNION) if table.has(*QUATERNION)
-                   else list(RPY) if table.has(*RPY) else [])
-    positions = np.array(table.column("x", "y", "z"), dtype=float).reshape(-1, 3)
-    angles = table.column(*orientation) if orientation else None
-    bad = ~np.all(np.abs(positions) <= POSITION_BOUND, axis=1)
-    if orientation == list(QUATERNION):
-        units, zero = _unit_quaternions(angles)
-        bad |= zero
-    if bad.any():  # the first row that fails, read alone: its error
-        row = int(np.argmax(bad))
-        _row_target(table, orientation, row, positions[row], angles)
-    positions.flags.writeable = False
+    positions, rotations, orientation = read_target_arrays(path)
     make = Target.from_arrays
-    if orientation == list(QUATERNION):
-        rotations = [pin.Quaternion(*u).toRotationMatrix() for u in units.tolist()]
-    elif orientation:
-        rotations = [pin.rpy.rpyToMatrix(*a) for a in angles.tolist()]
-    else:
+    if rotations is None:
         return [make(p, None, _ZERO6, _ZERO6) for p in positions], orientation
-    for R in rotations:
-        R.flags.writeable = False
     return ([make(p, R, _ZERO6, _ZERO6) for p, R in zip(positions, rotations, strict=True)],
             orientation)
 
@@ -119,4 +150,5 @@ def _row_target(table: Table, orientation: list[str], row: int, p: np.ndarray,
         raise PathFileError(table.path, str(exc), line=line) from None
 
 
-__all__ = ["QUATERNION", "RPY", "TARGETS_FORMAT", "read_targets", "unit_quaternion"]
+__all__ = ["QUATERNION", "RPY", "TARGETS_FORMAT", "TargetArrays", "read_target_arrays",
+           "read_targets", "unit_quaternion"]
