@@ -16,6 +16,9 @@ process start, the robot, the workers and their tables included). Each round run
 case once; the medians over the rounds are printed. The solver's own rate is the inverse of
 its mean time per solve (:class:`~projik.solve.ik.IKSolver` in this process, on the same
 poses): a batch cannot be faster per worker, and the ratio to it is the batch's overhead.
+The same two in CPU time per solve (``1 / CPU time``) give that ratio with less of the
+noise of a shared machine; ``1 / parent CPU`` is the calling process's CPU time per solve
+on two workers, the ceiling of a batch's rate however many workers there are.
 
 ``--ray`` adds the Ray backend on two workers: on a local Ray started with two CPUs, and on a local
 cluster of two nodes of one CPU each (``ray.cluster_utils.Cluster``), which is how a
@@ -61,6 +64,9 @@ def poses(count: int):
 #: what it spends sending targets and receiving solutions, the ceiling of a batch's rate
 #: however many workers there are.
 PARENT_CPU: dict[str, float] = {}
+#: CPU time per solve [s] of the last solver run and of the last batch on one worker (in
+#: this process): on a shared machine a steadier ratio than the wall-clock rates.
+CPU: dict[str, float] = {}
 
 
 def batch_rate(targets, seed, workers: int, backend: str = "loky") -> float:
@@ -70,6 +76,8 @@ def batch_rate(targets, seed, workers: int, backend: str = "loky") -> float:
     solve_many("panda", targets, seed, workers=workers, backend=backend, **OPTIONS)
     if workers > 1:
         PARENT_CPU[backend] = (time.process_time() - cpu) / len(targets)
+    else:
+        CPU["solve_many, 1 worker, 1 / CPU time"] = (time.process_time() - cpu) / len(targets)
     return len(targets) / (time.perf_counter() - start)
 
 
@@ -77,9 +85,10 @@ def solver_rate(targets, seed) -> float:
     """The inverse of the solver's mean time per solve [1/s], in this process."""
     solver = IKSolver(load_robot("panda"), **OPTIONS)
     solver.solve(targets[0], seed)  # its table of stored starts
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     for target in targets:
         solver.solve(target, seed)
+    CPU["solver, 1 / CPU time"] = (time.process_time() - cpu) / len(targets)
     return len(targets) / (time.perf_counter() - start)
 
 
@@ -149,11 +158,13 @@ def main() -> int:
                     rates.setdefault(name, []).append(value)
             for backend, cpu in PARENT_CPU.items():
                 rates.setdefault(f"ceiling {backend}, 1 / parent CPU", []).append(1.0 / cpu)
+            for name, cpu in CPU.items():
+                rates.setdefault(name, []).append(1.0 / cpu)
     medians = {name: statistics.median(values) for name, values in rates.items()}
     print(f"Panda, {args.poses} poses, median of {args.rounds} round(s) [solves/s], "
           f"load average {os.getloadavg()[0]:.1f}:")
     for name, values in rates.items():
-        print(f"  {name:<30} {medians[name]:8.0f}   ({', '.join(f'{v:.0f}' for v in values)})")
+        print(f"  {name:<36} {medians[name]:8.0f}   ({', '.join(f'{v:.0f}' for v in values)})")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench_batch.json").write_text(json.dumps(
         {"poses": args.poses, "rounds": args.rounds, "rates": rates, "medians": medians,
