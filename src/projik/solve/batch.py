@@ -25,6 +25,10 @@ once, alone on a fresh worker, and the chunks already solved are kept; a chunk t
 second time is given up, the others are solved, and :func:`solve_many` raises a
 :class:`~projik.errors.BatchError` with the indices of its targets and every other result.
 
+The targets and seeds travel to the workers as arrays, and each chunk comes back as one
+:class:`SolutionBlock` (arrays, the solution objects made from them by the caller, on
+first access): the calling process spends a few microseconds per solve.
+
 Each target gets its own random state for the restarts, derived from ``random_state`` and
 its index, so a batch gives the same results on 1, 2 or 20 workers, and after a retry (as
 long as no solve is cut short by its time budget).
@@ -438,7 +442,9 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
     Args:
         robot: A robot spec (see the module docstring); a :class:`~projik.model.robot.Robot`
             instance only with ``workers=1``.
-        targets: Targets as :func:`~projik.solve.ik.solve_ik` takes them.
+        targets: Targets as :func:`~projik.solve.ik.solve_ik` takes them; an array of
+            (N, 4, 4) matrices or of (N, 3) positions [m], or a list of
+            ``pinocchio.SE3``, is checked all at once (the quickest for a long batch).
         seeds: ``None`` (each robot's nominal posture), one configuration [rad] for all,
             or one per target, shape (len(targets), n).
         workers: Number of processes (1: in this process, no pool).
