@@ -266,6 +266,9 @@ class SolutionBlock(Sequence):
     def __getitem__(self, index):
         return self.to_list()[index]
 
+    def __iter__(self):
+        return iter(self.to_list())
+
     def to_list(self) -> list[IKSolution]:
         """The solutions, in order (made once, then the same objects)."""
         if self._solutions is None:
@@ -442,9 +445,8 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
     Args:
         robot: A robot spec (see the module docstring); a :class:`~projik.model.robot.Robot`
             instance only with ``workers=1``.
-        targets: Targets as :func:`~projik.solve.ik.solve_ik` takes them; an array of
-            (N, 4, 4) matrices or of (N, 3) positions [m], or a list of
-            ``pinocchio.SE3``, is checked all at once (the quickest for a long batch).
+        targets: Targets as :func:`~projik.solve.ik.solve_ik` takes them; an array of (N, 4, 4)
+            matrices or (N, 3) positions [m], or a list of ``pinocchio.SE3``, is checked at once.
         seeds: ``None`` (each robot's nominal posture), one configuration [rad] for all,
             or one per target, shape (len(targets), n).
         workers: Number of processes (1: in this process, no pool).
