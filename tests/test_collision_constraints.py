@@ -11,6 +11,7 @@ import json
 import numpy as np
 import pinocchio as pin
 import pytest
+from coal_checks import distances_along
 from dh_models import REPO
 from script_helpers import run_trajectory
 
@@ -42,14 +43,7 @@ def pair_sets(panda):
 def smallest_distance(robot, pairs, q) -> np.ndarray:
     """The smallest distance [m] over every pair at every row of ``q``, computed by coal
     on the meshes with a fresh Pinocchio and geometry data (nothing of the run's)."""
-    gm = pairs.geometry_model
-    data, gd = robot.model.createData(), gm.createData()
-    out = []
-    for qk in q:
-        pin.updateGeometryPlacements(robot.model, data, gm, gd, qk)
-        pin.computeDistances(gm, gd)
-        out.append(min(r.min_distance for r in gd.distanceResults))
-    return np.array(out)
+    return distances_along(robot, pairs.geometry_model, q)
 
 
 def shelf_run(tmp_path, *extra):

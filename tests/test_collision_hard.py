@@ -10,8 +10,8 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pinocchio as pin
 import pytest
+from coal_checks import distances_along
 from script_helpers import run_trajectory
 
 from projik import LinearTrajectory, TrackingConfig
@@ -38,14 +38,7 @@ def body(panda):
 def smallest_distance(robot, pairs, q) -> float:
     """The smallest distance [m] over every pair and every row of ``q``, by coal on the
     collision meshes, with a fresh Pinocchio and geometry data."""
-    gm = pairs.geometry_model
-    data, gd = robot.model.createData(), gm.createData()
-    best = np.inf
-    for qk in q:
-        pin.updateGeometryPlacements(robot.model, data, gm, gd, qk)
-        pin.computeDistances(gm, gd)
-        best = min(best, min(r.min_distance for r in gd.distanceResults))
-    return best
+    return float(distances_along(robot, pairs.geometry_model, q).min())
 
 
 def speed_ratio(robot, t, q, qdot) -> np.ndarray:

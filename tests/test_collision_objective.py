@@ -7,8 +7,8 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pinocchio as pin
 import pytest
+from coal_checks import distances_along
 from dh_models import REPO
 from script_helpers import run_trajectory
 
@@ -34,14 +34,8 @@ def pair_sets(panda):
 def smallest(robot, pair_sets, q) -> float:
     """The smallest distance [m] over every pair at ``q``, on the convex hulls (what the
     objective measures), with data of the test's own."""
-    best = np.inf
-    for pairs in pair_sets:
-        gm = pairs.hulls(robot).geometry_model
-        data, gd = robot.model.createData(), gm.createData()
-        pin.updateGeometryPlacements(robot.model, data, gm, gd, q)
-        pin.computeDistances(gm, gd)
-        best = min(best, min(r.min_distance for r in gd.distanceResults))
-    return best
+    return min(float(distances_along(robot, pairs.hulls(robot).geometry_model, q)[0])
+               for pairs in pair_sets)
 
 
 def test_the_value_and_gradient_are_those_of_the_closest_pair(panda, pair_sets):

@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import math
 
 import numpy as np
-import pinocchio as pin
 import pytest
+from coal_checks import distances_along
 from dh_models import REPO
 
 from projik.model.collision import self_collision_pairs
@@ -52,15 +51,7 @@ def fold(bench, panda):
 def independent_clearance(robot, q):
     """The smallest distance over the SRDF self pairs at every posture of ``q``, by coal on
     the collision meshes, with pairs and data built here."""
-    pairs = self_collision_pairs(robot)
-    gm = pairs.geometry_model
-    data, gd = robot.model.createData(), gm.createData()
-    best = math.inf
-    for qk in q:
-        pin.updateGeometryPlacements(robot.model, data, gm, gd, qk)
-        pin.computeDistances(gm, gd)
-        best = min(best, min(r.min_distance for r in gd.distanceResults))
-    return best
+    return float(distances_along(robot, self_collision_pairs(robot).geometry_model, q).min())
 
 
 def test_the_rows_have_their_fields_and_their_lines(fold):
