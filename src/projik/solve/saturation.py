@@ -165,25 +165,36 @@ class MotionLimits:
         return (np.maximum(q + h * lo, self.lower), np.minimum(q + h * hi, self.upper))
 
 
+#: A norm test's bound times this is above the norm it bounds, whatever the rounding of
+#: the norms and sums that made it (a few units in the last place).
+_UP = 1.0 + 2.0**-48
+
+
 class Guard:
     """The cheap test of every step: whether a motion is clearly inside its box. A motion
     that fails it gets the exact box and, when outside it, :func:`saturate`.
 
-    The test is first made on norms (a few BLAS calls, whatever the number of joints): a
-    velocity of norm below the smallest speed limit is inside every joint's limit, and a
-    change of norm below the smallest acceleration bound inside every joint's. Only when
-    that fails are the joints compared one by one, in Python floats (numpy's reductions
-    on a few joints cost more than the comparisons). Whether the posture is away from
-    the range ends (where the stopping speed may bind) is known without a comparison
-    while the arm moves within its speed limits from a posture found away from them:
-    the time the slowest joint needs at full speed to reach that zone, less each step.
+    The test is made on norms: a velocity of norm below the smallest speed limit is inside
+    every joint's limit, and a change of norm below the smallest acceleration bound inside
+    every joint's. The last command that passed is kept, with its joint values as Python
+    floats and a bound of its norm: the next test computes one distance to it
+    (:func:`math.dist`, whatever the number of joints), and the new command's norm is
+    bounded by the last one's plus that distance (its own norm is computed only when that
+    sum reaches the limit). The motion of the posture over a step is tested by the
+    distance of the projection's posture from the one the command alone reaches. Only
+    when a norm test fails are the joints compared one by one. Whether the posture is
+    away from the range ends (where the stopping speed may bind) is known without a
+    comparison while the arm moves within its speed limits from a posture found away
+    from them: the time the slowest joint needs at full speed to reach that zone, less
+    each step.
 
     Args:
         limits: The :class:`MotionLimits`.
     """
 
     __slots__ = ("limits", "v", "a", "_h", "_ah", "_low", "_high", "_v_min", "_a_min",
-                 "_away", "_away_time")
+                 "_hv", "_ha", "_hha", "_away", "_away_time", "_command", "_command_list",
+                 "_command_norm", "_acc", "_acc_norm")
 
     def __init__(self, limits: MotionLimits):
         self.limits = limits
@@ -193,8 +204,13 @@ class Guard:
         self._a_min = min(self.a, default=math.inf)
         self._h = -1.0
         self._ah = self._low = self._high = None
+        self._hv = self._ha = self._hha = 0.0
         self._away, self._away_time = None, 0.0  # a posture away from the ends, and by
         # how long [s] at full speed
+        # the last command that passed (its floats and a bound of its norm [rad/s]), and
+        # the last acceleration with its norm [rad/s^2]
+        self._command, self._command_list, self._command_norm = None, None, math.inf
+        self._acc, self._acc_norm = None, math.inf
 
     def _for_step(self, h: float) -> None:
         """The per-step bounds for a step of ``h`` [s] (made again when ``h`` changes):
@@ -204,6 +220,8 @@ class Guard:
         lim = self.limits
         self._h = h
         self._ah = [a * h for a in self.a]
+        self._hv, self._ha = h * self._v_min, h * self._a_min
+        self._hha = h * self._ha
         zone = np.where(np.isfinite(lim.acceleration),
                         lim.velocity**2 / (2.0 * lim.acceleration) + 2.0 * h * lim.velocity,
                         0.0)
@@ -233,20 +251,30 @@ class Guard:
                  q: np.ndarray) -> bool:
         """Whether ``qdot`` [rad/s] is inside the speed limits, within the acceleration
         limit of ``previous`` over ``h`` [s], and away from the range ends at ``q``
-        (``False`` may be a false alarm, ``True`` never is)."""
+        (``False`` may be a false alarm, ``True`` never is). A ``qdot`` that passes is
+        kept as the last command."""
         if h != self._h and abs(h - self._h) > 1e-12 * h:  # not the rounding of one step
             self._for_step(h)
-        if not self._away_from_ends(q):
+        if q is not self._away and not self._away_from_ends(q):
             return False
-        if _fast.dnrm2(qdot) <= self._v_min and (
-                previous is None
-                or _fast.dnrm2(np.subtract(qdot, previous)) <= h * self._a_min):
-            return True
         x = qdot.tolist()
-        p = x if previous is None else previous.tolist()
-        for xi, pi, vi, ahi in zip(x, p, self.v, self._ah):  # noqa: B905
-            if xi > vi or -xi > vi or xi - pi > ahi or pi - xi > ahi:
-                return False
+        if previous is None:
+            p, norm, change = x, math.hypot(*x) * _UP, 0.0
+        else:
+            if previous is self._command:
+                p, norm = self._command_list, self._command_norm
+            else:
+                p = previous.tolist()
+                norm = math.hypot(*p)
+            change = math.dist(x, p) * _UP
+            norm = (norm + change) * _UP  # |qdot| <= |previous| + |qdot - previous|
+            if not norm <= self._v_min:
+                norm = math.hypot(*x) * _UP
+        if not (norm <= self._v_min and change <= self._ha):
+            for xi, pi, vi, ahi in zip(x, p, self.v, self._ah):  # noqa: B905
+                if xi > vi or -xi > vi or xi - pi > ahi or pi - xi > ahi:
+                    return False
+        self._command, self._command_list, self._command_norm = qdot, x, norm
         return True
 
     def moves(self, q: np.ndarray, q_before: np.ndarray, qdot: np.ndarray, h: float,
@@ -260,10 +288,13 @@ class Guard:
         if h != self._h and abs(h - self._h) > 1e-12 * h:  # not the rounding of one step
             self._for_step(h)
         # |q - q_b - h qdot| <= |q - q*| + h^2 |qddot| / 2, and |q - q_b| <= that + h |qdot|
-        off = _fast.dnrm2(np.subtract(q, q_star))
+        off = 0.0 if q is q_star else math.dist(q.tolist(), q_star.tolist())
         if qddot is not None:
-            off += 0.5 * h * h * _fast.dnrm2(qddot)
-        if off > h * h * self._a_min or off + h * _fast.dnrm2(qdot) > h * self._v_min:
+            off += 0.5 * h * h * (self._acc_norm if qddot is self._acc
+                                  else _fast.dnrm2(qddot))
+        speed = self._command_norm if qdot is self._command else _fast.dnrm2(qdot)
+        off *= _UP
+        if not (off <= self._hha and (off + h * speed) * _UP <= self._hv):
             for x, y, w, vi, ahi in zip(q.tolist(), q_before.tolist(),  # noqa: B905
                                         qdot.tolist(), self.v, self._ah):
                 d = (x - y) / h
@@ -279,21 +310,23 @@ class Guard:
                      q: np.ndarray) -> bool:
         """Whether ``qddot`` [rad/s^2] is inside the acceleration limits and leads, over
         ``h`` [s], to a velocity inside the speed limits, away from the range ends at
-        ``q`` (``False`` may be a false alarm)."""
+        ``q`` (``False`` may be a false alarm). A ``qddot`` that passes is kept as the
+        last acceleration."""
         if h != self._h and abs(h - self._h) > 1e-12 * h:  # not the rounding of one step
             self._for_step(h)
-        if not self._away_from_ends(q):
+        if q is not self._away and not self._away_from_ends(q):
             return False
-        size = _fast.dnrm2(qddot)
-        if size <= self._a_min and _fast.dnrm2(qdot) + h * size <= self._v_min:
-            return True
-        for ai, vi, wi, amax in zip(qddot.tolist(), qdot.tolist(), self.v,  # noqa: B905
-                                    self.a):
-            if ai > amax or -ai > amax:
-                return False
-            w = vi + h * ai
-            if w > wi or -w > wi:
-                return False
+        size = _fast.dnrm2(qddot) * _UP
+        speed = self._command_norm if qdot is self._command else _fast.dnrm2(qdot)
+        if not (size <= self._a_min and (speed + h * size) * _UP <= self._v_min):
+            for ai, vi, wi, amax in zip(qddot.tolist(), qdot.tolist(), self.v,  # noqa: B905
+                                        self.a):
+                if ai > amax or -ai > amax:
+                    return False
+                w = vi + h * ai
+                if w > wi or -w > wi:
+                    return False
+        self._acc, self._acc_norm = qddot, size
         return True
 
 

@@ -368,7 +368,10 @@ class ProjectedIK:
         # the speed and acceleration limits, tested on every law's output (None: not held)
         self._guard = (Guard(MotionLimits.from_robot(robot, config.acceleration_limit))
                        if config.limits == "hard" else None)
-        self._plain = self._guard is None and not self._acceleration
+        # the velocity level's law: True alone (no speed limit to hold), the guard when
+        # its output is tested against the limits, False at the acceleration level
+        self._plain = (False if self._acceleration else
+                       True if self._guard is None else self._guard)
         self._held: tuple[int, ...] = ()  # joints held at a limit by the last law
         self.last: StepResult | None = None
         self._W_inv = None
@@ -848,8 +851,13 @@ class ProjectedIK:
                        else objective.evaluate(robot, state, self._alpha))
             clearance = self._clearance(state, phi) if self._clearance_from else math.nan
         xdot = target._v3 if rows == 3 else target.velocity
-        if self._plain:  # the velocity law alone (no speed limit to hold): no call more
+        plain = self._plain
+        if plain is True or (plain is not False and proj.converged):  # no call more
             qdot, qddot, scale, saturated = velocity_law(pinv, xdot, z0), None, 1.0, ()
+            if plain is not True and not plain.velocity(
+                    qdot, None if start else self._qdot, h, q):  # the guard of the limits
+                qdot, scale, saturated = self._held_speed(J, W_inv, xdot, z0, q, h, start,
+                                                          hold, qdot)
         else:
             qdot, qddot, scale, saturated = self._law(
                 pinv, J, W_inv, state, q, target, xdot if proj.converged else None, z0,
@@ -891,10 +899,8 @@ class ProjectedIK:
         if not self._acceleration:
             qdot = velocity_law(pinv, xdot, z0)
             if guard is not None and not guard.velocity(qdot, previous, h, q):
-                qdot, scale, saturated = self._saturate(
-                    J, W_inv, xdot, None if isinstance(self.objective, NoObjective) else z0,
-                    guard.limits.velocity_box(q, previous, h, h_next), hold, qdot, True,
-                    previous)
+                qdot, scale, saturated = self._held_speed(J, W_inv, xdot, z0, q, h, start,
+                                                          hold, qdot)
             return qdot, None, scale, saturated
         if self._velocity or start:
             qdot = projected_velocity(pinv, qdot_star, xdot)
@@ -924,6 +930,16 @@ class ProjectedIK:
             qddot = (reached - qdot) / h_next
             saturated = tuple(sorted(set(saturated) | set(more)))
         return qdot, qddot, scale, saturated
+
+    def _held_speed(self, J, W_inv, xdot, z0, q, h, start, hold, qdot):
+        """``(qdot, scale, saturated)``: the velocity law's ``qdot`` [rad/s] at ``q``,
+        or, when it leaves the box of the limits, the saturation in the null space of its
+        task ``xdot`` (the objective's ``z0`` optional) inside that box."""
+        previous = None if start else self._qdot
+        box = self._guard.limits.velocity_box(q, previous, h, h if h > 0.0 else self.config.dt)
+        return self._saturate(J, W_inv, xdot,
+                              None if isinstance(self.objective, NoObjective) else z0, box,
+                              hold, qdot, True, previous)
 
     def _approach(self, pinv, error: np.ndarray, h: float) -> np.ndarray:
         r"""The task velocity that closes ``error`` (a target not reached, [m] and [rad])

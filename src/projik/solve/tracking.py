@@ -359,12 +359,11 @@ class Tracker:
             return
         if done[0].scale != 1.0:
             return
-        ik, near = self.ik, OFF_PATH / math.sqrt(6.0)  # every entry below: on the path
+        ik, hypot = self.ik, math.hypot  # |e| within OFF_PATH: on the path (one C call)
         for k, h in enumerate(step_sizes):
             mark = ik.checkpoint()
             result = step(targets[k + 1], h)
-            e = result.error_floats
-            if (max(e) > near or min(e) < -near) and not _is_on_path(result):
+            if not hypot(*result.error_floats) <= OFF_PATH and not _is_on_path(result):
                 ik.restore(mark)  # a target too far for one step: taken back, and the
                 return  # path time advanced by less (see _slowed)
             append(result)
