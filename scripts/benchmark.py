@@ -733,7 +733,8 @@ def run_benchmark(steps: int, repeats: int, progress=print
             for weight in ("identity", "mass"):
                 for projection in ("both", "none"):
                     config = TrackingConfig(task=case.task, level=level, weight=weight,
-                                            projection=projection, alpha=ALPHA, dt=DT)
+                                            projection=projection, alpha=ALPHA, dt=DT,
+                                            limits="ranges")
                     name = f"projik {case.label} {level}/{weight}/{projection}"
                     row, q0 = projik_row(name, case, config, repeats)
                     q_start = q_start if q_start is not None else q0
@@ -749,7 +750,7 @@ def run_benchmark(steps: int, repeats: int, progress=print
             turning = _from_nominal("panda pose, turning", case.robot, "pose", PANDA_OFFSET,
                                     steps, PANDA_ROTATE)
             config = TrackingConfig(task="pose", level="velocity", weight="identity",
-                                    projection="both", alpha=ALPHA, dt=DT)
+                                    projection="both", alpha=ALPHA, dt=DT, limits="ranges")
             row, _ = projik_row(PANDA_TURNING_ROW, turning, config, repeats)
             row["note"] = "; ".join(n for n in (
                 f"rotate ({', '.join(format(r, 'g') for r in turning.trajectory.rotate)}) "
@@ -763,11 +764,11 @@ def run_benchmark(steps: int, repeats: int, progress=print
             for row in pink_rows(case, q_start, repeats):
                 add(row)
             config = TrackingConfig(task="pose", level="velocity", weight="identity",
-                                    projection="both", alpha=ALPHA, dt=DT)
+                                    projection="both", alpha=ALPHA, dt=DT, limits="ranges")
             paired.update(paired_pink_ratios(case, config, q_start, repeats))
 
     scaling = TrackingConfig(task="position", level="velocity", weight="identity",
-                             projection="both", alpha=ALPHA, dt=DT)
+                             projection="both", alpha=ALPHA, dt=DT, limits="ranges")
     for dof in CHAIN_DOFS:
         robot = Robot.from_description(chain_description(dof))
         case = _from_nominal(f"chain{dof} position", robot, "position", CHAIN_OFFSET, steps)
@@ -791,7 +792,7 @@ def collision_rows(panda: Robot, steps: int, repeats: int) -> list[dict]:
     and with scenes of :data:`BOX_COUNTS` boxes, the pairs held in the step."""
     case = _from_nominal("panda position", panda, "position", PANDA_OFFSET, steps)
     config = TrackingConfig(task="position", level="velocity", weight="identity",
-                            projection="both", alpha=ALPHA, dt=DT)
+                            projection="both", alpha=ALPHA, dt=DT, limits="ranges")
     body = self_collision_pairs(panda)
     runs = [("no pairs", None, 0), (f"self pairs ({len(body)})", [body], 0)]
     runs += [(_boxes_label(n), [scene_pairs(panda, scene_boxes(n))], n) for n in BOX_COUNTS]

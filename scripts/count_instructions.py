@@ -18,7 +18,8 @@ and prints instructions per step:
 
 ``*-soft`` cases use ``TrackingConfig(limits="soft")`` (the joint ranges not held),
 ``*-hard`` ones ``limits="hard"`` (the speed and acceleration limits held too; on this path
-none binds, so they count the tests of every step); the others the default ``"ranges"``.
+none binds, so they count the tests of every step; ``"hard"`` is the default); the others
+``limits="ranges"`` (the joint ranges held, the speeds only reported).
 ``cobot7-velocity-identity-saturated`` is ``-hard`` with one joint's speed limit set to
 :data:`SLOW_JOINT`: that joint runs at its limit on most steps (saturated in the null
 space, the others doing the task), and the row counts what a saturated step costs.

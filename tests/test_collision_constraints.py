@@ -128,7 +128,8 @@ def test_with_soft_limits_the_same_line_goes_into_the_shelf(tmp_path, panda, pai
 def test_the_folding_line_keeps_the_margin_or_stops_naming_the_two_links(panda, pair_sets):
     a = panda.ee_pose(panda.nominal).translation
     path = LinearTrajectory(a, np.array(FOLD_END), 2.0)
-    result = Tracker(panda, path, TrackingConfig(dt=2e-3), pairs=[pair_sets[0]]).run()
+    result = Tracker(panda, path, TrackingConfig(dt=2e-3, limits="ranges"),
+                     pairs=[pair_sets[0]]).run()
     h = result.history
     assert result.status in ("ok", "collision") and "collision" in STATUSES
     assert h.position_error_norm.max() <= 1e-12
@@ -146,7 +147,7 @@ def test_the_folding_line_keeps_the_margin_or_stops_naming_the_two_links(panda, 
 def test_a_refused_step_raises_collision_error_and_leaves_the_tracker_as_it_was(
         panda, pair_sets):
     def tracker():
-        ik = ProjectedIK(panda, TrackingConfig(), pairs=pair_sets)
+        ik = ProjectedIK(panda, TrackingConfig(limits="ranges"), pairs=pair_sets)
         ik.reset(panda.nominal, Target(panda.ee_pose(panda.nominal).translation))
         return ik
 

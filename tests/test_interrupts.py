@@ -258,7 +258,10 @@ def test_an_interrupt_while_the_outputs_are_written_keeps_the_whole_run(tmp_path
     assert err[-1].endswith("not written: animation.html")
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["skipped"] == ["animation.html"]
-    assert len(_whole_rows(tmp_path / "trajectory.csv")) == summary["steps"] + 1 == 6
+    # the whole run: its 5 nominal steps, or more when the speed limits slowed the path
+    assert len(_whole_rows(tmp_path / "trajectory.csv")) == summary["steps"] + 1
+    assert summary["steps"] >= 5
+    assert summary["duration_s"] >= summary["nominal_duration_s"] == pytest.approx(0.05)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["summary.json", "trajectory.csv"]
 
 

@@ -199,13 +199,15 @@ def _add_law_options(p: argparse.ArgumentParser) -> None:
                         "kd qdot [1/s]; 0 is the paper's law literally (default: 10)")
     p.add_argument("--projection", choices=PROJECTIONS, default="both",
                    help="which projections to apply after each step (default: both)")
-    p.add_argument("--limits", choices=LIMITS, default="ranges",
-                   help="ranges: hold every joint inside its range (a joint is stopped at "
-                        "its limit and the others do the task; the run ends with joint_limit "
-                        "when they cannot), the speeds reported; hard: also hold the joint "
-                        "speed and acceleration limits inside the law, slowing the path where "
-                        "they bind; soft: the paper's law literally, the ranges only in the "
-                        "joint-limit objective, crossings reported (default: ranges)")
+    p.add_argument("--limits", choices=LIMITS, default="hard",
+                   help="hard: hold every joint inside its range and within its speed and "
+                        "acceleration limits inside the law (a joint is saturated at its "
+                        "bound and the others do the task; the path is slowed where the "
+                        "limits do not let the task be done in full); ranges: hold only the "
+                        "ranges (a joint is stopped at its limit; the run ends with "
+                        "joint_limit when the others cannot do the task), the speeds "
+                        "reported; soft: the paper's law literally, the ranges only in the "
+                        "joint-limit objective, crossings reported (default: hard)")
     p.add_argument("--dt", type=positive_number, default=1e-3,
                    help="time step [s] (default: 0.001)")
 

@@ -222,9 +222,10 @@ class Guard:
         self._ah = [a * h for a in self.a]
         self._hv, self._ha = h * self._v_min, h * self._a_min
         self._hha = h * self._ha
-        zone = np.where(np.isfinite(lim.acceleration),
-                        lim.velocity**2 / (2.0 * lim.acceleration) + 2.0 * h * lim.velocity,
-                        0.0)
+        with np.errstate(invalid="ignore", over="ignore"):  # no limit: inf / inf
+            zone = np.where(np.isfinite(lim.acceleration),
+                            lim.velocity**2 / (2.0 * lim.acceleration)
+                            + 2.0 * h * lim.velocity, 0.0)
         zone = np.where(np.isfinite(zone), zone, np.inf)
         self._low = (lim.lower + zone).tolist()
         self._high = (lim.upper - zone).tolist()

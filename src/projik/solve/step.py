@@ -107,12 +107,13 @@ class TrackingConfig:
         max_iterations: Coordinate-projection iterations per step at most.
         singular_threshold: Smallest singular value of J below which the laws damp.
         damping: Damping of the damped-least-squares fallback.
-        limits: ``ranges`` (the default: the joint ranges held, a joint stopped at its
-            limit and the others do the task; the speeds only reported), ``hard`` (the
-            ranges and the joint speed and acceleration limits held inside the law: a
-            joint saturated at its speed bound and the others do the task, the task
-            slowed when it cannot be done in full; see :mod:`projik.solve.saturation`)
-            or ``soft`` (the paper's law literally; crossings are only reported).
+        limits: ``hard`` (the default: the joint ranges and the joint speed and
+            acceleration limits held inside the law: a joint saturated at its speed bound
+            and the others do the task, the task slowed when it cannot be done in full;
+            see :mod:`projik.solve.saturation`), ``ranges`` (the joint ranges held, a
+            joint stopped at its limit and the others do the task; the speeds only
+            reported) or ``soft`` (the paper's law literally; crossings are only
+            reported).
         acceleration_limit: Joint acceleration limit [rad/s^2] for every joint, replacing
             the robot file's; ``None``: the robot file's, and where it gives none the
             speed limit reached in :data:`~projik.solve.saturation.DEFAULT_RAMP_TIME`;
@@ -134,7 +135,7 @@ class TrackingConfig:
     max_iterations: int = MAX_ITERATIONS
     singular_threshold: float = SINGULAR_THRESHOLD
     damping: float = DAMPING
-    limits: str = "ranges"
+    limits: str = "hard"
     acceleration_limit: float | None = None
     clearance: float = DEFAULT_CLEARANCE
     influence: float = DEFAULT_INFLUENCE
@@ -310,13 +311,16 @@ class ProjectedIK:
             result = ik.step(target, 1e-3)     # StepResult: q, qdot, errors, ...
             send_to_robot(result.qdot)
 
-    Joint ranges (``config.limits = "hard"``, the default): a joint that the step would
-    carry out of its range is held at the limit and the task is solved with the others
-    (the joint is an active row of the pseudo-inverse: the projection's and the law's
-    metric restricted to the free joints, :class:`~projik.solve.pinv.ActiveSet`); a
-    held joint is released as soon as the law moves it back inside. ``"soft"`` is the
-    paper's law literally: the ranges are only the joint-limit objective's business, and a
-    run reports every crossing.
+    Joint ranges (``config.limits`` ``"hard"``, the default, or ``"ranges"``): a joint
+    that the step would carry out of its range is held at the limit and the task is solved
+    with the others (the joint is an active row of the pseudo-inverse: the projection's
+    and the law's metric restricted to the free joints,
+    :class:`~projik.solve.pinv.ActiveSet`); a held joint is released as soon as the law
+    moves it back inside. With ``"hard"`` the joint speed and acceleration limits are
+    held too: no returned ``qdot`` (nor motion of ``q`` over a step) is beyond them, and a
+    step that cannot do all of its target's velocity within them reports the part it did
+    (:attr:`StepResult.scale`). ``"soft"`` is the paper's law literally: the ranges are
+    only the joint-limit objective's business, and a run reports every crossing.
 
     A step that cannot be taken raises a :class:`~projik.errors.StepError` and leaves the
     tracker where it was, so that the caller can try another target:

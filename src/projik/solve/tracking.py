@@ -360,10 +360,12 @@ class Tracker:
         if done[0].scale != 1.0:
             return
         ik, hypot = self.ik, math.hypot  # |e| within OFF_PATH: on the path (one C call)
+        exact = self.config.coordinate  # without the coordinate projection, the law's drift
         for k, h in enumerate(step_sizes):
             mark = ik.checkpoint()
             result = step(targets[k + 1], h)
-            if not hypot(*result.error_floats) <= OFF_PATH and not _is_on_path(result):
+            if (exact and not hypot(*result.error_floats) <= OFF_PATH
+                    and not _is_on_path(result)):
                 ik.restore(mark)  # a target too far for one step: taken back, and the
                 return  # path time advanced by less (see _slowed)
             append(result)
@@ -413,7 +415,7 @@ class Tracker:
             to = duration if advance == duration - tau else tau + advance
             self._trying = to
             result = ik.step(source(to), h)
-            if _is_on_path(result):
+            if _is_on_path(result) or not self.config.coordinate:  # (the drift: _on_grid)
                 return to, result
             ik.restore(mark)
             advance *= 0.5
