@@ -701,16 +701,18 @@ class ProjectedIK:
 
     def _raise_unreachable(self, q_star, proj, target, W_inv, t, iterations, start,
                            held: list[int]) -> None:
-        """Raise why the projection failed: the ranges (:class:`JointLimitError`), the
-        target itself (:class:`ProjectionError`: the single-pose solver does not reach it
-        from the current posture either) or a singularity (:class:`SingularityError`: the
-        solver reaches it; the message gives the smallest singular value of J and the
-        manipulability at the current posture)."""
+        """Raise why the projection failed: the ranges (:class:`JointLimitError`: the
+        projection without them reaches the target, the single-pose solver within them
+        does not), a singularity (:class:`SingularityError`: the solver reaches it; the
+        message gives the smallest singular value of J and the manipulability at the
+        current posture) or the target itself (:class:`ProjectionError`: the solver does
+        not reach it from the current posture either; a residual at the rounding floor is
+        said to be the tolerance's limit, not the target's)."""
         free = proj if not (self._bounds is not None or held) else project_coordinates(
             self.robot, q_star, target, W_inv, self._tol, iterations, None, False, self.rows,
             self._threshold, self._damping)
+        names = self.robot.joint_names
         if held and free.converged:
-            names = self.robot.joint_names
             joints = ", ".join(f"'{names[i]}'" for i in held)
             where = ("no start posture inside the joint ranges reaches the first target"
                      if start else f"at t = {t:.4f} s the joints left free cannot reach "
@@ -721,11 +723,8 @@ class ProjectedIK:
                 f"{proj.residual:.2e}; without the ranges it would reach it)", t, proj,
                 names[held[0]])
         point = np.round(target.position, 4).tolist()
-        failed = f"residual {free.residual:.2e} after {free.iterations} iterations"
-        if free.residual <= ROUNDING_MARGIN * self._tol:  # the rounding floor, not the target
-            raise ProjectionError(
-                f"coordinate projection did not converge at t = {t:.4f} s ({failed}): the "
-                f"tolerance {self._tol:.1e} is below what float64 keeps there", t, free)
+        stuck = proj if free.converged else free  # the projection that did not converge
+        failed = f"residual {stuck.residual:.2e} after {stuck.iterations} iterations"
         seed = q_star if start or self._q is None else self._q  # the current posture
         solution = self.solve_single(seed, target)
         if solution.success:
@@ -736,9 +735,21 @@ class ProjectedIK:
                 f"{where} {point} m is within reach (the single-pose solver reaches it "
                 f"{distance:.3g} rad away) but the coordinate projection did not converge "
                 f"({failed}) near a singularity: smallest singular value of J {sigma:.2e}, "
-                f"manipulability {w:.2e}", t, free, sigma, w)
+                f"manipulability {w:.2e}", t, stuck, sigma, w)
         solver = (f"the single-pose solver does not reach it either (residual "
                   f"{solution.position_error:.2e})")
+        outside = (self._at_limits(free.q) if free.converged and self._bounds is not None
+                   else [])
+        if outside:  # reached only beyond the ranges
+            joints = ", ".join(f"'{names[i]}'" for i in outside)
+            raise JointLimitError(
+                f"at t = {t:.4f} s the target {point} m is reached only with joint"
+                f"{'s' if len(outside) > 1 else ''} {joints} beyond the range ({failed} "
+                f"within the ranges; {solver} within them)", t, proj, names[outside[0]])
+        if free.residual <= ROUNDING_MARGIN * self._tol:  # the rounding floor, not the target
+            raise ProjectionError(
+                f"coordinate projection did not converge at t = {t:.4f} s ({failed}): the "
+                f"tolerance {self._tol:.1e} is below what float64 keeps there", t, free)
         if start:
             raise ProjectionError(
                 f"the start point {point} m is out of reach from the given posture "
