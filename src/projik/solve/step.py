@@ -706,8 +706,9 @@ class ProjectedIK:
         does not), a singularity (:class:`SingularityError`: the solver reaches it; the
         message gives the smallest singular value of J and the manipulability at the
         current posture) or the target itself (:class:`ProjectionError`: the solver does
-        not reach it from the current posture either; a residual at the rounding floor is
-        said to be the tolerance's limit, not the target's)."""
+        not reach it from the current posture either; a projection that stops at the
+        rounding floor, reaching nothing, says that the tolerance is below it). A projection
+        that reaches the target only beyond the ranges is no floor: the solver is asked."""
         free = proj if not (self._bounds is not None or held) else project_coordinates(
             self.robot, q_star, target, W_inv, self._tol, iterations, None, False, self.rows,
             self._threshold, self._damping)
@@ -725,6 +726,10 @@ class ProjectedIK:
         point = np.round(target.position, 4).tolist()
         stuck = proj if free.converged else free  # the projection that did not converge
         failed = f"residual {stuck.residual:.2e} after {stuck.iterations} iterations"
+        if not free.converged and free.residual <= ROUNDING_MARGIN * self._tol:
+            raise ProjectionError(  # the tolerance below the rounding floor, not the target
+                f"coordinate projection did not converge at t = {t:.4f} s ({failed}): the "
+                f"tolerance {self._tol:.1e} is below what float64 keeps there", t, free)
         seed = q_star if start or self._q is None else self._q  # the current posture
         solution = self.solve_single(seed, target)
         if solution.success:
@@ -746,10 +751,6 @@ class ProjectedIK:
                 f"at t = {t:.4f} s the target {point} m is reached only with joint"
                 f"{'s' if len(outside) > 1 else ''} {joints} beyond the range ({failed} "
                 f"within the ranges; {solver} within them)", t, proj, names[outside[0]])
-        if free.residual <= ROUNDING_MARGIN * self._tol:  # the rounding floor, not the target
-            raise ProjectionError(
-                f"coordinate projection did not converge at t = {t:.4f} s ({failed}): the "
-                f"tolerance {self._tol:.1e} is below what float64 keeps there", t, free)
         if start:
             raise ProjectionError(
                 f"the start point {point} m is out of reach from the given posture "
