@@ -107,12 +107,13 @@ class TrackingConfig:
         max_iterations: Coordinate-projection iterations per step at most.
         singular_threshold: Smallest singular value of J below which the laws damp.
         damping: Damping of the damped-least-squares fallback.
-        limits: ``ranges`` (the default: the joint ranges held, a joint stopped at its
-            limit and the others do the task; the speeds only reported), ``hard`` (the
-            ranges and the joint speed and acceleration limits held inside the law: a
-            joint saturated at its speed bound and the others do the task, the task
-            slowed when it cannot be done in full; see :mod:`projik.solve.saturation`)
-            or ``soft`` (the paper's law literally; crossings are only reported).
+        limits: ``hard`` (the default: the joint ranges and the joint speed and
+            acceleration limits held inside the law: a joint saturated at its speed bound
+            and the others do the task, the task slowed when it cannot be done in full;
+            see :mod:`projik.solve.saturation`), ``ranges`` (the joint ranges held, a
+            joint stopped at its limit and the others do the task; the speeds only
+            reported) or ``soft`` (the paper's law literally; crossings are only
+            reported).
         acceleration_limit: Joint acceleration limit [rad/s^2] for every joint, replacing
             the robot file's; ``None``: the robot file's, and where it gives none the
             speed limit reached in :data:`~projik.solve.saturation.DEFAULT_RAMP_TIME`;
@@ -134,7 +135,7 @@ class TrackingConfig:
     max_iterations: int = MAX_ITERATIONS
     singular_threshold: float = SINGULAR_THRESHOLD
     damping: float = DAMPING
-    limits: str = "ranges"
+    limits: str = "hard"
     acceleration_limit: float | None = None
     clearance: float = DEFAULT_CLEARANCE
     influence: float = DEFAULT_INFLUENCE
@@ -310,13 +311,16 @@ class ProjectedIK:
             result = ik.step(target, 1e-3)     # StepResult: q, qdot, errors, ...
             send_to_robot(result.qdot)
 
-    Joint ranges (``config.limits = "hard"``, the default): a joint that the step would
-    carry out of its range is held at the limit and the task is solved with the others
-    (the joint is an active row of the pseudo-inverse: the projection's and the law's
-    metric restricted to the free joints, :class:`~projik.solve.pinv.ActiveSet`); a
-    held joint is released as soon as the law moves it back inside. ``"soft"`` is the
-    paper's law literally: the ranges are only the joint-limit objective's business, and a
-    run reports every crossing.
+    Joint ranges (``config.limits`` ``"hard"``, the default, or ``"ranges"``): a joint
+    that the step would carry out of its range is held at the limit and the task is solved
+    with the others (the joint is an active row of the pseudo-inverse: the projection's
+    and the law's metric restricted to the free joints,
+    :class:`~projik.solve.pinv.ActiveSet`); a held joint is released as soon as the law
+    moves it back inside. With ``"hard"`` the joint speed and acceleration limits are
+    held too: no returned ``qdot`` (nor motion of ``q`` over a step) is beyond them, and a
+    step that cannot do all of its target's velocity within them reports the part it did
+    (:attr:`StepResult.scale`). ``"soft"`` is the paper's law literally: the ranges are
+    only the joint-limit objective's business, and a run reports every crossing.
 
     A step that cannot be taken raises a :class:`~projik.errors.StepError` and leaves the
     tracker where it was, so that the caller can try another target:
@@ -368,7 +372,10 @@ class ProjectedIK:
         # the speed and acceleration limits, tested on every law's output (None: not held)
         self._guard = (Guard(MotionLimits.from_robot(robot, config.acceleration_limit))
                        if config.limits == "hard" else None)
-        self._plain = self._guard is None and not self._acceleration
+        # the velocity level's law: True alone (no speed limit to hold), the guard when
+        # its output is tested against the limits, False at the acceleration level
+        self._plain = (False if self._acceleration else
+                       True if self._guard is None else self._guard)
         self._held: tuple[int, ...] = ()  # joints held at a limit by the last law
         self.last: StepResult | None = None
         self._W_inv = None
@@ -696,16 +703,19 @@ class ProjectedIK:
 
     def _raise_unreachable(self, q_star, proj, target, W_inv, t, iterations, start,
                            held: list[int]) -> None:
-        """Raise why the projection failed: the ranges (:class:`JointLimitError`), the
-        target itself (:class:`ProjectionError`: the single-pose solver does not reach it
-        from the current posture either) or a singularity (:class:`SingularityError`: the
-        solver reaches it; the message gives the smallest singular value of J and the
-        manipulability at the current posture)."""
+        """Raise why the projection failed: the ranges (:class:`JointLimitError`: the
+        projection without them reaches the target, the single-pose solver within them
+        does not), a singularity (:class:`SingularityError`: the solver reaches it; the
+        message gives the smallest singular value of J and the manipulability at the
+        current posture) or the target itself (:class:`ProjectionError`: the solver does
+        not reach it from the current posture either; a projection that stops at the
+        rounding floor, reaching nothing, says that the tolerance is below it). A projection
+        that reaches the target only beyond the ranges is no floor: the solver is asked."""
         free = proj if not (self._bounds is not None or held) else project_coordinates(
             self.robot, q_star, target, W_inv, self._tol, iterations, None, False, self.rows,
             self._threshold, self._damping)
+        names = self.robot.joint_names
         if held and free.converged:
-            names = self.robot.joint_names
             joints = ", ".join(f"'{names[i]}'" for i in held)
             where = ("no start posture inside the joint ranges reaches the first target"
                      if start else f"at t = {t:.4f} s the joints left free cannot reach "
@@ -716,9 +726,10 @@ class ProjectedIK:
                 f"{proj.residual:.2e}; without the ranges it would reach it)", t, proj,
                 names[held[0]])
         point = np.round(target.position, 4).tolist()
-        failed = f"residual {free.residual:.2e} after {free.iterations} iterations"
-        if free.residual <= ROUNDING_MARGIN * self._tol:  # the rounding floor, not the target
-            raise ProjectionError(
+        stuck = proj if free.converged else free  # the projection that did not converge
+        failed = f"residual {stuck.residual:.2e} after {stuck.iterations} iterations"
+        if not free.converged and free.residual <= ROUNDING_MARGIN * self._tol:
+            raise ProjectionError(  # the tolerance below the rounding floor, not the target
                 f"coordinate projection did not converge at t = {t:.4f} s ({failed}): the "
                 f"tolerance {self._tol:.1e} is below what float64 keeps there", t, free)
         seed = q_star if start or self._q is None else self._q  # the current posture
@@ -731,9 +742,17 @@ class ProjectedIK:
                 f"{where} {point} m is within reach (the single-pose solver reaches it "
                 f"{distance:.3g} rad away) but the coordinate projection did not converge "
                 f"({failed}) near a singularity: smallest singular value of J {sigma:.2e}, "
-                f"manipulability {w:.2e}", t, free, sigma, w)
+                f"manipulability {w:.2e}", t, stuck, sigma, w)
         solver = (f"the single-pose solver does not reach it either (residual "
                   f"{solution.position_error:.2e})")
+        outside = (self._at_limits(free.q) if free.converged and self._bounds is not None
+                   else [])
+        if outside:  # reached only beyond the ranges
+            joints = ", ".join(f"'{names[i]}'" for i in outside)
+            raise JointLimitError(
+                f"at t = {t:.4f} s the target {point} m is reached only with joint"
+                f"{'s' if len(outside) > 1 else ''} {joints} beyond the range ({failed} "
+                f"within the ranges; {solver} within them)", t, proj, names[outside[0]])
         if start:
             raise ProjectionError(
                 f"the start point {point} m is out of reach from the given posture "
@@ -850,8 +869,13 @@ class ProjectedIK:
                        else objective.evaluate(robot, state, self._alpha))
             clearance = self._clearance(state, phi) if self._clearance_from else math.nan
         xdot = target._v3 if rows == 3 else target.velocity
-        if self._plain:  # the velocity law alone (no speed limit to hold): no call more
+        plain = self._plain
+        if plain is True or (plain is not False and proj.converged):  # no call more
             qdot, qddot, scale, saturated = velocity_law(pinv, xdot, z0), None, 1.0, ()
+            if plain is not True and not plain.velocity(
+                    qdot, None if start else self._qdot, h, q):  # the guard of the limits
+                qdot, scale, saturated = self._held_speed(J, W_inv, xdot, z0, q, h, start,
+                                                          hold, qdot)
         else:
             qdot, qddot, scale, saturated = self._law(
                 pinv, J, W_inv, state, q, target, xdot if proj.converged else None, z0,
@@ -894,10 +918,8 @@ class ProjectedIK:
         if not self._acceleration:
             qdot = velocity_law(pinv, xdot, z0)
             if guard is not None and not guard.velocity(qdot, previous, h, q):
-                qdot, scale, saturated = self._saturate(
-                    J, W_inv, xdot, None if isinstance(self.objective, NoObjective) else z0,
-                    guard.limits.velocity_box(q, previous, h, h_next), hold, qdot, True,
-                    previous)
+                qdot, scale, saturated = self._held_speed(J, W_inv, xdot, z0, q, h, start,
+                                                          hold, qdot)
             return qdot, None, scale, saturated
         if self._velocity or start:
             qdot = projected_velocity(pinv, qdot_star, xdot)
@@ -927,6 +949,16 @@ class ProjectedIK:
             qddot = (reached - qdot) / h_next
             saturated = tuple(sorted(set(saturated) | set(more)))
         return qdot, qddot, scale, saturated
+
+    def _held_speed(self, J, W_inv, xdot, z0, q, h, start, hold, qdot):
+        """``(qdot, scale, saturated)``: the velocity law's ``qdot`` [rad/s] at ``q``,
+        or, when it leaves the box of the limits, the saturation in the null space of its
+        task ``xdot`` (the objective's ``z0`` optional) inside that box."""
+        previous = None if start else self._qdot
+        box = self._guard.limits.velocity_box(q, previous, h, h if h > 0.0 else self.config.dt)
+        return self._saturate(J, W_inv, xdot,
+                              None if isinstance(self.objective, NoObjective) else z0, box,
+                              hold, qdot, True, previous)
 
     def _approach(self, pinv, error: np.ndarray, h: float) -> np.ndarray:
         r"""The task velocity that closes ``error`` (a target not reached, [m] and [rad])
