@@ -119,11 +119,14 @@ def test_with_soft_limits_the_same_line_goes_into_the_shelf(tmp_path, panda, pai
     assert "inside scene object 'shelf'" in proc.stderr
 
 
-def test_the_folding_line_keeps_the_margin_or_stops_naming_the_two_links(panda, pair_sets):
+@pytest.mark.parametrize("limits", [None, "ranges"])  # None: the defaults
+def test_the_folding_line_keeps_the_margin_or_stops_naming_the_two_links(panda, pair_sets,
+                                                                        limits):
     a = panda.ee_pose(panda.nominal).translation
     path = LinearTrajectory(a, np.array(FOLD_END), 2.0)
-    result = Tracker(panda, path, TrackingConfig(dt=2e-3, limits="ranges"),
-                     pairs=[pair_sets[0]]).run()
+    config = TrackingConfig(dt=2e-3) if limits is None else TrackingConfig(dt=2e-3,
+                                                                           limits=limits)
+    result = Tracker(panda, path, config, pairs=[pair_sets[0]]).run()
     h = result.history
     assert result.status in ("ok", "collision") and "collision" in STATUSES
     assert h.position_error_norm.max() <= 1e-12
@@ -131,7 +134,7 @@ def test_the_folding_line_keeps_the_margin_or_stops_naming_the_two_links(panda, 
     if result.status == "collision":
         assert "'panda_link1' and 'panda_" in result.message
         assert "finger'" in result.message
-        assert h.t[-1] < path.duration
+        assert h.path_time[-1] < path.duration  # the path's own time: the limits slow it
     unguarded = Tracker(panda, path, TrackingConfig(dt=2e-3, limits="soft"),
                         pairs=[pair_sets[0]]).run()
     assert unguarded.status == "ok"

@@ -8,6 +8,7 @@ three times its speed limit on this line."""
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -59,11 +60,9 @@ def test_the_fold_line_keeps_the_speed_limits_and_the_margin_or_stops(panda, bod
     assert speed_ratio(panda, h.t, h.q, h.qdot).max() <= 1.0 + ROUNDING
     assert smallest_distance(panda, body, h.q) >= DEFAULT_CLEARANCE
     assert h.position_error_norm.max() <= 1e-12
-    # the path cannot be followed to its end: the run says why, and where
-    assert result.status in ("collision", "stalled"), result.status
-    assert result.message and h.t[-1] > 1.0
-    if result.status == "collision":
-        assert "'panda_link1' and 'panda_" in result.message
+    # the path cannot be followed to its end: the run says which pair holds it back
+    assert result.status == "collision", result.message
+    assert h.t[-1] > 1.0 and re.search(r"'panda_link\d' and 'panda_\w+'", result.message)
 
 
 def test_the_command_line_writes_a_history_that_keeps_the_limits(tmp_path, panda, body):
@@ -74,7 +73,7 @@ def test_the_command_line_writes_a_history_that_keeps_the_limits(tmp_path, panda
                           out, cwd=tmp_path)
     summary = json.loads((out / "summary.json").read_text())
     assert proc.returncode == 1 and proc.stderr.startswith("error: "), proc.stderr
-    assert summary["status"] in ("collision", "stalled")
+    assert summary["status"] == "collision"
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
     rows = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
     t = rows[:, header.index("t")]

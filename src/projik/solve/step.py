@@ -672,7 +672,10 @@ class ProjectedIK:
         # the box's far side where the others cannot do the task, while the last posture,
         # on the path, lies inside the speed box
         near = self._project_in_box(q_before, target, W_inv, held, speed)
-        return near if near.converged else proj
+        if near.converged:
+            return near
+        self.robot.complete(proj.state)  # the data holds the later tries: back to proj's
+        return proj
 
     def _project_in_box(self, q_star, target, W_inv, held, box) -> CoordinateProjection:
         """The coordinate projection (14) with every iterate inside ``box`` (lower, upper
@@ -760,6 +763,21 @@ class ProjectedIK:
         raise ProjectionError(
             f"coordinate projection did not converge at t = {t:.4f} s ({failed}): the "
             f"target {point} m is out of reach ({solver})", t, free)
+
+    def pair_below_margin(self, q: np.ndarray, slack: float = 0.0):
+        """The nearest held collision pair at the posture ``q`` [rad] if it is nearer than
+        the margin plus ``slack`` [m]: ``((link, link or object), distance [m], margin
+        [m])``, else ``None`` (and ``None`` when the step holds no pairs)."""
+        c = self._collision
+        if c is None:
+            return None
+        near = c.near(np.array(q, dtype=float))
+        if not len(near.distance):
+            return None
+        i = int(np.argmin(near.distance))
+        if not near.distance[i] < c.margin + slack:
+            return None
+        return near.labels[i], float(near.distance[i]), c.margin
 
     def singular_values(self, q: np.ndarray) -> tuple[float, float]:
         """The smallest singular value of the task Jacobian at ``q`` [rad] (in m/rad for

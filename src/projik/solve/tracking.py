@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import (
+    CollisionError,
     JointLimitError,
     ProjectionError,
     SingularityError,
@@ -57,6 +58,9 @@ MAX_SLOWDOWN = 100
 OFF_PATH = 1e-12
 #: A joint this close to an end of its range [rad] is at it, for the reason of a stop.
 RANGE_END = 1e-3
+#: A held collision pair this close to its margin [m] at a stall holds the path back (the
+#: velocity damper lets it close at no more than its rate times this).
+HELD_PAIR_BAND = 1e-3
 #: A slowed step whose target the limits do not let it reach advances the path time by
 #: half as much, up to this many times, before the run stops (``stalled``).
 SPLITS = 30
@@ -433,7 +437,9 @@ class Tracker:
         :class:`~projik.errors.ProjectionError`), joints are at an end of their range
         (:class:`~projik.errors.JointLimitError`), the projection fails near a
         singularity although the solver reaches that point
-        (:class:`~projik.errors.SingularityError`, with the smallest singular value), or
+        (:class:`~projik.errors.SingularityError`, with the smallest singular value), a
+        collision pair holds it back (its projection onto that point brings a held pair
+        below the margin: :class:`~projik.errors.CollisionError`, naming the pair), or
         the speed limits hold the path back (:class:`~projik.errors.StalledError`, with
         the smallest singular value, the task scale and the saturated joints)."""
         robot, names, ik = self.robot, self.robot.joint_names, self.ik
@@ -470,6 +476,27 @@ class Tracker:
                 f"(the single-pose solver reaches it {distance:.3g} rad away) but the "
                 f"coordinate projection does not converge there (residual "
                 f"{proj.residual:.2e}) near a singularity: {singular}", last.t, proj, sigma, w)
+        return self._held_back(last, where, cause, ahead, proj.q, singular)
+
+    def _held_back(self, last: StepResult, where: str, cause: str, ahead: float,
+                   q_ahead: np.ndarray, singular: str) -> StepError:
+        """The reason of a stall on a point within reach (see :meth:`_stalled`): a held
+        pair that ``q_ahead`` (the nearest posture on the point at path time ``ahead``
+        [s]) brings below the margin, or that the last posture holds within
+        :data:`HELD_PAIR_BAND` of it, else the speed limits."""
+        ik = self.ik
+        ahead_pair = ik.pair_below_margin(q_ahead)
+        blocked = ahead_pair or ik.pair_below_margin(last.q, HELD_PAIR_BAND)
+        if blocked is not None:
+            (first, second), d, margin = blocked
+            where_pair = (f"which the point at path time {ahead:.4f} s brings to {d:.5f} m "
+                          "at its nearest posture" if ahead_pair else
+                          f"which the last posture holds at {d:.5f} m")
+            return CollisionError(
+                f"{where} {cause}: the path is held back by '{first}' and '{second}', "
+                f"{where_pair}, against the margin of {margin:g} m", last.t, last, first,
+                second, d, margin)
+        names = self.robot.joint_names
         joints = ", ".join(f"'{names[i]}'" for i in last.saturated) or "none"
         return StalledError(f"{where} {cause} within the joint speed and acceleration limits "
                             f"({singular}; task scale {last.scale:.3g}; joints saturated: "
