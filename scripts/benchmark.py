@@ -843,13 +843,15 @@ def collision_targets(by_name: dict) -> list[dict]:
 # --------------------------------------------------------------------------- pink's barrier
 class FoldRun(NamedTuple):
     """One run on the fold line: recorded times [s] and postures [rad], the per-step costs
-    [ns], how it ended."""
+    [ns], how it ended, and the path's own time of each sample [s] (``None``: ``t``; the
+    speed limits held in projik's step slow it)."""
 
     t: np.ndarray
     q: np.ndarray
     samples_ns: np.ndarray
     status: str
     message: str
+    path_time: np.ndarray | None = None
 
 
 class PinkBarrierTracker(PinkTracker):
@@ -917,7 +919,7 @@ def projik_fold_run(case: Case, config: TrackingConfig, pairs) -> FoldRun:
     stamps = np.diff(np.asarray(objective.stamps, dtype=np.int64))
     h = result.history
     return FoldRun(np.asarray(h.t), np.asarray(h.q), stamps, result.status,
-                   result.message)
+                   result.message, np.asarray(h.path_time))
 
 
 def mesh_clearance(robot: Robot, geometry_model: pin.GeometryModel, labels, t, q):
@@ -939,12 +941,13 @@ def mesh_clearance(robot: Robot, geometry_model: pin.GeometryModel, labels, t, q
 
 
 def fold_facts(case: Case, run: FoldRun, body) -> dict:
-    """The fold row's own fields: the largest tracking error against the path [m], the
-    closest pair over the run (:func:`mesh_clearance`), the end time [s] and how far the
-    hand ends from the end of the path [m]."""
+    """The fold row's own fields: the largest tracking error against the path at each
+    sample's path time [m], the closest pair over the run (:func:`mesh_clearance`), the
+    end time [s] and how far the hand ends from the end of the path [m]."""
     robot, path = case.robot, case.trajectory
     hand = np.array([robot.ee_pose(qk).translation for qk in run.q])
-    wanted = np.array([path.sample(min(tk, path.duration))[0] for tk in run.t])
+    tau = run.t if run.path_time is None else run.path_time
+    wanted = np.array([path.sample(min(tk, path.duration))[0] for tk in tau])
     distance, pair, at = mesh_clearance(robot, body.geometry_model, body.labels, run.t,
                                         run.q)
     return {"max_position_error_m": float(np.linalg.norm(hand - wanted, axis=1).max()),

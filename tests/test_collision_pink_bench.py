@@ -55,7 +55,7 @@ def independent_clearance(robot, q):
 
 
 def test_the_rows_have_their_fields_and_their_lines(fold):
-    out, _, lines = fold
+    out, runs, lines = fold
     rows = {r["name"]: r for r in out["rows"]}
     assert list(rows) == [PROJIK, *PINK]
     for name, row in rows.items():
@@ -64,9 +64,10 @@ def test_the_rows_have_their_fields_and_their_lines(fold):
         assert any(line.startswith(name) for line in lines), name
     mine = rows[PROJIK]
     assert (mine["level"], mine["weight"], mine["projection"], mine["limits"]) == (
-        "velocity", "identity", "both", "ranges")
+        "velocity", "identity", "both", "hard")  # the defaults
     assert mine["status"] == "ok" and mine["max_position_error_m"] <= 1e-12
-    assert mine["samples"] == REPEATS * STEPS
+    # this short line is too fast for the speed limits: the path is slowed, more steps
+    assert mine["samples"] == REPEATS * (len(runs[PROJIK].t) - 1) > REPEATS * STEPS
     assert 0 < mine["us_per_step_median"] <= mine["us_per_step_p95"]
 
 
@@ -77,7 +78,8 @@ def test_each_clearance_is_the_one_coal_finds_on_the_recorded_postures(fold, pan
         if row["status"] == "not installed":
             continue
         run = runs[row["name"]]
-        assert len(run.q) == len(run.t) == STEPS + 1  # nothing stopped these few steps
+        # nothing stopped these few steps (projik's, slowed by the speed limits, are more)
+        assert len(run.q) == len(run.t) >= STEPS + 1
         assert row["min_clearance_m"] == pytest.approx(independent_clearance(panda, run.q),
                                                        abs=1e-9)
         assert row["min_clearance_m"] > 0.01  # a few steps from the nominal posture
