@@ -31,11 +31,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
 
-import coal
 import numpy as np
 import pinocchio as pin
 
 from ..errors import ProjikError
+from .hulls import hull_model
 from .robot import Robot
 from .scene import Scene, load_scene
 from .srdf import generated_srdf, link_name, robot_file
@@ -147,7 +147,7 @@ class CollisionPairs:
         a hull contains its mesh, so its distance is never larger (a conservative
         distance), and coal's GJK computes it many times faster than a mesh's and as a
         smoother function of the posture. Boxes, spheres, cylinders and capsules stay."""
-        gm = hull_model(self.geometry_model)
+        gm, _ = hull_model(self.geometry_model)
         hulls = CollisionPairs(robot, gm, self.labels, self.spans, self.kind, self.srdf)
         for request in hulls.geometry_data.distanceRequests:
             request.gjk_tolerance = GJK_TOLERANCE  # coal's default: 1e-6 m
@@ -288,16 +288,7 @@ class _HullPairs:
     def __init__(self, robot: Robot, pairs: CollisionPairs):
         self.owner = pairs
         self.model, self.data = robot.model, robot.model.createData()
-        gm = pairs.geometry_model.copy()
-        convex = []  # per geometry: its hull is the geometry itself
-        for g in gm.geometryObjects:
-            geo, exact = g.geometry, True
-            if isinstance(geo, coal.BVHModelBase) and geo.num_vertices >= 4:
-                geo = geo.clone()
-                geo.buildConvexHull(False, "Qt")
-                exact = geo.convex.num_points == geo.num_vertices
-                g.geometry = geo.convex
-            convex.append(exact)
+        gm, convex = hull_model(pairs.geometry_model)  # convex: the hull is the geometry
         self.geometry_model, self.geometry_data = gm, gm.createData()
         self.mesh_data = None  # the owner's geometry, placed only for the pairs below
         self.hull_only = {k for k, p in enumerate(gm.collisionPairs)
@@ -394,23 +385,6 @@ def reach_bound(robot: Robot) -> float:
         extent = max(extent, float(np.linalg.norm(g.placement.translation))
                      + float(g.geometry.aabb_radius))
     return total + extent
-
-
-def hull_model(source: pin.GeometryModel) -> pin.GeometryModel:
-    """A copy of ``source`` (its objects and collision pairs) with each mesh replaced by
-    its convex hull (coal's, built once per mesh)."""
-    gm = pin.GeometryModel()
-    for g in source.geometryObjects:
-        shape = g.geometry
-        if isinstance(shape, coal.BVHModelBase):
-            if shape.convex is None:
-                shape.buildConvexHull(True, "Qt")
-            shape = shape.convex
-        gm.addGeometryObject(pin.GeometryObject(g.name, g.parentJoint, g.parentFrame,
-                                                g.placement, shape))
-    for pair in source.collisionPairs:
-        gm.addCollisionPair(pin.CollisionPair(pair.first, pair.second))
-    return gm
 
 
 def lipschitz_bounds(robot: Robot, gm: pin.GeometryModel) -> np.ndarray:
@@ -510,7 +484,7 @@ def _drop_default_contacts(robot: Robot, gm: pin.GeometryModel) -> None:
     :meth:`CollisionPairs.hulls`)."""
     if not len(gm.collisionPairs):
         return
-    hulls = hull_model(gm)
+    hulls, _ = hull_model(gm)
     gd = hulls.createData()
     pin.updateGeometryPlacements(robot.model, robot.data, hulls, gd, robot.nominal)
     pin.computeDistances(hulls, gd)
@@ -613,5 +587,5 @@ class CollisionSpec:
 
 
 __all__ = ["DEFAULT_CLEARANCE", "ClosestPair", "CollisionPairs", "CollisionSpec",
-           "PathClearance", "find_srdf", "hull_model", "lipschitz_bounds", "merge_pairs",
+           "PathClearance", "find_srdf", "lipschitz_bounds", "merge_pairs",
            "reach_bound", "scene_pairs", "self_collision_pairs"]

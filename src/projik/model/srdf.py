@@ -34,11 +34,11 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import NamedTuple
 
-import coal
 import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidParameter
+from .hulls import hull_model
 from .loading import cache_folder
 from .robot import Robot
 
@@ -157,11 +157,7 @@ class _Contacts:
     def __init__(self, robot: Robot, gm: pin.GeometryModel, starts: np.ndarray,
                  hulls: bool, margin: float):
         if hulls:
-            gm = gm.copy()
-            for g in gm.geometryObjects:
-                if isinstance(g.geometry, coal.BVHModelBase):
-                    g.geometry.buildConvexRepresentation(False)
-                    g.geometry = g.geometry.convex
+            gm = hull_model(gm)[0]
         self.robot, self.gm, self.gd, self.starts = robot, gm, gm.createData(), starts
         for request in self.gd.collisionRequests:
             request.security_margin = margin  # nearer than the margin: a contact
