@@ -30,6 +30,7 @@ from pathlib import Path
 
 from ..errors import ProjikError, ProjikWarning
 from ..model.collision import DEFAULT_CLEARANCE, scene_pairs, self_collision_pairs
+from ..model.limits import SPEED_ROUNDING
 from ..model.loading import list_robots, load_robot
 from ..model.scene import Scene, load_scene
 from ..paths.trajectories import TRAJECTORIES, Trajectory, make_trajectory, relative_trajectory
@@ -365,7 +366,7 @@ def _velocity_cell(summary: dict) -> str:
         return "- (no velocity limits)" if summary.get("velocity_limits") == "none" else "-"
     where = (f"{ratio:.3f} ({summary['velocity_limit_joint']}, t = "
              f"{summary['velocity_limit_time_s']:.3f} s)")
-    return _flag(where, ratio > 1.0, "above the limit")
+    return _flag(where, ratio > 1.0 + SPEED_ROUNDING, "above the limit")
 
 
 def make_path(args: argparse.Namespace) -> Trajectory:

@@ -13,6 +13,9 @@ import numpy as np
 UNLIMITED_VELOCITY = 1e6
 #: A position limit whose magnitude is above this [rad or m] is no limit.
 UNLIMITED_POSITION = 1e3
+#: A speed at most this share above its limit is at the limit (unitless): the rounding of
+#: the recorded times and postures of a joint that moves at its limit.
+SPEED_ROUNDING = 1e-9
 
 
 def velocity_limits(robot) -> np.ndarray:
@@ -87,5 +90,5 @@ def recorded_speeds(t, qdot, q) -> np.ndarray:
 
 
 
-__all__ = ["UNLIMITED_POSITION", "UNLIMITED_VELOCITY", "peak_velocity_ratio", "recorded_speeds",
-           "velocity_limits", "velocity_ratios"]
+__all__ = ["SPEED_ROUNDING", "UNLIMITED_POSITION", "UNLIMITED_VELOCITY", "peak_velocity_ratio",
+           "recorded_speeds", "velocity_limits", "velocity_ratios"]

@@ -33,7 +33,13 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import DimensionError
-from ..model.limits import UNLIMITED_POSITION, recorded_speeds, velocity_limits, velocity_ratios
+from ..model.limits import (
+    SPEED_ROUNDING,
+    UNLIMITED_POSITION,
+    recorded_speeds,
+    velocity_limits,
+    velocity_ratios,
+)
 from ..solve.objectives import ObstacleScene
 
 #: Why a run can stop before the end of its path (``stop_reason`` in ``summary.json``).
@@ -190,7 +196,8 @@ class VelocityReport:
 
 
 def velocity_report(t, qdot, robot, q=None) -> VelocityReport:
-    """The largest ratio of joint speed to velocity limit, and every joint above 1.
+    """The largest ratio of joint speed to velocity limit, and every joint above 1 (by more
+    than :data:`~projik.model.limits.SPEED_ROUNDING`).
 
     Args:
         t: Times [s], (N,).
@@ -219,7 +226,7 @@ def velocity_report(t, qdot, robot, q=None) -> VelocityReport:
     k, i = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
     exceeding = []
     for j in np.flatnonzero(has):
-        over = ratio[:, j] > 1.0
+        over = ratio[:, j] > 1.0 + SPEED_ROUNDING
         if not over.any():
             continue
         worst = int(np.argmax(ratio[:, j]))
@@ -487,7 +494,7 @@ def limit_warnings(summary: dict) -> list[str]:
     line each)."""
     lines = []
     ratio = summary.get("max_joint_velocity_ratio")
-    if ratio is not None and ratio > 1.0:
+    if ratio is not None and ratio > 1.0 + SPEED_ROUNDING:
         lines.append(f"warning: joint '{summary['velocity_limit_joint']}' reaches "
                      f"{ratio:.3g} x its velocity limit ({summary['velocity_limit_rad_s']:.3g}"
                      f" rad/s) at t = {summary['velocity_limit_time_s']:.3f} s")

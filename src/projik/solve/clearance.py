@@ -84,6 +84,9 @@ DAMPER_SPEED = 0.5
 HOLD_ABOVE = 1e-5
 #: A damper row counts as broken below its bound by more than this [m/s or m/s^2].
 ROW_SLACK = 1e-12
+#: The linear program's box is narrowed by this share of its width on each side, so that
+#: its solution, exact to the solver's tolerance only, stays within the limits.
+PROGRAM_INSET = 1e-5
 
 
 class NearPairs(NamedTuple):
@@ -257,7 +260,9 @@ class Clearance:
         (:func:`~projik.solve.saturation.saturate`) of the task :math:`J u`, the
         ``active`` rows held with equality at their ``bounds`` (unscaled), in the law's
         metric (``W_inv``, the ``held`` joints at rest); the rows it then breaks join, the
-        worst first. When that breaks a row, the linear program: the largest task scale
+        worst first. When that breaks a row, or scales the task down (rows held with
+        equality may hold back a task that, slower, would leave them free), the linear
+        program: the largest task scale
         :math:`s \in [0, 1]` with :math:`J u' = s J u`, every row met and :math:`u'` in
         the box (a vertex of that set: the nearest motion is no longer sought). When no
         scale meets every row, the motion in the box that breaks them least (the
@@ -270,6 +275,12 @@ class Clearance:
             sat = saturate(J, W_inv, y, u, lo, hi, tuple(held or ()), threshold, damping,
                            True, previous, rows[active], bounds[active])
             worst = _most_broken(rows, sat.u, bounds, active)
+            if worst < 0 and sat.scale < 1.0:
+                # the rows were held at their bounds with equality: a slower task may
+                # leave some of them free, which only the program can find
+                found = _within_by_program(J, y, rows, bounds, lo, hi, held)
+                if found.ok and found.scale > sat.scale:
+                    return found
             if worst < 0:
                 return Within(sat.u, sat.scale, sat.saturated, active, True)
             active.append(worst)
@@ -286,6 +297,8 @@ def _within_by_program(J, y, rows, bounds, lo, hi, held) -> Within:
     for i in held or ():
         lo[i] = hi[i] = 0.0
     lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
+    inset = PROGRAM_INSET * (hi - lo)  # the solver's own tolerance kept inside the box
+    lo, hi = lo + inset, hi - inset
     equal = np.hstack((J, -y[:, None], np.zeros((m, 1))))  # J u' = s y
     upper = np.hstack((-rows, np.zeros((len(rows), 1)), np.ones((len(rows), 1))))
     limits = [*zip(lo.tolist(), hi.tolist(), strict=True), (0.0, 1.0)]
