@@ -16,9 +16,7 @@ from dh_models import REPO
 from script_helpers import run_trajectory
 
 from projik import CollisionError, LinearTrajectory, ProjectedIK, Target, TrackingConfig
-from projik.model.collision import DEFAULT_CLEARANCE, scene_pairs, self_collision_pairs
-from projik.model.loading import load_robot
-from projik.model.scene import load_scene
+from projik.model.collision import DEFAULT_CLEARANCE
 from projik.solve.clearance import Clearance
 from projik.solve.tracking import STATUSES, Tracker
 
@@ -28,16 +26,6 @@ SCENE = REPO / "examples" / "panda_table_shelf.toml"
 START, UNDER_SHELF = "0.307,0,0.487", "0.6,0,0.7"
 #: The end of the line from the Panda's default posture that folds a finger into link 1.
 FOLD_END = (0.05, 0.0, 0.25)
-
-
-@pytest.fixture(scope="module")
-def panda():
-    return load_robot("panda")
-
-
-@pytest.fixture(scope="module")
-def pair_sets(panda):
-    return self_collision_pairs(panda), scene_pairs(panda, load_scene(SCENE))
 
 
 def smallest_distance(robot, pairs, q) -> np.ndarray:

@@ -13,22 +13,9 @@ from dh_models import REPO
 from script_helpers import run_trajectory
 
 from projik.errors import InvalidParameter
-from projik.model.collision import scene_pairs, self_collision_pairs
-from projik.model.loading import load_robot
-from projik.model.scene import load_scene
 from projik.solve.objectives import ObstacleDistance, PairDistance, Sphere, make_objective
 
 SCENE = REPO / "examples" / "panda_table_shelf.toml"
-
-
-@pytest.fixture(scope="module")
-def panda():
-    return load_robot("panda")
-
-
-@pytest.fixture(scope="module")
-def pair_sets(panda):
-    return self_collision_pairs(panda), scene_pairs(panda, load_scene(SCENE))
 
 
 def smallest(robot, pair_sets, q) -> float:
