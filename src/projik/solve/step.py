@@ -672,10 +672,7 @@ class ProjectedIK:
         # the box's far side where the others cannot do the task, while the last posture,
         # on the path, lies inside the speed box
         near = self._project_in_box(q_before, target, W_inv, held, speed)
-        if near.converged:
-            return near
-        self.robot.complete(proj.state)  # the data holds the later tries: back to proj's
-        return proj
+        return near if near.converged else proj
 
     def _project_in_box(self, q_star, target, W_inv, held, box) -> CoordinateProjection:
         """The coordinate projection (14) with every iterate inside ``box`` (lower, upper
@@ -872,6 +869,8 @@ class ProjectedIK:
         rest (active rows of the pseudo-inverse, :class:`~projik.solve.pinv.ActiveSet`)."""
         robot, objective, rows = self.robot, self.objective, self.rows
         state, q = proj.state, proj.q
+        if robot.current is not state:  # a fallback kept an earlier try than the data holds
+            robot.complete(state)
         J = state.jacobian if rows == 6 else state.jacobian[:3]
         active = FREE if hold is None else ActiveSet(tuple(hold))
         if self._mass:  # the objective and the clearance read Pinocchio's data before M^-1
