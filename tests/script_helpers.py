@@ -1,14 +1,25 @@
-"""What the tests of the command-line scripts share: the scripts' paths, and a script's
-entry point run in-process down to its one error line."""
+"""What the tests of the command-line scripts share: the scripts' paths, a script loaded as
+a module, and a script's entry point run in-process down to its one error line."""
 
 from __future__ import annotations
 
+import importlib.util
 import subprocess
 import sys
+from pathlib import Path
+from types import ModuleType
 
 from dh_models import REPO
 
 RUN_TRAJECTORY = REPO / "scripts" / "run_trajectory.py"
+
+
+def load_script(path: Path, name: str) -> ModuleType:
+    """The script at ``path`` executed as a module called ``name`` (its ``main`` not run)."""
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def error_line(main, argv, capsys) -> str:

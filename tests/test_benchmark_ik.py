@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
+from script_helpers import load_script
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "benchmark_ik.py"
 
@@ -50,10 +51,7 @@ def test_bad_argument_is_one_error_line():
 
 
 def _load_script():
-    spec = importlib.util.spec_from_file_location("benchmark_ik", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(SCRIPT, "benchmark_ik")
 
 
 def test_solvers_take_turns_by_blocks_and_every_claim_is_verified():

@@ -3,7 +3,6 @@ a bad one gives one ``error:`` line, exit code 2, no traceback and no file writt
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import shutil
 import subprocess
@@ -11,6 +10,7 @@ import sys
 
 import pytest
 from dh_models import BUILD_URDF, COBOT7_TOML, COBOT7_URDF, REPO, robot_toml, three_rows
+from script_helpers import load_script
 
 
 def _run(*args, cwd=None) -> subprocess.CompletedProcess:
@@ -19,10 +19,7 @@ def _run(*args, cwd=None) -> subprocess.CompletedProcess:
 
 
 def _load_script():
-    spec = importlib.util.spec_from_file_location("build_urdf_script", BUILD_URDF)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(BUILD_URDF, "build_urdf_script")
 
 
 @pytest.fixture(scope="module")

@@ -6,13 +6,13 @@ own. No timing is asserted."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import numpy as np
 import pytest
 from coal_checks import distances_along
 from dh_models import REPO
+from script_helpers import load_script
 
 from projik.model.collision import self_collision_pairs
 from projik.model.loading import load_robot
@@ -30,10 +30,7 @@ PINK = [f"pink collision panda fold, self pairs (44), {g}" for g in ("meshes", "
 
 @pytest.fixture(scope="module")
 def bench():
-    spec = importlib.util.spec_from_file_location("benchmark_fold", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(SCRIPT, "benchmark_fold")
 
 
 @pytest.fixture(scope="module")

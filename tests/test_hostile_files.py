@@ -157,21 +157,36 @@ def _write(tmp_path, data: bytes):
     return file
 
 
-def _check_waypoints(file, data: bytes, names, valid: bool, blend: bool) -> None:
-    timed = "t" in [n.strip().lower() for n in names]
+def _read_whole(read, file, valid: bool):
+    """``read(file)``, or ``None`` when it refuses the file, as an invalid one must be."""
     try:
-        path = load_waypoints(file, blend=blend, speed_limit=None if timed else 0.5)
+        value = read(file)
     except PathFileError as exc:
         assert not valid, exc
         assert str(exc).startswith(str(file))
         event(f"refused: {exc.problem.split(':')[0][:30]}")
-        return
+        return None
     event("read whole")
+    return value
+
+
+def _columns(data: bytes, known, rows_read: int):
+    """The oracle's header and its columns by name, checked against a whole read: every
+    column known, none twice, every row read."""
     header, rows = _oracle(data)
-    # read whole: every column known, none twice, every one used
-    assert set(header) <= WAYPOINT_COLUMNS and len(set(header)) == len(header)
-    assert rows is not None and rows.shape == (len(path.positions), len(header))
-    col = {name: rows[:, header.index(name)] for name in header}
+    assert set(header) <= known and len(set(header)) == len(header)
+    assert rows is not None and rows.shape == (rows_read, len(header))
+    return header, {name: rows[:, header.index(name)] for name in header}
+
+
+def _check_waypoints(file, data: bytes, names, valid: bool, blend: bool) -> None:
+    timed = "t" in [n.strip().lower() for n in names]
+    path = _read_whole(lambda f: load_waypoints(f, blend=blend,
+                                                speed_limit=None if timed else 0.5),
+                       file, valid)
+    if path is None:
+        return
+    header, col = _columns(data, WAYPOINT_COLUMNS, len(path.positions))
     np.testing.assert_array_equal(path.positions, np.column_stack([col[c] for c in "xyz"]))
     assert (path.rotations is not None) == ("qw" in header)
     if "qw" in header:
@@ -187,19 +202,12 @@ def _check_waypoints(file, data: bytes, names, valid: bool, blend: bool) -> None
 
 
 def _check_targets(file, data: bytes, valid: bool) -> None:
-    try:
-        targets, orientation = read_targets(file)
-    except PathFileError as exc:
-        assert not valid, exc
-        assert str(exc).startswith(str(file))
-        event(f"refused: {exc.problem.split(':')[0][:30]}")
+    read = _read_whole(read_targets, file, valid)
+    if read is None:
         return
-    event("read whole")
-    header, rows = _oracle(data)
-    assert set(header) <= TARGET_COLUMNS and len(set(header)) == len(header)
-    assert rows is not None and rows.shape == (len(targets), len(header))
+    targets, orientation = read
+    header, col = _columns(data, TARGET_COLUMNS, len(targets))
     assert sorted(orientation) == sorted(set(header) - {"x", "y", "z"})
-    col = {name: rows[:, header.index(name)] for name in header}
     for i, target in enumerate(targets):
         np.testing.assert_array_equal(target.position, [col[c][i] for c in "xyz"])
         if not orientation:

@@ -9,7 +9,6 @@ milliseconds; tests/test_build_urdf.py runs it as a subprocess.
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import io
 import math
 import tempfile
@@ -20,6 +19,7 @@ import pinocchio as pin
 from dh_models import BUILD_URDF, dh_frames, joint_row, robot_header, robot_toml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from script_helpers import load_script
 
 FK_TOL = 1e-12
 SETTINGS = settings(max_examples=30, deadline=None,
@@ -27,10 +27,7 @@ SETTINGS = settings(max_examples=30, deadline=None,
 
 
 def _load_script():
-    spec = importlib.util.spec_from_file_location("build_urdf_property", BUILD_URDF)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(BUILD_URDF, "build_urdf_property")
 
 
 SCRIPT = _load_script()

@@ -5,12 +5,12 @@ of scripts/make_docs_figures.py's drawing."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 from matplotlib.image import imread
+from script_helpers import load_script
 
 from projik import load_robot
 
@@ -20,11 +20,7 @@ STALE = "docs/ is stale: run `python scripts/make_docs_figures.py` and commit do
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("make_docs_figures",
-                                                  REPO / "scripts" / "make_docs_figures.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(REPO / "scripts" / "make_docs_figures.py", "make_docs_figures")
 
 
 @pytest.fixture(scope="module")

@@ -9,21 +9,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from sweep_runs import EXACT, REPO, arm_sweep, solve_point, sweep_run
 
-from projik import Manipulability, Target, TrackingConfig, solve_ik, track
 from projik.model.limits import velocity_limits
 from projik.model.loading import ARMS, example_robot_data_dir
-from projik.paths.trajectories import relative_trajectory
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "scripts"))
-import arm_sweep  # noqa: E402
-
-EXACT = 1e-12  # [m]
 ROUNDING = 1e-9  # relative slack on a speed limit, for the rounding of a quotient
 
 
@@ -33,11 +26,8 @@ ROUNDING = 1e-9  # relative slack on a speed limit, for the rounding of a quotie
 ])
 def test_an_unreachable_stop_is_out_of_reach_for_the_single_pose_solver(arm, path_name,
                                                                          level):
-    robot = arm_sweep.load_arm(arm)
-    config = TrackingConfig(level=level, weight=arm_sweep.LEVELS[level], limits="hard")
-    path = relative_trajectory(path_name, robot.ee_pose(robot.nominal).translation)
-    with np.errstate(all="ignore"):
-        result = track(robot, path, config, Manipulability())
+    run = sweep_run(arm, path_name, level)
+    robot, path, _, result = run
     h = result.history
     assert result.status == "unreachable", result.message
     assert "single-pose solver does not reach it either" in result.message
@@ -45,15 +35,11 @@ def test_an_unreachable_stop_is_out_of_reach_for_the_single_pose_solver(arm, pat
     tau = result.stop_path_time_s  # the point found out of reach, ahead of the last one
     assert h.path_time[-1] < tau <= path.duration
     q = h.q[-1]
-    solution = solve_ik(robot, Target(path.sample(tau)[0]), q, position_tolerance=EXACT,
-                        timeout=None, max_iterations=arm_sweep.SOLVER_ITERATIONS,
-                        objective="seed", random_state=1)  # not the tracker's own seed
+    solution = solve_point(run, tau, q)  # another random state than the tracker's
     assert not solution.success
     assert solution.position_error > 1e3 * EXACT
     # the last point reached is within reach: the stop is about the path ahead
-    here = solve_ik(robot, Target(path.sample(h.path_time[-1])[0]), q,
-                    position_tolerance=EXACT, timeout=None, max_iterations=100,
-                    objective="seed", random_state=1)
+    here = solve_point(run, h.path_time[-1], q, max_iterations=100)
     assert here.success
 
 
