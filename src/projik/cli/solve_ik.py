@@ -50,6 +50,7 @@ from ..solve.batch import (
     SolutionBlock,
     process_robot,
     solve_chunks,
+    start_workers,
 )
 from ..solve.ik import CLEARANCE, IKSolution, IKSolver
 from .interrupts import SIGNALS, OutputLock, quiet_numerics, signals_kept_from_children
@@ -140,9 +141,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "<FILE>_solved.csv; one target: none)")
     p.add_argument("--workers", type=integer_at_least(1), default=1, help="processes for a "
                    "batch (default: 1)")
-    p.add_argument("--backend", choices=BACKENDS, default="loky",
-                   help="joblib backend of --workers: loky (processes) or ray (needs the "
-                        "'ray' extra) (default: loky)")
+    p.add_argument("--backend", choices=BACKENDS, default=BACKENDS[0],
+                   help="where --workers run: processes (forked from this one on Linux, "
+                        "elsewhere loky's), loky (joblib's processes, each a fresh "
+                        "interpreter) or ray (needs the 'ray' extra) (default: processes)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_collision_flags(p)
     again = p.add_mutually_exclusive_group()
@@ -458,6 +460,9 @@ def run_batch(args, robot, spec, options) -> int:
     started = time.perf_counter()
     columns = _batch_columns(robot, targets.rotations is not None,
                              options.get("collisions") is not None)
+    if args.workers > 1:  # forked before the output file opens: they do not hold its lock
+        with signals_kept_from_children():
+            start_workers(spec, args.workers, backend=args.backend, **options)
     output = BatchOutput.open(out, columns, total, resume=args.resume, force=args.force)
     try:
         tally = _kept_rows(output, targets)

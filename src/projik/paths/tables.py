@@ -123,7 +123,8 @@ def read_table(path, table_format: TableFormat) -> Table:
             docstring; the message names the file, the line and the column.
     """
     file = Path(path)
-    lines = _lines(file, _read_text(file))
+    text = _read_text(file)
+    lines = _lines(file, text)
     header = next(lines, None)
     if header is None:
         raise PathFileError(file, f"the file is empty: expected a header; "
@@ -131,8 +132,9 @@ def read_table(path, table_format: TableFormat) -> Table:
                                   f"{table_format.describe()}", line=1)
     header_line, names = header
     columns = _header(file, header_line, names, table_format)
-    values, numbers = array("d"), []
-    for number, cells in lines:
+    quick = _plain_rows(text, header_line, len(columns))
+    values, numbers = quick if quick is not None else (array("d"), [])
+    for number, cells in lines if quick is None else ():
         _row(file, number, cells, columns, values)
         numbers.append(number)
     if len(numbers) < table_format.min_rows:
@@ -144,6 +146,39 @@ def read_table(path, table_format: TableFormat) -> Table:
     table = np.frombuffer(values, dtype=float).reshape(len(numbers), len(columns)).copy()
     table.flags.writeable = False
     return Table(str(file), columns, table, tuple(numbers), header_line)
+
+
+def _plain_rows(text: str, header_line: int, count: int) -> tuple[array, list[int]] | None:
+    """The rows after the header when they are plain: ``count`` decimal numbers between
+    commas on each line, only spaces or tabs around them, finite and within the cell
+    length, the other lines blank: their values and line numbers, read together; ``None``
+    otherwise, for the rows to be read one by one, with their errors. (On these characters
+    ``float`` reads what the row reader does: the decimal numbers only.)"""
+    parts = text.split("\n", header_line)
+    body = parts[header_line] if len(parts) > header_line else ""
+    if _NOT_PLAIN.search(body):
+        return None
+    kept, numbers = [], []
+    for number, line in enumerate(body.split("\n"), start=header_line + 1):
+        if line.strip():
+            if line.count(",") != count - 1:
+                return None
+            kept.append(line)
+            numbers.append(number)
+    cells = ",".join(kept).split(",") if kept else []
+    if cells and max(map(len, cells)) > MAX_CELL_CHARS:
+        return None
+    try:
+        values = array("d", map(float, cells))
+    except ValueError:
+        return None
+    if not np.isfinite(np.frombuffer(values, dtype=float)).all():
+        return None
+    return values, numbers
+
+
+#: A character outside the plain rows of :func:`_plain_rows`.
+_NOT_PLAIN = re.compile(r"[^0-9.eE+\- \t,\r\n]")
 
 
 def _read_text(file: Path) -> str:

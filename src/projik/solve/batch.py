@@ -15,10 +15,16 @@ once, on its first chunk, and keeps them for the chunks that follow, of this bat
 next ones with the same spec and options (:func:`process_robot`); the pool of worker
 processes is kept between batches as well.
 
-Backends: ``"loky"`` (joblib's process pool) and ``"ray"`` (Ray tasks, the optional ``ray``
+Backends: ``"processes"`` (the default: worker processes forked from this one on Linux, where
+they start in a few milliseconds with what this process has loaded, the robot, its solver
+and its table of stored starts, instead of each starting an interpreter and loading them;
+elsewhere, or when this process runs Ray, loky's), ``"loky"`` (joblib's process pool, each
+worker a fresh interpreter) and ``"ray"`` (Ray tasks, the optional ``ray``
 extra: ``pip install "projik[ray]"``; it uses the cluster that ``ray.init`` connected to, or
 starts one as ``ray.init()`` does, which reads ``RAY_ADDRESS``; from a thread other than the
-main one, Ray must have been started first).
+main one, Ray must have been started first). Forked workers inherit this process's open
+files as well: :func:`start_workers` starts them early, before a file is opened that
+they should not hold.
 
 A chunk whose worker is lost (the process killed or crashed) or that raises is solved again
 once, alone on a fresh worker, and the chunks already solved are kept; a chunk that fails a
@@ -36,11 +42,14 @@ long as no solve is cut short by its time budget).
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import inspect
 import math
 import os
 import pickle
+import signal
+import sys
 import threading
 import weakref
 from collections import deque
@@ -60,8 +69,8 @@ from ..paths.targets import POSITION_BOUND, ROTATION_TOLERANCE, bounded_vector, 
 from . import starts
 from .ik import IKSolution, IKSolver, pose_arrays
 
-#: The backends :func:`solve_many` runs on besides one process.
-BACKENDS = ("loky", "ray")
+#: The backends :func:`solve_many` runs on besides one process (the first is the default).
+BACKENDS = ("processes", "loky", "ray")
 #: Largest default chunk [targets]: a chunk costs a few milliseconds of transport, a
 #: thousand solves a few hundred.
 CHUNK_MAX = 1024
@@ -437,7 +446,7 @@ def _child_state(random_state, index: int):
 
 
 def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
-               backend: str = "loky", chunk_size: int | None = None, random_state: int = 0,
+               backend: str = "processes", chunk_size: int | None = None, random_state: int = 0,
                first_index: int = 0, progress: Callable[[int, int], None] | None = None,
                **solver_options) -> list[IKSolution]:
     """Solve every target; the solutions come back in the order of ``targets``.
@@ -450,7 +459,7 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
         seeds: ``None`` (each robot's nominal posture), one configuration [rad] for all,
             or one per target, shape (len(targets), n).
         workers: Number of processes (1: in this process, no pool).
-        backend: ``"loky"`` or ``"ray"`` (Ray tasks, needs the ``ray`` extra).
+        backend: ``"processes"`` (forked on Linux: :func:`forks`), ``"loky"`` or ``"ray"``.
         chunk_size: Targets per task (default: about four tasks per worker, at most
             :data:`CHUNK_MAX`; 256 on one process).
         random_state: Base of the per-target random states (``None``: fresh entropy):
@@ -499,7 +508,7 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
 
 
 def solve_chunks(robot, targets: Sequence, seeds=None, *, workers: int = 1,
-                 backend: str = "loky", chunk_size: int | None = None,
+                 backend: str = "processes", chunk_size: int | None = None,
                  random_state: int = 0, first_index: int = 0,
                  **solver_options) -> Iterator[ChunkResult]:
     """The targets solved chunk by chunk: an iterator of :class:`ChunkResult`, in the order
@@ -537,8 +546,44 @@ def solve_chunks(robot, targets: Sequence, seeds=None, *, workers: int = 1,
         return (ChunkResult(first, len(part[0]), _solve_chunk(
             robot_obj, *part, solver_options, first, random_state), None)
                 for first, part in tasks)
-    pool = _RayPool(_ray_module()) if backend == "ray" else _LokyPool(workers)
-    return _scheduled(pool, robot, tasks, solver_options, random_state, 2 * workers)
+    return _scheduled(_pool(backend, workers, robot, solver_options), robot, tasks,
+                      solver_options, random_state, 2 * workers)
+
+
+def _pool(backend: str, workers: int, spec, options: dict):
+    """The pool of ``backend`` for ``workers`` processes solving ``spec`` with ``options``."""
+    if backend == "ray":
+        return _RayPool(_ray_module())
+    if backend == "processes" and forks():
+        return _ForkPool.shared(workers, spec, options)
+    return _LokyPool(workers)
+
+
+def forks() -> bool:
+    """Whether the ``"processes"`` backend forks its workers from this process: on Linux,
+    unless this process runs Ray (whose threads a fork does not carry); else it uses
+    loky's workers, each a fresh interpreter."""
+    if not sys.platform.startswith("linux") or not hasattr(os, "fork"):
+        return False
+    ray = sys.modules.get("ray")
+    return not (ray is not None and getattr(ray, "is_initialized", bool)())
+
+
+def start_workers(robot, workers: int, *, backend: str = "processes",
+                  **solver_options) -> None:
+    """Start the workers of the batches that follow now: with the ``"processes"`` backend
+    on Linux (:func:`forks`), this process loads ``robot`` and builds its solver (and the
+    table of stored starts) with ``solver_options``, then forks ``workers`` processes that
+    start with them. Call it before opening a file the workers should not hold (a
+    lock); a batch starts its workers itself otherwise. Nothing for one worker or another
+    backend (their workers start with the first batch).
+
+    Raises:
+        InvalidParameter: a robot spec that cannot be sent to worker processes.
+    """
+    if workers > 1 and backend == "processes" and forks():
+        _check_spec(robot)
+        _ForkPool.shared(workers, robot, solver_options).start()
 
 
 def _check_spec(robot) -> None:
@@ -566,6 +611,10 @@ class _LokyPool:
             self.renew()
         return self.executor.submit(_solve_chunk, *args)
 
+    def wait(self, futures, timeout: float) -> set:
+        """The ``futures`` done, after waiting up to ``timeout`` [s] for one."""
+        return wait(futures, timeout=timeout, return_when=FIRST_COMPLETED)[0]
+
     def renew(self) -> None:
         # imported when workers are asked for: most runs need none
         from joblib.externals.loky import get_reusable_executor
@@ -576,6 +625,207 @@ class _LokyPool:
         """Stop the workers (the pool fails the ``running`` futures itself)."""
         if self.executor is not None:
             self.executor.shutdown(wait=False, kill_workers=True)
+
+
+class WorkerLost(ProjikError):
+    """A forked worker process ended (killed, crashed) before it sent its chunk back."""
+
+
+class _Worker(NamedTuple):
+    process: object  # a multiprocessing.Process, forked
+    conn: object  # this process's end of its pipe
+
+
+_FORK_POOLS: list = []  # the one kept between batches
+
+
+class _ForkPool:
+    """Worker processes forked from this one, each with its own pipe and one chunk at a
+    time; a worker that is lost fails its own chunk only, and a fresh one is forked for
+    the next. No thread of its own: :meth:`wait` reads the answers."""
+
+    def __init__(self, workers: int):
+        self.workers, self.prepare = workers, None
+        self.idle: list[_Worker] = []
+        self.busy: dict[_Worker, Future] = {}
+        self.pending: deque = deque()
+        self.lock = threading.RLock()
+
+    @classmethod
+    def shared(cls, workers: int, spec, options: dict) -> _ForkPool:
+        """The pool kept between batches, of ``workers`` processes (made again for another
+        count); the next fork first readies ``spec``'s solver with ``options`` here."""
+        if _FORK_POOLS and _FORK_POOLS[0].workers != workers:
+            _FORK_POOLS.pop().close()
+        if not _FORK_POOLS:
+            _FORK_POOLS.append(cls(workers))
+        pool = _FORK_POOLS[0]
+        pool.prepare = (spec, options)
+        return pool
+
+    def start(self) -> None:
+        """Fork the workers that are missing."""
+        with self.lock:
+            while len(self.idle) + len(self.busy) < self.workers:
+                self.idle.append(self._fork())
+
+    def _fork(self) -> _Worker:
+        # imported when workers are asked for: most runs need none
+        import multiprocessing
+
+        if self.prepare is not None:
+            spec, options = self.prepare
+            self.prepare = None
+            try:  # inherited by the workers; a failure is their chunk's to report
+                _process_solver(spec, options)
+            except Exception:  # noqa: BLE001, S110
+                pass
+        context = multiprocessing.get_context("fork")
+        mine, theirs = context.Pipe()
+        inherited = [mine, *(w.conn for w in (*self.idle, *self.busy))]
+        process = context.Process(target=_serve, args=(theirs, inherited), daemon=True,
+                                  name="projik-worker")
+        process.start()
+        theirs.close()
+        return _Worker(process, mine)
+
+    def submit(self, *args) -> Future:
+        try:
+            data = pickle.dumps(args, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception:  # noqa: BLE001 - a lambda or a local class: by value
+            from joblib.externals import cloudpickle  # loky's, for what pickle cannot send
+
+            data = cloudpickle.dumps(args, protocol=pickle.HIGHEST_PROTOCOL)
+        future = Future()
+        with self.lock:
+            self.pending.append((future, data))
+            self._dispatch()
+        return future
+
+    def _dispatch(self) -> None:
+        """Hand the pending chunks to the idle workers (forking those that are missing)."""
+        while self.pending and (self.idle or len(self.busy) < self.workers):
+            future, data = self.pending.popleft()
+            if not future.set_running_or_notify_cancel():
+                continue  # cancelled
+            worker = self.idle.pop() if self.idle else self._fork()
+            try:
+                worker.conn.send_bytes(data)
+            except OSError:
+                self._lost(worker, future)
+                continue
+            self.busy[worker] = future
+
+    def wait(self, futures, timeout: float) -> set:
+        """The ``futures`` done, after waiting up to ``timeout`` [s] for an answer."""
+        from multiprocessing.connection import wait as ready_of
+
+        with self.lock:
+            self._dispatch()
+            done = {f for f in futures if f.done()}
+            if done or not self.busy:
+                return done
+            ready = set(ready_of([w.conn for w in self.busy]
+                                 + [w.process.sentinel for w in self.busy], timeout))
+            for worker in [w for w in self.busy if w.conn in ready
+                           or w.process.sentinel in ready]:
+                self._receive(worker, alive=worker.process.sentinel not in ready)
+            self._dispatch()
+            return {f for f in futures if f.done()}
+
+    def _receive(self, worker: _Worker, alive: bool) -> None:
+        future = self.busy.pop(worker)
+        try:
+            solved, value = pickle.loads(worker.conn.recv_bytes())
+        except (EOFError, OSError):  # it ended before its answer
+            self._lost(worker, future)
+            return
+        if solved:
+            future.set_result(value)
+        else:
+            future.set_exception(value)
+        if alive:
+            self.idle.append(worker)
+        else:
+            self._lost(worker, None)
+
+    def _lost(self, worker: _Worker, future: Future | None) -> None:
+        """Reap a worker that ended; fail its chunk's ``future``."""
+        worker.process.join(1.0)
+        if worker.process.exitcode is None:
+            worker.process.kill()
+            worker.process.join()
+        worker.conn.close()
+        code = worker.process.exitcode
+        if future is not None:
+            how = f"killed by signal {-code}" if code < 0 else f"exit code {code}"
+            future.set_exception(WorkerLost(f"worker process {worker.process.pid} was lost "
+                                            f"({how})"))
+
+    def renew(self) -> None:
+        pass  # a lost worker is replaced when a chunk needs it
+
+    def stop(self, running) -> None:
+        """Kill the workers (an interrupt); the next batch forks new ones."""
+        with self.lock:
+            for worker in (*self.idle, *self.busy):
+                worker.process.kill()
+            for worker, future in list(self.busy.items()):
+                self.busy.pop(worker)
+                self._lost(worker, future)
+            for worker in self.idle:
+                self._lost(worker, None)
+            self.idle.clear()
+            for future, _ in self.pending:
+                future.cancel()
+            self.pending.clear()
+
+    def close(self) -> None:
+        """End the workers: their pipes closed, each ends on its own (killed after 1 s)."""
+        with self.lock:
+            workers = [*self.idle, *self.busy]
+            for worker in workers:
+                worker.conn.close()
+            for worker in workers:
+                worker.process.join(1.0)
+                if worker.process.exitcode is None:
+                    worker.process.kill()
+                    worker.process.join()
+            self.idle.clear()
+            self.busy.clear()
+
+
+def _serve(conn, inherited) -> None:
+    """A forked worker: solve each chunk that comes on ``conn``, send its answer back,
+    end when the pipe closes (``inherited``: this process's copies of the other pipes'
+    ends, closed, so that each worker sees its parent go)."""
+    for other in inherited:
+        other.close()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C: the parent stops its workers
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
+    while True:
+        try:
+            data = conn.recv_bytes()
+        except (EOFError, OSError):  # the parent closed the pipe, or ended
+            return
+        try:
+            answer = (True, _solve_chunk(*pickle.loads(data)))
+        except Exception as exc:  # noqa: BLE001 - the chunk's failure, sent back
+            answer = (False, exc)
+        try:
+            reply = pickle.dumps(answer, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception:  # noqa: BLE001 - an exception that cannot travel: its words
+            reply = pickle.dumps((False, ProjikError(_cause(answer[1]))))
+        conn.send_bytes(reply)
+
+
+def _close_fork_pools() -> None:
+    while _FORK_POOLS:
+        _FORK_POOLS.pop().close()
+
+
+atexit.register(_close_fork_pools)
 
 
 def _ray_module():
@@ -612,6 +862,10 @@ class _RayPool:
                 _solve_chunk)
         return task.remote(*args).future()
 
+    def wait(self, futures, timeout: float) -> set:
+        """The ``futures`` done, after waiting up to ``timeout`` [s] for one."""
+        return wait(futures, timeout=timeout, return_when=FIRST_COMPLETED)[0]
+
     def renew(self) -> None:
         pass
 
@@ -639,7 +893,7 @@ def _scheduled(pool, spec, tasks, options, random_state, window) -> Iterator[Chu
                 k = source.popleft()
                 first, part = tasks[k]
                 running[pool.submit(spec, *part, options, first, random_state)] = k
-            finished, _ = wait(running, timeout=_POLL, return_when=FIRST_COMPLETED)
+            finished = pool.wait(running, _POLL)
             lost = _collect(finished, running, tasks, done, first_causes)
             if lost:
                 _retry(lost, failures, tasks, done, alone, pool, first_causes)
@@ -715,4 +969,5 @@ def _retry(lost, failures: list[int], tasks, done: dict, alone: deque, pool,
 
 
 __all__ = ["BACKENDS", "CACHE_VARIABLE", "CHUNK_MAX", "STATUSES", "ChunkResult",
-           "SolutionBlock", "process_robot", "solve_chunks", "solve_many", "table_folder"]
+           "SolutionBlock", "WorkerLost", "forks", "process_robot", "solve_chunks",
+           "solve_many", "start_workers", "table_folder"]
