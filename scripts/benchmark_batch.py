@@ -7,6 +7,7 @@ Usage::
     python scripts/benchmark_batch.py                   # 20,000 poses, 3 rounds
     python scripts/benchmark_batch.py --poses 2000 --rounds 1
     python scripts/benchmark_batch.py --ray             # also Ray: local, and two nodes
+    python scripts/benchmark_batch.py --loky            # also loky's workers
 
 The poses are those of configurations drawn uniformly within the joint limits (seed 7), the
 seed the middle of the ranges, 1e-5 m and rad, 5 ms per solve. ``solve_many``: solves per
@@ -19,6 +20,12 @@ poses): a batch cannot be faster per worker, and the ratio to it is the batch's 
 The same two in CPU time per solve (``1 / CPU time``) give that ratio with less of the
 noise of a shared machine; ``1 / parent CPU`` is the calling process's CPU time per solve
 on two workers, the ceiling of a batch's rate however many workers there are.
+
+The CPU view: the CPU time per solve [µs] of the calling process and its workers
+together (the workers read from ``/proc`` on Linux; the whole command's from the
+operating system's accounting of the finished process and the workers it reaped), on 1
+and 2 workers. When two workers cost about what one does, two free cores run them at
+about twice the rate, whatever a shared machine's load lets the wall clock show.
 
 ``--ray`` adds the Ray backend on two workers: on a local Ray started with two CPUs, and on a local
 cluster of two nodes of one CPU each (``ray.cluster_utils.Cluster``), which is how a
@@ -36,6 +43,7 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import csv  # noqa: E402
 import json  # noqa: E402
+import resource  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -69,16 +77,39 @@ PARENT_CPU: dict[str, float] = {}
 CPU: dict[str, float] = {}
 
 
-def batch_rate(targets, seed, workers: int, backend: str = "loky") -> float:
+#: CPU time per solve [µs] of the calling process and its workers together, by case, one
+#: value per round.
+TOTAL_CPU: dict[str, list[float]] = {}
+
+
+def workers_cpu() -> float:
+    """CPU time [s] of this process's live children (Linux's ``/proc``; 0 elsewhere)."""
+    total, tick = 0.0, os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    for entry in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = entry.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(fields[1]) == os.getpid():
+            total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+
+def batch_rate(targets, seed, workers: int, backend: str = "processes") -> float:
     solve_many("panda", targets[:16 * workers], seed, workers=workers, backend=backend,
                **OPTIONS)
-    start, cpu = time.perf_counter(), time.process_time()
+    start, cpu, children = time.perf_counter(), time.process_time(), workers_cpu()
     solve_many("panda", targets, seed, workers=workers, backend=backend, **OPTIONS)
+    wall = time.perf_counter() - start
+    parent = time.process_time() - cpu
     if workers > 1:
-        PARENT_CPU[backend] = (time.process_time() - cpu) / len(targets)
+        PARENT_CPU[backend] = parent / len(targets)
     else:
-        CPU["solve_many, 1 worker, 1 / CPU time"] = (time.process_time() - cpu) / len(targets)
-    return len(targets) / (time.perf_counter() - start)
+        CPU["solve_many, 1 worker, 1 / CPU time"] = parent / len(targets)
+    if backend != "ray":  # Ray's workers are not this process's children
+        TOTAL_CPU.setdefault(f"solve_many {backend}, {workers} worker(s)", []).append(
+            1e6 * (parent + workers_cpu() - children) / len(targets))
+    return len(targets) / wall
 
 
 def solver_rate(targets, seed) -> float:
@@ -122,20 +153,28 @@ def script_rate(path: Path, count: int, workers: int) -> float:
                "--out", str(path.with_name(f"solved_{workers}.csv")), "--force",
                "--workers", str(workers), "--tol", "1e-5", "--timeout", "0.005",
                "--no-progress"]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
     subprocess.run(command, capture_output=True, check=False)
-    return count / (time.perf_counter() - start)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+    TOTAL_CPU.setdefault(f"solve_ik.py, {workers} worker(s)", []).append(1e6 * cpu / count)
+    return count / wall
 
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--poses", type=int, default=20000)
     p.add_argument("--rounds", type=int, default=3)
+    p.add_argument("--loky", action="store_true", help="also loky's workers (each a fresh "
+                   "interpreter) on 2 workers")
     p.add_argument("--ray", action="store_true", help="also the Ray backend")
     p.add_argument("--out", type=Path, default=Path("results/bench_batch"))
     args = p.parse_args()
     if args.poses < 32 or args.rounds < 1:
         p.exit(2, "error: --poses must be at least 32 and --rounds at least 1\n")
+    load = os.getloadavg()[0]
     targets, seed = poses(args.poses)
     rates: dict[str, list[float]] = {}
     with tempfile.TemporaryDirectory() as folder:
@@ -153,6 +192,9 @@ def main() -> int:
                     batch_rate(targets, seed, workers))
                 rates.setdefault(f"solve_ik.py, {workers} worker(s)", []).append(
                     script_rate(path, args.poses, workers))
+            if args.loky:
+                rates.setdefault("solve_many loky, 2 worker(s)", []).append(
+                    batch_rate(targets, seed, 2, "loky"))
             if args.ray:
                 for name, value in ray_rates(targets, seed).items():
                     rates.setdefault(name, []).append(value)
@@ -162,13 +204,21 @@ def main() -> int:
                 rates.setdefault(name, []).append(1.0 / cpu)
     medians = {name: statistics.median(values) for name, values in rates.items()}
     print(f"Panda, {args.poses} poses, median of {args.rounds} round(s) [solves/s], "
-          f"load average {os.getloadavg()[0]:.1f}:")
+          f"load average {load:.1f} before, {os.getloadavg()[0]:.1f} after:")
     for name, values in rates.items():
         print(f"  {name:<36} {medians[name]:8.0f}   ({', '.join(f'{v:.0f}' for v in values)})")
+    cpu = {name: statistics.median(values) for name, values in TOTAL_CPU.items()}
+    print("CPU time per solve of the calling process and its workers together [µs], "
+          "median (each round), and 2 workers / 1:")
+    for name, values in TOTAL_CPU.items():
+        one = cpu.get(name.replace("2 worker(s)", "1 worker(s)"))
+        ratio = f"   {cpu[name] / one:.3f}" if one and name.endswith("2 worker(s)") else ""
+        print(f"  {name:<36} {cpu[name]:8.1f}   ({', '.join(f'{v:.1f}' for v in values)})"
+              f"{ratio}")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "bench_batch.json").write_text(json.dumps(
         {"poses": args.poses, "rounds": args.rounds, "rates": rates, "medians": medians,
-         "cpus": os.cpu_count()}, indent=2))
+         "cpu_per_solve_us": TOTAL_CPU, "cpus": os.cpu_count()}, indent=2))
     return 0
 
 

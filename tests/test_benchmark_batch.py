@@ -20,7 +20,7 @@ def test_a_small_run_writes_every_rate(tmp_path):
                           timeout=600)
     assert done.returncode == 0, done.stderr
     data = json.loads((tmp_path / "bench_batch.json").read_text())
-    expected = {"solver, 1 / mean time", "ceiling loky, 1 / parent CPU",
+    expected = {"solver, 1 / mean time", "ceiling processes, 1 / parent CPU",
                 "solver, 1 / CPU time", "solve_many, 1 worker, 1 / CPU time",
                 *(f"{what}, {w} worker(s)" for what in ("solve_many", "solve_ik.py")
                   for w in (1, 2))}
