@@ -123,7 +123,8 @@ def test_rows_written_from_the_arrays_are_the_csv_modules(panda, poses, tmp_path
             w, x, y, z = solve_cli._quaternion_wxyz(pose.rotation)
             writer.writerow([*pose.translation, w, x, y, z][:len(columns.split(","))])
     targets = solve_cli._BatchTargets.read(path)
-    chunk = next(iter(solve_chunks(panda, targets.solved[4:], first_index=4, **OPTIONS)))
+    chunk = next(iter(solve_chunks(panda, targets.solved[4:], first_index=4,
+                                   chunk_text=solve_cli.chunk_lines, **OPTIONS)))
     chunk = chunk._replace(solutions=pickle.loads(pickle.dumps(chunk.solutions)))
     assert isinstance(chunk, ChunkResult) and chunk.first == 4
     header = solve_cli._batch_columns(panda, targets.rotations is not None)
@@ -134,6 +135,15 @@ def test_rows_written_from_the_arrays_are_the_csv_modules(panda, poses, tmp_path
         row = solve_cli.solution_row(index, listed[index], sol)
         row.update(zip(header[-7:], sol.q.tolist(), strict=True))
         writer.writerow(row)
-    assert solve_cli._chunk_text(chunk, targets) == buffer.getvalue()
+    assert chunk.solutions.text == buffer.getvalue()  # made where it was solved
+    on_workers = list(solve_chunks("panda", targets.solved[4:], first_index=4, workers=2,
+                                   chunk_size=3, chunk_text=solve_cli.chunk_lines, **OPTIONS))
+    timed = header.index("time_s")  # a measurement: the rest is the same
+
+    def untimed(text):
+        return [line.split(",")[:timed] + line.split(",")[timed + 1:]
+                for line in text.splitlines()]
+
+    assert untimed("".join(c.solutions.text for c in on_workers)) == untimed(buffer.getvalue())
     arrays = read_target_arrays(path)
     assert np.array_equal(arrays.positions, np.array([t.position for t in listed]))

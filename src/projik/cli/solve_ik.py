@@ -397,13 +397,14 @@ def _solve_rows(args, robot, spec, options, targets: _BatchTargets, seed,
                 for chunk in solve_chunks(robot if args.workers == 1 else spec, part, seed,
                                           workers=args.workers, backend=args.backend,
                                           random_state=args.random_seed, first_index=start,
+                                          chunk_text=None if collisions else chunk_lines,
                                           **options):
                     if chunk.solutions is None:
                         failed.append(chunk)
                     elif collisions:
                         output.write(_chunk_rows(chunk, targets, robot, tally))
-                    else:
-                        output.write_text(_chunk_text(chunk, targets), chunk.count)
+                    else:  # its lines made where it was solved
+                        output.write_text(chunk.solutions.text, chunk.count)
                         tally.add_block(chunk.first, chunk.solutions)
                     progress.update(chunk.count, solved=tally.solved)
     finally:
@@ -425,15 +426,20 @@ def _chunk_rows(chunk: ChunkResult, targets: _BatchTargets, robot, tally: _Tally
     return rows
 
 
-def _chunk_text(chunk: ChunkResult, targets: _BatchTargets) -> str:
-    """The output lines of a solved chunk (no collision check), from its arrays: what
+def chunk_lines(first: int, H: np.ndarray, posed: np.ndarray, block: SolutionBlock) -> str:
+    """The output lines of a solved chunk (no collision check), from its arrays, where it
+    is solved (a batch's ``chunk_text``, :func:`~projik.solve.batch.solve_chunks`): what
     :class:`csv.DictWriter` writes for the rows of :func:`solution_row` (floats as
-    ``repr`` gives them), made a column at a time."""
-    block, rows = chunk.solutions, slice(chunk.first, chunk.first + chunk.count)
-    posed = targets.rotations is not None
-    columns = [range(rows.start, rows.stop), *targets.positions[rows].T.tolist()]
+    ``repr`` gives them), made a column at a time.
+
+    Args:
+        first: The index of its first target. H: Its targets, (k, 4, 4) [m].
+        posed: Whether they have a rotation, (k,) (all or none). block: Its solutions.
+    """
+    posed = bool(len(posed)) and bool(posed[0])
+    columns = [range(first, first + len(H)), *H[:, :3, 3].T.tolist()]
     if posed:
-        columns += zip(*(_quaternion_wxyz(R) for R in targets.rotations[rows]), strict=True)
+        columns += zip(*(_quaternion_wxyz(h[:3, :3]) for h in H), strict=True)
     columns += [block.success.astype(np.int8).tolist(), block.position_error.tolist()]
     if posed:
         columns.append(block.orientation_error.tolist())

@@ -231,19 +231,21 @@ class SolutionBlock(Sequence):
         messages: What happened in each solve, in words (k strings).
         pairs: The closest pair of each solve (``None`` each without pairs), or ``None``
             when no solve of the chunk has one.
+        text: What the batch's ``chunk_text`` made of the chunk where it was solved
+            (:func:`solve_chunks`), else ``None``.
     """
 
     __slots__ = ("q", "success", "status", "position_error", "orientation_error",
                  "iterations", "restarts", "time_s", "distance", "messages", "pairs",
-                 "_solutions")
+                 "text", "_solutions")
 
     def __init__(self, q, success, status, position_error, orientation_error, iterations,
-                 restarts, time_s, distance, messages, pairs=None):
+                 restarts, time_s, distance, messages, pairs=None, text=None):
         self.q, self.success, self.status = q, success, status
         self.position_error, self.orientation_error = position_error, orientation_error
         self.iterations, self.restarts, self.time_s = iterations, restarts, time_s
         self.distance, self.messages, self.pairs = distance, list(messages), pairs
-        self._solutions = None
+        self.text, self._solutions = text, None
 
     @classmethod
     def of(cls, solutions: list[IKSolution]) -> SolutionBlock:
@@ -267,7 +269,8 @@ class SolutionBlock(Sequence):
     def __reduce__(self):  # the arrays travel, not the solution objects
         return (SolutionBlock, (self.q, self.success, self.status, self.position_error,
                                 self.orientation_error, self.iterations, self.restarts,
-                                self.time_s, self.distance, self.messages, self.pairs))
+                                self.time_s, self.distance, self.messages, self.pairs,
+                                self.text))
 
     def __len__(self) -> int:
         return len(self.messages)
@@ -422,10 +425,11 @@ def _check_batch(random_state, chunk_size, first_index, progress, options: dict)
 
 
 def _solve_chunk(spec, H: np.ndarray, posed: np.ndarray, seeds: np.ndarray | None,
-                 options: dict, start: int, random_state) -> SolutionBlock:
+                 options: dict, start: int, random_state, text=None) -> SolutionBlock:
     """Solve the targets ``H`` (k, 4, 4) (``posed``: with their rotation) from ``seeds``
     (``None``, one (n,) or one per target (k, n)) in this process; target ``start + i``
-    uses the random state ``(random_state, start + i)``."""
+    uses the random state ``(random_state, start + i)``; the block's ``text`` is
+    ``text(start, H, posed, block)`` (when given)."""
     solve = _process_solver(spec, options).solve_arrays
     one = seeds is None or seeds.ndim == 1
     out = []
@@ -436,7 +440,10 @@ def _solve_chunk(spec, H: np.ndarray, posed: np.ndarray, seeds: np.ndarray | Non
             out.append(solve(h[:3, 3], h[:3, :3], seed, state, homogeneous=h))
         else:
             out.append(solve(h[:3, 3], None, seed, state))
-    return SolutionBlock.of(out)
+    block = SolutionBlock.of(out)
+    if text is not None:
+        block.text = text(start, H, posed, block)
+    return block
 
 
 def _child_state(random_state, index: int):
@@ -509,13 +516,17 @@ def solve_many(robot, targets: Sequence, seeds=None, *, workers: int = 1,
 
 def solve_chunks(robot, targets: Sequence, seeds=None, *, workers: int = 1,
                  backend: str = "processes", chunk_size: int | None = None,
-                 random_state: int = 0, first_index: int = 0,
+                 random_state: int = 0, first_index: int = 0, chunk_text=None,
                  **solver_options) -> Iterator[ChunkResult]:
     """The targets solved chunk by chunk: an iterator of :class:`ChunkResult`, in the order
     of the targets, each as soon as it and those before it are solved (a chunk that failed
     twice comes in its place with ``solutions=None``). The arguments are those of
     :func:`solve_many`, and are all checked by this call, before any worker starts; the
-    solving starts with the iteration. Ending the iteration early cancels the chunks not
+    solving starts with the iteration. ``chunk_text``: a picklable function (at module
+    level) called as ``chunk_text(first, H, posed, block)`` on each solved chunk, where it
+    is solved (the first target's index, the targets' (k, 4, 4) matrices, which have a
+    rotation (k,), its :class:`SolutionBlock`): the block's ``text`` (to write a chunk's
+    lines on the workers). Ending the iteration early cancels the chunks not
     started; an exception in it (a ``KeyboardInterrupt``) also stops the workers."""
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise InvalidParameter(f"workers must be a positive integer, got {workers!r}")
@@ -544,10 +555,10 @@ def solve_chunks(robot, targets: Sequence, seeds=None, *, workers: int = 1,
              for s in range(0, total, size)]
     if workers == 1:
         return (ChunkResult(first, len(part[0]), _solve_chunk(
-            robot_obj, *part, solver_options, first, random_state), None)
+            robot_obj, *part, solver_options, first, random_state, chunk_text), None)
                 for first, part in tasks)
     return _scheduled(_pool(backend, workers, robot, solver_options), robot, tasks,
-                      solver_options, random_state, 2 * workers)
+                      (solver_options, random_state, chunk_text), 2 * workers)
 
 
 def _pool(backend: str, workers: int, spec, options: dict):
@@ -875,8 +886,9 @@ class _RayPool:
             future.cancel()
 
 
-def _scheduled(pool, spec, tasks, options, random_state, window) -> Iterator[ChunkResult]:
-    """The ``tasks`` (first index, items) solved on ``pool``, at most ``window`` at a time,
+def _scheduled(pool, spec, tasks, settings, window) -> Iterator[ChunkResult]:
+    """The ``tasks`` (first index, items) solved on ``pool`` with ``settings`` (the
+    options, the random state, the chunk text), at most ``window`` at a time,
     handed back in order. A failed chunk (and, when the pool broke, every chunk that was
     in it then) is solved again alone on the renewed pool; one that fails alone as well
     comes back with ``solutions=None``."""
@@ -892,7 +904,8 @@ def _scheduled(pool, spec, tasks, options, random_state, window) -> Iterator[Chu
             while source and len(running) < (1 if source is alone else window):
                 k = source.popleft()
                 first, part = tasks[k]
-                running[pool.submit(spec, *part, options, first, random_state)] = k
+                options, random_state, text = settings
+                running[pool.submit(spec, *part, options, first, random_state, text)] = k
             finished = pool.wait(running, _POLL)
             lost = _collect(finished, running, tasks, done, first_causes)
             if lost:
