@@ -23,7 +23,7 @@ on two workers, the ceiling of a batch's rate however many workers there are.
 
 The CPU view: the CPU time per solve [µs] of the calling process and its workers
 together (the workers read from ``/proc`` on Linux; the whole command's from the
-operating system's accounting of the finished process and the workers it reaped), on 1
+operating system's accounting of the finished command and the workers it reaped), on 1
 and 2 workers. When two workers cost about what one does, two free cores run them at
 about twice the rate, whatever a shared machine's load lets the wall clock show.
 
@@ -43,7 +43,6 @@ for _variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import csv  # noqa: E402
 import json  # noqa: E402
-import resource  # noqa: E402
 import statistics  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -153,14 +152,16 @@ def script_rate(path: Path, count: int, workers: int) -> float:
                "--out", str(path.with_name(f"solved_{workers}.csv")), "--force",
                "--workers", str(workers), "--tol", "1e-5", "--timeout", "0.005",
                "--no-progress"]
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     start = time.perf_counter()
-    subprocess.run(command, capture_output=True, check=False)
-    wall = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
-    TOTAL_CPU.setdefault(f"solve_ik.py, {workers} worker(s)", []).append(1e6 * cpu / count)
-    return count / wall
+    run = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    if hasattr(os, "wait4"):  # its CPU time with its workers', none of this process's others
+        _, status, usage = os.wait4(run.pid, 0)
+        run.returncode = os.waitstatus_to_exitcode(status)
+        TOTAL_CPU.setdefault(f"solve_ik.py, {workers} worker(s)", []).append(
+            1e6 * (usage.ru_utime + usage.ru_stime) / count)
+    else:
+        run.wait()
+    return count / (time.perf_counter() - start)
 
 
 def main() -> int:

@@ -681,8 +681,9 @@ class _ForkPool:
                 self.idle.append(self._fork())
 
     def _fork(self) -> _Worker:
-        # imported when workers are asked for: most runs need none
-        import multiprocessing
+        # imported when workers are asked for: most runs need none (connection: with it
+        # multiprocessing's exit handler, which ours must follow)
+        import multiprocessing.connection
 
         if self.prepare is not None:
             spec, options = self.prepare
@@ -691,10 +692,12 @@ class _ForkPool:
                 _process_solver(spec, options)
             except Exception:  # noqa: BLE001, S110
                 pass
+        if not _FORKED:  # after multiprocessing's own: at exit, the pipes close first
+            _FORKED.append(atexit.register(_close_fork_pools))
         context = multiprocessing.get_context("fork")
         mine, theirs = context.Pipe()
         inherited = [mine, *(w.conn for w in (*self.idle, *self.busy))]
-        process = context.Process(target=_serve, args=(theirs, inherited), daemon=True,
+        process = context.Process(target=_serve, args=(theirs, inherited),
                                   name="projik-worker")
         process.start()
         theirs.close()
@@ -812,9 +815,8 @@ def _serve(conn, inherited) -> None:
     ends, closed, so that each worker sees its parent go)."""
     for other in inherited:
         other.close()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C: the parent stops its workers
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
+    for signum in (signal.SIGINT, signal.SIGTERM):  # the parent stops its workers
+        signal.signal(signum, signal.SIG_IGN)
     while True:
         try:
             data = conn.recv_bytes()
@@ -836,7 +838,7 @@ def _close_fork_pools() -> None:
         _FORK_POOLS.pop().close()
 
 
-atexit.register(_close_fork_pools)
+_FORKED: list = []  # whether the pools are closed at exit
 
 
 def _ray_module():
