@@ -830,7 +830,10 @@ def _serve(conn, inherited) -> None:
             reply = pickle.dumps(answer, protocol=pickle.HIGHEST_PROTOCOL)
         except Exception:  # noqa: BLE001 - an exception that cannot travel: its words
             reply = pickle.dumps((False, ProjikError(_cause(answer[1]))))
-        conn.send_bytes(reply)
+        try:
+            conn.send_bytes(reply)
+        except OSError:  # the parent closed the pipe meanwhile (stopped, or ended)
+            return
 
 
 def _close_fork_pools() -> None:
