@@ -16,6 +16,7 @@ import pytest
 from projik.cli import solve_ik as solve_cli
 from projik.errors import InvalidParameter
 from projik.paths.targetfiles import read_target_arrays, read_targets
+from projik.solve import batch
 from projik.solve.batch import (
     STATUSES,
     ChunkResult,
@@ -28,6 +29,14 @@ from projik.solve.ik import IKSolution
 
 OPTIONS = dict(position_tolerance=1e-10, orientation_tolerance=1e-10, timeout=None,
                max_iterations=300)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def no_workers_left():
+    """The forked workers kept by this file's batches are ended after it (test_cli.py
+    checks that the scripts it runs in process leave no child behind)."""
+    yield
+    batch._close_fork_pools()
 
 
 @pytest.fixture(scope="module")

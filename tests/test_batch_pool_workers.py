@@ -28,6 +28,14 @@ COLD = dict(OPTIONS, warm_start=False)
 COUNT, CHUNK = 40, 5
 
 
+@pytest.fixture(scope="module", autouse=True)
+def no_workers_left():
+    """The forked workers this file's batches keep are ended after it (test_cli.py checks
+    that the scripts it runs in process leave no child behind)."""
+    yield
+    batch._close_fork_pools()
+
+
 @pytest.fixture(scope="module")
 def poses(panda):
     rng = np.random.default_rng(11)
