@@ -153,3 +153,23 @@ def _alive(pid: int) -> bool:
     except ProcessLookupError:
         return False
     return True
+
+
+def test_without_fork_the_workers_are_lokys(poses, monkeypatch):
+    from concurrent.futures import ThreadPoolExecutor
+
+    from joblib.externals import loky
+
+    batch._close_fork_pools()
+    monkeypatch.setattr(batch, "forks", lambda: False)  # macOS, Windows, or Ray running
+    started = []
+
+    def executor(max_workers):  # loky's pool, as one thread (the solvers of this process
+        started.append(max_workers)  # are not shared): no child left for test_cli.py
+        return ThreadPoolExecutor(1)
+
+    monkeypatch.setattr(loky, "get_reusable_executor", executor)
+    start_workers("panda", 2, **OPTIONS)  # nothing to start ahead
+    results = solve_many("panda", poses[:10], workers=2, **OPTIONS)
+    assert started == [2] and batch._FORK_POOLS == []
+    assert _same(results, solve_many("panda", poses[:10], **OPTIONS))
