@@ -127,7 +127,7 @@ def test_the_workers_start_with_the_solver_built(poses):
     assert len(_workers()) == 2 and len(batch._PROCESS_SOLVERS) == 1  # built here, inherited
     first = _workers()
     results = solve_many("panda", poses, workers=2, **OPTIONS)
-    assert _workers() == first  # the same two workers solved the batch
+    assert sorted(_workers()) == sorted(first)  # the same two workers solved the batch
     assert _same(results, solve_many("panda", poses, **OPTIONS))
     start_workers("panda", 3, **OPTIONS)  # another count: a pool of three
     assert len(_workers()) == 3 and not set(first) & set(_workers())
