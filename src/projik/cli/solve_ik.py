@@ -50,6 +50,7 @@ from ..solve.batch import (
     SolutionBlock,
     process_robot,
     solve_chunks,
+    start_workers,
 )
 from ..solve.ik import CLEARANCE, IKSolution, IKSolver
 from .interrupts import SIGNALS, OutputLock, quiet_numerics, signals_kept_from_children
@@ -140,9 +141,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "<FILE>_solved.csv; one target: none)")
     p.add_argument("--workers", type=integer_at_least(1), default=1, help="processes for a "
                    "batch (default: 1)")
-    p.add_argument("--backend", choices=BACKENDS, default="loky",
-                   help="joblib backend of --workers: loky (processes) or ray (needs the "
-                        "'ray' extra) (default: loky)")
+    p.add_argument("--backend", choices=BACKENDS, default=BACKENDS[0],
+                   help="where --workers run: processes (forked from this one on Linux, "
+                        "elsewhere loky's), loky (joblib's processes, each a fresh "
+                        "interpreter) or ray (needs the 'ray' extra) (default: processes)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     add_collision_flags(p)
     again = p.add_mutually_exclusive_group()
@@ -395,13 +397,14 @@ def _solve_rows(args, robot, spec, options, targets: _BatchTargets, seed,
                 for chunk in solve_chunks(robot if args.workers == 1 else spec, part, seed,
                                           workers=args.workers, backend=args.backend,
                                           random_state=args.random_seed, first_index=start,
+                                          chunk_text=None if collisions else chunk_lines,
                                           **options):
                     if chunk.solutions is None:
                         failed.append(chunk)
                     elif collisions:
                         output.write(_chunk_rows(chunk, targets, robot, tally))
-                    else:
-                        output.write_text(_chunk_text(chunk, targets), chunk.count)
+                    else:  # its lines made where it was solved
+                        output.write_text(chunk.solutions.text, chunk.count)
                         tally.add_block(chunk.first, chunk.solutions)
                     progress.update(chunk.count, solved=tally.solved)
     finally:
@@ -423,15 +426,20 @@ def _chunk_rows(chunk: ChunkResult, targets: _BatchTargets, robot, tally: _Tally
     return rows
 
 
-def _chunk_text(chunk: ChunkResult, targets: _BatchTargets) -> str:
-    """The output lines of a solved chunk (no collision check), from its arrays: what
+def chunk_lines(first: int, H: np.ndarray, posed: np.ndarray, block: SolutionBlock) -> str:
+    """The output lines of a solved chunk (no collision check), from its arrays, where it
+    is solved (a batch's ``chunk_text``, :func:`~projik.solve.batch.solve_chunks`): what
     :class:`csv.DictWriter` writes for the rows of :func:`solution_row` (floats as
-    ``repr`` gives them), made a column at a time."""
-    block, rows = chunk.solutions, slice(chunk.first, chunk.first + chunk.count)
-    posed = targets.rotations is not None
-    columns = [range(rows.start, rows.stop), *targets.positions[rows].T.tolist()]
+    ``repr`` gives them), made a column at a time.
+
+    Args:
+        first: The index of its first target. H: Its targets, (k, 4, 4) [m].
+        posed: Whether they have a rotation, (k,) (all or none). block: Its solutions.
+    """
+    posed = bool(len(posed)) and bool(posed[0])
+    columns = [range(first, first + len(H)), *H[:, :3, 3].T.tolist()]
     if posed:
-        columns += zip(*(_quaternion_wxyz(R) for R in targets.rotations[rows]), strict=True)
+        columns += zip(*(_quaternion_wxyz(h[:3, :3]) for h in H), strict=True)
     columns += [block.success.astype(np.int8).tolist(), block.position_error.tolist()]
     if posed:
         columns.append(block.orientation_error.tolist())
@@ -458,6 +466,9 @@ def run_batch(args, robot, spec, options) -> int:
     started = time.perf_counter()
     columns = _batch_columns(robot, targets.rotations is not None,
                              options.get("collisions") is not None)
+    if args.workers > 1:  # forked before the output file opens: they do not hold its lock
+        with signals_kept_from_children():
+            start_workers(spec, args.workers, backend=args.backend, **options)
     output = BatchOutput.open(out, columns, total, resume=args.resume, force=args.force)
     try:
         tally = _kept_rows(output, targets)
