@@ -352,24 +352,29 @@ def _scale(a: list[float], c: list[float], lo: list[float], hi: list[float],
     when every fitting ``s`` is above 1 (a motion too fast to slow down to the target's
     velocity within the acceleration limits), the smallest one up to :data:`MAX_SCALE`;
     ``-1`` when none fits. Then the joint that bounds it (-1 when none) and the bound it
-    reaches."""
+    reaches; when none fits, the joint to fix: the one that bounds it from above, else
+    the one outside its box that only a scale beyond :data:`MAX_SCALE` brings in."""
     s_up, s_lo, joint, bound = MAX_SCALE, 0.0, -1, 0.0
+    late, late_bound = -1, 0.0  # the joint that needs the largest scale, and its bound
     for i, (ai, ci, li, hi_i) in enumerate(zip(a, c, lo, hi)):  # noqa: B905
         if i in fixed:
             continue
         if ai > 1e-15 or ai < -1e-15:
             top, bottom = ((hi_i - ci) / ai, (li - ci) / ai) if ai > 0 else (
                 (li - ci) / ai, (hi_i - ci) / ai)
-            target = hi_i if ai > 0 else li
+            target, near = (hi_i, li) if ai > 0 else (li, hi_i)
         elif li <= ci <= hi_i:
             continue
         else:
             top, bottom, target = -math.inf, -math.inf, (hi_i if ci > hi_i else li)
+            near = target
         if top < s_up:
             s_up, joint, bound = top, i, target
-        s_lo = max(s_lo, bottom)
-    if s_up < s_lo:
-        return -1.0, joint, bound
+        if bottom > s_lo:
+            s_lo, late, late_bound = bottom, i, near
+    if s_up < s_lo:  # none fits: the joint that bounds it from above is fixed, or, when
+        # none does, the one that only a scale beyond MAX_SCALE brings into its box
+        return (-1.0, joint, bound) if joint >= 0 else (-1.0, late, late_bound)
     if s_lo > 1.0:  # only faster than the target: as slow as fits
         return s_lo, -1, 0.0
     if s_up >= 1.0:
@@ -424,7 +429,9 @@ def _merit(s: float) -> float:
 def _sns(J, W_inv, y, z, lo, hi, held, threshold, damping, rows=None,
          values=None) -> Saturation:
     """One SNS loop (module docstring, steps 1-3); ``rows`` (k, n) held with equality at
-    ``values``, unscaled, beside the task (:func:`saturate`)."""
+    ``values``, unscaled, beside the task (:func:`saturate`). A damped pseudo-inverse
+    (near a singularity) is kept only while no regular one is met: its motion does the
+    task up to the damping, and the coordinate projection keeps the path."""
     offset = None
     if rows is not None and len(rows):  # the task [J; C], its scaled part [y; 0]
         offset = np.concatenate((np.zeros(len(J)), values))
@@ -432,7 +439,7 @@ def _sns(J, W_inv, y, z, lo, hi, held, threshold, damping, rows=None,
     m, n = J.shape
     lo_l, hi_l = lo.tolist(), hi.tolist()
     fixed = dict.fromkeys(held, 0.0)  # joint -> value
-    best = None
+    best, damped = None, False
     while True:
         u_N = np.zeros(n)
         for i, value in fixed.items():
@@ -443,8 +450,9 @@ def _sns(J, W_inv, y, z, lo, hi, held, threshold, damping, rows=None,
         rest = -J.dot(u_N) if offset is None else offset - J.dot(u_N)
         c = u_N + (pinv.solve(rest, z) if z is not None else pinv.apply(rest))
         s, joint, bound = _scale(a.tolist(), c.tolist(), lo_l, hi_l, set(fixed))
-        if not pinv.singular and (best is None or _merit(s) > _merit(best[0])):
+        if best is None or (not pinv.singular and (damped or _merit(s) > _merit(best[0]))):
             best = (s, c, a, tuple(i for i in fixed if i not in held))
+            damped = pinv.singular  # a damped motion only while no regular one is met
         if s >= 1.0 or joint < 0:
             break
         if len(fixed) + 1 > n - m or pinv.singular:

@@ -51,6 +51,7 @@ from ..model.robot import TASKS, KinematicState, Robot
 from ..paths.targets import POSITION_BOUND, RATE_BOUND, Target, bounded_vector, real_array
 from .clearance import DEFAULT_INFLUENCE, HOLD_ABOVE, Clearance
 from .correctors import (
+    DAMPED_ITERATIONS,
     MAX_ITERATIONS,
     ROUNDING_MARGIN,
     TOLERANCE,
@@ -581,11 +582,14 @@ class ProjectedIK:
         """The coordinate projection (14) of the step, its iterates kept inside the joint
         ranges when they are held (or inside ``box``, (lower, upper) [rad]: the box of the
         speed limits, without the damped fallback, as the joints that reach the box are
-        held on it instead, :meth:`_hold_and_project`)."""
-        if box is not None:
+        held on it instead, :meth:`_hold_and_project`, unless the last step damped)."""
+        if box is not None:  # near a singularity (the last step damped) with the damped
+            # fallback: a Newton iteration on a damped pseudo-inverse stops short of the path
+            damped = self.last is not None and self.last.damped
             return project_coordinates(self.robot, q_star, target, metric, self._tol,
                                        iterations, state, self._hessian, self.rows,
-                                       self._threshold, self._damping, box, 0)
+                                       self._threshold, self._damping, box,
+                                       DAMPED_ITERATIONS if damped else 0)
         return project_coordinates(self.robot, q_star, target, metric, self._tol, iterations,
                                    state, self._hessian, self.rows, self._threshold,
                                    self._damping, self._bounds)

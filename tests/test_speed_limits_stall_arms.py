@@ -1,0 +1,110 @@
+"""The three runs of ``scripts/arm_sweep.py --limits hard`` whose path used to stall (the
+path time advancing by less than 1 % of its speed over 500 steps), each from its URDF at
+mid-range: they now finish, or stop further on with a reason confirmed independently.
+
+- SO-100, line, velocity level: the line passes within 1 mm of the pan axis (the smallest
+  singular value of J below the threshold, the damped pseudo-inverse) with its velocity
+  in J's range; it goes through and stops later where the line leaves the workspace.
+- TIAGo, line, acceleration level: the joints' motion pointed off the path faster than
+  one step's change of speed could turn it; it now stops where the line leaves the
+  workspace, as the velocity level does.
+- PR2 (left arm), circle, velocity level: the torso (0.013 m/s) held outside the box of
+  one step's change of speed, with no scale found; it finishes.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from projik import Manipulability, Target, TrackingConfig, solve_ik, track
+from projik.model.limits import velocity_limits
+from projik.paths.trajectories import relative_trajectory
+from projik.solve.pinv import SINGULAR_THRESHOLD
+from projik.solve.saturation import MotionLimits
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "scripts"))
+import arm_sweep  # noqa: E402
+
+EXACT = 1e-12  # [m]
+ROUNDING = 1e-9  # relative slack on a limit, for the rounding of a quotient
+#: The path time [s] at which each run used to stall.
+STALLED_AT = {"so100": 2.4336, "tiago": 2.7653, "pr2_left": 4.4977}
+
+
+def _run(arm: str, path_name: str, level: str):
+    robot = arm_sweep.load_arm(arm)
+    config = TrackingConfig(level=level, weight=arm_sweep.LEVELS[level], limits="hard")
+    path = relative_trajectory(path_name, robot.ee_pose(robot.nominal).translation)
+    with np.errstate(all="ignore"):
+        result = track(robot, path, config, Manipulability())
+    return robot, path, result
+
+
+def _within_the_limits(robot, h) -> None:
+    """Every command and every recorded motion within the speed limits, every change of
+    the recorded motion's speed within what the acceleration limits allow."""
+    assert np.max(h.position_error_norm) <= EXACT
+    limit = velocity_limits(robot)
+    assert np.all(np.abs(h.qdot) <= limit * (1 + ROUNDING))
+    dt = np.diff(h.t)
+    motion = np.diff(h.q, axis=0) / dt[:, None]
+    assert np.all(np.abs(motion) <= limit * (1 + ROUNDING) + 1e-12)
+    acceleration = MotionLimits.from_robot(robot).acceleration
+    change = np.abs(motion - h.qdot[:-1])  # the motion against the command it follows
+    assert np.all(change <= acceleration * dt[:, None] * (1 + ROUNDING) + 1e-12)
+
+
+def _out_of_reach(robot, path, result) -> None:
+    """The stop's point is beyond the single-pose solver too (another random state than
+    the tracker's), the last point reached is not, and the stop is past the old stall."""
+    h = result.history
+    tau = result.stop_path_time_s
+    assert h.path_time[-1] < tau <= path.duration
+    q = h.q[-1]
+    far = solve_ik(robot, Target(path.sample(tau)[0]), q, position_tolerance=EXACT,
+                   timeout=None, max_iterations=arm_sweep.SOLVER_ITERATIONS,
+                   objective="seed", random_state=1)
+    assert not far.success and far.position_error > 1e3 * EXACT
+    here = solve_ik(robot, Target(path.sample(h.path_time[-1])[0]), q,
+                    position_tolerance=EXACT, timeout=None, max_iterations=100,
+                    objective="seed", random_state=1)
+    assert here.success
+
+
+def test_so100_line_goes_through_the_pan_axis_and_stops_where_it_leaves_the_workspace():
+    robot, path, result = _run("so100", "linear", "velocity")
+    h = result.history
+    assert result.status == "unreachable", result.message
+    assert h.path_time[-1] > STALLED_AT["so100"] + 0.1
+    # it went through the singular zone: damped steps, J's smallest singular value there
+    # below the threshold (J from the recorded posture, not the step's record)
+    damped = np.flatnonzero(h.singular)
+    assert len(damped)
+    sigma = [np.linalg.svd(robot.kinematics(h.q[k]).jacobian[:3], compute_uv=False)[-1]
+             for k in damped[:: max(1, len(damped) // 20)]]
+    assert min(sigma) < SINGULAR_THRESHOLD
+    _within_the_limits(robot, h)
+    _out_of_reach(robot, path, result)
+
+
+def test_tiago_line_at_the_acceleration_level_stops_where_it_leaves_the_workspace():
+    robot, path, result = _run("tiago", "linear", "acceleration")
+    assert result.status == "unreachable", result.message
+    assert result.history.path_time[-1] > STALLED_AT["tiago"]
+    _within_the_limits(robot, result.history)
+    _out_of_reach(robot, path, result)
+
+
+@pytest.mark.parametrize("arm, path_name, level", [("pr2_left", "curve", "velocity")])
+def test_pr2_circle_finishes_exact_and_within_the_limits(arm, path_name, level):
+    robot, path, result = _run(arm, path_name, level)
+    h = result.history
+    assert result.status in ("ok", "singular"), result.message
+    assert h.path_time[-1] == pytest.approx(path.duration, abs=1e-9)
+    assert h.t[-1] > path.duration  # slowed by the limits
+    _within_the_limits(robot, h)
