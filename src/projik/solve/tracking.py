@@ -61,6 +61,12 @@ RANGE_END = 1e-3
 #: A held collision pair this close to its margin [m] at a stall holds the path back (the
 #: velocity damper lets it close at no more than its rate times this).
 HELD_PAIR_BAND = 1e-3
+#: A path that stalls within reach is followed ahead, by coordinate projections within the
+#: joint ranges, over this share of its duration: where it leaves the workspace there (the
+#: single-pose solver does not reach that point either), the stop is ``unreachable``.
+EXIT_SHARE = 0.05
+#: The step of that look-ahead, as a share of the path's duration.
+EXIT_STEP_SHARE = 0.002
 #: A slowed step whose target the limits do not let it reach advances the path time by
 #: half as much, up to this many times, before the run stops (``stalled``).
 SPLITS = 30
@@ -433,8 +439,8 @@ class Tracker:
         """Why the path no longer advances (``cause``: what the tracker saw): it leaves
         the workspace ahead (the projection onto the path's point
         :data:`STALL_SHARE` of its duration ahead fails from the last posture, and the
-        single-pose solver does not reach that point either:
-        :class:`~projik.errors.ProjectionError`), joints are at an end of their range
+        single-pose solver does not reach that point either, or a point a little further
+        on, :meth:`_exit_ahead`: :class:`~projik.errors.ProjectionError`), joints are at an end of their range
         (:class:`~projik.errors.JointLimitError`), the projection fails near a
         singularity although the solver reaches that point
         (:class:`~projik.errors.SingularityError`, with the smallest singular value), a
@@ -476,15 +482,17 @@ class Tracker:
                 f"(the single-pose solver reaches it {distance:.3g} rad away) but the "
                 f"coordinate projection does not converge there (residual "
                 f"{proj.residual:.2e}) near a singularity: {singular}", last.t, proj, sigma, w)
-        return self._held_back(last, where, cause, ahead, proj.q, singular)
+        return self._held_back(last, where, cause, (tau, ahead, source), proj.q, singular)
 
-    def _held_back(self, last: StepResult, where: str, cause: str, ahead: float,
+    def _held_back(self, last: StepResult, where: str, cause: str, times: tuple,
                    q_ahead: np.ndarray, singular: str) -> StepError:
         """The reason of a stall on a point within reach (see :meth:`_stalled`): a held
         pair that ``q_ahead`` (the nearest posture on the point at path time ``ahead``
         [s]) brings below the margin, or that the last posture holds within
-        :data:`HELD_PAIR_BAND` of it, else the speed limits."""
-        ik = self.ik
+        :data:`HELD_PAIR_BAND` of it, else the path leaving the workspace soon after
+        (:meth:`_exit_ahead`), else the speed limits. ``times``: the path time of the
+        stall and ``ahead`` [s], and the path's targets."""
+        ik, (tau, ahead, source) = self.ik, times
         ahead_pair = ik.pair_below_margin(q_ahead)
         blocked = ahead_pair or ik.pair_below_margin(last.q, HELD_PAIR_BAND)
         if blocked is not None:
@@ -496,12 +504,50 @@ class Tracker:
                 f"{where} {cause}: the path is held back by '{first}' and '{second}', "
                 f"{where_pair}, against the margin of {margin:g} m", last.t, last, first,
                 second, d, margin)
+        exit_ = self._exit_ahead(last, where, (tau, ahead), q_ahead, source)
+        if exit_ is not None:
+            return exit_
         names = self.robot.joint_names
         joints = ", ".join(f"'{names[i]}'" for i in last.saturated) or "none"
         return StalledError(f"{where} {cause} within the joint speed and acceleration limits "
                             f"({singular}; task scale {last.scale:.3g}; joints saturated: "
                             f"{joints}); the point at path time {ahead:.4f} s is within "
                             f"reach", last.t, last)
+
+
+    def _exit_ahead(self, last: StepResult, where: str, times: tuple[float, float],
+                    q_ahead: np.ndarray, source) -> ProjectionError | None:
+        """Where a stalled path leaves the workspace soon after the point at path time
+        ``ahead`` [s] (``times``: the stall's path time and ``ahead``; reached at
+        ``q_ahead``; ``source``: the path's targets): the path is followed on, by coordinate
+        projections within the joint ranges each from the last one, in steps of
+        :data:`EXIT_STEP_SHARE` of its duration up to :data:`EXIT_SHARE` of it; the first
+        point they do not reach, when the single-pose solver does not reach it either
+        from there, is the stop (``unreachable``). ``None`` when the path stays within
+        reach over that span (the speed limits then hold it back)."""
+        robot, duration, (stall, ahead) = self.robot, self.trajectory.duration, times
+        step, end = EXIT_STEP_SHARE * duration, min(duration, ahead + EXIT_SHARE * duration)
+        q, tau = q_ahead, ahead
+        while tau < end - 1e-12 * duration:
+            tau = min(end, tau + step)
+            target = source(tau)
+            proj = project_coordinates(robot, q, target, None, self.config.tol, 100,
+                                       rows=self.rows, bounds=(robot.lower, robot.upper))
+            if proj.converged:
+                q = proj.q
+                continue
+            solution = self.ik.solve_single(q, target)
+            if solution.success:
+                q = solution.q
+                continue
+            self._stop_tau = tau
+            return ProjectionError(
+                f"{where} the path slows to a stop {tau - stall:.4f} s of path time before "
+                f"it leaves the workspace: the point at path time {tau:.4f} s is out of "
+                f"reach (projection residual {proj.residual:.2e}; the single-pose solver "
+                f"does not reach it either, residual {solution.position_error:.2e})",
+                last.t, proj)
+        return None
 
 
 def _is_on_path(result: StepResult) -> bool:
