@@ -440,8 +440,8 @@ class Tracker:
         the workspace ahead (the projection onto the path's point
         :data:`STALL_SHARE` of its duration ahead fails from the last posture, and the
         single-pose solver does not reach that point either, or a point a little further
-        on, :meth:`_exit_ahead`: :class:`~projik.errors.ProjectionError`), joints are at an end of their range
-        (:class:`~projik.errors.JointLimitError`), the projection fails near a
+        on, :meth:`_exit_ahead`: :class:`~projik.errors.ProjectionError`), joints are at
+        an end of their range (:class:`~projik.errors.JointLimitError`), the projection fails near a
         singularity although the solver reaches that point
         (:class:`~projik.errors.SingularityError`, with the smallest singular value), a
         collision pair holds it back (its projection onto that point brings a held pair
