@@ -1,7 +1,8 @@
 """A projection that stops at the rounding floor near a singularity is not called out of
-reach: the Z1 of example-robot-data from its URDF at mid-range, on the relative line and
-circle at the velocity level with the speed limits held (``scripts/arm_sweep.py --limits
-hard``), stops ``singular`` where the single-pose solver reaches the point."""
+reach: arms of example-robot-data from their URDFs at mid-range at the velocity level with
+the speed limits held (``scripts/arm_sweep.py --limits hard``): the Z1 on the relative line
+and circle, the TALOS left arm and Baxter's left arm on the line. Each stops ``singular``
+where the single-pose solver reaches the point, J's smallest singular value small there."""
 
 from __future__ import annotations
 
@@ -10,9 +11,13 @@ import pytest
 from sweep_runs import EXACT, solve_point, sweep_run
 
 
-@pytest.mark.parametrize("path_name", ["linear", "curve"])
-def test_a_stop_near_a_singularity_of_the_z1_is_singular_and_within_reach(path_name):
-    run = sweep_run("z1", path_name, "velocity")
+@pytest.mark.parametrize("arm, path_name", [
+    ("z1", "linear"), ("z1", "curve"),
+    ("talos_left", "linear"),  # the solver's point 0.36 rad away
+    ("baxter_left", "linear"),  # 1.43 rad away: another branch of the arm
+])
+def test_a_stop_near_a_singularity_is_singular_and_within_reach(arm, path_name):
+    run = sweep_run(arm, path_name, "velocity")
     robot, path, config, result = run
     h = result.history
     assert result.status == "singular", result.message

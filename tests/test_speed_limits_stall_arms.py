@@ -14,34 +14,21 @@ mid-range: they now finish, or stop further on with a reason confirmed independe
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from sweep_runs import EXACT, solve_point, sweep_run
 
-from projik import Manipulability, Target, TrackingConfig, solve_ik, track
 from projik.model.limits import velocity_limits
-from projik.paths.trajectories import relative_trajectory
 from projik.solve.pinv import SINGULAR_THRESHOLD
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "scripts"))
-import arm_sweep  # noqa: E402
-
-EXACT = 1e-12  # [m]
 ROUNDING = 1e-9  # relative slack on a limit, for the rounding of a quotient
 #: The path time [s] at which each run used to stall.
 STALLED_AT = {"so100": 2.4336, "tiago": 2.7653, "pr2_left": 4.4977}
 
 
 def _run(arm: str, path_name: str, level: str):
-    robot = arm_sweep.load_arm(arm)
-    config = TrackingConfig(level=level, weight=arm_sweep.LEVELS[level], limits="hard")
-    path = relative_trajectory(path_name, robot.ee_pose(robot.nominal).translation)
-    with np.errstate(all="ignore"):
-        result = track(robot, path, config, Manipulability())
-    return robot, path, result
+    run = sweep_run(arm, path_name, level)
+    return run.robot, run.path, run
 
 
 def _within_the_limits(robot, h) -> None:
@@ -54,25 +41,21 @@ def _within_the_limits(robot, h) -> None:
     assert np.all(np.abs(motion) <= limit * (1 + ROUNDING) + 1e-12)
 
 
-def _out_of_reach(robot, path, result) -> None:
+def _out_of_reach(run) -> None:
     """The stop's point is beyond the single-pose solver too (another random state than
     the tracker's), the last point reached is not, and the stop is past the old stall."""
-    h = result.history
-    tau = result.stop_path_time_s
-    assert h.path_time[-1] < tau <= path.duration
+    h = run.result.history
+    tau = run.result.stop_path_time_s
+    assert h.path_time[-1] < tau <= run.path.duration
     q = h.q[-1]
-    far = solve_ik(robot, Target(path.sample(tau)[0]), q, position_tolerance=EXACT,
-                   timeout=None, max_iterations=arm_sweep.SOLVER_ITERATIONS,
-                   objective="seed", random_state=1)
+    far = solve_point(run, tau, q)
     assert not far.success and far.position_error > 1e3 * EXACT
-    here = solve_ik(robot, Target(path.sample(h.path_time[-1])[0]), q,
-                    position_tolerance=EXACT, timeout=None, max_iterations=100,
-                    objective="seed", random_state=1)
-    assert here.success
+    assert solve_point(run, h.path_time[-1], q, max_iterations=100).success
 
 
 def test_so100_line_goes_through_the_pan_axis_and_stops_where_it_leaves_the_workspace():
-    robot, path, result = _run("so100", "linear", "velocity")
+    robot, path, run = _run("so100", "linear", "velocity")
+    result = run.result
     h = result.history
     assert result.status == "unreachable", result.message
     assert h.path_time[-1] > STALLED_AT["so100"] + 0.1
@@ -84,21 +67,23 @@ def test_so100_line_goes_through_the_pan_axis_and_stops_where_it_leaves_the_work
              for k in damped[:: max(1, len(damped) // 20)]]
     assert min(sigma) < SINGULAR_THRESHOLD
     _within_the_limits(robot, h)
-    _out_of_reach(robot, path, result)
+    _out_of_reach(run)
 
 
 def test_tiago_line_at_the_acceleration_level_stops_where_it_leaves_the_workspace():
-    robot, path, result = _run("tiago", "linear", "acceleration")
+    robot, path, run = _run("tiago", "linear", "acceleration")
+    result = run.result
     assert result.status == "unreachable", result.message
     assert "before it leaves the workspace" in result.message
     assert result.stop_path_time_s > STALLED_AT["tiago"]
     _within_the_limits(robot, result.history)
-    _out_of_reach(robot, path, result)
+    _out_of_reach(run)
 
 
 @pytest.mark.parametrize("arm, path_name, level", [("pr2_left", "curve", "velocity")])
 def test_pr2_circle_finishes_exact_and_within_the_limits(arm, path_name, level):
-    robot, path, result = _run(arm, path_name, level)
+    robot, path, run = _run(arm, path_name, level)
+    result = run.result
     h = result.history
     assert result.status in ("ok", "singular"), result.message
     assert h.path_time[-1] == pytest.approx(path.duration, abs=1e-9)
