@@ -93,6 +93,8 @@ class CoordinateProjection(NamedTuple):
         state: Kinematics at ``q`` (reused by the velocity projection and the next step).
         error: The final task error :math:`x_d - f(q)` as Python floats: position [m]
             and, for the pose task, the rotation vector [rad].
+        step: The last Newton step :math:`q - q^*` [rad] before it was clipped into the
+            bounds (``None`` without one, or after the damped fallback).
     """
 
     q: np.ndarray
@@ -101,6 +103,7 @@ class CoordinateProjection(NamedTuple):
     converged: bool
     state: KinematicState
     error: list
+    step: np.ndarray | None = None
 
 
 def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=None,
@@ -135,12 +138,13 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
     else:
         J6 = state.jacobian
         error, residual = state.error(floats)
-    q, iterations = q_star, 0
+    q, iterations, dq = q_star, 0, None
     while residual > tol and iterations < max_iterations and math.isfinite(residual):
         J = J6 if rows == 6 else J6[:3]
         # the right-hand side x - f(q) - J (q* - q): at q = q*, the error itself
         y = (np.array(error) + J.dot(q - q_star)).tolist() if iterations else error
-        q = q_star + _newton_step(J, P_inv, y, singular_threshold, damping)
+        dq = _newton_step(J, P_inv, y, singular_threshold, damping)
+        q = q_star + dq
         if bounds is not None:
             clip(q, bounds[0], bounds[1], q)
         iterations += 1
@@ -154,12 +158,13 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
         q, J6, error, residual, iterations, state = _damped_projection(
             robot, q_star, (q, J6, error, residual), iterations, floats, rows, P_inv, tol,
             damped_iterations, bounds)
+        dq = None
     state = robot.state_of_pass(q, J6) if state is None else state
     if not state.complete or (hessian and state.hessian_matrix is None):
         robot.complete(state, hessian)
     # the record made as a tuple: the named tuple's own constructor is a Python call
     return tuple.__new__(CoordinateProjection,
-                         (q, iterations, residual, residual <= tol, state, error))
+                         (q, iterations, residual, residual <= tol, state, error, dq))
 
 
 def _damped_projection(robot: Robot, q_star: np.ndarray, last: tuple, iterations: int,

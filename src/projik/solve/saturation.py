@@ -194,7 +194,7 @@ class Guard:
 
     __slots__ = ("limits", "v", "a", "_h", "_ah", "_low", "_high", "_v_min", "_a_min",
                  "_hv", "_ha", "_hha", "_away", "_away_time", "_command", "_command_list",
-                 "_command_norm", "_acc", "_acc_norm")
+                 "_command_norm", "_acc", "_acc_norm", "_slack", "finite")
 
     def __init__(self, limits: MotionLimits):
         self.limits = limits
@@ -211,6 +211,12 @@ class Guard:
         # the last acceleration with its norm [rad/s^2]
         self._command, self._command_list, self._command_norm = None, None, math.inf
         self._acc, self._acc_norm = None, math.inf
+        # the rounding of a posture inside the ranges [rad], in norm (inf: a range without end)
+        reach = max(np.abs(limits.lower).max(initial=0.0), np.abs(limits.upper).max(initial=0.0))
+        self._slack = 2.0**-51 * math.sqrt(len(self.v)) * reach
+        #: The last motion that passed a norm test, hence finite (``None`` after a test of
+        #: the joints one by one, which a NaN passes: the caller's finiteness test decides)
+        self.finite = None
 
     def _for_step(self, h: float) -> None:
         """The per-step bounds for a step of ``h`` [s] (made again when ``h`` changes):
@@ -271,25 +277,34 @@ class Guard:
             norm = (norm + change) * _UP  # |qdot| <= |previous| + |qdot - previous|
             if not norm <= self._v_min:
                 norm = math.hypot(*x) * _UP
+        finite = qdot
         if not (norm <= self._v_min and change <= self._ha):
             for xi, pi, vi, ahi in zip(x, p, self.v, self._ah):  # noqa: B905
                 if xi > vi or -xi > vi or xi - pi > ahi or pi - xi > ahi:
                     return False
-        self._command, self._command_list, self._command_norm = qdot, x, norm
+            finite = None
+        self._command, self._command_list, self._command_norm, self.finite = (qdot, x, norm,
+                                                                              finite)
         return True
 
     def moves(self, q: np.ndarray, q_before: np.ndarray, qdot: np.ndarray, h: float,
-              q_star: np.ndarray, qddot: np.ndarray | None = None) -> bool:
+              q_star: np.ndarray, qddot: np.ndarray | None = None,
+              step: np.ndarray | None = None) -> bool:
         """Whether the motion from ``q_before`` to ``q`` [rad] over ``h`` [s] stays within
         the speed limits and, at its mean speed, within what the acceleration limits
         allow from the last command ``qdot`` [rad/s] (:meth:`MotionLimits.motion_box`).
         ``q_star``: the posture the command alone reaches, :math:`q_b + h \\dot q` (and
         :math:`+ h^2 \\ddot q / 2` with ``qddot`` [rad/s^2], the acceleration level); the
-        motion differs from it by the projection's correction."""
+        motion differs from it by the projection's correction ``step`` [rad] before the
+        iterate was clipped into the ranges (``None``: unknown): from a posture away from
+        the range ends, :math:`q^*` lies inside the ranges, and the clip only shortens it."""
         if h != self._h and abs(h - self._h) > 1e-12 * h:  # not the rounding of one step
             self._for_step(h)
         # |q - q_b - h qdot| <= |q - q*| + h^2 |qddot| / 2, and |q - q_b| <= that + h |qdot|
-        off = 0.0 if q is q_star else math.dist(q.tolist(), q_star.tolist())
+        if step is not None and q_before is self._away:  # |q - q*| <= |step| + rounding
+            off = _fast.dnrm2(step) + self._slack
+        else:
+            off = 0.0 if q is q_star else math.dist(q.tolist(), q_star.tolist())
         if qddot is not None:
             off += 0.5 * h * h * (self._acc_norm if qddot is self._acc
                                   else _fast.dnrm2(qddot))
@@ -319,6 +334,7 @@ class Guard:
             return False
         size = _fast.dnrm2(qddot) * _UP
         speed = self._command_norm if qdot is self._command else _fast.dnrm2(qdot)
+        finite = qddot  # and qdot: both norms are finite
         if not (size <= self._a_min and (speed + h * size) * _UP <= self._v_min):
             for ai, vi, wi, amax in zip(qddot.tolist(), qdot.tolist(), self.v,  # noqa: B905
                                         self.a):
@@ -327,7 +343,8 @@ class Guard:
                 w = vi + h * ai
                 if w > wi or -w > wi:
                     return False
-        self._acc, self._acc_norm = qddot, size
+            finite = None
+        self._acc, self._acc_norm, self.finite = qddot, size, finite
         return True
 
 

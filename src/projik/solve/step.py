@@ -547,8 +547,8 @@ class ProjectedIK:
             if not proj.converged:
                 proj, held = self._recover(q_star, proj, target, W_inv, t,
                                            self._max_iterations, False, held)
-            if self._guard is not None and not self._guard.moves(
-                    proj.q, q, qdot, dt, q_star, self._qddot if self._acceleration else None):
+            if self._guard is not None and not self._guard.moves(proj.q, q, qdot, dt, q_star, (
+                    self._qddot if self._acceleration else None), proj.step):
                 proj = self._within_speed(q_star, q, target, W_inv, dt, held)
         else:
             proj, held = self._unprojected(q_star, target, t, held)
@@ -904,9 +904,10 @@ class ProjectedIK:
         if self._collision is not None:  # the velocity damper, inside the limits held
             qdot, qddot, scale, saturated = self._damp(
                 q, J, W_inv, hold, qdot, qddot, (scale, saturated, start, h))
-        size = _fast.dnrm2(qdot) if qddot is None else _fast.dnrm2(qdot) + _fast.dnrm2(qddot)
-        if not math.isfinite(size):  # an inf or a NaN in the motion: refused, nothing kept
-            raise DivergenceError(f"the law's joint motion is not finite at t = {t:.4f} s", t)
+        # an inf or a NaN in the motion: refused (the guard's norm tests passed: finite)
+        if self._guard is None or self._guard.finite is not (qdot if qddot is None else qddot):
+            if not math.isfinite(_fast.dnrm2(qdot) + (qddot is not None and _fast.dnrm2(qddot))):
+                raise DivergenceError(f"the law's joint motion is not finite at t = {t:.4f} s", t)
         self._held = () if hold is None else tuple(hold)
         self._qddot = qddot
         self._W_inv = W_inv  # the metric of the next step's projection: W at its start
@@ -1081,6 +1082,8 @@ class ProjectedIK:
             return qdot, qddot, scale, saturated
         metric = ActiveSet(tuple(hold)).metric(W_inv, self._n) if hold else W_inv
         guard, previous = self._guard, None if start else self._qdot
+        if guard is not None:  # the motion corrected here is tested again for finiteness
+            guard.finite = None
         h_next = h if h > 0.0 else self.config.dt
         bounds = c.rate_bounds(near)
         qdot, active = c.correct(qdot, J, metric, near.rows, bounds, self._threshold,
