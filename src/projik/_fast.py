@@ -227,8 +227,9 @@ LOG3_FLOAT_MAX = 3.0
 
 
 def error_floats(translation: np.ndarray, rotation_columns: np.ndarray | None,
-                 target_floats: tuple) -> tuple[list[float], float]:
-    """The task error :math:`x_d - f(q)` as Python floats and its norm, in one pass.
+                 target_floats: tuple) -> tuple[tuple[float, ...], float]:
+    """The task error :math:`x_d - f(q)` as a tuple of Python floats and its norm, in one
+    pass (a tuple: the step's record keeps it as it is).
 
     Args:
         translation: The end-effector position [m], (3,) (a state's ``position``, or the
@@ -248,9 +249,9 @@ def error_floats(translation: np.ndarray, rotation_columns: np.ndarray | None,
     dx, dy, dz = t[0] - px, t[1] - py, t[2] - pz
     position = math.sqrt(dx * dx + dy * dy + dz * dz)
     if len(t) == 3:
-        return [dx, dy, dz], position
+        return (dx, dy, dz), position
     wx, wy, wz, angle = rotation_log_floats(t[3:], rotation_columns.tolist())
-    return [dx, dy, dz, wx, wy, wz], angle if angle > position else position
+    return (dx, dy, dz, wx, wy, wz), angle if angle > position else position
 
 
 def rotation_log_floats(rd, rc) -> tuple[float, float, float, float]:

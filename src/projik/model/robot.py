@@ -81,7 +81,7 @@ class KinematicState:
     def rotation(self) -> np.ndarray:
         return self.placement[:3, :3]
 
-    def error(self, target_floats: tuple) -> tuple[list[float], float]:
+    def error(self, target_floats: tuple) -> tuple[tuple[float, ...], float]:
         """The task error :math:`x_d - f(q)` and its norm at this state, as
         :func:`Robot.ee_error` gives them for the data (position [m], rotation vector [rad]).
 

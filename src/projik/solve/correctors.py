@@ -91,7 +91,7 @@ class CoordinateProjection(NamedTuple):
         residual: Final task error norm [m] (position) or max(position [m], angle [rad]).
         converged: Whether ``residual <= tol``.
         state: Kinematics at ``q`` (reused by the velocity projection and the next step).
-        error: The final task error :math:`x_d - f(q)` as Python floats: position [m]
+        error: The final task error :math:`x_d - f(q)` as a tuple of floats: position [m]
             and, for the pose task, the rotation vector [rad].
         step: The last Newton step :math:`q - q^*` [rad] before it was clipped into the
             bounds (``None`` without one, or after the damped fallback).
@@ -102,7 +102,7 @@ class CoordinateProjection(NamedTuple):
     residual: float
     converged: bool
     state: KinematicState
-    error: list
+    error: tuple
     step: np.ndarray | None = None
 
 

@@ -192,9 +192,9 @@ class Guard:
         limits: The :class:`MotionLimits`.
     """
 
-    __slots__ = ("limits", "v", "a", "_h", "_ah", "_low", "_high", "_v_min", "_a_min",
-                 "_hv", "_ha", "_hha", "_away", "_away_time", "_command", "_command_list",
-                 "_command_norm", "_acc", "_acc_norm", "_slack", "finite")
+    __slots__ = ("limits", "v", "a", "_h", "_h_low", "_h_high", "_ah", "_low", "_high",
+                 "_v_min", "_a_min", "_hv", "_ha", "_hha", "_away", "_away_time", "_command",
+                 "_command_list", "_command_norm", "_acc", "_acc_norm", "_slack", "finite")
 
     def __init__(self, limits: MotionLimits):
         self.limits = limits
@@ -202,7 +202,7 @@ class Guard:
         self.a = limits.acceleration.tolist()
         self._v_min = min(self.v, default=math.inf)
         self._a_min = min(self.a, default=math.inf)
-        self._h = -1.0
+        self._h = self._h_low = self._h_high = -1.0  # the step the bounds are made for [s]
         self._ah = self._low = self._high = None
         self._hv = self._ha = self._hha = 0.0
         self._away, self._away_time = None, 0.0  # a posture away from the ends, and by
@@ -225,6 +225,7 @@ class Guard:
         :math:`v^2 / 2a + 2 h v` [rad])."""
         lim = self.limits
         self._h = h
+        self._h_low, self._h_high = h * (1.0 - 1e-12), h * (1.0 + 1e-12)
         self._ah = [a * h for a in self.a]
         self._hv, self._ha = h * self._v_min, h * self._a_min
         self._hha = h * self._ha
@@ -260,7 +261,7 @@ class Guard:
         limit of ``previous`` over ``h`` [s], and away from the range ends at ``q``
         (``False`` may be a false alarm, ``True`` never is). A ``qdot`` that passes is
         kept as the last command."""
-        if h != self._h and abs(h - self._h) > 1e-12 * h:  # not the rounding of one step
+        if not self._h_low <= h <= self._h_high:  # not the rounding of one step
             self._for_step(h)
         if q is not self._away and not self._away_from_ends(q):
             return False
@@ -298,7 +299,7 @@ class Guard:
         motion differs from it by the projection's correction ``step`` [rad] before the
         iterate was clipped into the ranges (``None``: unknown): from a posture away from
         the range ends, :math:`q^*` lies inside the ranges, and the clip only shortens it."""
-        if h != self._h and abs(h - self._h) > 1e-12 * h:  # not the rounding of one step
+        if not self._h_low <= h <= self._h_high:  # not the rounding of one step
             self._for_step(h)
         # |q - q_b - h qdot| <= |q - q*| + h^2 |qddot| / 2, and |q - q_b| <= that + h |qdot|
         if step is not None and q_before is self._away:  # |q - q*| <= |step| + rounding
@@ -328,7 +329,7 @@ class Guard:
         ``h`` [s], to a velocity inside the speed limits, away from the range ends at
         ``q`` (``False`` may be a false alarm). A ``qddot`` that passes is kept as the
         last acceleration."""
-        if h != self._h and abs(h - self._h) > 1e-12 * h:  # not the rounding of one step
+        if not self._h_low <= h <= self._h_high:  # not the rounding of one step
             self._for_step(h)
         if q is not self._away and not self._away_from_ends(q):
             return False

@@ -916,7 +916,7 @@ class ProjectedIK:
         return tuple.__new__(StepResult, (
             t, q, qdot, qddot, target.position, xdot if scale == 1.0 else scale * xdot,
             state.placement, state.jacobian, proj.iterations, pinv.singular, phi,
-            clearance, held, tuple(proj.error), previous, h, scale, saturated))
+            clearance, held, proj.error, previous, h, scale, saturated))
 
     def _law(self, pinv, J, W_inv, state, q, target, xdot, z0, qdot_star, h, start, hold,
              proj):
