@@ -52,6 +52,9 @@ TOLERANCE = 1e-13
 MAX_ITERATIONS = 20
 #: Task error [m / rad] below which the next Newton iterate is expected to be the last.
 _LAST_STEP = 1e-6
+#: A clipped Newton iterate that lowers the task error less than this factor has stalled
+#: (:func:`stalled_on_bound`); converging iterates lower it by orders of magnitude.
+STALL = 0.5
 #: Iterations at most of the damped fallback of the coordinate projection.
 DAMPED_ITERATIONS = 100
 #: A task error within this factor of the tolerance that an undamped step no longer lowers
@@ -124,18 +127,16 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
         bounds: ``(lower, upper)`` joint ranges [rad] every iterate is clipped to, or
             ``None`` (a projection that converges with bounds lies inside them).
         damped_iterations: Iterations of the damped fallback (module docstring) when
-            the Newton iteration has not converged (stalled, diverged); 0: none.
+            the Newton iteration has not converged (stalled, diverged); 0: none, and with
+            ``bounds`` the iteration stops at an iterate on a bound that did not lower the
+            error below :data:`STALL` times the last one (:func:`stalled_on_bound`).
     """
     if rows is None:
         rows = 3 if target.rotation is None else 6
     floats = target.floats if rows == 6 else target.position_floats
-    if state is None:
-        J6 = robot.chain_pass(q_star)
-        error, residual = robot.ee_error(floats)
-    else:
-        J6 = state.jacobian
-        error, residual = state.error(floats)
-    q, iterations = q_star, 0
+    J6 = robot.chain_pass(q_star) if state is None else state.jacobian
+    error, residual = robot.ee_error(floats) if state is None else state.error(floats)
+    q, iterations, stall = q_star, 0, bounds is not None and not damped_iterations
     while residual > tol and iterations < max_iterations and math.isfinite(residual):
         J = J6 if rows == 6 else J6[:3]
         # the right-hand side x - f(q) - J (q* - q): at q = q*, the error itself
@@ -149,7 +150,9 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
             J6 = state.jacobian
         else:
             state, J6 = None, robot.chain_pass(q)
-        error, residual = robot.ee_error(floats)
+        last, (error, residual) = residual, robot.ee_error(floats)
+        if stall and stalled_on_bound(q, bounds, residual, last):
+            break  # the caller holds the joints on the bound (no fallback to take over)
     if not residual <= tol and damped_iterations:  # rare: near a singularity, or far
         q, J6, error, residual, iterations, state = _damped_projection(
             robot, q_star, (q, J6, error, residual), iterations, floats, rows, P_inv, tol,
@@ -160,6 +163,18 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
     # the record made as a tuple: the named tuple's own constructor is a Python call
     return tuple.__new__(CoordinateProjection,
                          (q, iterations, residual, residual <= tol, state, error))
+
+
+def stalled_on_bound(q: np.ndarray, bounds: tuple, residual: float, last: float) -> bool:
+    """Whether a Newton iterate ``q`` [rad] clipped into ``bounds`` = ``(lower, upper)``
+    has stalled: its task error ``residual`` is not below :data:`STALL` times the last
+    iterate's ``last`` and a joint sits on a bound. The clip then undoes the part of the
+    Newton step that the others would need to do instead: the next iterates repeat the
+    same correction and stay off the manifold (the step holds the joints on the bound
+    and projects again with the others, which reaches it)."""
+    if not residual > STALL * last:
+        return False
+    return bool((q <= bounds[0]).any() or (q >= bounds[1]).any())
 
 
 def _damped_projection(robot: Robot, q_star: np.ndarray, last: tuple, iterations: int,
