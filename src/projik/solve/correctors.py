@@ -52,8 +52,9 @@ TOLERANCE = 1e-13
 MAX_ITERATIONS = 20
 #: Task error [m / rad] below which the next Newton iterate is expected to be the last.
 _LAST_STEP = 1e-6
-#: A clipped Newton iterate that lowers the task error less than this factor has stalled
-#: (:func:`stalled_on_bound`); converging iterates lower it by orders of magnitude.
+#: A Newton iterate clipped into the box that lowers the task error less than this factor
+#: has stalled (:func:`project_in_box`); converging iterates lower it by orders of
+#: magnitude.
 STALL = 0.5
 #: Iterations at most of the damped fallback of the coordinate projection.
 DAMPED_ITERATIONS = 100
@@ -126,17 +127,22 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
         singular_threshold, damping: Of the Newton step's pseudo-inverse (13).
         bounds: ``(lower, upper)`` joint ranges [rad] every iterate is clipped to, or
             ``None`` (a projection that converges with bounds lies inside them).
-        damped_iterations: Iterations of the damped fallback (module docstring) when
-            the Newton iteration has not converged (stalled, diverged); 0: none, and with
-            ``bounds`` the iteration stops at an iterate on a bound that did not lower the
-            error below :data:`STALL` times the last one (:func:`stalled_on_bound`).
+        damped_iterations: Iterations of the damped fallback (module docstring) when the
+            Newton iteration has not converged; 0: none (with ``bounds``: :func:`project_in_box`).
     """
     if rows is None:
         rows = 3 if target.rotation is None else 6
     floats = target.floats if rows == 6 else target.position_floats
-    J6 = robot.chain_pass(q_star) if state is None else state.jacobian
-    error, residual = robot.ee_error(floats) if state is None else state.error(floats)
-    q, iterations, stall = q_star, 0, bounds is not None and not damped_iterations
+    if bounds is not None and not damped_iterations:  # the caller holds what reaches them
+        return project_in_box(robot, q_star, floats, rows, P_inv, tol, max_iterations, state,
+                              hessian, (singular_threshold, damping), bounds)
+    if state is None:
+        J6 = robot.chain_pass(q_star)
+        error, residual = robot.ee_error(floats)
+    else:
+        J6 = state.jacobian
+        error, residual = state.error(floats)
+    q, iterations = q_star, 0
     while residual > tol and iterations < max_iterations and math.isfinite(residual):
         J = J6 if rows == 6 else J6[:3]
         # the right-hand side x - f(q) - J (q* - q): at q = q*, the error itself
@@ -150,9 +156,7 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
             J6 = state.jacobian
         else:
             state, J6 = None, robot.chain_pass(q)
-        last, (error, residual) = residual, robot.ee_error(floats)
-        if stall and stalled_on_bound(q, bounds, residual, last):
-            break  # the caller holds the joints on the bound (no fallback to take over)
+        error, residual = robot.ee_error(floats)
     if not residual <= tol and damped_iterations:  # rare: near a singularity, or far
         q, J6, error, residual, iterations, state = _damped_projection(
             robot, q_star, (q, J6, error, residual), iterations, floats, rows, P_inv, tol,
@@ -165,16 +169,66 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
                          (q, iterations, residual, residual <= tol, state, error))
 
 
-def stalled_on_bound(q: np.ndarray, bounds: tuple, residual: float, last: float) -> bool:
-    """Whether a Newton iterate ``q`` [rad] clipped into ``bounds`` = ``(lower, upper)``
-    has stalled: its task error ``residual`` is not below :data:`STALL` times the last
-    iterate's ``last`` and a joint sits on a bound. The clip then undoes the part of the
-    Newton step that the others would need to do instead: the next iterates repeat the
-    same correction and stay off the manifold (the step holds the joints on the bound
-    and projects again with the others, which reaches it)."""
-    if not residual > STALL * last:
-        return False
-    return bool((q <= bounds[0]).any() or (q >= bounds[1]).any())
+def project_in_box(robot: Robot, q_star: np.ndarray, floats: list, rows: int, P_inv,
+                   tol: float, max_iterations: int, state, hessian: bool, pinv: tuple,
+                   bounds: tuple) -> CoordinateProjection:
+    """:func:`project_coordinates` with every iterate inside ``bounds`` = ``(lower,
+    upper)`` [rad] and no damped fallback, for a caller that holds on the bounds the
+    joints that reach them and projects again with the others (the joint speed limits'
+    box): ``floats`` the target as :meth:`~projik.paths.targets.Target.floats` (or its
+    position's), ``pinv`` = ``(singular_threshold, damping)``.
+
+    A Newton iterate beyond the box is clipped into it. The clip undoes the part of the
+    Newton step that those joints would take and that the others would need to do
+    instead, so the next iterates repeat nearly the same correction and stay off the
+    manifold; and joints held on a bound may leave the others too few to reach it. The
+    iteration stops at an iterate on a bound that does not lower the task error below
+    :data:`STALL` times the last one (the caller's next projection holds the joints on
+    the bounds then). A clipped iterate is not expected to be the last: it is evaluated
+    without the kinematic Hessian.
+    """
+    lower, upper = bounds[0].tolist(), bounds[1].tolist()
+    J6 = robot.chain_pass(q_star) if state is None else state.jacobian
+    error, residual = robot.ee_error(floats) if state is None else state.error(floats)
+    q, iterations = q_star, 0
+    while residual > tol and iterations < max_iterations and math.isfinite(residual):
+        J = J6 if rows == 6 else J6[:3]
+        # the right-hand side x - f(q) - J (q* - q): at q = q*, the error itself
+        y = (np.array(error) + J.dot(q - q_star)).tolist() if iterations else error
+        q = q_star + _newton_step(J, P_inv, y, *pinv)
+        clipped = _outside(q.tolist(), lower, upper)
+        if clipped:
+            clip(q, bounds[0], bounds[1], q)
+        iterations += 1
+        if hessian and residual <= _LAST_STEP and not clipped:  # the last iterate,
+            state = robot.kinematics(q, True)  # evaluated with all the caller needs
+            J6 = state.jacobian
+        else:
+            state, J6 = None, robot.chain_pass(q)
+        last, (error, residual) = residual, robot.ee_error(floats)
+        if not residual <= STALL * last and _on_bound(q.tolist(), lower, upper):
+            break  # stalled
+    state = robot.state_of_pass(q, J6) if state is None else state
+    if not state.complete or (hessian and state.hessian_matrix is None):
+        robot.complete(state, hessian)
+    return tuple.__new__(CoordinateProjection,
+                         (q, iterations, residual, residual <= tol, state, error))
+
+
+def _outside(q: list[float], lower: list[float], upper: list[float]) -> bool:
+    """Whether some joint of ``q`` [rad] is beyond ``lower`` or ``upper``."""
+    for x, lo, hi in zip(q, lower, upper):  # noqa: B905
+        if x < lo or x > hi:
+            return True
+    return False
+
+
+def _on_bound(q: list[float], lower: list[float], upper: list[float]) -> bool:
+    """Whether some joint of ``q`` [rad] is on (or beyond) ``lower`` or ``upper``."""
+    for x, lo, hi in zip(q, lower, upper):  # noqa: B905
+        if not lo < x < hi:
+            return True
+    return False
 
 
 def _damped_projection(robot: Robot, q_star: np.ndarray, last: tuple, iterations: int,

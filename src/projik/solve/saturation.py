@@ -70,7 +70,8 @@ class MotionLimits:
             speed towards a range end is then bounded so that it can stop in time).
     """
 
-    __slots__ = ("velocity", "acceleration", "lower", "upper", "braking")
+    __slots__ = ("velocity", "acceleration", "lower", "upper", "braking", "_floats",
+                 "_zones")
 
     def __init__(self, velocity, acceleration, lower, upper):
         def bound(values):
@@ -83,6 +84,10 @@ class MotionLimits:
         self.upper = np.array(upper, dtype=float).reshape(-1)
         self.braking = bool(np.any(np.isfinite(self.acceleration)
                                    & (np.isfinite(self.lower) | np.isfinite(self.upper))))
+        # the limits as Python floats, and the braking zones of each step length met
+        self._floats = tuple(a.tolist() for a in (self.velocity, self.acceleration,
+                                                   self.lower, self.upper))
+        self._zones: dict[float, tuple[list[float], list[float]]] = {}
 
     @classmethod
     def from_robot(cls, robot, acceleration=None) -> MotionLimits:
@@ -135,10 +140,61 @@ class MotionLimits:
         integrated over the next step: the speed limit, the change from ``previous``
         [rad/s] that the acceleration limit allows over the step ``h`` [s] just taken (none
         at the start, ``previous`` ``None``), and the speed from which the joint can stop
-        before the end of its range in steps of ``h_next`` [s]. Where the acceleration
-        bound and the others do not meet, the others win (the range first). ``share``:
-        the part of the change of speed that may be used (a plan keeps the rest for the
-        next step's correction)."""
+        before the end of its range in steps of ``h_next`` [s] (:meth:`stopping_speed`,
+        in float arithmetic, for the joints within their braking zone only,
+        :meth:`braking_zone`). Where the acceleration bound and the others do not meet,
+        the others win (the range first). ``share``: the part of the change of speed that
+        may be used (a plan keeps the rest for the next step's correction)."""
+        if not (h_next > 0.0 and share > 0.0):  # no step to brake in: the array formulas
+            return self._velocity_box_arrays(q, previous, h, h_next, share)
+        v, acc, lower, upper = self._floats
+        lo, hi = [-x for x in v], list(v)
+        if self.braking:
+            zone, c = self._zones.get(h_next) or self.braking_zone(h_next)
+            for i, x in enumerate(q.tolist()):
+                if not x - lower[i] >= zone[i]:  # near the lower end
+                    lo[i] = max(lo[i], -_stop(x - lower[i], c[i], h_next))
+                if not upper[i] - x >= zone[i]:
+                    hi[i] = min(hi[i], _stop(upper[i] - x, c[i], h_next))
+        if previous is not None and h > 0.0:
+            sh = share * h
+            for i, p in enumerate(previous.tolist()):
+                reach = sh * acc[i]
+                lo_a, hi_a = max(lo[i], p - reach), min(hi[i], p + reach)
+                if lo_a > hi_a:  # cannot keep both: the speed and range bounds win
+                    lo[i] = hi[i] = min(max(p, lo[i]), hi[i])
+                else:
+                    lo[i], hi[i] = lo_a, hi_a
+        return np.array(lo), np.array(hi)
+
+    def braking_zone(self, h: float) -> tuple[list[float], list[float]]:
+        """``(zone, c)`` for steps of ``h`` [s]: the distance [rad] from a range end
+        beyond which the stopping speed (:meth:`stopping_speed`, braking with
+        :data:`BRAKING_SHARE`) is above the speed limit, so that it does not bind, and
+        each joint's braking decrement :math:`c = a h` [rad/s]. A joint commanded
+        :math:`v` covers :math:`D(v) \\le v^2 / 2a + h v / 2 + a h^2 / 2` while it
+        brakes (the sum of :meth:`stopping_speed` against its integral); the zone is
+        :math:`v^2 / 2a + h v + a h^2` with a relative margin, ``inf`` where a joint has
+        no speed limit, ``-inf`` where it has no acceleration limit (no braking)."""
+        v, acc = self._floats[0], self._floats[1]
+        zone, c = [], []
+        for vi, ai in zip(v, acc):  # noqa: B905
+            a = BRAKING_SHARE * ai
+            c.append(a * h)
+            if ai == math.inf:
+                zone.append(-math.inf)
+            elif vi == math.inf:
+                zone.append(math.inf)
+            else:
+                zone.append((vi * vi / (2.0 * a) + h * vi + a * h * h) * (1.0 + 1e-6))
+        if len(self._zones) > 8:  # a caller of many step lengths: keep the last few
+            self._zones.clear()
+        self._zones[h] = zone, c
+        return zone, c
+
+    def _velocity_box_arrays(self, q, previous, h, h_next, share):
+        """:meth:`velocity_box` in array arithmetic (every joint's stopping speed), for
+        a step of no length or no share of the change of speed."""
         v = self.velocity
         lo, hi = -v, v.copy()
         if self.braking:
@@ -157,12 +213,33 @@ class MotionLimits:
                    ) -> tuple[np.ndarray, np.ndarray]:
         """The box [rad] of the posture reached from ``q`` over a step of ``h`` [s] after
         the command ``qdot`` [rad/s]: a mean speed inside the speed limits, within what
-        the acceleration limits allow from ``qdot``, and inside the ranges."""
-        reach = self.acceleration * h
-        lo = np.maximum(-self.velocity, qdot - reach)
-        hi = np.minimum(self.velocity, qdot + reach)
-        lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)
-        return (np.maximum(q + h * lo, self.lower), np.minimum(q + h * hi, self.upper))
+        the acceleration limits allow from ``qdot``, and inside the ranges (in float
+        arithmetic: the same operations as the array formula, joint by joint)."""
+        low, high = [], []
+        for x, w, v, a, lower, upper in zip(q.tolist(), qdot.tolist(),  # noqa: B905
+                                            *self._floats):
+            reach = a * h
+            lo, hi = max(-v, w - reach), min(v, w + reach)
+            if lo > hi:
+                lo, hi = hi, lo
+            low.append(max(x + h * lo, lower))
+            high.append(min(x + h * hi, upper))
+        return np.array(low), np.array(high)
+
+
+def _stop(d: float, c: float, h: float) -> float:
+    """:meth:`MotionLimits.stopping_speed` of one joint at the distance ``d`` [rad] from
+    a range end, braking by ``c`` [rad/s] a step of ``h`` [s], in float arithmetic (the
+    same operations, in the same order, as the array formula)."""
+    d, hc = max(d, 0.0), h * c
+    if not hc > 0.0:  # a decrement below the smallest float: the formula's inf
+        return math.inf
+    t = 8.0 * d / hc
+    if not t < math.inf:  # no range end, or a decrement of nothing: no bound
+        return math.inf
+    K = float(math.floor(0.5 * (math.sqrt(1.0 + t) - 1.0)))
+    v = (d / h + 0.5 * c * K * (K + 1.0)) / (K + 1.0)
+    return v if v < math.inf else math.inf
 
 
 #: A norm test's bound times this is above the norm it bounds, whatever the rounding of
@@ -401,13 +478,25 @@ def saturate(J: np.ndarray, W_inv: np.ndarray | None, y: np.ndarray, z: np.ndarr
         rows, values: Further rows :math:`C` (k, n) held with equality, :math:`C u =`
             ``values``, whatever the scale (the active rows of the collision pairs'
             velocity damper, :mod:`projik.solve.clearance`); ``None``: none.
+
+    The pseudo-inverse of each set of fixed joints is factorized once and shared by the
+    null-space vectors tried (:class:`_Restricted`): only the part of the motion that
+    depends on the vector is computed again. For W = I, three task rows and no further
+    rows (the position task), the loop runs in float arithmetic (:func:`_sns_floats`).
     """
     candidates = [z] if not optional_z else [z, previous, None] if z is not None else [
         None, previous]
+    offset = None
+    if rows is not None and len(rows):  # the task [J; C], its scaled part [y; 0]
+        offset = np.concatenate((np.zeros(len(J)), values))
+        J, y = np.vstack((J, rows)), np.concatenate((y, np.zeros(len(rows))))
+    task = (J, W_inv, y, offset, singular_threshold, damping, {})
+    if W_inv is None and offset is None and len(J) == 3:  # in float arithmetic
+        task += (J.T.tolist(), y.tolist())
     best = None
     for candidate in candidates:
-        found = _sns(J, W_inv, y, candidate, lo, hi, held, singular_threshold, damping,
-                     rows, values)
+        found = (_sns(task, candidate, lo, hi, held) if len(task) == 7 else
+                 _sns_floats(task, candidate, lo, hi, held))
         if best is None or _merit(found.scale) > _merit(best.scale):
             best = found
         if best.scale >= 1.0:
@@ -421,33 +510,189 @@ def _merit(s: float) -> float:
     return s if s <= 1.0 else 1.0 / s
 
 
-def _sns(J, W_inv, y, z, lo, hi, held, threshold, damping, rows=None,
-         values=None) -> Saturation:
-    """One SNS loop (module docstring, steps 1-3); ``rows`` (k, n) held with equality at
-    ``values``, unscaled, beside the task (:func:`saturate`)."""
-    offset = None
-    if rows is not None and len(rows):  # the task [J; C], its scaled part [y; 0]
-        offset = np.concatenate((np.zeros(len(J)), values))
-        J, y = np.vstack((J, rows)), np.concatenate((y, np.zeros(len(rows))))
+class _Restricted:
+    """The pseudo-inverse (13) of the task in the metric restricted to the free joints of
+    one set of fixed joints (:meth:`~projik.solve.pinv.ActiveSet.metric`), with its task
+    part :math:`a = J_C^+ y`: what one SNS iteration needs that does not depend on the
+    null-space vector. For W = I the restricted :math:`J W_C^{-1}` is ``J`` with the
+    fixed joints' columns zero (no metric is formed); a factor that fails the free
+    singularity bound goes through :class:`~projik.solve.pinv.WeightedPseudoInverse`
+    itself (exact test, damped fallback).
+
+    Args:
+        task: ``(J, W_inv, y, offset, threshold, damping, cache)`` of :func:`saturate`.
+        fixed: The fixed joints, in the order they were fixed.
+    """
+
+    __slots__ = ("fixed", "JW", "factor", "_Pt", "a", "singular", "pinv", "W_free")
+
+    def __init__(self, task: tuple, fixed: tuple[int, ...]):
+        J, W_inv, y, _, threshold, damping, _ = task
+        self.fixed, self.W_free, self.pinv, self._Pt, self.singular = fixed, W_inv, None, \
+            None, False
+        if W_inv is None:
+            JW = J
+            if fixed:
+                JW = J.copy()
+                for i in fixed:  # basic indexing: cheaper than a fancy one for a few
+                    JW[:, i] = 0.0
+        else:
+            JW = J.dot(ActiveSet(fixed).metric(W_inv, J.shape[1]) if fixed else W_inv)
+        factor = _fast.factor_spd(JW.dot(J.T))
+        if factor is None or not factor.lambda_min_bound >= threshold**2:  # rare
+            self.pinv = pinv = WeightedPseudoInverse(J, W_inv, threshold, damping,
+                                                     ActiveSet(fixed))
+            self.singular, self.a = pinv.singular, pinv.apply(y)
+            return
+        self.JW, self.factor = JW, factor
+        self.a = factor.solve(y).dot(JW)
+
+    def motion(self, J: np.ndarray, rest: np.ndarray, z: np.ndarray | None) -> np.ndarray:
+        """:math:`J_C^+ r + (I - J_C^+ J) z_C` for the rest ``rest`` of the task and the
+        null-space vector ``z`` put on the fixed joints' rows first (``None``: none)."""
+        pinv = self.pinv
+        if pinv is not None:
+            return pinv.solve(rest, z) if z is not None else pinv.apply(rest)
+        if z is None:
+            return self.factor.solve(rest).dot(self.JW)
+        Pt = self._Pt
+        if Pt is None:
+            factor = self.factor
+            Pt = self._Pt = (factor.ldlt.solve(self.JW) if factor.ldlt is not None
+                             else factor.inverse().dot(self.JW))
+        if self.fixed:
+            if self.W_free is None:
+                z = z.copy()
+                z[list(self.fixed)] = 0.0
+            else:
+                z = ActiveSet(self.fixed).project(z, self.W_free)
+        w = _fast.dgemv(-1.0, J.T, z, 1.0, rest, 0, 1, 0, 1, 1, 0)  # rest - J z
+        return _fast.dgemv(1.0, Pt.T, w, 1.0, z, 0, 1, 0, 1, 0, 0)  # z + J_C^+ w
+
+
+class _Restricted3:
+    """:class:`_Restricted` for W = I and three task rows, in float arithmetic: :math:`A =
+    J_C J_C^T` summed over the free joints' columns, its cofactors, and
+    :math:`a = J_C^T A^{-1} y` as a list (zero on the fixed joints). ``None`` from
+    :meth:`make` when :math:`A` fails the free singularity bound of
+    :class:`~projik.solve.pinv.WeightedPseudoInverse` (the caller then uses
+    :class:`_Restricted`, with its exact test and damped fallback)."""
+
+    __slots__ = ("adj", "r", "a")
+    singular = False
+
+    @classmethod
+    def make(cls, cols: list, y: list[float], fixed: dict, threshold: float):
+        """From the Jacobian's columns ``cols`` (n lists of 3 floats), the task ``y``
+        (3 floats) and the fixed joints (a dict, joint -> value)."""
+        a = b = c = d = e = f = 0.0
+        for j, (x, u, w) in enumerate(cols):
+            if j not in fixed:
+                a += x * x
+                b += x * u
+                c += x * w
+                d += u * u
+                e += u * w
+                f += w * w
+        c00, c01, c02, c22 = d * f - e * e, c * e - b * f, b * e - c * d, a * d - b * b
+        det = a * c00 + b * c01 + c * c02
+        if not (det > 0.0 and c22 > 0.0 and a > 0.0):  # not positive definite
+            return None
+        adj = (c00, c01, c02, a * f - c * c, b * c - a * e, c22)
+        trace = c00 + adj[3] + c22
+        if not (trace > 0.0 and det / trace >= threshold * threshold):
+            return None
+        self = cls()
+        self.adj, self.r = adj, 1.0 / det
+        w0, w1, w2 = _fast.solve3(adj, self.r, y)
+        self.a = [0.0 if j in fixed else x * w0 + u * w1 + w * w2
+                  for j, (x, u, w) in enumerate(cols)]
+        return self
+
+    def motion(self, cols: list, fixed: dict, z: list[float] | None) -> list[float]:
+        """:math:`u_N + J_C^+ (-J u_N) + (I - J_C^+ J) z_C`: the fixed joints at their
+        values, the free ones doing the rest of the task (``z`` floats, or ``None``)."""
+        r0 = r1 = r2 = 0.0  # -J u_N - J z_C
+        for j, (x, u, w) in enumerate(cols):
+            v = fixed[j] if j in fixed else (0.0 if z is None else z[j])
+            r0 -= x * v
+            r1 -= u * v
+            r2 -= w * v
+        w0, w1, w2 = _fast.solve3(self.adj, self.r, [r0, r1, r2])
+        if z is None:
+            return [fixed[j] if j in fixed else x * w0 + u * w1 + w * w2
+                    for j, (x, u, w) in enumerate(cols)]
+        return [fixed[j] if j in fixed else z[j] + (x * w0 + u * w1 + w * w2)
+                for j, (x, u, w) in enumerate(cols)]
+
+
+def _sns_floats(task: tuple, z, lo, hi, held) -> Saturation:
+    """:func:`_sns` in float arithmetic for W = I, three task rows and no further rows
+    (``task`` ends with the Jacobian's columns and ``y`` as floats): the same iterations,
+    :class:`_Restricted3` for each set of fixed joints (:class:`_Restricted` when its
+    factor fails the free singularity bound)."""
+    cols, y, cache = task[7], task[8], task[6]
+    n = len(cols)
+    lo_l, hi_l = lo.tolist(), hi.tolist()
+    zl = None if z is None else z.tolist()
+    fixed = dict.fromkeys(held, 0.0)  # joint -> value
+    best = None
+    while True:
+        key = tuple(fixed)
+        restricted = cache.get(key)
+        if restricted is None:
+            restricted = cache[key] = (_Restricted3.make(cols, y, fixed, task[4])
+                                       or _Restricted(task[:7], key))
+        if restricted.__class__ is _Restricted3:
+            a, c = restricted.a, restricted.motion(cols, fixed, zl)
+        else:  # the array path, for this set only
+            u_N = np.zeros(n)
+            for i, value in fixed.items():
+                u_N[i] = value
+            a = restricted.a.tolist()
+            c = (u_N + restricted.motion(task[0], -task[0].dot(u_N), z)).tolist()
+        s, joint, bound = _scale(a, c, lo_l, hi_l, set(fixed))
+        if not restricted.singular and (best is None or _merit(s) > _merit(best[0])):
+            best = (s, c, a, tuple(i for i in fixed if i not in held))
+        if s >= 1.0 or joint < 0 or len(fixed) + 1 > n - 3 or restricted.singular:
+            break
+        fixed[joint] = bound
+    if best is None or best[0] < 0.0:  # nothing fits: stop the task, keep what fits best
+        c, saturated = (best[1], best[3]) if best is not None else (c, ())
+        return Saturation(np.array([min(max(x, low), high) for x, low, high in
+                                    zip(c, lo_l, hi_l)]), 0.0, saturated)  # noqa: B905
+    s, c, a, saturated = best  # the bounds exactly, whatever the rounding of c + s a
+    return Saturation(np.array([min(max(x + s * d, low), high) for x, d, low, high in
+                                zip(c, a, lo_l, hi_l)]), s, saturated)  # noqa: B905
+
+
+def _sns(task: tuple, z, lo, hi, held) -> Saturation:
+    """One SNS loop (module docstring, steps 1-3) for the null-space vector ``z`` in
+    the box ``[lo, hi]``; ``task`` = ``(J, W_inv, y, offset, threshold, damping,
+    cache)`` of :func:`saturate` (``offset``: the values of the rows held unscaled beside
+    the task, ``cache``: the :class:`_Restricted` of each fixed set met so far)."""
+    J, offset, cache = task[0], task[3], task[6]
     m, n = J.shape
     lo_l, hi_l = lo.tolist(), hi.tolist()
     fixed = dict.fromkeys(held, 0.0)  # joint -> value
     best = None
     while True:
+        key = tuple(fixed)
+        restricted = cache.get(key)
+        if restricted is None:
+            restricted = cache[key] = _Restricted(task, key)
         u_N = np.zeros(n)
         for i, value in fixed.items():
             u_N[i] = value
-        pinv = WeightedPseudoInverse(J, W_inv, threshold, damping,
-                                     ActiveSet(tuple(fixed)) if fixed else ActiveSet())
-        a = pinv.apply(y)
+        a = restricted.a
         rest = -J.dot(u_N) if offset is None else offset - J.dot(u_N)
-        c = u_N + (pinv.solve(rest, z) if z is not None else pinv.apply(rest))
+        c = u_N + restricted.motion(J, rest, z)
         s, joint, bound = _scale(a.tolist(), c.tolist(), lo_l, hi_l, set(fixed))
-        if not pinv.singular and (best is None or _merit(s) > _merit(best[0])):
+        if not restricted.singular and (best is None or _merit(s) > _merit(best[0])):
             best = (s, c, a, tuple(i for i in fixed if i not in held))
         if s >= 1.0 or joint < 0:
             break
-        if len(fixed) + 1 > n - m or pinv.singular:
+        if len(fixed) + 1 > n - m or restricted.singular:
             break
         fixed[joint] = bound
     if best is None or best[0] < 0.0:  # nothing fits: stop the task, keep what fits best
