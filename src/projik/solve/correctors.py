@@ -127,9 +127,8 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
         state: Kinematics already computed at ``q_star`` (saves one evaluation).
         hessian: Attach the kinematic Hessian to the returned state (same Pinocchio pass).
         rows: 3 (position) or 6 (pose); by default 6 when the target has a rotation.
-        singular_threshold, damping: Of the Newton step's pseudo-inverse (13).
-        bounds: ``(lower, upper)`` joint ranges [rad] every iterate is clipped to, or
-            ``None`` (a projection that converges with bounds lies inside them).
+        singular_threshold, damping: Of the Newton step's pseudo-inverse (13). bounds:
+            ``(lower, upper)`` [rad] every iterate is clipped to, or ``None``.
         damped_iterations: Iterations of the damped fallback (module docstring) when the
             Newton iteration has not converged; 0: none (with ``bounds``: :func:`project_in_box`).
     """
@@ -169,8 +168,7 @@ def project_coordinates(robot: Robot, q_star: np.ndarray, target: Target, P_inv=
     state = robot.state_of_pass(q, J6) if state is None else state
     if not state.complete or (hessian and state.hessian_matrix is None):
         robot.complete(state, hessian)
-    # the record made as a tuple: the named tuple's own constructor is a Python call
-    return tuple.__new__(CoordinateProjection,
+    return tuple.__new__(CoordinateProjection,  # a tuple: no Python constructor call
                          (q, iterations, residual, residual <= tol, state, error, dq))
 
 
