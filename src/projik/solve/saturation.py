@@ -649,6 +649,16 @@ class _Restricted3:
                 for j, (x, u, w) in enumerate(cols)]
 
 
+def _kept(best, damped: bool, candidate: tuple, singular: bool, fixed: dict, held):
+    """The SNS loop's best motion so far and whether it is damped: ``candidate`` = ``(s,
+    c, a)`` replaces ``best`` when there is none yet, or when it is regular and ``best``
+    is damped or scales the task less well (:func:`_merit`). A damped pseudo-inverse (near
+    a singularity) is so kept only while no regular one is met."""
+    if best is None or (not singular and (damped or _merit(candidate[0]) > _merit(best[0]))):
+        return (*candidate, tuple(i for i in fixed if i not in held)), singular
+    return best, damped
+
+
 def _sns_floats(task: tuple, z, lo, hi, held) -> Saturation:
     """:func:`_sns` in float arithmetic for W = I, three task rows and no further rows
     (``task`` ends with the Jacobian's columns and ``y`` as floats): the same iterations,
@@ -658,14 +668,12 @@ def _sns_floats(task: tuple, z, lo, hi, held) -> Saturation:
     n = len(cols)
     lo_l, hi_l = lo.tolist(), hi.tolist()
     zl = None if z is None else z.tolist()
-    fixed = dict.fromkeys(held, 0.0)  # joint -> value
-    best, damped = None, False
+    fixed, best, damped = dict.fromkeys(held, 0.0), None, False  # fixed: joint -> value
     while True:
-        key = tuple(fixed)
-        restricted = cache.get(key)
+        restricted = cache.get(tuple(fixed))
         if restricted is None:
-            restricted = cache[key] = (_Restricted3.make(cols, y, fixed, task[4])
-                                       or _Restricted(task[:7], key))
+            restricted = cache[tuple(fixed)] = (_Restricted3.make(cols, y, fixed, task[4])
+                                                or _Restricted(task[:7], tuple(fixed)))
         if restricted.__class__ is _Restricted3:
             a, c = restricted.a, restricted.motion(cols, fixed, zl)
         else:  # the array path, for this set only
@@ -675,9 +683,7 @@ def _sns_floats(task: tuple, z, lo, hi, held) -> Saturation:
             a = restricted.a.tolist()
             c = (u_N + restricted.motion(task[0], -task[0].dot(u_N), z)).tolist()
         s, joint, bound = _scale(a, c, lo_l, hi_l, set(fixed))
-        if best is None or (not restricted.singular and (damped or _merit(s) > _merit(best[0]))):
-            best = (s, c, a, tuple(i for i in fixed if i not in held))
-            damped = restricted.singular  # a damped motion only while no regular one is met
+        best, damped = _kept(best, damped, (s, c, a), restricted.singular, fixed, held)
         if s >= 1.0 or joint < 0 or len(fixed) + 1 > n - 3 or restricted.singular:
             break
         fixed[joint] = bound
@@ -714,9 +720,7 @@ def _sns(task: tuple, z, lo, hi, held) -> Saturation:
         rest = -J.dot(u_N) if offset is None else offset - J.dot(u_N)
         c = u_N + restricted.motion(J, rest, z)
         s, joint, bound = _scale(a.tolist(), c.tolist(), lo_l, hi_l, set(fixed))
-        if best is None or (not restricted.singular and (damped or _merit(s) > _merit(best[0]))):
-            best = (s, c, a, tuple(i for i in fixed if i not in held))
-            damped = restricted.singular  # a damped motion only while no regular one is met
+        best, damped = _kept(best, damped, (s, c, a), restricted.singular, fixed, held)
         if s >= 1.0 or joint < 0:
             break
         if len(fixed) + 1 > n - m or restricted.singular:
