@@ -82,7 +82,7 @@ def manipulability(model, data, frame_id: int, q, rows: int) -> float:
 
 def reachability_grid(robot_spec, plane: str = "xz", offset: float = 0.0,
                       centre=(0.0, 0.0), half_width: float = 1.0, resolution: int = 41,
-                      rotation=None, workers: int = 1, backend: str = "loky",
+                      rotation=None, workers: int = 1, backend: str = "processes",
                       **solver_options) -> ReachabilityGrid:
     """Solve the IK on a ``resolution x resolution`` grid of a plane.
 
