@@ -102,6 +102,12 @@ def _index_runs(indices: list[int]) -> list[str]:
     return [f"{a}-{b}" if b > a else f"{a}" for a, b in runs]
 
 
+class WorkerLost(ProjikError):
+    """A forked worker process of a batch ended (killed, crashed) before it sent its chunk
+    back: the chunk is solved again once elsewhere (:class:`BatchError` when it fails
+    twice)."""
+
+
 class FrameNotFound(ProjikError):
     """A frame name does not exist in the model; the message lists the frames that do."""
 

@@ -61,7 +61,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from ..errors import BatchError, DimensionError, InvalidParameter, ProjikError
+from ..errors import BatchError, DimensionError, InvalidParameter, ProjikError, WorkerLost
 from ..model.collision import CollisionPairs
 from ..model.loading import CACHE_VARIABLE, cache_folder, load_robot
 from ..model.robot import Robot
@@ -638,10 +638,6 @@ class _LokyPool:
             self.executor.shutdown(wait=False, kill_workers=True)
 
 
-class WorkerLost(ProjikError):
-    """A forked worker process ended (killed, crashed) before it sent its chunk back."""
-
-
 class _Worker(NamedTuple):
     process: object  # a multiprocessing.Process, forked
     conn: object  # this process's end of its pipe
@@ -765,10 +761,7 @@ class _ForkPool:
 
     def _lost(self, worker: _Worker, future: Future | None) -> None:
         """Reap a worker that ended; fail its chunk's ``future``."""
-        worker.process.join(1.0)
-        if worker.process.exitcode is None:
-            worker.process.kill()
-            worker.process.join()
+        _reap(worker.process)
         worker.conn.close()
         code = worker.process.exitcode
         if future is not None:
@@ -801,12 +794,17 @@ class _ForkPool:
             for worker in workers:
                 worker.conn.close()
             for worker in workers:
-                worker.process.join(1.0)
-                if worker.process.exitcode is None:
-                    worker.process.kill()
-                    worker.process.join()
+                _reap(worker.process)
             self.idle.clear()
             self.busy.clear()
+
+
+def _reap(process) -> None:
+    """Wait up to 1 s for a worker ``process`` to end, then kill it, and reap it."""
+    process.join(1.0)
+    if process.exitcode is None:
+        process.kill()
+        process.join()
 
 
 def _serve(conn, inherited) -> None:

@@ -214,8 +214,8 @@ def project_in_box(robot: Robot, q_star: np.ndarray, floats: list, rows: int, P_
     state = robot.state_of_pass(q, J6) if state is None else state
     if not state.complete or (hessian and state.hessian_matrix is None):
         robot.complete(state, hessian)
-    return tuple.__new__(CoordinateProjection,
-                         (q, iterations, residual, residual <= tol, state, error))
+    return tuple.__new__(CoordinateProjection,  # every field given: no default applies
+                         (q, iterations, residual, residual <= tol, state, error, None))
 
 
 def _outside(q: list[float], lower: list[float], upper: list[float]) -> bool:

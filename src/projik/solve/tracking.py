@@ -514,7 +514,6 @@ class Tracker:
                             f"{joints}); the point at path time {ahead:.4f} s is within "
                             f"reach", last.t, last)
 
-
     def _exit_ahead(self, last: StepResult, where: str, times: tuple[float, float],
                     q_ahead: np.ndarray, source) -> ProjectionError | None:
         """Where a stalled path leaves the workspace soon after the point at path time
