@@ -111,3 +111,23 @@ def test_the_float_sns_matches_the_reference_loop_on_random_states():
         assert np.all(found.u >= lo) and np.all(found.u <= hi)
         scaled += found.scale < 1.0
     assert scaled > 50  # the box did bind
+
+
+def test_the_box_projection_gives_a_whole_record_without_a_newton_step():
+    """``project_in_box`` (bounds, no damped fallback) returns every field of
+    ``CoordinateProjection``: its ``step`` reads ``None`` (the speed guard's motion test
+    then compares the postures themselves), and its posture lies inside the box."""
+    from projik.paths.targets import Target
+    from projik.solve.correctors import CoordinateProjection, project_coordinates
+
+    robot = load_robot("cobot7")
+    q = robot.nominal.copy()
+    goal = Target(robot.ee_pose(q).translation + np.array([0.0, 0.02, 0.0]))
+    box = (q - 0.01, q + 0.01)  # too small to reach the goal: iterates are clipped
+    proj = project_coordinates(robot, q, goal, bounds=box, damped_iterations=0)
+    assert len(proj) == len(CoordinateProjection._fields)
+    assert proj.step is None
+    assert np.all(proj.q >= box[0]) and np.all(proj.q <= box[1])
+    free = project_coordinates(robot, q, goal)  # the unbounded one keeps its last step
+    assert free.converged and free.step is not None
+    np.testing.assert_allclose(free.q, q + free.step, atol=1e-15)
